@@ -1,0 +1,1 @@
+"""Markerless real-time upper-body motion capture from one stereo camera."""

@@ -1,0 +1,1 @@
+"""Pure algorithms on numpy arrays: no rclpy import anywhere below this package."""

@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: parameters, subscriptions, publishing; the math lives in core."""

@@ -1,0 +1,1 @@
+"""rclpy helpers shared by the nodes and tools (messages, QoS, parameters, running)."""

@@ -1,0 +1,1 @@
+"""Command-line tools: graph orchestration, synthesis, evaluation, benchmark, calibration."""

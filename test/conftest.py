@@ -1,0 +1,25 @@
+"""Shared fixtures: paths to the shared reference data, and DDS isolation."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+TEST_DATA = REPO / 'test' / 'data'
+SHARED_DATA = REPO.parent / 'shared' / 'data'
+
+# Tests talk over DDS on this machine only, on a domain no other graph uses.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+
+
+@pytest.fixture(scope='session')
+def shared_mocap_dir() -> Path:
+    """``../shared/data/mocap`` (CMU clips that may not be copied into the project)."""
+    path = SHARED_DATA / 'mocap'
+    if not path.is_dir():
+        pytest.skip(f'CMU mocap clips not found at {path}: they live only in ../shared')
+    return path
