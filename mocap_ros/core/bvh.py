@@ -1,0 +1,468 @@
+"""BVH motion-capture files: hierarchy, motion frames and forward kinematics.
+
+A BVH file describes a skeleton (joints with an ``OFFSET`` from their parent and a list of
+``CHANNELS``) and a table of channel values, one row per frame. Rotation channels are Euler
+angles in degrees applied in the order they are listed: ``Zrotation Xrotation Yrotation``
+means ``R = Rz @ Rx @ Ry``, which maps the joint's local vectors into its parent's frame.
+
+Two dialects of the CMU database are known to work: the MotionBuilder (cgspeed) skeleton
+(``RightArm/RightForeArm/RightHand/Head``, ``Zrot Yrot Xrot``, units of about 0.0564 m) and the
+DAZ skeleton (``rShldr/rForeArm/rHand/head``, ``Zrot Xrot Yrot``, centimetres). Joint roles
+(head, shoulders, elbows, wrists, finger base) are looked up by name patterns, so both read the
+same way. Every malformed file raises :class:`ValueError` with a message naming the problem.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+_AXES = {'X': 0, 'Y': 1, 'Z': 2}
+#: BVH files are Y-up by convention (both CMU dialects are).
+_UP_AXIS = 1
+_CHANNEL_RE = re.compile(r'^([XYZ])(position|rotation)$', re.IGNORECASE)
+
+#: Metres per file unit that BVH exporters use: metres, centimetres, inches, millimetres and
+#: the CMU/cgspeed unit (1/0.45 inch).
+UNIT_CANDIDATES_M: tuple[float, ...] = (1.0, 0.01, 0.0254, 0.001, 0.0254 / 0.45)
+
+#: Head-joint (top of the neck) height over stature of an adult, for the unit guess only.
+_HEAD_JOINT_OVER_STATURE = 0.87
+
+#: Name patterns of each joint role after normalisation (lower case, no ``prefix:``, no ``_``),
+#: tried in order. The cgspeed ``LeftShoulder`` is the clavicle, so it is not a shoulder here.
+_ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
+    'hips': ('hips', 'hip', 'pelvis', 'root'),
+    'head': ('head',),
+    'left_shoulder': ('leftarm', 'lshldr', 'leftuparm', 'lshoulder', 'lupperarm', 'lupperarm'),
+    'right_shoulder': ('rightarm', 'rshldr', 'rightuparm', 'rshoulder', 'rupperarm'),
+    'left_elbow': ('leftforearm', 'lforearm', 'leftlowarm', 'lelbow', 'leftelbow'),
+    'right_elbow': ('rightforearm', 'rforearm', 'rightlowarm', 'relbow', 'rightelbow'),
+    'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist'),
+    'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist'),
+    'left_finger_base': (
+        'lmid1', 'lefthandmiddle1', 'leftmiddle1', 'lefthandindex1', 'lindex1', 'leftfingerbase'
+    ),
+    'right_finger_base': (
+        'rmid1', 'righthandmiddle1', 'rightmiddle1', 'righthandindex1', 'rindex1',
+        'rightfingerbase',
+    ),
+}
+
+#: Roles :meth:`BvhClip.role` resolves.
+ROLES: tuple[str, ...] = tuple(_ROLE_PATTERNS)
+
+
+@dataclass(frozen=True)
+class BvhJoint:
+    """One joint (or ``End Site``) of the hierarchy.
+
+    Attributes:
+        name: joint name; an end site is named ``<parent>_end``.
+        parent: index of the parent joint, -1 for the root.
+        offset: offset from the parent joint in file units, in the parent's frame.
+        channels: channel names in file order, e.g. ``('Zrotation', 'Xrotation', 'Yrotation')``.
+        channel_start: column of the first channel in the motion table.
+        end_site: whether this is an ``End Site`` (no channels).
+
+    """
+
+    name: str
+    parent: int
+    offset: FloatArray
+    channels: tuple[str, ...]
+    channel_start: int
+    end_site: bool = False
+
+
+def _normalise(name: str) -> str:
+    return name.split(':')[-1].replace('_', '').replace(' ', '').lower()
+
+
+class BvhClip:
+    """A parsed BVH clip: skeleton, motion table and forward kinematics.
+
+    Attributes:
+        joints: the hierarchy in file order (parents before children), end sites included.
+        frame_time: seconds per frame, from ``Frame Time``.
+        motion: ``(F, C)`` channel values in file units and degrees.
+
+    """
+
+    def __init__(
+        self, joints: tuple[BvhJoint, ...], frame_time: float, motion: FloatArray
+    ) -> None:
+        self.joints = joints
+        self.frame_time = frame_time
+        self.motion = motion
+        self._index = {joint.name: k for k, joint in enumerate(joints)}
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of every joint in file order (end sites as ``<parent>_end``)."""
+        return [joint.name for joint in self.joints]
+
+    @property
+    def frame_count(self) -> int:
+        """Number of motion frames."""
+        return int(self.motion.shape[0])
+
+    def index(self, name: str) -> int:
+        """Return the index of the joint called ``name``.
+
+        Raises:
+            KeyError: no joint has that name.
+
+        """
+        return self._index[name]
+
+    def role(self, name: str) -> int:
+        """Return the index of the joint playing role ``name`` (see :data:`ROLES`).
+
+        Raises:
+            ValueError: unknown role, or the skeleton has no joint matching it.
+
+        """
+        patterns = _ROLE_PATTERNS.get(name)
+        if patterns is None:
+            raise ValueError(f'unknown joint role {name!r}; known roles: {", ".join(ROLES)}')
+        normalised = [
+            (_normalise(joint.name), k)
+            for k, joint in enumerate(self.joints)
+            if not joint.end_site
+        ]
+        for pattern in patterns:
+            for joint_name, k in normalised:
+                if joint_name == pattern:
+                    return k
+        raise ValueError(f'no joint of the skeleton plays the role {name!r}')
+
+    def has_role(self, name: str) -> bool:
+        """Return whether :meth:`role` resolves ``name``."""
+        try:
+            self.role(name)
+        except ValueError:
+            return False
+        return True
+
+    def rest_positions(self) -> FloatArray:
+        """``(J, 3)`` joint positions with every channel at zero, in file units."""
+        positions = np.zeros((len(self.joints), 3))
+        for k, joint in enumerate(self.joints):
+            if joint.parent >= 0:
+                positions[k] = positions[joint.parent] + joint.offset
+            else:
+                positions[k] = joint.offset
+        return positions
+
+    def unit_scale(self) -> float:
+        """Guess metres per file unit from the rest skeleton's height.
+
+        The head joint sits at about 0.87 of the stature; of the usual units
+        (:data:`UNIT_CANDIDATES_M`) the one giving a stature closest to 1.70 m (in ratio) wins.
+
+        Raises:
+            ValueError: the skeleton has no head or no vertical extent.
+
+        """
+        rest = self.rest_positions()
+        up = _UP_AXIS
+        extent = rest[self.role('head'), up] - float(np.min(rest[:, up]))
+        if not np.isfinite(extent) or extent <= 0.0:
+            raise ValueError('cannot guess the BVH unit: the head is not above the lowest joint')
+        stature_units = extent / _HEAD_JOINT_OVER_STATURE
+        errors = [abs(np.log(stature_units * unit / 1.70)) for unit in UNIT_CANDIDATES_M]
+        return UNIT_CANDIDATES_M[int(np.argmin(errors))]
+
+    def world_transforms(self) -> tuple[FloatArray, FloatArray]:
+        """Forward kinematics in file units and axes.
+
+        Returns:
+            ``(rotations (F, J, 3, 3), positions (F, J, 3))``: each joint's orientation and
+            position in the file's world frame.
+
+        """
+        frames = self.frame_count
+        count = len(self.joints)
+        rotations = np.empty((frames, count, 3, 3))
+        positions = np.empty((frames, count, 3))
+        for k, joint in enumerate(self.joints):
+            local_rotation = np.broadcast_to(np.eye(3), (frames, 3, 3)).copy()
+            translation = np.zeros((frames, 3))
+            for c, channel in enumerate(joint.channels):
+                values = self.motion[:, joint.channel_start + c]
+                axis = _AXES[channel[0].upper()]
+                if channel[1:].lower() == 'position':
+                    translation[:, axis] = values
+                else:
+                    local_rotation = local_rotation @ _axis_rotations(axis, np.radians(values))
+            local_position = joint.offset + translation
+            if joint.parent < 0:
+                rotations[:, k] = local_rotation
+                positions[:, k] = local_position
+            else:
+                parent_rotation = rotations[:, joint.parent]
+                rotations[:, k] = parent_rotation @ local_rotation
+                positions[:, k] = positions[:, joint.parent] + np.einsum(
+                    'fij,fj->fi', parent_rotation, local_position
+                )
+        return rotations, positions
+
+    def positions(self, scale: float | None = None, z_up: bool = False) -> FloatArray:
+        """World positions of every joint per frame, ``(F, J, 3)``, in metres.
+
+        Args:
+            scale: metres per file unit; None uses :meth:`unit_scale`.
+            z_up: convert the CMU Y-up axes ``(X, Y, Z)`` to z-up ``(Z, X, Y)`` (a rotation, so
+                still right-handed): a subject facing +Z then faces +x with its left at +y.
+
+        Returns:
+            Joint positions, end sites included, in :attr:`joint_names` order.
+
+        """
+        metres = self.world_transforms()[1] * (self.unit_scale() if scale is None else scale)
+        if z_up:
+            metres = metres[..., [2, 0, 1]]
+        return np.ascontiguousarray(metres)
+
+
+def _axis_rotations(axis: int, angles: FloatArray) -> FloatArray:
+    """``(F, 3, 3)`` rotations about ``axis`` by ``angles`` radians."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros((angles.shape[0], 3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    out[:, axis, axis] = 1.0
+    out[:, i, i] = c
+    out[:, j, j] = c
+    out[:, i, j] = -s
+    out[:, j, i] = s
+    return out
+
+
+class _Tokens:
+    """Whitespace tokens of the hierarchy with a cursor and line numbers for messages."""
+
+    def __init__(self, text: str, source: str) -> None:
+        self.items: list[tuple[str, int]] = [
+            (token, number)
+            for number, line in enumerate(text.splitlines(), start=1)
+            for token in line.split()
+        ]
+        self.pos = 0
+        self.source = source
+
+    def error(self, message: str) -> ValueError:
+        line = self.items[min(self.pos, len(self.items) - 1)][1] if self.items else 0
+        return ValueError(f'{self.source}: line {line}: {message}')
+
+    def next(self, what: str) -> str:
+        if self.pos >= len(self.items):
+            raise ValueError(f'{self.source}: unexpected end of file, expected {what}')
+        token = self.items[self.pos][0]
+        self.pos += 1
+        return token
+
+    def peek(self) -> str | None:
+        return self.items[self.pos][0] if self.pos < len(self.items) else None
+
+    def expect(self, word: str) -> None:
+        token = self.next(repr(word))
+        if token.upper() != word.upper():
+            self.pos -= 1
+            raise self.error(f'expected {word!r}, found {token!r}')
+
+    def number(self, what: str) -> float:
+        token = self.next(what)
+        try:
+            value = float(token)
+        except ValueError:
+            self.pos -= 1
+            raise self.error(f'expected a number for {what}, found {token!r}') from None
+        if not np.isfinite(value):
+            self.pos -= 1
+            raise self.error(f'{what} is not finite: {token!r}')
+        return value
+
+    def integer(self, what: str) -> int:
+        token = self.next(what)
+        try:
+            return int(token)
+        except ValueError:
+            self.pos -= 1
+            raise self.error(f'expected an integer for {what}, found {token!r}') from None
+
+
+def _parse_joint(
+    tokens: _Tokens, name: str, parent: int, joints: list[BvhJoint], channel_count: list[int]
+) -> None:
+    tokens.expect('{')
+    tokens.expect('OFFSET')
+    offset = np.array([tokens.number(f'OFFSET of {name}') for _ in range(3)])
+    channels: tuple[str, ...] = ()
+    if (tokens.peek() or '').upper() == 'CHANNELS':
+        tokens.next('CHANNELS')
+        count = tokens.integer(f'channel count of {name}')
+        if not 0 <= count <= 6:
+            raise tokens.error(f'joint {name}: channel count {count} is not between 0 and 6')
+        names = []
+        for _ in range(count):
+            channel = tokens.next(f'channel name of {name}')
+            if not _CHANNEL_RE.match(channel):
+                tokens.pos -= 1
+                raise tokens.error(
+                    f'joint {name}: {channel!r} is not a channel name (declared {count} channels)'
+                )
+            names.append(channel)
+        if len({c.lower() for c in names}) != len(names):
+            raise tokens.error(f'joint {name}: repeated channel in {names}')
+        channels = tuple(names)
+    index = len(joints)
+    joints.append(BvhJoint(name, parent, offset, channels, channel_count[0]))
+    channel_count[0] += len(channels)
+    while True:
+        token = tokens.next(f'JOINT, End Site or closing brace of {name}')
+        keyword = token.upper()
+        if keyword == '}':
+            return
+        if keyword == 'JOINT':
+            _parse_joint(tokens, tokens.next('joint name'), index, joints, channel_count)
+        elif keyword == 'END':
+            tokens.expect('Site')
+            tokens.expect('{')
+            tokens.expect('OFFSET')
+            end = np.array([tokens.number(f'End Site OFFSET of {name}') for _ in range(3)])
+            tokens.expect('}')
+            joints.append(BvhJoint(f'{name}_end', index, end, (), channel_count[0], True))
+        else:
+            tokens.pos -= 1
+            raise tokens.error(f'unexpected {token!r} in joint {name}')
+
+
+def parse_bvh(text: str, source: str = '<bvh>') -> BvhClip:
+    """Parse the text of a BVH file.
+
+    Args:
+        text: file contents.
+        source: name used in error messages.
+
+    Raises:
+        ValueError: the file is malformed (the message names the line and the problem).
+
+    """
+    head, motion_text = _split_motion(text, source)
+    tokens = _Tokens(head, source)
+    tokens.expect('HIERARCHY')
+    tokens.expect('ROOT')
+    joints: list[BvhJoint] = []
+    channel_count = [0]
+    _parse_joint(tokens, tokens.next('root name'), -1, joints, channel_count)
+    if tokens.peek() is not None:
+        raise tokens.error(f'unexpected {tokens.peek()!r} after the hierarchy (one ROOT only)')
+    frame_time, motion = _parse_motion(motion_text, source, channel_count[0])
+    names = [joint.name for joint in joints]
+    if len(set(names)) != len(names):
+        raise ValueError(f'{source}: joint names are not unique')
+    return BvhClip(tuple(joints), frame_time, motion)
+
+
+def _split_motion(text: str, source: str) -> tuple[str, str]:
+    match = re.search(r'^\s*MOTION\s*$', text, flags=re.M | re.I)
+    if match is None:
+        raise ValueError(f'{source}: no MOTION section')
+    return text[: match.start()], text[match.end() :]
+
+
+def _parse_motion(text: str, source: str, channels: int) -> tuple[float, FloatArray]:
+    match = re.match(
+        r'\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)\s*(?:\n|$)', text, flags=re.I
+    )
+    if match is None:
+        raise ValueError(f'{source}: MOTION must start with "Frames: <n>" and "Frame Time: <s>"')
+    try:
+        frames = int(match.group(1))
+        frame_time = float(match.group(2))
+    except ValueError:
+        raise ValueError(
+            f'{source}: bad frame count {match.group(1)!r} or frame time {match.group(2)!r}'
+        ) from None
+    if frames < 1:
+        raise ValueError(f'{source}: frame count {frames} is not positive')
+    if not np.isfinite(frame_time) or frame_time <= 0.0:
+        raise ValueError(f'{source}: frame time {frame_time} is not a positive number')
+    rows = [line.split() for line in text[match.end() :].splitlines() if line.strip()]
+    if len(rows) < frames:
+        raise ValueError(
+            f'{source}: truncated: header says {frames} frames, the file has {len(rows)}'
+        )
+    if len(rows) > frames:
+        raise ValueError(f'{source}: header says {frames} frames, the file has {len(rows)}')
+    motion = np.empty((frames, channels))
+    for f, row in enumerate(rows):
+        if len(row) != channels:
+            raise ValueError(
+                f'{source}: frame {f}: {len(row)} values, the hierarchy declares {channels} '
+                'channels'
+            )
+        try:
+            motion[f] = [float(value) for value in row]
+        except ValueError:
+            bad = next(v for v in row if not _is_number(v))
+            raise ValueError(f'{source}: frame {f}: {bad!r} is not a number') from None
+    if not np.all(np.isfinite(motion)):
+        raise ValueError(f'{source}: the motion table holds non-finite values')
+    return frame_time, motion
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def load_bvh(path: str | Path) -> BvhClip:
+    """Read and parse a BVH file.
+
+    Raises:
+        ValueError: the file cannot be read or is malformed.
+
+    """
+    try:
+        text = Path(path).read_text(encoding='utf-8', errors='replace')
+    except OSError as exc:
+        raise ValueError(f'cannot read BVH file {path}: {exc}') from exc
+    return parse_bvh(text, str(path))
+
+
+def hand_centre_positions(clip: BvhClip, side: str, positions: FloatArray) -> FloatArray:
+    """Hand centre of ``side`` per frame: midway from the wrist to the finger base.
+
+    Where the skeleton has no finger base, or it (nearly) coincides with the wrist (closer than
+    5 % of the forearm), the wrist is extended along the forearm by a third of the forearm.
+
+    Args:
+        clip: the clip the positions come from.
+        side: ``'left'`` or ``'right'``.
+        positions: ``(F, J, 3)`` from :meth:`BvhClip.positions`.
+
+    Returns:
+        ``(F, 3)`` hand centres in the units of ``positions``.
+
+    """
+    wrist = positions[:, clip.role(f'{side}_wrist')]
+    elbow = positions[:, clip.role(f'{side}_elbow')]
+    forearm = np.linalg.norm(wrist - elbow, axis=1)
+    if clip.has_role(f'{side}_finger_base'):
+        finger = positions[:, clip.role(f'{side}_finger_base')]
+        hand = np.linalg.norm(finger - wrist, axis=1)
+        if np.all(hand > 0.05 * forearm):
+            return np.asarray(0.5 * (wrist + finger))
+    direction = (wrist - elbow) / np.maximum(forearm, 1e-12)[:, None]
+    return np.asarray(wrist + direction * (forearm / 3.0)[:, None])
