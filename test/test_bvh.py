@@ -1,0 +1,161 @@
+"""BVH reader: both CMU dialects, forward kinematics, roles, units, malformed files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocap_ros.core.bvh import hand_centre_positions, load_bvh, parse_bvh
+
+CLIPS = {
+    'cmu_141_16_wave_hello.bvh': (299, 'RightArm', 'RightForeArm', 'RightHand', 'Head'),
+    'cmu_13_14_laugh_dazskel.bvh': (2425, 'rShldr', 'rForeArm', 'rHand', 'head'),
+}
+
+SMALL = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Chest
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Yrotation Xrotation Zrotation
+    End Site
+    {
+      OFFSET 0 5 0
+    }
+  }
+  JOINT Arm
+  {
+    OFFSET 3 8 0
+    CHANNELS 3 Zrotation Yrotation Xrotation
+    End Site
+    {
+      OFFSET 4 0 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.5
+0 0 0 0 0 0 0 0 0 0 0 0
+1 2 3 90 0 0 0 0 0 0 0 90
+"""
+
+
+@pytest.mark.parametrize('name', sorted(CLIPS))
+def test_cmu_clips_parse(shared_mocap_dir: Path, name: str) -> None:
+    frames, shoulder, elbow, wrist, head = CLIPS[name]
+    clip = load_bvh(shared_mocap_dir / name)
+    assert clip.frame_count == frames
+    assert clip.frame_time == pytest.approx(1 / 120, rel=1e-3)
+    names = clip.joint_names
+    assert names[clip.role('right_shoulder')] == shoulder
+    assert names[clip.role('right_elbow')] == elbow
+    assert names[clip.role('right_wrist')] == wrist
+    assert names[clip.role('head')] == head
+    positions = clip.positions()
+    assert positions.shape == (frames, len(names), 3)
+    assert np.all(np.isfinite(positions))
+    # Bone lengths are constant over the clip (rigid skeleton).
+    for k, joint in enumerate(clip.joints):
+        if joint.parent >= 0 and not any(c.endswith('position') for c in joint.channels):
+            lengths = np.linalg.norm(positions[:, k] - positions[:, joint.parent], axis=1)
+            assert np.ptp(lengths) < 1e-9, joint.name
+    # Plausible adult proportions in metres, Y up.
+    head_height = positions[:, clip.role('head'), 1] - positions[:, :, 1].min(axis=1)
+    assert 1.2 < float(np.median(head_height)) < 1.9
+    for side in ('left', 'right'):
+        upper = np.linalg.norm(
+            positions[0, clip.role(f'{side}_elbow')] - positions[0, clip.role(f'{side}_shoulder')]
+        )
+        assert 0.2 < upper < 0.4
+        hand = hand_centre_positions(clip, side, positions)
+        wrist_to_hand = np.linalg.norm(hand - positions[:, clip.role(f'{side}_wrist')], axis=1)
+        assert np.all((wrist_to_hand > 0.01) & (wrist_to_hand < 0.12))
+
+
+def test_units_guessed(shared_mocap_dir: Path) -> None:
+    assert load_bvh(shared_mocap_dir / 'cmu_141_16_wave_hello.bvh').unit_scale() == (
+        pytest.approx(0.0254 / 0.45)
+    )
+    assert load_bvh(shared_mocap_dir / 'cmu_13_14_laugh_dazskel.bvh').unit_scale() == 0.01
+
+
+def test_forward_kinematics_and_channel_order() -> None:
+    clip = parse_bvh(SMALL)
+    assert clip.joint_names == ['Hips', 'Chest', 'Chest_end', 'Arm', 'Arm_end']
+    p = clip.positions(scale=1.0)
+    np.testing.assert_allclose(p[0, 4], [7, 8, 0])
+    np.testing.assert_allclose(p[0, 2], [0, 15, 0])
+    # Frame 1: root at (1,2,3) rotated 90 deg about Z: local y -> -x, local x -> y.
+    np.testing.assert_allclose(p[1, 1], [1 - 10, 2, 3], atol=1e-12)
+    np.testing.assert_allclose(p[1, 2], [1 - 15, 2, 3], atol=1e-12)
+    # Arm: offset (3,8,0) -> (-8,3,0); then its own Xrotation 90 leaves the x offset alone,
+    # so the end site is (4,0,0) rotated by the root only -> (0,4,0).
+    np.testing.assert_allclose(p[1, 3], [1 - 8, 2 + 3, 3], atol=1e-12)
+    np.testing.assert_allclose(p[1, 4], [1 - 8, 2 + 3 + 4, 3], atol=1e-12)
+    # z-up option is the axis rotation (X, Y, Z) -> (Z, X, Y).
+    np.testing.assert_allclose(clip.positions(scale=1.0, z_up=True), p[..., [2, 0, 1]])
+
+
+def test_rotation_channels_apply_in_file_order() -> None:
+    # Arm rotated Z 90 then X 90 (file order Z, Y, X: R = Rz Rx) vs the X-first order.
+    zyx = SMALL.replace('1 2 3 90 0 0 0 0 0 0 0 90', '0 0 0 0 0 0 0 0 0 90 0 90')
+    xyz = zyx.replace('Zrotation Yrotation Xrotation', 'Xrotation Yrotation Zrotation')
+    xyz = xyz.replace('0 0 0 0 0 0 0 0 0 90 0 90', '0 0 0 0 0 0 0 0 0 90 0 90')
+    a = parse_bvh(zyx).positions(scale=1.0)[1, 4] - parse_bvh(zyx).positions(scale=1.0)[1, 3]
+    b = parse_bvh(xyz).positions(scale=1.0)[1, 4] - parse_bvh(xyz).positions(scale=1.0)[1, 3]
+    # Rz Rx (4,0,0) = Rz (4,0,0) = (0,4,0); Rx Rz (4,0,0) = Rx (0,4,0) = (0,0,4).
+    np.testing.assert_allclose(a, [0, 4, 0], atol=1e-12)
+    np.testing.assert_allclose(b, [0, 0, 4], atol=1e-12)
+
+
+def test_role_errors() -> None:
+    clip = parse_bvh(SMALL)
+    with pytest.raises(ValueError, match='role'):
+        clip.role('left_elbow')
+    with pytest.raises(ValueError, match='unknown joint role'):
+        clip.role('tail')
+
+
+@pytest.mark.parametrize(
+    ('text', 'message'),
+    [
+        (SMALL[: SMALL.index('1 2 3 90')], 'truncated'),
+        (SMALL[: SMALL.index('MOTION')], 'MOTION'),
+        (SMALL[: SMALL.index('JOINT Arm')], 'end of file|MOTION'),
+        (SMALL.replace('CHANNELS 3 Yrotation', 'CHANNELS 4 Yrotation'), 'channel'),
+        (SMALL.replace('CHANNELS 3 Yrotation', 'CHANNELS x Yrotation'), 'integer'),
+        (SMALL.replace('CHANNELS 3 Yrotation', 'CHANNELS 9 Yrotation'), 'channel count'),
+        (SMALL.replace('0 0 0 0 0 0 0 0 0 0 0 0', '0 0 0 0 0 0 0 0 0 0 0'), '11 values'),
+        (SMALL.replace('1 2 3 90 0 0', '1 2 3 abc 0 0'), "'abc' is not a number"),
+        (SMALL.replace('OFFSET 0 10 0', 'OFFSET 0 ten 0'), 'number'),
+        (SMALL.replace('Frame Time: 0.5', 'Frame Time: -1'), 'frame time'),
+        (SMALL.replace('Frames: 2', 'Frames: 3'), 'truncated'),
+        (SMALL.replace('Frames: 2', 'Frames: 1'), 'says 1 frames'),
+        (SMALL.replace('HIERARCHY', 'HIERARCH'), 'HIERARCHY'),
+        (SMALL.replace('  OFFSET 0 0 0\n', ''), 'OFFSET'),
+        ('', 'MOTION'),
+        (SMALL.replace('1 2 3 90 0 0', '1 2 3 nan 0 0'), 'finite'),
+    ],
+)
+def test_malformed_files_raise_value_error(text: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        parse_bvh(text, 'bad.bvh')
+
+
+def test_load_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match='cannot read'):
+        load_bvh(tmp_path / 'nope.bvh')
+
+
+def test_truncated_real_file(shared_mocap_dir: Path, tmp_path: Path) -> None:
+    text = (shared_mocap_dir / 'cmu_141_16_wave_hello.bvh').read_text()
+    cut = tmp_path / 'cut.bvh'
+    cut.write_text(text[: len(text) // 2])
+    with pytest.raises(ValueError, match=r'truncated|values'):
+        load_bvh(cut)
