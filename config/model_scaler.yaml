@@ -1,0 +1,15 @@
+# model_scaler: person height from the head point -> /mocap/model_scale (paper section 3.4).
+# Descriptions and ranges: mocap_ros/nodes/model_scaler.py (PARAMS).
+model_scaler:
+  ros__parameters:
+    camera_height_m: 1.2           # optical centre above the floor
+    camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
+    posture: standing              # standing | seated
+    seat_height_m: 0.45            # seated posture only
+    window: 60                     # head samples in the robust estimate
+    min_samples: 15                # samples before the first estimate
+    outlier_mads: 3.0              # MAD rejection threshold
+    min_height_m: 1.0
+    max_height_m: 2.2
+    change_threshold: 0.01         # relative ratio change that triggers a publication
+    republish_period_s: 5.0        # otherwise publish at most this often (0 = only on change)

@@ -1,0 +1,15 @@
+# pose_generator: head and hand points -> upper-body joint states (paper section 3).
+# Descriptions and ranges: mocap_ros/nodes/pose_generator.py (PARAMS).
+pose_generator:
+  ros__parameters:
+    alternatives: 20               # N of paper equation (1)
+    prefer_lower_elbow: true
+    camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
+    root_smoothing: 0.5            # exponential smoothing of the head for the root pose
+    root_reset_distance_m: 0.5     # head jump that restarts the smoothing
+    pairing_timeout_s: 0.05        # a head waits this long for its hands
+    markers_rate_hz: 10.0
+    diagnostics_rate_hz: 2.0
+    max_point_distance_m: 8.0
+    scale_change_threshold: 0.005  # relative; the URDF is republished above it
+    initial_scale: 1.0             # until /mocap/model_scale arrives

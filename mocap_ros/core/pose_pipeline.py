@@ -1,0 +1,380 @@
+"""From camera-frame head and hand points to a solved upper body: what the pose_generator runs.
+
+:class:`PointFramePairer` groups the three point streams into frames by capture stamp (the head
+is required, a hand that does not come in time is left out so that arm holds).
+:class:`PosePipeline` turns one frame into a result: it checks the points, estimates the root
+(:class:`RootEstimator`), expresses the hands in ``body``, runs the
+:class:`UpperBodySolver` and offers the outputs the node publishes (joint positions, root pose
+as a quaternion, the hands and elbows in the camera frame, the meshes in the camera frame).
+The node keeps no math of its own.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from mocap_ros.core.body_model import SIDES, BodyDimensions, BodyModel, Side
+from mocap_ros.core.meshes import link_meshes, link_transforms
+from mocap_ros.core.pose_solver import UpperBodyResult, UpperBodySolver
+from mocap_ros.core.root_estimator import RootEstimator, RootPose
+from mocap_ros.core.urdf import urdf_from_dimensions
+
+FloatArray = npt.NDArray[np.float64]
+Stream = Literal['head', 'left', 'right']
+STREAMS: tuple[Stream, Stream, Stream] = ('head', 'left', 'right')
+
+
+@dataclass
+class PointFrame:
+    """The points of one capture stamp; a missing hand is None.
+
+    Attributes:
+        stamp_ns: capture stamp in nanoseconds.
+        frame_id: frame of the head point.
+        head: head centre in the camera frame.
+        hands: hand centres per side (None: not received in time).
+        hand_frame_ids: frame ids of the received hands.
+
+    """
+
+    stamp_ns: int
+    frame_id: str = ''
+    head: FloatArray | None = None
+    hands: dict[Side, FloatArray | None] = field(
+        default_factory=lambda: {'left': None, 'right': None}
+    )
+    hand_frame_ids: dict[Side, str] = field(default_factory=dict)
+    first_arrival_s: float = 0.0
+
+    def complete(self) -> bool:
+        """Whether the head and both hands are in."""
+        return self.head is not None and all(self.hands[s] is not None for s in SIDES)
+
+
+class PointFramePairer:
+    """Pair head and hand points by identical stamp, emitting frames in stamp order.
+
+    A frame is emitted once it has the head and both hands, or once it has the head and
+    either ``timeout_s`` passed since its first point arrived or a newer head stamp arrived;
+    the missing hands stay None. Points for an already emitted (or older) stamp are dropped,
+    and so is a repeated or older head stamp; :meth:`add` says why.
+
+    Args:
+        timeout_s: how long a frame with its head waits for the hands.
+        max_pending: incomplete stamps kept at most (the oldest is dropped beyond it).
+
+    """
+
+    def __init__(self, timeout_s: float, max_pending: int = 30) -> None:
+        if not timeout_s >= 0.0 or max_pending < 1:
+            raise ValueError('timeout_s must be >= 0 and max_pending >= 1')
+        self._timeout = timeout_s
+        self._max_pending = max_pending
+        self._pending: OrderedDict[int, PointFrame] = OrderedDict()
+        self._last_emitted: int | None = None
+        self.dropped = 0
+
+    def add(
+        self, stream: Stream, stamp_ns: int, point: FloatArray, frame_id: str, now_s: float
+    ) -> tuple[list[PointFrame], str | None]:
+        """Add one point; return the frames now ready and a reason if the point was dropped."""
+        if self._last_emitted is not None and stamp_ns <= self._last_emitted:
+            self.dropped += 1
+            kind = 'repeated' if stamp_ns == self._last_emitted else 'out of order'
+            return self.poll(now_s), f'{stream} point stamp {stamp_ns} is {kind}; dropped'
+        frame = self._pending.get(stamp_ns)
+        if frame is None:
+            frame = PointFrame(stamp_ns=stamp_ns, first_arrival_s=now_s)
+            self._pending[stamp_ns] = frame
+            self._pending = OrderedDict(sorted(self._pending.items()))
+            while len(self._pending) > self._max_pending:
+                self._pending.popitem(last=False)
+                self.dropped += 1
+        reason = None
+        if stream == 'head':
+            if frame.head is not None:
+                reason = f'second head point for stamp {stamp_ns}; kept the first'
+            else:
+                frame.head = np.asarray(point, dtype=np.float64)
+                frame.frame_id = frame_id
+        else:
+            if frame.hands[stream] is not None:
+                reason = f'second {stream} hand point for stamp {stamp_ns}; kept the first'
+            else:
+                frame.hands[stream] = np.asarray(point, dtype=np.float64)
+                frame.hand_frame_ids[stream] = frame_id
+        ready = []
+        if stream == 'head':
+            # A newer head means the hands of older frames are not coming any more.
+            ready += self._emit_older_than(stamp_ns)
+        if frame.complete():
+            ready += self._emit_older_than(stamp_ns)
+            ready.append(self._pop(stamp_ns))
+        return ready + self.poll(now_s), reason
+
+    def poll(self, now_s: float) -> list[PointFrame]:
+        """Emit frames whose head waited ``timeout_s``; drop stale head-less stamps."""
+        ready: list[PointFrame] = []
+        for stamp in list(self._pending):
+            frame = self._pending[stamp]
+            if now_s - frame.first_arrival_s < self._timeout:
+                break
+            if frame.head is not None:
+                ready += self._emit_older_than(stamp)
+                ready.append(self._pop(stamp))
+            elif now_s - frame.first_arrival_s >= 4.0 * self._timeout + 0.5:
+                del self._pending[stamp]  # hands whose head never came
+                self.dropped += 1
+        return ready
+
+    def _emit_older_than(self, stamp_ns: int) -> list[PointFrame]:
+        ready = []
+        for stamp in [s for s in self._pending if s < stamp_ns]:
+            if self._pending[stamp].head is not None:
+                ready.append(self._pop(stamp))
+            else:
+                del self._pending[stamp]
+                self.dropped += 1
+        return ready
+
+    def _pop(self, stamp_ns: int) -> PointFrame:
+        self._last_emitted = stamp_ns
+        return self._pending.pop(stamp_ns)
+
+    def reset(self) -> None:
+        """Forget pending frames and the last emitted stamp."""
+        self._pending.clear()
+        self._last_emitted = None
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """The outcome of one frame.
+
+    Attributes:
+        stamp_ns: capture stamp.
+        frame_id: camera frame of the inputs and of every camera-frame output.
+        root: pose of ``body`` in the camera frame.
+        solution: the solver's result (angles, statuses).
+        hands_camera: where the model put each hand centre, camera frame.
+        elbows_camera: the model's elbows, camera frame.
+        warnings: why an input point was ignored (that arm then holds).
+
+    """
+
+    stamp_ns: int
+    frame_id: str
+    root: RootPose
+    solution: UpperBodyResult
+    hands_camera: dict[Side, FloatArray]
+    elbows_camera: dict[Side, FloatArray]
+    warnings: tuple[str, ...]
+
+    @property
+    def joint_positions(self) -> list[float]:
+        """Joint positions in ``JOINT_NAMES`` order."""
+        return self.solution.joint_positions()
+
+    @property
+    def root_quaternion_xyzw(self) -> tuple[float, float, float, float]:
+        """Orientation of the root as a unit quaternion ``(x, y, z, w)``."""
+        return rotation_to_quaternion_xyzw(self.root.rotation)
+
+
+def rotation_to_quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
+    """Return the unit quaternion ``(x, y, z, w)``, w >= 0, of a rotation (Shepperd)."""
+    m = np.asarray(rotation, dtype=np.float64)
+    trace = float(np.trace(m))
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 1e-300))
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / s]
+        q[i] = s / 4
+        q[j] = (m[j, i] + m[i, j]) / s
+        q[k] = (m[k, i] + m[i, k]) / s
+    quat = np.asarray(q, dtype=np.float64)
+    quat /= np.linalg.norm(quat)
+    if quat[3] < 0.0:
+        quat = -quat
+    return float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])
+
+
+class PosePipeline:
+    """Root estimation plus the upper-body solver, on camera-frame points.
+
+    Args:
+        model: the unscaled body model.
+        alternatives: N, alternatives checked on an invalid pose (paper equation 1).
+        prefer_lower_elbow: check the two nearest alternatives of a valid pose for a lower elbow.
+        camera_pitch_rad: downward pitch of the camera (0 = level).
+        root_smoothing: weight of the previous head in the root's exponential smoothing.
+        root_reset_distance_m: a head jump this large restarts the root smoothing.
+        max_point_distance_m: points farther from the camera are rejected as absurd.
+        scale_change_threshold: relative scale change below which a new scale is ignored (so
+            the published URDF and the solver always use the same dimensions).
+
+    """
+
+    def __init__(
+        self,
+        model: BodyModel,
+        alternatives: int = 20,
+        prefer_lower_elbow: bool = True,
+        camera_pitch_rad: float = 0.0,
+        root_smoothing: float = 0.0,
+        root_reset_distance_m: float = 0.5,
+        max_point_distance_m: float = 8.0,
+        scale_change_threshold: float = 0.005,
+    ) -> None:
+        self._model = model
+        self._solver = UpperBodySolver(
+            model, alternatives=alternatives, prefer_lower_elbow=prefer_lower_elbow
+        )
+        self._root = RootEstimator(
+            camera_pitch_rad=camera_pitch_rad,
+            smoothing=root_smoothing,
+            reset_distance_m=root_reset_distance_m,
+        )
+        self._max_distance = max_point_distance_m
+        self._scale_threshold = scale_change_threshold
+        self._scale = 1.0
+        self._meshes: dict[str, tuple[FloatArray, npt.NDArray[np.int_]]] | None = None
+
+    @property
+    def scale(self) -> float:
+        """Ratio the model is currently scaled by."""
+        return self._scale
+
+    @property
+    def dimensions(self) -> BodyDimensions:
+        """Current (scaled) dimensions."""
+        return self._solver.dimensions
+
+    def set_scale(self, ratio: float) -> bool:
+        """Scale the model to ``ratio`` if it differs enough from the current scale.
+
+        Returns:
+            Whether the scale changed (then the URDF and meshes change too).
+
+        Raises:
+            ValueError: ``ratio`` is not a positive finite number.
+
+        """
+        if not np.isfinite(ratio) or ratio <= 0.0:
+            raise ValueError(f'model scale must be a positive finite number, got {ratio!r}')
+        if abs(ratio - self._scale) <= self._scale_threshold * self._scale:
+            return False
+        self._solver.set_scale(ratio)
+        self._scale = float(ratio)
+        self._meshes = None
+        return True
+
+    def urdf(self) -> str:
+        """URDF of the model at the current scale."""
+        return urdf_from_dimensions(self.dimensions, self._model.limits)
+
+    def check_point(self, point: FloatArray) -> str | None:
+        """Why a camera-frame point is unusable (None if it is fine)."""
+        values = np.asarray(point, dtype=np.float64)
+        if values.shape != (3,) or not np.all(np.isfinite(values)):
+            return f'point {values.tolist()} is not three finite numbers'
+        if values[2] <= 0.0:
+            return f'point {values.tolist()} is not in front of the camera (z <= 0)'
+        distance = float(np.linalg.norm(values))
+        if distance > self._max_distance:
+            return f'point {values.tolist()} is {distance:.1f} m away (max {self._max_distance})'
+        return None
+
+    def process(self, frame: PointFrame) -> PipelineResult:
+        """Solve one frame.
+
+        Raises:
+            ValueError: the head is missing or unusable (the frame cannot be solved).
+
+        """
+        if frame.head is None:
+            raise ValueError(f'frame {frame.stamp_ns} has no head point')
+        reason = self.check_point(frame.head)
+        if reason is not None:
+            raise ValueError(f'head {reason}')
+        warnings: list[str] = []
+        targets: dict[Side, FloatArray | None] = {}
+        root = self._root.update(frame.head, self.dimensions)
+        for side in SIDES:
+            hand = frame.hands.get(side)
+            targets[side] = None
+            if hand is None:
+                continue
+            hand_frame = frame.hand_frame_ids.get(side, frame.frame_id)
+            reason = self.check_point(hand)
+            if hand_frame != frame.frame_id:
+                reason = f'frame_id {hand_frame!r} differs from the head frame {frame.frame_id!r}'
+            if reason is not None:
+                warnings.append(f'{side} hand: {reason}; arm held')
+                continue
+            targets[side] = root.to_body(hand)
+        solution = self._solver.solve(targets['left'], targets['right'])
+        arms = {'left': solution.left, 'right': solution.right}
+        return PipelineResult(
+            stamp_ns=frame.stamp_ns,
+            frame_id=frame.frame_id,
+            root=root,
+            solution=solution,
+            hands_camera={s: root.to_camera(arms[s].pose.hand) for s in SIDES},
+            elbows_camera={s: root.to_camera(arms[s].pose.elbow) for s in SIDES},
+            warnings=tuple(warnings),
+        )
+
+    def solve_camera_points(
+        self,
+        stamp_ns: int,
+        head: FloatArray,
+        left: FloatArray | None,
+        right: FloatArray | None,
+        frame_id: str = 'camera',
+    ) -> PipelineResult:
+        """Run :meth:`process` on a frame built from the given points."""
+        frame = PointFrame(stamp_ns=stamp_ns, frame_id=frame_id, head=np.asarray(head))
+        for side, point in (('left', left), ('right', right)):
+            if point is not None:
+                frame.hands[side] = np.asarray(point, dtype=np.float64)  # type: ignore[index]
+                frame.hand_frame_ids[side] = frame_id  # type: ignore[index]
+        return self.process(frame)
+
+    def mesh_triangles(self, result: PipelineResult) -> dict[str, FloatArray]:
+        """Triangle corners of every link in the camera frame, ``(3T, 3)`` per link.
+
+        Consecutive rows are one triangle (the layout of a ``TRIANGLE_LIST`` marker).
+        """
+        if self._meshes is None:
+            self._meshes = {
+                name: (np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.triangles))
+                for name, mesh in link_meshes(self.dimensions).items()
+            }
+        left = result.solution.left.pose.angles
+        right = result.solution.right.pose.angles
+        out: dict[str, FloatArray] = {}
+        for name, (rotation, translation) in link_transforms(
+            self.dimensions, left, right
+        ).items():
+            if name not in self._meshes:
+                continue
+            vertices, triangles = self._meshes[name]
+            body = vertices @ np.asarray(rotation).T + np.asarray(translation)
+            camera = body @ result.root.rotation.T + result.root.translation
+            out[name] = np.asarray(camera[triangles.reshape(-1)])
+        return out
+
+    def reset(self) -> None:
+        """Forget the root smoothing and the solver's previous poses."""
+        self._root.reset()
+        self._solver.reset()

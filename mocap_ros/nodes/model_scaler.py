@@ -1,0 +1,113 @@
+"""model_scaler node: person height from the head point -> ``/mocap/model_scale`` (paper 3.4).
+
+Subscribes ``/mocap/head`` (PointStamped, camera optical frame); publishes the ratio
+height / 1.70 m on ``/mocap/model_scale`` (Float64, latched) when the estimate changes by more
+than ``change_threshold`` and otherwise every ``republish_period_s``. The estimate itself is
+:class:`mocap_ros.core.height_estimator.HeightEstimator`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+from mocap_ros.core.body_model import load_body_model
+from mocap_ros.core.height_estimator import HeightEstimator
+from mocap_ros.ros import qos
+from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.runner import run_node
+
+NODE_NAME = 'model_scaler'
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('camera_height_m', 'camera optical centre height above the floor', 0.1, 5.0,
+              read_only=True),
+    ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
+              -1.2, 1.2, read_only=True),
+    ParamSpec('posture', 'posture of the person', choices=('standing', 'seated'),
+              read_only=True),
+    ParamSpec('seat_height_m', 'seat height above the floor (seated posture)', 0.0, 1.5,
+              read_only=True),
+    ParamSpec('window', 'head samples in the robust estimate', 1, 10000, read_only=True),
+    ParamSpec('min_samples', 'samples needed before the first estimate', 1, 10000,
+              read_only=True),
+    ParamSpec('outlier_mads', 'samples beyond this many scaled MADs from the median are '
+              'ignored', 1.0, 20.0, read_only=True),
+    ParamSpec('min_height_m', 'lower clamp of the height estimate', 0.5, 2.0, read_only=True),
+    ParamSpec('max_height_m', 'upper clamp of the height estimate', 1.0, 3.0, read_only=True),
+    ParamSpec('change_threshold', 'relative ratio change that triggers a publication', 0.0,
+              0.5, read_only=True),
+    ParamSpec('republish_period_s', 'republish the unchanged ratio this often (0 = never)',
+              0.0, 3600.0, read_only=True),
+)
+
+_WARN_PERIOD_S = 2.0
+
+
+class ModelScalerNode(Node):
+    """Thin ROS wrapper around :class:`HeightEstimator`."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        self._estimator = HeightEstimator(
+            load_body_model().dimensions,
+            camera_height_m=float(params['camera_height_m']),
+            camera_pitch_rad=float(params['camera_pitch_rad']),
+            posture=params['posture'],
+            seat_height_m=float(params['seat_height_m']),
+            window=int(params['window']),
+            min_samples=int(params['min_samples']),
+            outlier_mads=float(params['outlier_mads']),
+            min_height_m=float(params['min_height_m']),
+            max_height_m=float(params['max_height_m']),
+        )
+        self._threshold = float(params['change_threshold'])
+        self._period = float(params['republish_period_s'])
+        self._published: float | None = None
+        self._published_at = -np.inf
+        self._pub = self.create_publisher(Float64, '/mocap/model_scale', qos.LATCHED_QOS)
+        self.create_subscription(PointStamped, '/mocap/head', self._on_head, qos.RESULT_QOS)
+        self.get_logger().info(
+            f'model_scaler ready: camera {params["camera_height_m"]} m high, pitch '
+            f'{params["camera_pitch_rad"]} rad, {params["posture"]}'
+        )
+
+    def _on_head(self, msg: PointStamped) -> None:
+        point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
+        rejected = self._estimator.rejected
+        ratio = self._estimator.add(point)
+        if self._estimator.rejected > rejected:
+            self.get_logger().warning(
+                f'head point {point.tolist()} rejected (not finite, behind the camera or an '
+                'implausible height)', throttle_duration_sec=_WARN_PERIOD_S,
+            )
+        if ratio is None:
+            return
+        now = time.monotonic()
+        changed = self._published is None or abs(ratio - self._published) > (
+            self._threshold * self._published
+        )
+        due = self._period > 0.0 and now - self._published_at >= self._period
+        if changed or due:
+            if changed:
+                self.get_logger().info(
+                    f'height {self._estimator.height_m:.3f} m, model scale {ratio:.4f}'
+                )
+            self._pub.publish(Float64(data=float(ratio)))
+            self._published = ratio
+            self._published_at = now
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the model_scaler node."""
+    return run_node(ModelScalerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,274 @@
+"""pose_generator node: head and hand points -> upper-body joint states (paper section 3).
+
+Subscribes ``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped, camera
+optical frame) and ``/mocap/model_scale`` (Float64, latched); publishes
+``/upper_body/joint_states``, ``/upper_body/root_pose``, ``/upper_body/robot_description``
+(latched), ``/upper_body/markers`` and ``/diagnostics``. All the work is done by
+:class:`mocap_ros.core.pose_pipeline.PosePipeline`.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections import Counter
+from collections.abc import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Float64, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from mocap_ros.core.body_model import JOINT_NAMES, SIDES, load_body_model
+from mocap_ros.core.pose_pipeline import (
+    PipelineResult,
+    PointFrame,
+    PointFramePairer,
+    PosePipeline,
+    Stream,
+)
+from mocap_ros.ros import qos
+from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+NODE_NAME = 'pose_generator'
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('alternatives', 'N: alternative elbow poses checked when a pose is invalid '
+              '(paper equation 1)', 2, 200, read_only=True),
+    ParamSpec('prefer_lower_elbow', 'in a valid pose, move to a nearest alternative with a '
+              'lower elbow', read_only=True),
+    ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
+              -1.2, 1.2, read_only=True),
+    ParamSpec('root_smoothing', 'weight of the previous head position in the root pose '
+              'smoothing (0 = none)', 0.0, 0.99, read_only=True),
+    ParamSpec('root_reset_distance_m', 'a head jump larger than this restarts the root '
+              'smoothing (another person)', 0.05, 5.0, read_only=True),
+    ParamSpec('pairing_timeout_s', 'how long a head point waits for its hands before the '
+              'missing arm is held', 0.0, 1.0, read_only=True),
+    ParamSpec('markers_rate_hz', 'maximum rate of /upper_body/markers (0 = off)', 0.0, 60.0,
+              read_only=True),
+    ParamSpec('diagnostics_rate_hz', 'rate of /diagnostics', 0.1, 10.0, read_only=True),
+    ParamSpec('max_point_distance_m', 'points farther than this from the camera are rejected',
+              0.5, 50.0, read_only=True),
+    ParamSpec('scale_change_threshold', 'relative model-scale change below which a new scale '
+              'is ignored (URDF republished above it)', 0.0, 0.2, read_only=True),
+    ParamSpec('initial_scale', 'model scale (height / 1.70 m) used until /mocap/model_scale '
+              'arrives', 0.5, 1.4, read_only=True),
+)
+
+_TOPICS: dict[Stream, str] = {
+    'head': '/mocap/head',
+    'left': '/mocap/left_hand',
+    'right': '/mocap/right_hand',
+}
+_LINK_COLOURS = {
+    'hips': (0.6, 0.6, 0.6),
+    'torso': (0.7, 0.7, 0.7),
+    'head': (0.9, 0.8, 0.6),
+}
+_ARM_COLOUR = (0.3, 0.5, 0.9)
+_WARN_PERIOD_S = 2.0
+
+
+class PoseGeneratorNode(Node):
+    """Thin ROS wrapper around :class:`PosePipeline` and :class:`PointFramePairer`."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        self._pipeline = PosePipeline(
+            load_body_model(),
+            alternatives=int(params['alternatives']),
+            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
+            camera_pitch_rad=float(params['camera_pitch_rad']),
+            root_smoothing=float(params['root_smoothing']),
+            root_reset_distance_m=float(params['root_reset_distance_m']),
+            max_point_distance_m=float(params['max_point_distance_m']),
+            scale_change_threshold=float(params['scale_change_threshold']),
+        )
+        self._pipeline.set_scale(float(params['initial_scale']))
+        timeout = float(params['pairing_timeout_s'])
+        self._pairer = PointFramePairer(timeout)
+        markers_rate = float(params['markers_rate_hz'])
+        self._marker_period = 1.0 / markers_rate if markers_rate > 0.0 else None
+        self._diagnostics_period = 1.0 / float(params['diagnostics_rate_hz'])
+        self._last_marker = -np.inf
+        self._statuses: dict[str, Counter[str]] = {side: Counter() for side in SIDES}
+        self._last_status = dict.fromkeys(SIDES, 'none')
+        self._times_ms: list[float] = []
+        self._frames = 0
+        self._skipped = 0
+
+        self._joint_pub = self.create_publisher(
+            JointState, '/upper_body/joint_states', qos.RESULT_QOS
+        )
+        self._root_pub = self.create_publisher(PoseStamped, '/upper_body/root_pose',
+                                               qos.RESULT_QOS)
+        self._urdf_pub = self.create_publisher(
+            String, '/upper_body/robot_description', qos.LATCHED_QOS
+        )
+        self._marker_pub = self.create_publisher(MarkerArray, '/upper_body/markers',
+                                                 qos.RESULT_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
+        for stream, topic in _TOPICS.items():
+            self.create_subscription(
+                PointStamped, topic, self._point_callback(stream), qos.RESULT_QOS
+            )
+        self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
+        self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
+        self.create_timer(self._diagnostics_period, self._publish_diagnostics)
+        self._publish_urdf()
+        self.get_logger().info(
+            f'pose_generator ready: N={params["alternatives"]}, scale '
+            f'{self._pipeline.scale:.3f}, pairing timeout {timeout} s'
+        )
+
+    def _point_callback(self, stream: Stream):  # type: ignore[no-untyped-def]
+        def callback(msg: PointStamped) -> None:
+            point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
+            frames, reason = self._pairer.add(
+                stream, stamp_to_ns(msg.header.stamp), point, msg.header.frame_id,
+                time.monotonic(),
+            )
+            if reason is not None:
+                self.get_logger().warning(reason, throttle_duration_sec=_WARN_PERIOD_S)
+            self._handle(frames)
+
+        return callback
+
+    def _on_timer(self) -> None:
+        self._handle(self._pairer.poll(time.monotonic()))
+
+    def _on_scale(self, msg: Float64) -> None:
+        try:
+            changed = self._pipeline.set_scale(float(msg.data))
+        except ValueError as exc:
+            self.get_logger().warning(f'/mocap/model_scale ignored: {exc}',
+                                      throttle_duration_sec=_WARN_PERIOD_S)
+            return
+        if changed:
+            self.get_logger().info(f'model scale now {self._pipeline.scale:.3f}')
+            self._publish_urdf()
+
+    def _publish_urdf(self) -> None:
+        self._urdf_pub.publish(String(data=self._pipeline.urdf()))
+
+    def _handle(self, frames: Sequence[PointFrame]) -> None:
+        for frame in frames:
+            started = time.perf_counter()
+            try:
+                result = self._pipeline.process(frame)
+            except ValueError as exc:
+                self._skipped += 1
+                self.get_logger().warning(
+                    f'frame {frame.stamp_ns} skipped: {exc}', throttle_duration_sec=_WARN_PERIOD_S
+                )
+                continue
+            except Exception as exc:  # never let one frame take the node down
+                self._skipped += 1
+                self.get_logger().error(
+                    f'frame {frame.stamp_ns} failed: {type(exc).__name__}: {exc}',
+                    throttle_duration_sec=_WARN_PERIOD_S,
+                )
+                continue
+            self._times_ms.append(1e3 * (time.perf_counter() - started))
+            for warning in result.warnings:
+                self.get_logger().warning(warning, throttle_duration_sec=_WARN_PERIOD_S)
+            self._publish(result)
+
+    def _publish(self, result: PipelineResult) -> None:
+        stamp = ns_to_stamp(result.stamp_ns)
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.header.frame_id = ''
+        joints.name = list(JOINT_NAMES)
+        joints.position = [float(v) for v in result.joint_positions]
+        self._joint_pub.publish(joints)
+
+        pose = PoseStamped()
+        pose.header.stamp = stamp
+        pose.header.frame_id = result.frame_id
+        t = result.root.translation
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in t)
+        q = result.root_quaternion_xyzw
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        self._root_pub.publish(pose)
+
+        self._frames += 1
+        arms = {'left': result.solution.left, 'right': result.solution.right}
+        for side in SIDES:
+            self._statuses[side][arms[side].status] += 1
+            self._last_status[side] = arms[side].status
+
+        now = time.monotonic()
+        if self._marker_period is not None and now - self._last_marker >= self._marker_period:
+            self._last_marker = now
+            self._publish_markers(result)
+
+    def _publish_markers(self, result: PipelineResult) -> None:
+        markers = MarkerArray()
+        stamp = ns_to_stamp(result.stamp_ns)
+        for k, (name, corners) in enumerate(sorted(self._pipeline.mesh_triangles(result).items())):
+            marker = Marker()
+            marker.header.stamp = stamp
+            marker.header.frame_id = result.frame_id
+            marker.ns = 'upper_body'
+            marker.id = k
+            marker.type = Marker.TRIANGLE_LIST
+            marker.action = Marker.ADD
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = marker.scale.z = 1.0
+            r, g, b = _LINK_COLOURS.get(name, _ARM_COLOUR)
+            marker.color = ColorRGBA(r=r, g=g, b=b, a=0.8)
+            marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in corners]
+            markers.markers.append(marker)
+        self._marker_pub.publish(markers)
+
+    def _publish_diagnostics(self) -> None:
+        held = any(self._last_status[s] in ('held', 'no_target') for s in SIDES)
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: pose'
+        status.hardware_id = 'upper_body'
+        status.level = DiagnosticStatus.WARN if held else DiagnosticStatus.OK
+        if self._frames == 0:
+            status.level = DiagnosticStatus.STALE
+            status.message = 'no frames'
+        else:
+            status.message = (
+                f'left {self._last_status["left"]}, right {self._last_status["right"]}'
+            )
+        values = [
+            KeyValue(key='frames', value=str(self._frames)),
+            KeyValue(key='skipped_frames', value=str(self._skipped)),
+            KeyValue(key='dropped_points', value=str(self._pairer.dropped)),
+            KeyValue(key='model_scale', value=f'{self._pipeline.scale:.4f}'),
+        ]
+        for side in SIDES:
+            values.append(KeyValue(key=f'{side}_status', value=self._last_status[side]))
+            for name, count in sorted(self._statuses[side].items()):
+                values.append(KeyValue(key=f'{side}_{name}_count', value=str(count)))
+        if self._times_ms:
+            values.append(KeyValue(key='processing_ms_median',
+                                   value=f'{statistics.median(self._times_ms):.3f}'))
+            values.append(KeyValue(key='processing_ms_max', value=f'{max(self._times_ms):.3f}'))
+        self._times_ms.clear()
+        status.values = values
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self._diag_pub.publish(array)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the pose_generator node."""
+    return run_node(PoseGeneratorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,172 @@
+"""Processor of the pose_generator: frame pairing, root + solver, outputs in the camera frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_urdf import urdf_forward_kinematics
+
+from mocap_ros.core.body_model import (
+    JOINT_NAMES,
+    arm_forward_kinematics,
+    load_body_model,
+    rest_angles,
+)
+from mocap_ros.core.pose_pipeline import (
+    PointFrame,
+    PointFramePairer,
+    PosePipeline,
+    rotation_to_quaternion_xyzw,
+)
+
+MODEL = load_body_model()
+P = np.array([0.1, -0.1, 2.0])
+
+
+# --- pairing -------------------------------------------------------------------------------
+
+
+def test_complete_frame_is_emitted_at_once_in_any_arrival_order() -> None:
+    pairer = PointFramePairer(timeout_s=0.1)
+    assert pairer.add('left', 10, P, 'cam', 0.0) == ([], None)
+    assert pairer.add('head', 10, P, 'cam', 0.0) == ([], None)
+    frames, reason = pairer.add('right', 10, P, 'cam', 0.01)
+    assert reason is None and len(frames) == 1
+    assert frames[0].stamp_ns == 10 and frames[0].complete() and frames[0].frame_id == 'cam'
+
+
+def test_missing_hand_after_timeout_or_next_head() -> None:
+    pairer = PointFramePairer(timeout_s=0.1)
+    pairer.add('head', 10, P, 'cam', 0.0)
+    pairer.add('left', 10, P, 'cam', 0.0)
+    assert pairer.poll(0.05) == []
+    frames = pairer.poll(0.11)
+    assert [f.stamp_ns for f in frames] == [10]
+    assert frames[0].hands['right'] is None and frames[0].hands['left'] is not None
+    # Next head stamp releases the previous frame without waiting.
+    pairer.add('head', 20, P, 'cam', 1.0)
+    frames, _ = pairer.add('head', 30, P, 'cam', 1.001)
+    assert [f.stamp_ns for f in frames] == [20]
+    assert frames[0].hands == {'left': None, 'right': None}
+
+
+def test_repeated_and_out_of_order_stamps_are_dropped() -> None:
+    pairer = PointFramePairer(timeout_s=0.0)
+    frames, _ = pairer.add('head', 20, P, 'cam', 0.0)
+    assert [f.stamp_ns for f in frames] == [20]
+    frames, reason = pairer.add('head', 20, P, 'cam', 0.1)
+    assert frames == [] and 'repeated' in (reason or '')
+    frames, reason = pairer.add('head', 10, P, 'cam', 0.1)
+    assert frames == [] and 'out of order' in (reason or '')
+    _, reason = pairer.add('left', 15, P, 'cam', 0.1)  # late hand
+    assert reason is not None
+    assert pairer.dropped == 3
+
+
+def test_headless_stamps_do_not_block_or_emit() -> None:
+    pairer = PointFramePairer(timeout_s=0.05)
+    pairer.add('left', 5, P, 'cam', 0.0)
+    pairer.add('head', 6, P, 'cam', 0.0)
+    frames = pairer.poll(0.06)
+    assert [f.stamp_ns for f in frames] == [6]
+    assert pairer.dropped == 1
+
+
+# --- pipeline ------------------------------------------------------------------------------
+
+
+def _camera_points(pipeline: PosePipeline, left: np.ndarray, right: np.ndarray,
+                   head: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hands of the given angles for a person whose head is at ``head`` (camera frame)."""
+    from mocap_ros.core.root_estimator import RootEstimator
+
+    root = RootEstimator().update(head, pipeline.dimensions)
+    d = pipeline.dimensions
+    return (head, root.to_camera(arm_forward_kinematics(d, 'left', left).hand),
+            root.to_camera(arm_forward_kinematics(d, 'right', right).hand))
+
+
+def test_reachable_hands_are_reproduced_and_urdf_agrees() -> None:
+    pipeline = PosePipeline(MODEL)
+    pipeline.set_scale(1.1)
+    urdf = pipeline.urdf()
+    rng = np.random.default_rng(5)
+    left = rest_angles()
+    for k in range(60):
+        # Small random walk of valid-looking poses in front of the body.
+        left = np.clip(left + rng.normal(scale=0.05, size=4), [-1.5, -0.2, -0.5, 0.3],
+                       [0.3, 1.0, 0.5, 2.2])
+        right = left * np.array([1.0, 1.0, -1.0, 1.0])
+        head = np.array([0.2, -0.3, 2.4])
+        head_c, lh, rh = _camera_points(pipeline, left, right, head)
+        result = pipeline.solve_camera_points(k, head_c, lh, rh, 'cam')
+        positions = dict(zip(JOINT_NAMES, result.joint_positions, strict=True))
+        poses = urdf_forward_kinematics(urdf, positions, result.root.rotation,
+                                        result.root.translation)
+        for side, target in (('left', lh), ('right', rh)):
+            arm = getattr(result.solution, side)
+            np.testing.assert_allclose(poses[f'{side[0]}_hand'][1], result.hands_camera[side],
+                                       atol=1e-6)
+            if arm.status != 'held' and not arm.target_clamped:
+                np.testing.assert_allclose(result.hands_camera[side], target, atol=1e-6)
+            assert MODEL.limits.contains(arm.pose.angles)
+
+
+def test_bad_points_hold_the_arm_or_skip_the_frame() -> None:
+    pipeline = PosePipeline(MODEL, max_point_distance_m=8.0)
+    head = np.array([0.0, -0.3, 2.0])
+    first = pipeline.solve_camera_points(1, head, head + np.array([0.2, 0.5, -0.3]), None, 'cam')
+    assert first.solution.right.status in ('held', 'no_target')
+    for bad in ([np.nan, 0, 1], [0, 0, -1.0], [0, 0, 100.0], [np.inf, 0, 1]):
+        result = pipeline.solve_camera_points(2, head, np.array(bad), None, 'cam')
+        assert result.solution.left.status in ('held', 'no_target')
+        assert result.warnings and 'left hand' in result.warnings[0]
+        np.testing.assert_allclose(result.solution.left.pose.angles,
+                                   first.solution.left.pose.angles)
+        with pytest.raises(ValueError, match='head'):
+            pipeline.solve_camera_points(3, np.array(bad), None, None, 'cam')
+    frame = PointFrame(stamp_ns=4, frame_id='cam', head=head)
+    frame.hands['left'] = head + np.array([0.2, 0.5, -0.3])
+    frame.hand_frame_ids['left'] = 'other'
+    result = pipeline.process(frame)
+    assert 'frame_id' in result.warnings[0]
+    with pytest.raises(ValueError):
+        pipeline.process(PointFrame(stamp_ns=5))
+
+
+def test_scale_threshold() -> None:
+    pipeline = PosePipeline(MODEL, scale_change_threshold=0.01)
+    assert not pipeline.set_scale(1.005)
+    assert pipeline.scale == 1.0
+    assert pipeline.set_scale(1.05)
+    assert pipeline.dimensions.upper_arm_length == pytest.approx(1.05 * 0.30)
+    with pytest.raises(ValueError):
+        pipeline.set_scale(0.0)
+
+
+def test_quaternion() -> None:
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        q, _r = np.linalg.qr(rng.normal(size=(3, 3)))
+        q *= np.sign(np.linalg.det(q))
+        x, y, z, w = rotation_to_quaternion_xyzw(q)
+        rebuilt = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])
+        np.testing.assert_allclose(rebuilt, q, atol=1e-12)
+    assert rotation_to_quaternion_xyzw(np.diag([1.0, -1.0, -1.0]))[0] == pytest.approx(1.0)
+
+
+def test_mesh_triangles_in_camera_frame() -> None:
+    pipeline = PosePipeline(MODEL)
+    head = np.array([0.0, -0.3, 2.0])
+    result = pipeline.solve_camera_points(1, head, None, None, 'cam')
+    meshes = pipeline.mesh_triangles(result)
+    assert {'hips', 'torso', 'head', 'l_forearm', 'r_forearm'} <= set(meshes)
+    for corners in meshes.values():
+        assert corners.ndim == 2 and corners.shape[1] == 3 and corners.shape[0] % 3 == 0
+        assert np.all(corners[:, 2] > 1.5)  # in front of the camera, around the person
+    # The head mesh surrounds the measured head.
+    assert np.linalg.norm(meshes['head'].mean(axis=0) - head) < 0.1
