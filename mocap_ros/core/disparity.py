@@ -1,0 +1,397 @@
+"""Dense disparity of a stereo pair with a per-pixel confidence (the paper's SVS stage).
+
+Matching is correlation block matching (``cv2.StereoBM``, the kind of matcher SVS is) or,
+optionally, semi-global matching (``cv2.StereoSGBM``). The confidence of a pixel is the
+product of three terms in [0, 1], and 0 where the matcher found no disparity:
+
+* texture: ``E / (E + E0)`` with ``E`` the mean squared horizontal Sobel response over the
+  matching window and ``E0`` set by ``confidence_texture`` (the RMS gradient, grey levels per
+  pixel, that gives 0.5). This is what SVS' "confidence" measures: a window without
+  horizontal texture cannot be matched reliably. (Strong texture alone does not make a match
+  right: on Middlebury Aloe most errors sit on textured depth edges, hence the next terms.)
+* smoothness: ``1 / (1 + var / s^2)`` with ``var`` the variance of the valid disparities in
+  the 5x5 neighbourhood and ``s`` = ``confidence_disparity_std``. Correlation windows that
+  straddle a depth edge ("foreground fattening") are the matcher's main error and show up as
+  a locally unsteady disparity; these are the region-border pixels the paper found to distort
+  its depth estimates.
+* left-right consistency (``lr_check``): with ``mirrored`` the right image's disparity is
+  computed by the same matcher on the mirrored pair; a left pixel whose disparity the right
+  image does not confirm within ``lr_max_diff`` px is invalidated, and the term falls linearly
+  from 1 (exact agreement) to 0 at ``lr_max_diff + 1`` px. It also stands for uniqueness: an
+  ambiguous match (repetitive texture, occlusion) is rarely found again from the other side.
+  This doubles the matching work. ``internal`` uses the matcher's own left-right test
+  (OpenCV's ``disp12MaxDiff``, derived from the same cost volume at a small extra cost): it
+  only gates pixels, so the term is 1 for those kept. ``off`` skips the check. The matcher's
+  uniqueness ratio and texture threshold gate pixels in every mode.
+
+Disparity convention (that of stereo_msgs/DisparityImage): float32 pixels, ``d = x_left -
+x_right - (cx_left - cx_right)``, depth ``Z = f * T / d``; a pixel is invalid when its value
+is below ``DisparityResult.min_disparity`` (invalid pixels hold ``min_disparity - 1``).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, fields
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from mocap_ros.core.camera_info import StereoCalibration
+from mocap_ros.core.rectification import StereoRectifier
+
+# OpenCV's stubs type every result as a generic array, so these aliases stay loose.
+Image = npt.NDArray[Any]
+FloatImage = npt.NDArray[Any]
+Disparity16 = npt.NDArray[Any]
+
+ALGORITHMS = ('bm', 'sgbm')
+_SMOOTHNESS_WINDOW = 5
+PREFILTERS = ('xsobel', 'normalized_response')
+LR_CHECKS = ('off', 'internal', 'mirrored')
+
+
+@dataclass(frozen=True)
+class DisparityParams:
+    """Matcher and confidence settings (the node's defaults live in config/disparity.yaml).
+
+    Attributes:
+        algorithm: ``bm`` (block matching) or ``sgbm`` (semi-global).
+        min_disparity: smallest disparity searched, px.
+        num_disparities: disparity range searched, px (positive multiple of 16).
+        block_size: matching window side, px (odd, 5..255 for bm, 1..11 for sgbm).
+        texture_threshold: bm only: minimum window texture for a match (0 = off).
+        uniqueness_ratio: best cost must beat the second best by this percentage (0 = off).
+        speckle_window_size: largest blob of differing disparities removed as a speckle
+            (0 = no speckle filter).
+        speckle_range: disparity step, px, that separates speckle blobs.
+        prefilter_type: bm only: ``xsobel`` or ``normalized_response``.
+        prefilter_size: bm only: normalized-response window (odd, 5..255).
+        prefilter_cap: clip of the prefiltered image (1..63).
+        lr_check: left-right consistency check: ``off``, ``internal`` or ``mirrored`` (see the
+            module docstring).
+        lr_max_diff: largest left-right disagreement kept, px.
+        confidence_texture: RMS horizontal gradient (grey levels/px) at which the texture
+            term of the confidence is 0.5.
+        confidence_disparity_std: local disparity standard deviation, px, at which the
+            smoothness term of the confidence is 0.5.
+
+    """
+
+    algorithm: str = 'bm'
+    min_disparity: int = 0
+    num_disparities: int = 64
+    block_size: int = 9
+    texture_threshold: int = 10
+    uniqueness_ratio: int = 10
+    speckle_window_size: int = 100
+    speckle_range: int = 4
+    prefilter_type: str = 'xsobel'
+    prefilter_size: int = 9
+    prefilter_cap: int = 31
+    lr_check: str = 'internal'
+    lr_max_diff: int = 1
+    confidence_texture: float = 0.5
+    confidence_disparity_std: float = 0.5
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first setting OpenCV would reject."""
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f'algorithm {self.algorithm!r} is not one of {ALGORITHMS}')
+        if self.num_disparities <= 0 or self.num_disparities % 16:
+            raise ValueError(f'num_disparities {self.num_disparities} must be a positive '
+                             'multiple of 16')
+        if self.block_size % 2 == 0:
+            raise ValueError(f'block_size {self.block_size} must be odd')
+        low, high = (5, 255) if self.algorithm == 'bm' else (1, 11)
+        if not low <= self.block_size <= high:
+            raise ValueError(f'block_size {self.block_size} must be in [{low}, {high}] for '
+                             f'{self.algorithm}')
+        if self.lr_check not in LR_CHECKS:
+            raise ValueError(f'lr_check {self.lr_check!r} is not one of {LR_CHECKS}')
+        if self.prefilter_type not in PREFILTERS:
+            raise ValueError(f'prefilter_type {self.prefilter_type!r} is not one of '
+                             f'{PREFILTERS}')
+        if self.prefilter_size % 2 == 0 or not 5 <= self.prefilter_size <= 255:
+            raise ValueError(f'prefilter_size {self.prefilter_size} must be odd, in [5, 255]')
+        if not 1 <= self.prefilter_cap <= 63:
+            raise ValueError(f'prefilter_cap {self.prefilter_cap} must be in [1, 63]')
+        for name in ('texture_threshold', 'uniqueness_ratio', 'speckle_window_size',
+                     'speckle_range', 'lr_max_diff'):
+            if getattr(self, name) < 0:
+                raise ValueError(f'{name} must not be negative')
+        if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
+            raise ValueError('confidence_texture and confidence_disparity_std must be positive')
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any]) -> DisparityParams:
+        """Build from a mapping holding (at least) every field, e.g. node parameters."""
+        return cls(**{f.name: values[f.name] for f in fields(cls) if f.name in values})
+
+
+@dataclass(frozen=True)
+class DisparityResult:
+    """Output of one pair.
+
+    Attributes:
+        rect_left: rectified left image, same channels and dtype as the input.
+        disparity: float32 px (see module docstring); invalid pixels = ``min_disparity - 1``.
+        confidence: float32 in [0, 1], exactly 0 where the disparity is invalid.
+        min_disparity: smallest valid disparity value (in ``disparity``'s convention).
+        max_disparity: largest valid disparity value.
+        valid_window: (x, y, width, height) of the region the matcher can fill.
+        focal_px: rectified focal length.
+        baseline_m: stereo baseline.
+
+    """
+
+    rect_left: Image
+    disparity: FloatImage
+    confidence: FloatImage
+    min_disparity: float
+    max_disparity: float
+    valid_window: tuple[int, int, int, int]
+    focal_px: float
+    baseline_m: float
+
+    @property
+    def valid(self) -> npt.NDArray[np.bool_]:
+        """Mask of pixels holding a disparity."""
+        return self.disparity >= self.min_disparity
+
+
+def _make_matcher(params: DisparityParams) -> cv2.StereoMatcher:
+    matcher = _make_bare_matcher(params)
+    matcher.setDisp12MaxDiff(params.lr_max_diff if params.lr_check == 'internal' else -1)
+    return matcher
+
+
+def _make_bare_matcher(params: DisparityParams) -> cv2.StereoMatcher:
+    if params.algorithm == 'bm':
+        bm = cv2.StereoBM.create(params.num_disparities, params.block_size)
+        bm.setMinDisparity(params.min_disparity)
+        bm.setTextureThreshold(params.texture_threshold)
+        bm.setUniquenessRatio(params.uniqueness_ratio)
+        bm.setSpeckleWindowSize(params.speckle_window_size)
+        bm.setSpeckleRange(params.speckle_range)
+        bm.setPreFilterType(cv2.STEREO_BM_PREFILTER_XSOBEL if params.prefilter_type == 'xsobel'
+                            else cv2.STEREO_BM_PREFILTER_NORMALIZED_RESPONSE)
+        bm.setPreFilterSize(params.prefilter_size)
+        bm.setPreFilterCap(params.prefilter_cap)
+        return bm
+    area = params.block_size * params.block_size
+    return cv2.StereoSGBM.create(
+        minDisparity=params.min_disparity, numDisparities=params.num_disparities,
+        blockSize=params.block_size, P1=8 * area, P2=32 * area,
+        preFilterCap=params.prefilter_cap, uniquenessRatio=params.uniqueness_ratio,
+        speckleWindowSize=params.speckle_window_size, speckleRange=params.speckle_range,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+
+
+def _gray(image: Image, rgb: bool) -> Image:
+    if image.ndim == 2:
+        return image
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY if rgb else cv2.COLOR_BGR2GRAY)
+
+
+def _check_pair(left: Image, right: Image, size: tuple[int, int]) -> None:
+    for side, image in (('left', left), ('right', right)):
+        if image.size == 0:
+            raise ValueError(f'{side} image is empty')
+        if image.dtype != np.uint8:
+            raise ValueError(f'{side} image has dtype {image.dtype}, expected uint8')
+        if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3)):
+            raise ValueError(f'{side} image shape {image.shape}: expected mono or 3 channels')
+        height, width = image.shape[:2]
+        if (width, height) != size:
+            raise ValueError(f'{side} image is {width}x{height} but the calibration is '
+                             f'{size[0]}x{size[1]}')
+
+
+class DisparityProcessor:
+    """Rectification, matching and confidence for one calibration.
+
+    The rectification maps and matchers are built once; :meth:`set_calibration` rebuilds the
+    maps only when the calibration really changed. Two worker threads run the left and the
+    mirrored right match concurrently (OpenCV releases the GIL), or two halves of the left
+    match when the left-right check is off.
+    """
+
+    def __init__(self, calibration: StereoCalibration, params: DisparityParams) -> None:
+        """Validate both and build the maps and matchers.
+
+        Raises:
+            ValueError: invalid calibration or parameters.
+
+        """
+        params.validate()
+        self.params = params
+        self._rectifier = StereoRectifier(calibration)
+        self._left_matcher = _make_matcher(params)
+        self._right_matcher = _make_matcher(params)
+        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix='disparity')
+        self._grid: tuple[FloatImage, FloatImage] | None = None
+        texture_energy = (8.0 * params.confidence_texture) ** 2  # 3x3 Sobel gain is 8
+        self._texture_energy = np.float32(texture_energy)
+        self._disparity_variance = np.float32(params.confidence_disparity_std ** 2)
+
+    @property
+    def calibration(self) -> StereoCalibration:
+        """The calibration in use."""
+        return self._rectifier.calibration
+
+    def set_calibration(self, calibration: StereoCalibration) -> bool:
+        """Switch to ``calibration``; return whether the maps were rebuilt.
+
+        Raises:
+            ValueError: the new calibration is invalid (the old one stays in use).
+
+        """
+        if calibration == self._rectifier.calibration:
+            return False
+        self._rectifier = StereoRectifier(calibration)
+        return True
+
+    def close(self) -> None:
+        """Stop the worker threads."""
+        self._pool.shutdown(wait=True)
+
+    def valid_window(self) -> tuple[int, int, int, int]:
+        """(x, y, width, height) of the pixels the matcher can fill (as stereo_image_proc)."""
+        p = self.params
+        width, height = self._rectifier.calibration.size
+        border = p.block_size // 2
+        left = p.min_disparity + p.num_disparities + border - 1
+        margin = border + p.min_disparity if p.min_disparity >= 0 else max(border,
+                                                                             -p.min_disparity)
+        right = width - 1 - margin
+        top, bottom = border, height - 1 - border
+        return left, top, max(0, right - left), max(0, bottom - top)
+
+    def process(self, left: Image, right: Image, rgb: bool = False) -> DisparityResult:
+        """Rectify and match one pair.
+
+        Args:
+            left: raw left image, uint8 mono (h, w) or 3-channel (h, w, 3).
+            right: raw right image of the same shape.
+            rgb: 3-channel images are RGB rather than BGR.
+
+        Raises:
+            ValueError: the images are empty, not uint8, or do not match the calibration.
+
+        """
+        size = self._rectifier.calibration.size
+        _check_pair(left, right, size)
+        if left.ndim == 3 and left.shape[2] == 1:
+            left = left[:, :, 0]
+        if right.ndim == 3 and right.shape[2] == 1:
+            right = right[:, :, 0]
+        rect_left = self._rectifier.rectify_left(left)
+        # Grey before remapping the right image: a third of the remap work.
+        gray_left = _gray(rect_left, rgb)
+        gray_right = self._rectifier.rectify_right(_gray(right, rgb))
+        p = self.params
+        if p.lr_check == 'mirrored':
+            left_job = self._pool.submit(self._left_matcher.compute, gray_left, gray_right)
+            right_disp16 = self._match_right(gray_left, gray_right)
+            disp16 = left_job.result()
+        else:
+            disp16 = self._match_left(gray_left, gray_right)
+            right_disp16 = None
+        return self._finish(rect_left, gray_left, disp16, right_disp16)
+
+    def _match_left(self, gray_left: Image, gray_right: Image) -> Disparity16:
+        if self.params.algorithm != 'bm':
+            return self._left_matcher.compute(gray_left, gray_right)
+        # Block matching is row-local: two overlapping halves give exactly the full result.
+        height = gray_left.shape[0]
+        half = height // 2
+        overlap = max(self.params.block_size, self.params.prefilter_size)
+        top = self._pool.submit(self._left_matcher.compute, gray_left[: half + overlap],
+                                gray_right[: half + overlap])
+        bottom = self._right_matcher.compute(gray_left[half - overlap:],
+                                             gray_right[half - overlap:])
+        return np.vstack((top.result()[:half], bottom[overlap:]))
+
+    def _match_right(self, gray_left: Image, gray_right: Image) -> Disparity16:
+        # Mirrored, the right image becomes a left one. Padding by the disparity range lets the
+        # matcher reach the columns it would otherwise leave empty (its left margin).
+        pad = self.params.num_disparities + max(self.params.min_disparity, 0)
+        mirrored_left = cv2.copyMakeBorder(cv2.flip(gray_right, 1), 0, 0, pad, 0,
+                                           cv2.BORDER_REPLICATE)
+        mirrored_right = cv2.copyMakeBorder(cv2.flip(gray_left, 1), 0, 0, pad, 0,
+                                            cv2.BORDER_REPLICATE)
+        disp = self._right_matcher.compute(mirrored_left, mirrored_right)
+        return cv2.flip(disp[:, pad:], 1)
+
+    def _pixel_grid(self, width: int, height: int) -> tuple[FloatImage, FloatImage]:
+        if self._grid is None or self._grid[0].shape != (height, width):
+            columns, rows = np.meshgrid(np.arange(width, dtype=np.float32),
+                                        np.arange(height, dtype=np.float32))
+            self._grid = (columns, rows)
+        return self._grid
+
+    def _finish(self, rect_left: Image, gray_left: Image, disp16: Disparity16,
+                right_disp16: Disparity16 | None) -> DisparityResult:
+        p = self.params
+        sixteenth = np.float32(1.0 / 16.0)
+        matched = np.multiply(disp16, sixteenth, dtype=np.float32)
+        valid = disp16 >= p.min_disparity * 16
+        confidence = self._texture(gray_left)
+        if right_disp16 is not None:
+            agreement = self._agreement(matched, right_disp16)
+            valid &= agreement > 0.0
+            cv2.multiply(confidence, agreement, dst=confidence)
+        cv2.multiply(confidence, self._smoothness(matched, valid), dst=confidence)
+        offset = self._rectifier.calibration.cx_offset_px
+        min_d = float(p.min_disparity) - offset
+        if offset:
+            matched -= np.float32(offset)
+        invalid = ~valid
+        matched[invalid] = np.float32(min_d - 1.0)
+        confidence[invalid] = 0.0
+        return DisparityResult(
+            rect_left=rect_left, disparity=matched, confidence=confidence,
+            min_disparity=min_d, max_disparity=min_d + p.num_disparities - 1,
+            valid_window=self.valid_window(), focal_px=self._rectifier.focal_px,
+            baseline_m=self._rectifier.baseline_m)
+
+    def _agreement(self, matched: FloatImage, right_disp16: Disparity16) -> FloatImage:
+        """1 where the right image confirms the left disparity, falling to 0 at max diff + 1."""
+        p = self.params
+        # Invalid right pixels get a disparity no left one can agree with.
+        right = np.multiply(right_disp16, np.float32(1.0 / 16.0), dtype=np.float32)
+        right[right_disp16 < p.min_disparity * 16] = -1e6
+        height, width = matched.shape
+        columns, rows = self._pixel_grid(width, height)
+        # The right disparity seen from each left pixel: sample it at x - d.
+        seen = cv2.remap(right, cv2.subtract(columns, matched), rows, cv2.INTER_NEAREST,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=-1e6)
+        disagreement = cv2.absdiff(seen, matched)
+        scale = np.float32(1.0 / (p.lr_max_diff + 1))
+        agreement = 1.0 - disagreement * scale
+        # Past lr_max_diff the match is rejected outright, not merely down-weighted.
+        agreement[disagreement > p.lr_max_diff] = 0.0
+        return agreement
+
+    def _texture(self, gray: Image) -> FloatImage:
+        gradient = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
+        window = (self.params.block_size, self.params.block_size)
+        energy = cv2.sqrBoxFilter(gradient, cv2.CV_32F, window, normalize=True)
+        return cv2.divide(energy, energy + self._texture_energy)
+
+    def _smoothness(self, matched: FloatImage, valid: npt.NDArray[np.bool_]) -> FloatImage:
+        window = (_SMOOTHNESS_WINDOW, _SMOOTHNESS_WINDOW)
+        weight = valid.view(np.uint8)
+        values = cv2.multiply(matched, weight, dtype=cv2.CV_32F)
+        count = cv2.boxFilter(weight, cv2.CV_32F, window, normalize=False)
+        total = cv2.boxFilter(values, -1, window, normalize=False)
+        squares = cv2.sqrBoxFilter(values, cv2.CV_32F, window, normalize=False)
+        np.maximum(count, 1.0, out=count)
+        mean = cv2.divide(total, count)
+        variance = cv2.divide(squares, count) - mean * mean
+        np.maximum(variance, 0.0, out=variance)
+        variance += self._disparity_variance
+        return np.reciprocal(variance, out=variance) * self._disparity_variance
