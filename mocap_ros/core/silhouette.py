@@ -1,0 +1,124 @@
+"""Relevant disparities and the person's silhouette (paper section 2.1, Fig. 2c-d).
+
+Only disparities within the band that ``reach_m`` (a stretched arm) in front of and behind the
+face correspond to can belong to the person; the silhouette is the connected component of that
+band mask that holds the face. Connected components run on a mask downsampled by
+``2 ** downsample_levels`` and closed morphologically, which both speeds them up and bridges
+the small holes that invalid disparities leave inside the body.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from mocap_ros.core.face import Box
+
+UInt8Image = npt.NDArray[np.uint8]
+
+
+@dataclass(frozen=True)
+class SilhouetteParams:
+    """Settings of the band and the silhouette.
+
+    Attributes:
+        reach_m: depth either side of the face that the person can occupy (arm reach).
+        min_depth_m: the band's near limit never comes closer to the camera than this.
+        min_disparity: smallest valid disparity in pixels.
+        downsample_levels: the component search runs at ``1 / 2 ** levels`` resolution.
+        close_px: side of the closing kernel at that resolution (0 or 1: no closing).
+
+    """
+
+    reach_m: float = 1.0
+    min_depth_m: float = 0.3
+    min_disparity: float = 0.5
+    downsample_levels: int = 1
+    close_px: int = 3
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """The person's silhouette.
+
+    Attributes:
+        mask: full-resolution mask, 255 inside (band pixels of the face's component).
+        band: ``(d_min, d_max)`` disparity band in pixels.
+        bbox: bounding box of the silhouette.
+        area_px: silhouette pixels at full resolution.
+
+    """
+
+    mask: UInt8Image
+    band: tuple[float, float]
+    bbox: Box
+    area_px: int
+
+
+def disparity_band(
+    face_depth_m: float, focal_px: float, baseline_m: float, reach_m: float, min_depth_m: float
+) -> tuple[float, float]:
+    """Return ``(d_min, d_max)``: disparities of depths ``Z_face -/+ reach_m``.
+
+    ``d_min = f T / (Z + reach)``, ``d_max = f T / max(Z - reach, min_depth_m)``.
+    """
+    if not (face_depth_m > 0.0 and focal_px > 0.0 and baseline_m > 0.0):
+        raise ValueError('face depth, focal length and baseline must be positive')
+    ft = focal_px * baseline_m
+    return ft / (face_depth_m + reach_m), ft / max(face_depth_m - reach_m, min_depth_m)
+
+
+def band_mask(disparity: npt.NDArray[np.float32], band: tuple[float, float]) -> UInt8Image:
+    """Return 255 where ``d_min <= disparity <= d_max`` (non-finite is never inside)."""
+    return cv2.inRange(disparity, band[0], band[1])  # type: ignore[return-value]
+
+
+def extract_silhouette(
+    disparity: npt.NDArray[np.float32],
+    band: tuple[float, float],
+    face: Box,
+    params: SilhouetteParams,
+) -> Silhouette | None:
+    """Return the connected component of the band mask that holds the face, or None.
+
+    The component chosen is the one covering most of the face box at the coarse resolution.
+    """
+    full = band_mask(disparity, band)
+    height, width = full.shape
+    levels = max(0, params.downsample_levels)
+    scale = 2**levels
+    small = full
+    for _ in range(levels):
+        small = cv2.pyrDown(small)  # type: ignore[assignment]
+    if levels:
+        # A coarse pixel is in the band when most of its footprint is.
+        small = cv2.threshold(small, 127, 255, cv2.THRESH_BINARY)[1]  # type: ignore[assignment]
+    if params.close_px > 1:
+        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (params.close_px,) * 2)
+        small = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel)  # type: ignore[assignment]
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
+    if count <= 1:
+        return None
+    face_small = Box(face.x / scale, face.y / scale, face.w / scale, face.h / scale)
+    slices = face_small.clipped_slices(small.shape[1], small.shape[0])
+    if slices is None:
+        return None
+    votes = np.bincount(labels[slices].ravel(), minlength=count)
+    votes[0] = 0
+    label = int(np.argmax(votes))
+    if votes[label] == 0:
+        return None
+    x, y, w, h = (int(v) for v in stats[label, :4])
+    component = (labels == label).astype(np.uint8) * 255
+    if levels:
+        component = cv2.resize(
+            component, (width, height), interpolation=cv2.INTER_NEAREST
+        )
+    mask: UInt8Image = cv2.bitwise_and(component, full)  # type: ignore[assignment]
+    bbox = Box(float(x * scale), float(y * scale), float(w * scale), float(h * scale))
+    return Silhouette(
+        mask=mask, band=band, bbox=bbox, area_px=int(stats[label, cv2.CC_STAT_AREA]) * scale**2
+    )
