@@ -1,0 +1,1 @@
+"""Synthetic stereo scenes with ground truth: renderer, placement, gestures, mocap retarget."""

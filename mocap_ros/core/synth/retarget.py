@@ -1,0 +1,238 @@
+"""Real motion capture driving the body model: direction-based retarget of a BVH clip.
+
+For every frame the subject's own body frame is built from its hips and shoulders (``y`` from
+the right to the left shoulder, ``z`` along the spine made orthogonal to it, ``x = y x z``
+forward, as ``body`` is). In that frame the directions of the upper arm (shoulder -> elbow)
+and forearm (elbow -> hand centre) are turned into the canonical angles that point the
+model's segments the same way: the model keeps its own (scaled) lengths, so the motion is
+retargeted rather than copied. With the shoulder frame ``w`` of :mod:`body_model` the upper
+arm direction is ``(s2, -s1 c2, c1 c2)``, which gives ``theta1, theta2`` up to the pair
+``(theta1 + pi, pi - theta2)``; the forearm in the upper arm's frame gives ``theta4`` (its
+angle to the upper arm) and ``theta3`` (where it points around the upper arm). Of the
+solutions the one inside the joint limits and nearest the previous frame is kept; ``theta3``
+is undefined with a straight elbow, so it then holds its previous value. Angles outside the
+limits are clamped (the direction error reports what that costs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+
+from mocap_ros.core.body_model import (
+    MIRROR_BODY,
+    R_BODY_SHOULDER,
+    BodyDimensions,
+    JointLimits,
+    Side,
+    arm_forward_kinematics,
+    rot_x,
+    rot_y,
+)
+
+if TYPE_CHECKING:
+    from mocap_ros.core.bvh import BvhClip
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Below this ``sin(theta4)`` the humeral rotation is unobservable and fades to the last value.
+_STRAIGHT_ELBOW_SIN = 0.15
+
+
+def _unit(vectors: FloatArray) -> FloatArray:
+    norms = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return np.asarray(vectors / np.maximum(norms, 1e-12))
+
+
+def _wrap_near(angle: float, target: float) -> float:
+    """``angle + 2 pi k`` closest to ``target``."""
+    return float(angle + 2.0 * np.pi * np.round((target - angle) / (2.0 * np.pi)))
+
+
+def _limit_cost(angles: FloatArray, limits: JointLimits) -> float:
+    below = np.maximum(limits.lower - angles, 0.0)
+    above = np.maximum(angles - limits.upper, 0.0)
+    return float(np.sum(below + above))
+
+
+def arm_angles_from_directions(
+    upper: FloatArray, forearm: FloatArray, limits: JointLimits, previous: FloatArray | None = None
+) -> FloatArray:
+    """Canonical angles pointing the model's upper arm and forearm along the given directions.
+
+    Args:
+        upper: shoulder -> elbow direction in canonical (left-arm) ``body`` coordinates.
+        forearm: elbow -> hand direction, same frame.
+        limits: joint limits; the result is clamped into them.
+        previous: the previous frame's angles, for continuity (None: prefer small angles).
+
+    Returns:
+        ``theta1..theta4`` within ``limits``.
+
+    """
+    d1 = R_BODY_SHOULDER.T @ _unit(np.asarray(upper, dtype=np.float64))
+    d2 = R_BODY_SHOULDER.T @ _unit(np.asarray(forearm, dtype=np.float64))
+    reference = np.zeros(4) if previous is None else np.asarray(previous, dtype=np.float64)
+    theta2 = float(np.arcsin(np.clip(d1[0], -1.0, 1.0)))
+    theta1 = float(np.arctan2(-d1[1], d1[2]))
+    centre = 0.5 * (limits.lower + limits.upper)
+    best: tuple[float, float, FloatArray] | None = None
+    for t1, t2 in ((theta1, theta2), (theta1 + np.pi, np.pi - theta2)):
+        for base in (reference[0], centre[0]):
+            t1w = _wrap_near(t1, base)
+            in_upper = rot_x(t1w) @ rot_y(t2)
+            f = in_upper.T @ d2  # forearm in frame 1 before the humeral rotation
+            theta4 = float(np.arccos(np.clip(f[2], -1.0, 1.0)))
+            raw3 = float(np.arctan2(-f[0], f[1]))
+            weight = float(np.clip(np.sin(theta4) / _STRAIGHT_ELBOW_SIN, 0.0, 1.0))
+            raw3 = _wrap_near(raw3, reference[2])
+            theta3 = weight * raw3 + (1.0 - weight) * reference[2]
+            candidate = np.array([t1w, t2, theta3, theta4])
+            cost = _limit_cost(candidate, limits)
+            distance = float(np.sum(np.abs(candidate - reference)))
+            key = (cost, distance)
+            if best is None or key < (best[0], best[1]):
+                best = (cost, distance, candidate)
+    assert best is not None
+    return np.clip(best[2], limits.lower, limits.upper)
+
+
+def subject_body_rotations(
+    hips: FloatArray, left_shoulder: FloatArray, right_shoulder: FloatArray
+) -> FloatArray:
+    """``(F, 3, 3)`` rotations whose columns are the subject's body axes in world coordinates."""
+    y = _unit(left_shoulder - right_shoulder)
+    spine = 0.5 * (left_shoulder + right_shoulder) - hips
+    z = _unit(spine - np.sum(spine * y, axis=-1, keepdims=True) * y)
+    x = np.cross(y, z)
+    return np.stack([x, y, z], axis=-1)
+
+
+@dataclass(frozen=True)
+class RetargetedMotion:
+    """Canonical arm angles of a clip at its frame times; callable as a gesture.
+
+    Attributes:
+        times: ``(F,)`` seconds from the first frame.
+        left: ``(F, 4)`` canonical angles of the left arm.
+        right: ``(F, 4)`` canonical angles of the right arm.
+
+    """
+
+    times: FloatArray
+    left: FloatArray
+    right: FloatArray
+
+    @property
+    def duration(self) -> float:
+        """Time of the last frame, seconds."""
+        return float(self.times[-1])
+
+    def __call__(self, time_s: float) -> tuple[FloatArray, FloatArray]:
+        """Angles at ``time_s``, interpolated linearly (held at both ends)."""
+        t = float(np.clip(time_s, self.times[0], self.times[-1]))
+        left = np.array([np.interp(t, self.times, self.left[:, k]) for k in range(4)])
+        right = np.array([np.interp(t, self.times, self.right[:, k]) for k in range(4)])
+        return left, right
+
+
+@dataclass(frozen=True)
+class SubjectArms:
+    """World positions ``(F, 3)`` of the joints the retarget uses."""
+
+    hips: FloatArray
+    left_shoulder: FloatArray
+    right_shoulder: FloatArray
+    left_elbow: FloatArray
+    right_elbow: FloatArray
+    left_hand: FloatArray
+    right_hand: FloatArray
+
+    def directions(self, side: Side) -> tuple[FloatArray, FloatArray]:
+        """Canonical body-frame ``(F, 3)`` unit directions of upper arm and forearm of ``side``."""
+        rotations = subject_body_rotations(self.hips, self.left_shoulder, self.right_shoulder)
+        shoulder, elbow, hand = (
+            (self.left_shoulder, self.left_elbow, self.left_hand)
+            if side == 'left'
+            else (self.right_shoulder, self.right_elbow, self.right_hand)
+        )
+        upper = np.einsum('fji,fj->fi', rotations, elbow - shoulder)
+        forearm = np.einsum('fji,fj->fi', rotations, hand - elbow)
+        if side == 'right':
+            upper, forearm = upper @ MIRROR_BODY, forearm @ MIRROR_BODY
+        return _unit(upper), _unit(forearm)
+
+
+def retarget_arms(arms: SubjectArms, limits: JointLimits) -> tuple[FloatArray, FloatArray]:
+    """Canonical ``(F, 4)`` angles of the left and right arm for every frame."""
+    out = []
+    sides: tuple[Side, Side] = ('left', 'right')
+    for side in sides:
+        upper, forearm = arms.directions(side)
+        previous: FloatArray | None = None
+        angles = np.empty((upper.shape[0], 4))
+        for f in range(upper.shape[0]):
+            previous = arm_angles_from_directions(upper[f], forearm[f], limits, previous)
+            angles[f] = previous
+        out.append(angles)
+    return out[0], out[1]
+
+
+def subject_arms_from_clip(clip: BvhClip) -> SubjectArms:
+    """Extract the retarget's joints from a BVH clip (z-up metres, hand centres).
+
+    Raises:
+        ValueError: the skeleton lacks one of the joint roles.
+
+    """
+    from mocap_ros.core.bvh import hand_centre_positions
+
+    positions = clip.positions(z_up=True)
+
+    def joint(role: str) -> FloatArray:
+        return np.asarray(positions[:, clip.role(role)])
+
+    return SubjectArms(
+        hips=joint('hips'),
+        left_shoulder=joint('left_shoulder'),
+        right_shoulder=joint('right_shoulder'),
+        left_elbow=joint('left_elbow'),
+        right_elbow=joint('right_elbow'),
+        left_hand=hand_centre_positions(clip, 'left', positions),
+        right_hand=hand_centre_positions(clip, 'right', positions),
+    )
+
+
+def retarget_clip(
+    clip: BvhClip, limits: JointLimits, frame_time: float | None = None
+) -> RetargetedMotion:
+    """Retarget a whole clip onto the model.
+
+    Args:
+        clip: the parsed BVH clip.
+        limits: the model's joint limits.
+        frame_time: seconds per frame; None uses the clip's ``Frame Time``.
+
+    Raises:
+        ValueError: the skeleton lacks a needed joint, or the clip has no frames.
+
+    """
+    if clip.frame_count == 0:
+        raise ValueError('the BVH clip has no frames')
+    step = clip.frame_time if frame_time is None else frame_time
+    if not np.isfinite(step) or step <= 0.0:
+        raise ValueError(f'frame time must be positive, got {step!r}')
+    left, right = retarget_arms(subject_arms_from_clip(clip), limits)
+    times = np.arange(clip.frame_count, dtype=np.float64) * float(step)
+    return RetargetedMotion(times, left, right)
+
+
+def model_directions(
+    dimensions: BodyDimensions, angles: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Canonical body-frame unit directions of the model's upper arm and forearm."""
+    pose = arm_forward_kinematics(dimensions, 'left', angles)
+    return _unit(pose.elbow - pose.shoulder), _unit(pose.hand - pose.elbow)
