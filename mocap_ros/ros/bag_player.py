@@ -1,0 +1,245 @@
+"""Replaying the non-image topics of a rosbag2 (3D points, ground truth) with their timing.
+
+Messages are published serialized, exactly as recorded, at the pace of their bag timestamps
+(scaled by ``rate``), so header stamps stay the original capture stamps. With ``loop``, every
+pass after the first shifts the header stamps by a whole number of bag lengths, so that
+downstream nodes see stamps that keep increasing. Image topics are replayed by
+``stereo_driver`` (``source:=bag``), not here.
+
+Run by ``mocap_graph --source bag``; also ``python -m mocap_ros.ros.bag_player BAG TOPIC...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import SignalHandlerOptions
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability
+
+from mocap_ros.ros.recorder import matches, message_class
+from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+#: Longest the player waits for the subscribers it was told to wait for.
+WAIT_SUBSCRIBERS_S = 10.0
+#: Pause after the subscribers matched (reliable handshakes) and after the last message.
+SETTLE_S = 0.3
+
+
+class BagError(ValueError):
+    """The bag is missing, unreadable, or lacks what was asked for."""
+
+
+def open_bag(path: Path) -> AnyReader:
+    """Open a rosbag2 directory (or the ``.mcap`` file inside one) for reading.
+
+    Raises:
+        BagError: missing, not a rosbag2, or corrupt; the message is one line.
+
+    """
+    path = Path(path)
+    if path.is_file() and (path.parent / 'metadata.yaml').is_file():
+        path = path.parent
+    if not path.exists():
+        raise BagError(f'bag {path} does not exist')
+    if path.is_file():
+        raise BagError(f'{path} is a file; give the rosbag2 directory (with metadata.yaml)')
+    reader = AnyReader([path])
+    try:
+        reader.open()
+    except Exception as exc:  # rosbags raises several unrelated types for a bad bag
+        first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise BagError(f'cannot read bag {path}: {first_line}') from exc
+    return reader
+
+
+def bag_topics(path: Path) -> dict[str, str]:
+    """Topic -> type name of a bag (reads only its metadata and summary).
+
+    Raises:
+        BagError: see :func:`open_bag`.
+
+    """
+    reader = open_bag(path)
+    try:
+        return {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        reader.close()
+
+
+def _offered_latched(connection: Connection) -> bool:
+    ext = connection.ext
+    if not isinstance(ext, ConnectionExtRosbag2):
+        return False
+    profiles = ext.offered_qos_profiles
+    return bool(profiles) and all(p.durability == QosDurability.TRANSIENT_LOCAL for p in profiles)
+
+
+def replay_qos(latched: bool) -> QoSProfile:
+    """Reliable publishers (they match reliable and best-effort subscribers alike)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1 if latched else 100,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def shift_header_stamp(data: bytes, msg_type: Any, offset_ns: int) -> bytes:
+    """Return the serialized message with its ``header.stamp`` moved by ``offset_ns``."""
+    if offset_ns == 0 or not hasattr(msg_type, 'get_fields_and_field_types') or \
+            'header' not in msg_type.get_fields_and_field_types():
+        return data
+    msg = deserialize_message(data, msg_type)
+    msg.header.stamp = ns_to_stamp(stamp_to_ns(msg.header.stamp) + offset_ns)
+    return bytes(serialize_message(msg))
+
+
+@dataclass
+class _Track:
+    publisher: Publisher
+    msg_type: Any
+
+
+class BagPlayer:
+    """Publishes the selected topics of one bag.
+
+    Args:
+        node: node to create the publishers on.
+        path: bag directory.
+        patterns: topic names or fnmatch patterns to replay.
+
+    Raises:
+        BagError: unreadable bag, or none of its topics matches.
+
+    """
+
+    def __init__(self, node: Node, path: Path, patterns: Sequence[str]) -> None:
+        self._reader = open_bag(path)
+        self._connections = [c for c in self._reader.connections if matches(c.topic, patterns)]
+        if not self._connections:
+            self._reader.close()
+            raise BagError(f'bag {path} has none of the topics {", ".join(patterns)}')
+        self._tracks: dict[str, _Track] = {}
+        for connection in self._connections:
+            if connection.topic in self._tracks:
+                continue
+            msg_type = message_class(connection.msgtype)
+            self._tracks[connection.topic] = _Track(
+                node.create_publisher(msg_type, connection.topic,
+                                      replay_qos(_offered_latched(connection))),
+                msg_type,
+            )
+        self.published = 0
+
+    @property
+    def topics(self) -> list[str]:
+        """Topics this player publishes."""
+        return sorted(self._tracks)
+
+    def wait_for_subscribers(self, topics: Sequence[str], stop: threading.Event,
+                             timeout: float = WAIT_SUBSCRIBERS_S) -> list[str]:
+        """Wait until each of ``topics`` (that we publish) has a subscriber; return the rest."""
+        wanted = [t for t in topics if t in self._tracks]
+        deadline = time.monotonic() + timeout
+        while not stop.is_set() and time.monotonic() < deadline:
+            if all(self._tracks[t].publisher.get_subscription_count() for t in wanted):
+                time.sleep(SETTLE_S)
+                return []
+            time.sleep(0.05)
+        return [t for t in wanted if self._tracks[t].publisher.get_subscription_count() == 0]
+
+    def _messages(self) -> Iterator[tuple[str, int, bytes]]:
+        for connection, timestamp, data in self._reader.messages(connections=self._connections):
+            yield connection.topic, timestamp, bytes(data)
+
+    def play(self, stop: threading.Event, rate: float = 1.0, loop: bool = False) -> None:
+        """Publish until the bag ends (or forever with ``loop``) or ``stop`` is set."""
+        if not rate > 0.0:
+            raise BagError(f'rate must be positive, got {rate}')
+        start_ns = self._reader.start_time
+        span_ns = max(self._reader.end_time - start_ns, 0)
+        period_ns = 33_333_333  # one frame at 30 fps between the end of a pass and the next
+        wall_start = time.monotonic()
+        passes = 0
+        while not stop.is_set():
+            offset_ns = passes * (span_ns + period_ns)
+            for topic, timestamp, data in self._messages():
+                due = wall_start + (offset_ns + timestamp - start_ns) / 1e9 / rate
+                while not stop.is_set() and (delay := due - time.monotonic()) > 0:
+                    stop.wait(min(delay, 0.1))
+                if stop.is_set():
+                    return
+                track = self._tracks[topic]
+                track.publisher.publish(shift_header_stamp(data, track.msg_type, offset_ns))
+                self.published += 1
+            passes += 1
+            if not loop:
+                return
+
+    def close(self) -> None:
+        """Close the bag."""
+        self._reader.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Replay until the bag ends (exit 0), or SIGINT/SIGTERM."""
+    parser = argparse.ArgumentParser(
+        prog='python -m mocap_ros.ros.bag_player',
+        description='Replay non-image topics of a rosbag2 with their original timing.',
+    )
+    parser.add_argument('bag', type=Path)
+    parser.add_argument('topics', nargs='+', help='topic names or fnmatch patterns')
+    parser.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
+    parser.add_argument('--loop', action='store_true', help='start over at the end')
+    parser.add_argument('--wait-for', action='append', default=[], metavar='TOPIC',
+                        help='before playing, wait until TOPIC has a subscriber')
+    parser.add_argument('--node-name', default='mocap_bag_player')
+    args = parser.parse_args(argv)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = Node(args.node_name)
+    player: BagPlayer | None = None
+    try:
+        player = BagPlayer(node, args.bag, args.topics)
+        missing = player.wait_for_subscribers(args.wait_for, stop)
+        if missing:
+            print(f'warning: no subscriber on {", ".join(missing)}; playing anyway', flush=True)
+        print(f'playing {", ".join(player.topics)} from {args.bag}', flush=True)
+        player.play(stop, rate=args.rate, loop=args.loop)
+        if not stop.is_set():
+            stop.wait(SETTLE_S)  # let reliable deliveries of the last messages complete
+        print(f'published {player.published} messages', flush=True)
+    except BagError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if player is not None:
+            player.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,480 @@
+"""``mocap_graph``: run the motion-capture graph, one process per node.
+
+Starts the nodes with their parameters from ``config/``, prefixes and forwards their logs,
+waits until each is visible in the ROS graph, prints the rate and latency of
+``/upper_body/joint_states`` about once a second, and stops everything cleanly on Ctrl-C,
+SIGTERM or ``--duration``. Also ``ros2 run mocap_ros graph``.
+
+Exit status: 0 after a requested stop (signal, ``--duration``, end of a bag), 1 when a node
+died (``--on-failure stop``) or did not come up, 2 for a usage mistake.
+
+Failure policy: ``--on-failure stop`` is the default, because an ad-hoc run or a test wants
+to hear about a crash rather than have it hidden; a long unattended run next to a robot wants
+``--on-failure restart`` (the dead node is restarted at once, then with back-off).
+
+Network: by default the children and this process discover peers on localhost only
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) on the domain ``--domain-id`` (else the
+caller's ``ROS_DOMAIN_ID``). ``--network`` opens discovery to the subnet
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``); to reach a robot without multicast, also export
+``ROS_STATIC_PEERS=<robot ip>[;<ip>...]``. This process opens no socket of its own beyond the
+DDS participant of its probe node.
+
+Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera host and
+``--split body`` (attention, model_scaler, pose_generator) on the other, both with
+``--network`` and the same ``--domain-id``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import shutil
+import signal
+import statistics
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import yaml
+
+from mocap_ros.config_paths import config_path
+from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
+from mocap_ros.tools import graph_spec as gs
+
+DEFAULT_DEMO_DURATION_S = 20.0
+STATS_PERIOD_S = 1.0
+#: A latency above this means the stamps are not live (a bag replayed with its stamps).
+LIVE_LATENCY_LIMIT_S = 10.0
+
+
+class UsageError(ValueError):
+    """A mistake in the command line or its files: one line, exit status 2."""
+
+
+# -- command line -------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser (kept separate so that later options slot in)."""
+    parser = argparse.ArgumentParser(
+        prog='mocap_graph',
+        description='Run the mocap graph: one process per node, logs prefixed, clean stop.',
+        epilog='Exit status: 0 clean stop, 1 a node died or did not come up, 2 usage error.',
+    )
+    src = parser.add_argument_group('source (parameters of stereo_driver)')
+    src.add_argument('--source', choices=gs.SOURCES, default='synthetic',
+                     help='where frames come from (default: the built-in synthetic scene)')
+    src.add_argument('--bag', type=Path, help='rosbag2 directory for --source bag')
+    src.add_argument('--video', type=Path, help='video file for --source video')
+    src.add_argument('--images', type=Path, help='folder of left/right pairs for --source images')
+    src.add_argument('--gesture', help='built-in gesture of the synthetic scene')
+    src.add_argument('--rate', type=float, help='replay speed factor of a bag or video')
+    src.add_argument('--fps', type=float, help='frame rate of the synthetic scene or camera')
+    src.add_argument('--loop', action='store_true', help='start a bag or video over at its end')
+
+    sel = parser.add_argument_group('which nodes')
+    sel.add_argument('--nodes', help=f'comma-separated subset of: {",".join(gs.NODE_NAMES)}')
+    sel.add_argument('--split', choices=sorted(gs.SPLITS),
+                     help='half of a graph across two hosts: camera = '
+                          f'{"+".join(gs.SPLITS["camera"])}, body = {"+".join(gs.SPLITS["body"])}')
+    sel.add_argument('--params-file', action='append', default=[], type=Path,
+                     help='extra ROS parameter file given to every node after its own config '
+                          '(repeatable; sections name nodes or use /**)')
+    sel.add_argument('--config-dir', type=Path,
+                     help='take <node>.yaml from this folder instead of the package config/')
+    sel.add_argument('--node-package', default='mocap_ros.nodes',
+                     help='package of the node modules (to run substitutes; default %(default)s)')
+
+    run = parser.add_argument_group('running')
+    run.add_argument('--duration', type=float, help='stop after this many seconds')
+    run.add_argument('--on-failure', choices=('stop', 'restart'), default='stop',
+                     help='when a node dies: stop all and exit 1 (default), or restart it')
+    run.add_argument('--startup-timeout', type=float, default=30.0,
+                     help='seconds each node may take to come up (default %(default)s)')
+    run.add_argument('--stop-timeout', type=float, default=5.0,
+                     help='seconds a node may take to exit after SIGINT before SIGKILL')
+    run.add_argument('--quiet', action='store_true', help='no live fps/latency lines')
+
+    net = parser.add_argument_group('network')
+    net.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID of the graph (0-232)')
+    net.add_argument('--network', action='store_true',
+                     help='discover peers on the subnet, not only localhost '
+                          '(also see ROS_STATIC_PEERS)')
+
+    rec = parser.add_argument_group('recording')
+    rec.add_argument('--record', type=Path, metavar='OUT',
+                     help='record the graph topics into the rosbag2 (MCAP) directory OUT')
+    rec.add_argument('--record-images', action='store_true',
+                     help='also record the image topics (large)')
+
+    parser.add_argument('--demo', type=Path, metavar='OUTDIR',
+                        help='the main job: run the synthetic graph, record into OUTDIR/run')
+    return parser
+
+
+@dataclass
+class Plan:
+    """What a run starts: the children, their environment, and what to tell the user."""
+
+    processes: list[ProcessSpec]
+    env: dict[str, str]
+    notes: list[str] = field(default_factory=list)
+
+
+def _read_node_params(path: Path, name: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        params = data[name]['ros__parameters']
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise UsageError(f'cannot read the parameters of {name} from {path}: {exc}') from exc
+    return dict(params) if isinstance(params, dict) else {}
+
+
+def _ros_value(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return str(value)
+
+
+def _source_params(args: argparse.Namespace, bag_images: bool) -> dict[str, object]:
+    params: dict[str, object] = {'source': args.source}
+    optional = {
+        'bag_path': args.bag if bag_images else None,
+        'video_path': args.video,
+        'images_path': args.images,
+        'gesture': args.gesture,
+        'rate': args.rate,
+        'fps': args.fps,
+        'loop': True if args.loop else None,
+    }
+    params.update({k: (str(v) if isinstance(v, Path) else v)
+                   for k, v in optional.items() if v is not None})
+    return params
+
+
+def _select_nodes(args: argparse.Namespace, bag: dict[str, str] | None) -> tuple[str, ...]:
+    if args.nodes and args.split:
+        raise UsageError('give either --nodes or --split, not both')
+    if args.nodes:
+        try:
+            return gs.parse_node_list(args.nodes)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from exc
+    if args.split:
+        return gs.SPLITS[args.split]
+    if bag is not None and gs.bag_holds_points(bag):
+        return gs.POINTS_CONSUMERS
+    return gs.NODE_NAMES
+
+
+def _check_source(args: argparse.Namespace) -> dict[str, str] | None:
+    needs = {'bag': args.bag, 'video': args.video, 'images': args.images}
+    if args.source in needs and needs[args.source] is None:
+        raise UsageError(f'--source {args.source} needs --{args.source} PATH')
+    if args.source != 'bag':
+        return None
+    from mocap_ros.ros.bag_player import BagError, bag_topics
+
+    try:
+        topics = bag_topics(args.bag)
+    except BagError as exc:
+        raise UsageError(str(exc)) from exc
+    if not (gs.bag_holds_points(topics) or gs.bag_holds_images(topics)):
+        raise UsageError(f'bag {args.bag} holds neither /mocap/* points nor stereo images')
+    return topics
+
+
+def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object]) -> ProcessSpec:
+    module = f'{args.node_package}.{name}'
+    if importlib.util.find_spec(args.node_package) is None or \
+            importlib.util.find_spec(module) is None:
+        raise UsageError(f'node module {module} is not installed')
+    spec = gs.node_spec(name)
+    config = (args.config_dir / spec.config_file) if args.config_dir else \
+        config_path(spec.config_file)
+    if not config.is_file():
+        raise UsageError(f'{config} not found (parameters of {name})')
+    declared = _read_node_params(config, name)
+    unknown = [key for key in extra if key not in declared]
+    if unknown:
+        raise UsageError(f'{name} has no parameter {", ".join(unknown)} in {config}')
+    argv = [sys.executable, '-m', module, '--ros-args', '-r', f'__node:={name}',
+            '--params-file', str(config)]
+    for path in args.params_file:
+        argv += ['--params-file', str(path)]
+    for key, value in extra.items():
+        argv += ['-p', f'{key}:={_ros_value(value)}']
+    is_source = name == 'stereo_driver'
+    finite = is_source and args.source in ('bag', 'video', 'images') and not args.loop
+    return ProcessSpec(name, tuple(argv), node_name=name, stage=2 if is_source else 1,
+                       finite=finite)
+
+
+def plan_run(args: argparse.Namespace) -> Plan:
+    """Turn the options into the processes to run.
+
+    Raises:
+        UsageError: a mistake in the options or the files they name.
+
+    """
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise UsageError(f'--domain-id must be within 0..232, got {args.domain_id}')
+    for path in args.params_file:
+        if not path.is_file():
+            raise UsageError(f'parameter file {path} not found')
+    bag = _check_source(args)
+    names = _select_nodes(args, bag)
+    notes: list[str] = []
+    processes: list[ProcessSpec] = []
+    bag_images = bag is not None and 'stereo_driver' in names
+    for name in names:
+        extra = _source_params(args, bag_images) if name == 'stereo_driver' else {}
+        processes.append(_node_process(args, name, extra))
+    if bag is not None:
+        replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
+        from mocap_ros.ros.recorder import matches
+
+        present = [t for t in bag if matches(t, replay)]
+        if present:
+            processes.append(_player_process(args, present, names))
+    if args.record is not None:
+        processes.insert(0, _recorder_process(args))
+    missing = gs.missing_inputs(names)
+    if bag is not None:
+        missing = [t for t in missing if t not in bag]
+    if missing:
+        notes.append('expecting from elsewhere (another host or source): ' + ', '.join(missing))
+    env = child_env(domain_id=args.domain_id, network=args.network)
+    return Plan(processes, env, notes)
+
+
+def _player_process(args: argparse.Namespace, topics: list[str],
+                    names: Sequence[str]) -> ProcessSpec:
+    argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag), *topics]
+    if args.rate is not None:
+        argv += ['--rate', str(args.rate)]
+    if args.loop:
+        argv.append('--loop')
+    consumed = {t for n in names for t in gs.node_spec(n).subscribes}
+    for topic in topics:
+        if topic in consumed or args.record is not None:
+            argv += ['--wait-for', topic]
+    return ProcessSpec('bag_player', tuple(argv), node_name='mocap_bag_player', stage=2,
+                       finite=not args.loop)
+
+
+def _recorder_process(args: argparse.Namespace) -> ProcessSpec:
+    out: Path = args.record
+    if out.exists():
+        raise UsageError(f'{out} exists already; choose a new name for --record')
+    topics = list(gs.RECORD_TOPICS)
+    if args.record_images:
+        topics += gs.RECORD_IMAGE_TOPICS
+    argv = [sys.executable, '-m', 'mocap_ros.ros.recorder', str(out), *topics]
+    for topic in topics:
+        if topic in gs.TOPIC_TYPES:
+            argv += ['--type', f'{topic}={gs.TOPIC_TYPES[topic]}']
+        if topic in gs.LATCHED_TOPICS:
+            argv += ['--latched', topic]
+    return ProcessSpec('recorder', tuple(argv), node_name='mocap_recorder', stage=0,
+                       restartable=False)
+
+
+# -- live statistics ----------------------------------------------------------------------
+
+
+class JointStateProbe:
+    """Counts ``/upper_body/joint_states`` arrivals and their latency from the capture stamp."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._window: list[tuple[float, float]] = []  # (arrival monotonic, latency s)
+        self.latencies: deque[float] = deque(maxlen=100_000)
+        self.count = 0
+        self.first: float | None = None
+        self.last: float | None = None
+
+    def add(self, stamp_ns: int, received_ns: int) -> None:
+        """Record one message."""
+        now = time.monotonic()
+        latency = (received_ns - stamp_ns) / 1e9
+        with self._lock:
+            self._window.append((now, latency))
+            self.latencies.append(latency)
+            self.count += 1
+            self.first = self.first if self.first is not None else now
+            self.last = now
+
+    def window(self) -> list[float]:
+        """Latencies that arrived since the last call."""
+        with self._lock:
+            out, self._window = [lat for _, lat in self._window], []
+        return out
+
+
+def describe_latency(latencies: Sequence[float]) -> str:
+    """``p50 4.1 ms p95 7.9 ms``, or why there is no meaningful latency."""
+    if not latencies:
+        return 'no latency'
+    ordered = sorted(latencies)
+    p50 = ordered[len(ordered) // 2]
+    p95 = ordered[min(len(ordered) - 1, int(0.95 * len(ordered)))]
+    if abs(p50) > LIVE_LATENCY_LIMIT_S:
+        return 'latency n/a (stamps are not live, e.g. a replayed bag)'
+    return f'latency p50 {p50 * 1e3:.1f} ms p95 {p95 * 1e3:.1f} ms'
+
+
+class GraphProbe:
+    """The graph process's own node: node visibility and the joint-state statistics."""
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import JointState
+
+        from mocap_ros.ros.qos import RESULT_QOS
+        from mocap_ros.ros.stamps import stamp_to_ns
+
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        self._rclpy = rclpy
+        self.node = rclpy.create_node(name)
+        self.stats = JointStateProbe()
+
+        def on_joint_state(msg: JointState, info: dict[str, Any]) -> None:
+            received = int(info.get('received_timestamp') or time.time_ns())
+            self.stats.add(stamp_to_ns(msg.header.stamp), received)
+
+        self.node.create_subscription(JointState, '/upper_body/joint_states', on_joint_state,
+                                      RESULT_QOS)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='probe', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except Exception:
+            pass
+
+    def is_up(self, node_name: str) -> bool:
+        """Whether a node of that name is visible in the graph."""
+        try:
+            return node_name in self.node.get_node_names()
+        except Exception:
+            return False
+
+    def close(self) -> None:
+        """Stop spinning and shut rclpy down."""
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown()
+        self._thread.join(timeout=1.0)
+
+
+def _report_loop(supervisor: Supervisor, probe: GraphProbe, done: threading.Event) -> None:
+    seen = False
+    while not done.wait(STATS_PERIOD_S):
+        latencies = probe.stats.window()
+        if latencies:
+            seen = True
+            supervisor.say(f'joint_states {len(latencies) / STATS_PERIOD_S:.1f} fps, '
+                           f'{describe_latency(latencies)}')
+        elif seen:
+            supervisor.say('joint_states: none in the last second')
+
+
+def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome: Any) -> None:
+    stats = probe.stats
+    elapsed = time.monotonic() - started
+    parts = [f'ran {elapsed:.1f} s, {outcome.message}']
+    if stats.count:
+        span = (stats.last or 0.0) - (stats.first or 0.0)
+        rate = (stats.count - 1) / span if span > 0 else 0.0
+        parts.append(f'joint_states: {stats.count} messages, {rate:.1f} fps, '
+                     f'{describe_latency(list(stats.latencies))}')
+        lat = sorted(stats.latencies)
+        if abs(statistics.median(lat)) < LIVE_LATENCY_LIMIT_S:
+            parts[-1] += f' p99 {lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3:.1f} ms'
+    else:
+        parts.append('joint_states: none received')
+    restarted = {k: v for k, v in outcome.restarts.items() if v}
+    if restarted:
+        parts.append('restarts: ' + ', '.join(f'{k} {v}' for k, v in restarted.items()))
+    if outcome.killed:
+        parts.append('killed after the stop timeout: ' + ', '.join(outcome.killed))
+    supervisor.say('summary: ' + '; '.join(parts))
+
+
+# -- main ---------------------------------------------------------------------------------
+
+
+def _apply_demo(args: argparse.Namespace) -> None:
+    """For now the demo is the synthetic graph recorded into OUTDIR/run (a later step renders)."""
+    outdir: Path = args.demo
+    outdir.mkdir(parents=True, exist_ok=True)
+    run = outdir / 'run'
+    if (run / 'metadata.yaml').is_file():
+        shutil.rmtree(run)  # a previous demo's recording: the demo always starts fresh
+    args.record = args.record or run
+    if args.duration is None:
+        args.duration = DEFAULT_DEMO_DURATION_S
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the graph; return the exit status (see the module docstring)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.demo is not None:
+            _apply_demo(args)
+        plan = plan_run(args)
+    except (UsageError, OSError) as exc:
+        print(f'mocap_graph: error: {exc}', file=sys.stderr)
+        return 2
+    # This process's probe must see the same domain as the children.
+    os.environ.update(plan.env)
+    probe = GraphProbe(f'mocap_graph_{os.getpid()}')
+    supervisor = Supervisor(
+        plan.processes, env=plan.env, is_up=probe.is_up, on_failure=args.on_failure,
+        startup_timeout=args.startup_timeout, stop_timeout=args.stop_timeout,
+    )
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        supervisor.request_stop(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    for note in plan.notes:
+        supervisor.say(note)
+    supervisor.say(f'domain {plan.env.get("ROS_DOMAIN_ID", "0")}, discovery '
+                   f'{plan.env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}, on failure: {args.on_failure}')
+    done = threading.Event()
+    reporter = None
+    if not args.quiet:
+        reporter = threading.Thread(target=_report_loop, args=(supervisor, probe, done),
+                                    daemon=True)
+        reporter.start()
+    started = time.monotonic()
+    try:
+        outcome = supervisor.run(duration=args.duration)
+    finally:
+        done.set()
+        if reporter is not None:
+            reporter.join(timeout=2.0)
+    _summary(supervisor, probe, started, outcome)
+    probe.close()
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+    return outcome.exit_code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

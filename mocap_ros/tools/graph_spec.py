@@ -1,0 +1,201 @@
+"""The node table of the mocap graph: which node runs where, and what it needs and provides.
+
+Pure data and selection logic (no rclpy), so that ``mocap_graph`` can decide what to start
+before touching DDS, and tests can check the table without starting anything.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+HostRole = Literal['camera', 'body']
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph.
+
+    Attributes:
+        name: node name (also the console script, the config file stem and the log prefix).
+        module: Python module run as ``python -m <module>``.
+        role: the host it belongs to when the graph is split (camera host or body host).
+        subscribes: topics it needs.
+        publishes: topics it provides.
+
+    """
+
+    name: str
+    module: str
+    role: HostRole
+    subscribes: tuple[str, ...]
+    publishes: tuple[str, ...]
+
+    @property
+    def config_file(self) -> str:
+        """File name of its parameters under ``config/``."""
+        return f'{self.name}.yaml'
+
+
+_STEREO = (
+    '/stereo/left/image_raw',
+    '/stereo/right/image_raw',
+    '/stereo/left/camera_info',
+    '/stereo/right/camera_info',
+)
+_POINTS = ('/mocap/head', '/mocap/left_hand', '/mocap/right_hand')
+
+#: The graph in data-flow order (start order; upstream nodes are stopped first).
+NODES: tuple[NodeSpec, ...] = (
+    NodeSpec('stereo_driver', 'mocap_ros.nodes.stereo_driver', 'camera', (), _STEREO),
+    NodeSpec(
+        'disparity',
+        'mocap_ros.nodes.disparity',
+        'camera',
+        _STEREO,
+        ('/stereo/left/image_rect', '/stereo/disparity', '/stereo/confidence'),
+    ),
+    NodeSpec(
+        'attention',
+        'mocap_ros.nodes.attention',
+        'body',
+        ('/stereo/left/image_rect', '/stereo/disparity', '/stereo/confidence'),
+        (*_POINTS, '/mocap/attention/image'),
+    ),
+    NodeSpec('model_scaler', 'mocap_ros.nodes.model_scaler', 'body', ('/mocap/head',),
+             ('/mocap/model_scale',)),
+    NodeSpec(
+        'pose_generator',
+        'mocap_ros.nodes.pose_generator',
+        'body',
+        (*_POINTS, '/mocap/model_scale'),
+        (
+            '/upper_body/joint_states',
+            '/upper_body/root_pose',
+            '/upper_body/robot_description',
+            '/upper_body/markers',
+        ),
+    ),
+)
+
+NODE_NAMES: tuple[str, ...] = tuple(spec.name for spec in NODES)
+
+#: ``--split`` presets: the two halves of a graph across a camera host and a body host.
+SPLITS: dict[str, tuple[str, ...]] = {
+    role: tuple(spec.name for spec in NODES if spec.role == role) for role in ('camera', 'body')
+}
+
+#: Nodes that turn already-measured 3D points into joint states (a bag holding /mocap/*).
+POINTS_CONSUMERS: tuple[str, ...] = ('model_scaler', 'pose_generator')
+
+#: Sources of stereo_driver (its ``source`` parameter).
+SOURCES: tuple[str, ...] = ('synthetic', 'bag', 'camera', 'video', 'images')
+
+#: What ``--record`` records (``*`` matches within one level, as in ``fnmatch``).
+RECORD_TOPICS: tuple[str, ...] = (
+    '/stereo/left/camera_info',
+    '/stereo/right/camera_info',
+    '/mocap/head',
+    '/mocap/left_hand',
+    '/mocap/right_hand',
+    '/mocap/model_scale',
+    '/upper_body/joint_states',
+    '/upper_body/root_pose',
+    '/upper_body/robot_description',
+    '/ground_truth/*',
+    '/diagnostics',
+)
+
+#: Added by ``--record-images``.
+RECORD_IMAGE_TOPICS: tuple[str, ...] = (
+    '/stereo/left/image_raw',
+    '/stereo/right/image_raw',
+    '/stereo/left/image_rect',
+    '/stereo/disparity',
+    '/stereo/confidence',
+    '/mocap/attention/image',
+)
+
+#: Topics a bag player replays when the bag already holds the 3D points.
+REPLAY_TOPICS: tuple[str, ...] = ('/mocap/head', '/mocap/left_hand', '/mocap/right_hand',
+                                  '/ground_truth/*')
+
+
+def node_spec(name: str) -> NodeSpec:
+    """Return the spec of the node called ``name``.
+
+    Raises:
+        ValueError: no node has that name (the message lists the known ones).
+
+    """
+    for spec in NODES:
+        if spec.name == name:
+            return spec
+    raise ValueError(f'unknown node {name!r} (known: {", ".join(NODE_NAMES)})')
+
+
+def parse_node_list(text: str) -> tuple[str, ...]:
+    """Parse ``--nodes a,b,c`` into names in data-flow order, each once.
+
+    Raises:
+        ValueError: the list is empty or names an unknown node.
+
+    """
+    names = [part.strip() for part in text.split(',') if part.strip()]
+    if not names:
+        raise ValueError('--nodes needs at least one node name')
+    for name in names:
+        node_spec(name)
+    return order_nodes(names)
+
+
+def order_nodes(names: Iterable[str]) -> tuple[str, ...]:
+    """Return ``names`` in data-flow order without duplicates."""
+    wanted = set(names)
+    return tuple(name for name in NODE_NAMES if name in wanted)
+
+
+def bag_holds_points(topics: Iterable[str]) -> bool:
+    """Whether a bag's topics include the 3D head point (so the vision front end is not needed)."""
+    return '/mocap/head' in set(topics)
+
+
+def bag_holds_images(topics: Iterable[str]) -> bool:
+    """Whether a bag's topics include both raw stereo image streams."""
+    have = set(topics)
+    return {'/stereo/left/image_raw', '/stereo/right/image_raw'} <= have
+
+
+def missing_inputs(names: Sequence[str]) -> list[str]:
+    """Topics the selected nodes subscribe to that no selected node publishes.
+
+    A split graph expects those from the other host; the CLI prints them so the user knows.
+    """
+    selected = [node_spec(name) for name in names]
+    provided = {topic for spec in selected for topic in spec.publishes}
+    needed = [topic for spec in selected for topic in spec.subscribes]
+    return sorted({topic for topic in needed if topic not in provided})
+
+#: Types of the graph's fixed topics (INTERFACES.md), so a recorder can subscribe ahead.
+TOPIC_TYPES: dict[str, str] = {
+    '/stereo/left/image_raw': 'sensor_msgs/msg/Image',
+    '/stereo/right/image_raw': 'sensor_msgs/msg/Image',
+    '/stereo/left/camera_info': 'sensor_msgs/msg/CameraInfo',
+    '/stereo/right/camera_info': 'sensor_msgs/msg/CameraInfo',
+    '/stereo/left/image_rect': 'sensor_msgs/msg/Image',
+    '/stereo/disparity': 'stereo_msgs/msg/DisparityImage',
+    '/stereo/confidence': 'sensor_msgs/msg/Image',
+    '/mocap/head': 'geometry_msgs/msg/PointStamped',
+    '/mocap/left_hand': 'geometry_msgs/msg/PointStamped',
+    '/mocap/right_hand': 'geometry_msgs/msg/PointStamped',
+    '/mocap/attention/image': 'sensor_msgs/msg/Image',
+    '/mocap/model_scale': 'std_msgs/msg/Float64',
+    '/upper_body/joint_states': 'sensor_msgs/msg/JointState',
+    '/upper_body/root_pose': 'geometry_msgs/msg/PoseStamped',
+    '/upper_body/robot_description': 'std_msgs/msg/String',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
+#: Topics published transient-local (late subscribers get the last value).
+LATCHED_TOPICS: frozenset[str] = frozenset({'/mocap/model_scale', '/upper_body/robot_description'})

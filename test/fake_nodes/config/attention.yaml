@@ -1,0 +1,3 @@
+attention:
+  ros__parameters:
+    fail_at_start: false

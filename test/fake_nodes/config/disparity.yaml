@@ -1,0 +1,3 @@
+disparity:
+  ros__parameters:
+    fail_at_start: false

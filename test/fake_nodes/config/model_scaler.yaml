@@ -1,0 +1,3 @@
+model_scaler:
+  ros__parameters:
+    fail_at_start: false

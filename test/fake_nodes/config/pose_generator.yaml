@@ -1,0 +1,3 @@
+pose_generator:
+  ros__parameters:
+    fail_at_start: false

@@ -1,0 +1,6 @@
+"""Stand-in disparity (see fake_nodes/_common.py)."""
+
+from fake_nodes._common import main
+
+if __name__ == '__main__':
+    main('disparity')

@@ -1,0 +1,6 @@
+"""Stand-in stereo_driver (see fake_nodes/_common.py)."""
+
+from fake_nodes._common import main
+
+if __name__ == '__main__':
+    main('stereo_driver')

@@ -1,0 +1,373 @@
+"""mocap_graph: start-up, log forwarding, clean stops, failure policies, node subsets, bag replay.
+
+Most tests run the graph over the stand-in nodes of test/fake_nodes (same topics and types as
+the real graph, no computation), so that the orchestration is tested on its own; the last test
+runs the real nodes once they are installed.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
+from mocap_ros.tools import graph_spec as gs
+from mocap_ros.tools.graph import main as graph_main
+
+REPO = Path(__file__).resolve().parent.parent
+FAKE_CONFIG = REPO / 'test' / 'fake_nodes' / 'config'
+FAKE = ['--node-package', 'fake_nodes', '--config-dir', str(FAKE_CONFIG)]
+
+
+class Graph:
+    """``mocap_graph`` in a subprocess, its merged output collected line by line."""
+
+    def __init__(self, *args: str, fake: bool = True) -> None:
+        env = {**os.environ, 'PYTHONUNBUFFERED': '1',
+               'PYTHONPATH': os.pathsep.join([str(REPO / 'test'), os.environ.get('PYTHONPATH', '')])}
+        cmd = [sys.executable, '-m', 'mocap_ros.tools.graph', *(FAKE if fake else []), *args]
+        self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip('\n'))
+
+    @property
+    def text(self) -> str:
+        return '\n'.join(self.lines)
+
+    def wait_for(self, pattern: str, timeout: float = 60.0, start: int = 0) -> re.Match[str]:
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in self.lines[start:]:
+                match = regex.search(line)
+                if match:
+                    return match
+            if self.proc.poll() is not None and not self._reader.is_alive():
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'no line matching {pattern!r}; output:\n{self.text}')
+
+    def pid_of(self, name: str) -> int:
+        matches = re.findall(rf'\[graph\] started {name} \(pid (\d+)\)', self.text)
+        assert matches, self.text
+        return int(matches[-1])
+
+    def wait(self, timeout: float = 60.0) -> int:
+        try:
+            code = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise AssertionError(f'graph did not exit; output:\n{self.text}') from None
+        self._reader.join(timeout=5.0)
+        return code
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            self.wait()
+
+
+@pytest.fixture
+def graph_factory():
+    graphs: list[Graph] = []
+
+    def make(*args: str, fake: bool = True) -> Graph:
+        graph = Graph(*args, fake=fake)
+        graphs.append(graph)
+        return graph
+
+    yield make
+    for graph in graphs:
+        graph.close()
+
+
+# -- no DDS -------------------------------------------------------------------------------
+
+
+def test_node_table_is_consistent() -> None:
+    assert set(gs.SPLITS['camera']) | set(gs.SPLITS['body']) == set(gs.NODE_NAMES)
+    assert not set(gs.SPLITS['camera']) & set(gs.SPLITS['body'])
+    assert gs.missing_inputs(gs.NODE_NAMES) == []
+    assert gs.missing_inputs(gs.SPLITS['body']) == ['/stereo/confidence', '/stereo/disparity',
+                                                     '/stereo/left/image_rect']
+    assert gs.parse_node_list('pose_generator, stereo_driver,pose_generator') == (
+        'stereo_driver', 'pose_generator')
+    with pytest.raises(ValueError, match='unknown node'):
+        gs.parse_node_list('stereo_driver,bogus')
+    for topic in gs.RECORD_TOPICS + gs.RECORD_IMAGE_TOPICS:
+        assert '*' in topic or topic in gs.TOPIC_TYPES, topic
+
+
+def test_child_env_is_localhost_unless_network() -> None:
+    base = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '3'}
+    env = child_env(base, domain_id=42)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert env['ROS_DOMAIN_ID'] == '42'
+    assert child_env({}, network=True)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert child_env(base, network=True)['ROS_DOMAIN_ID'] == '3'
+
+
+@pytest.mark.parametrize(
+    ('args', 'message'),
+    [
+        (['--nodes', 'stereo_driver,bogus'], 'unknown node'),
+        (['--source', 'bag'], 'needs --bag'),
+        (['--source', 'bag', '--bag', '/nonexistent/bag'], 'does not exist'),
+        (['--nodes', 'disparity', '--split', 'body'], 'either --nodes or --split'),
+        (['--domain-id', '999'], 'within 0..232'),
+        (['--params-file', '/nonexistent.yaml'], 'not found'),
+        (['--node-package', 'no_such_package'], 'is not installed'),
+    ],
+)
+def test_usage_errors_are_one_line(args: list[str], message: str, capsys) -> None:
+    assert graph_main([*FAKE, *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
+    assert 'Traceback' not in err
+
+
+def test_record_target_must_not_exist(tmp_path: Path, capsys) -> None:
+    sys.path.insert(0, str(REPO / 'test'))
+    try:
+        assert graph_main([*FAKE, '--record', str(tmp_path)]) == 2
+    finally:
+        sys.path.remove(str(REPO / 'test'))
+    assert 'exists already' in capsys.readouterr().err
+
+
+def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
+    spec = ProcessSpec('crasher', (sys.executable, "-c", "import sys, time; time.sleep(0.3); sys.exit(3)"))
+    lines: list[str] = []
+
+    class Sink:
+        def write(self, text: str) -> None:
+            lines.append(text)
+
+        def flush(self) -> None:
+            pass
+
+    sink = Sink()
+    supervisor = Supervisor([spec], env=dict(os.environ), is_up=lambda name: True,
+                            on_failure='restart', out=sink, err=sink)  # type: ignore[arg-type]
+    # Started, it counts as up; then it dies again and again until the supervisor gives up.
+    outcome = supervisor.run(duration=60.0)
+    assert outcome.reason == 'node_died'
+    assert outcome.exit_code == 1
+    assert outcome.restarts['crasher'] == 4
+    assert 'gave up' in outcome.message
+
+
+def test_supervisor_stop_policy_reports_the_dead_child() -> None:
+    specs = [
+        ProcessSpec('sleeper', (sys.executable, '-c', 'import time; time.sleep(60)')),
+        ProcessSpec('crasher', (sys.executable, '-c', 'import time; time.sleep(0.5); exit(4)')),
+    ]
+    supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
+                            stop_timeout=2.0)
+    outcome = supervisor.run(duration=60.0)
+    assert (outcome.reason, outcome.failed, outcome.exit_code) == ('node_died', 'crasher', 1)
+    assert 'exited with status 4' in outcome.message
+    assert supervisor.pid('sleeper') is None  # stopped with the rest
+
+
+# -- over DDS, stand-in nodes ----------------------------------------------------------------
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_graph_comes_up_forwards_logs_and_stops_cleanly(graph_factory, sig) -> None:
+    graph = graph_factory()
+    graph.wait_for(r'\[graph\] all nodes up: stereo_driver, disparity, attention, '
+                   r'model_scaler, pose_generator')
+    graph.wait_for(r'\[graph\] joint_states \d+\.\d fps, latency p50')
+    pids = [graph.pid_of(name) for name in gs.NODE_NAMES]
+    graph.proc.send_signal(sig)
+    assert graph.wait() == 0, graph.text
+    text = graph.text
+    for name in gs.NODE_NAMES:
+        assert f'[{name}] fake {name} stdout line' in text  # stdout forwarded
+        assert re.search(rf'\[{name}\] \[INFO\] .*fake {name} up', text)  # stderr forwarded
+    assert f'stopped by {sig.name}' in text
+    assert 'killed after the stop timeout' not in text
+    assert re.search(r'summary: .*joint_states: \d+ messages', text)
+    for pid in pids:
+        assert not Path(f'/proc/{pid}').exists() or _is_zombie(pid)
+
+
+def _is_zombie(pid: int) -> bool:
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().split()[2] == 'Z'
+    except OSError:
+        return True
+
+
+@pytest.mark.dds
+def test_graph_stops_nonzero_when_a_node_dies(graph_factory) -> None:
+    graph = graph_factory()
+    graph.wait_for(r'\[graph\] all nodes up')
+    os.kill(graph.pid_of('attention'), signal.SIGKILL)
+    assert graph.wait() == 1
+    assert '[graph] error: attention was killed by SIGKILL' in graph.text
+
+
+@pytest.mark.dds
+def test_graph_restarts_a_dead_node_and_joint_states_resume(graph_factory) -> None:
+    import rclpy
+    from ros_harness import spin_until
+    from sensor_msgs.msg import JointState
+
+    from mocap_ros.ros.qos import RESULT_QOS
+
+    graph = graph_factory('--on-failure', 'restart')
+    graph.wait_for(r'\[graph\] all nodes up')
+    rclpy.init()
+    try:
+        node = rclpy.create_node('restart_probe')
+        arrivals: list[float] = []
+        node.create_subscription(JointState, '/upper_body/joint_states',
+                                 lambda msg: arrivals.append(time.monotonic()), RESULT_QOS)
+        assert spin_until(node, lambda: len(arrivals) >= 10, timeout=30.0)
+        killed_at = time.monotonic()
+        os.kill(graph.pid_of('pose_generator'), signal.SIGKILL)
+        graph.wait_for(r'restarting pose_generator \(restart 1\)')
+        assert spin_until(node, lambda: any(t > killed_at + 0.2 for t in arrivals) and
+                          sum(t > killed_at for t in arrivals) >= 10, timeout=30.0), graph.text
+        resumed = next(t for t in arrivals if t > killed_at + 0.2)
+        print(f'joint states resumed {resumed - killed_at:.2f} s after the kill')
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert graph.proc.poll() is None  # still running under `restart`
+    graph.proc.send_signal(signal.SIGINT)
+    assert graph.wait() == 0
+    assert 'restarts: pose_generator 1' in graph.text
+
+
+@pytest.mark.dds
+def test_graph_fails_when_a_node_cannot_start(graph_factory, tmp_path: Path) -> None:
+    params = tmp_path / 'broken.yaml'
+    params.write_text('disparity:\n  ros__parameters:\n    fail_at_start: true\n')
+    graph = graph_factory('--params-file', str(params), '--on-failure', 'restart')
+    assert graph.wait() == 1
+    assert '[graph] error: disparity exited with status 1' in graph.text
+    assert '[disparity] error: disparity: fail_at_start is set' in graph.text
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize(
+    ('selection', 'expected', 'from_elsewhere'),
+    [
+        (['--nodes', 'model_scaler,pose_generator'], ['model_scaler', 'pose_generator'],
+         '/mocap/head, /mocap/left_hand, /mocap/right_hand'),
+        (['--split', 'camera'], ['stereo_driver', 'disparity'], None),
+        (['--split', 'body'], ['attention', 'model_scaler', 'pose_generator'],
+         '/stereo/confidence, /stereo/disparity, /stereo/left/image_rect'),
+    ],
+)
+def test_graph_runs_a_subset_of_nodes(graph_factory, selection, expected, from_elsewhere) -> None:
+    graph = graph_factory(*selection, '--duration', '1')
+    assert graph.wait() == 0, graph.text
+    started = re.findall(r'\[graph\] started (\w+) ', graph.text)
+    assert sorted(started) == sorted(expected)
+    if from_elsewhere:
+        assert f'expecting from elsewhere (another host or source): {from_elsewhere}' in graph.text
+    else:
+        assert 'expecting from elsewhere' not in graph.text
+
+
+@pytest.mark.dds
+def test_graph_stops_cleanly_at_the_end_of_a_finite_source(graph_factory, tmp_path) -> None:
+    params = tmp_path / 'short.yaml'
+    params.write_text('stereo_driver:\n  ros__parameters:\n    max_frames: 30\n')
+    # A video source ends: the driver exits 0, the graph stops with status 0.
+    video = tmp_path / 'clip.avi'
+    video.write_bytes(b'')
+    graph = graph_factory('--source', 'video', '--video', str(video), '--params-file', str(params))
+    assert graph.wait() == 0, graph.text
+    assert 'stereo_driver reached the end of its input' in graph.text
+
+
+def _points_bag(path: Path, frames: int) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    point_t = store.types['geometry_msgs/msg/PointStamped']
+    header_t = store.types['std_msgs/msg/Header']
+    time_t = store.types['builtin_interfaces/msg/Time']
+    vec_t = store.types['geometry_msgs/msg/Point']
+    start = 1_700_000_000_000_000_000
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        topics = ['/mocap/head', '/mocap/left_hand', '/mocap/right_hand', '/ground_truth/head']
+        conns = {t: writer.add_connection(t, 'geometry_msgs/msg/PointStamped', typestore=store)
+                 for t in topics}
+        for k in range(frames):
+            ns = start + k * 33_333_333
+            stamp = time_t(sec=ns // 10**9, nanosec=ns % 10**9)
+            msg = point_t(header=header_t(stamp=stamp, frame_id='left'),
+                          point=vec_t(x=0.0, y=-0.2, z=1.5))
+            data = store.serialize_cdr(msg, 'geometry_msgs/msg/PointStamped')
+            for topic in topics:
+                writer.write(conns[topic], ns, data)
+
+
+@pytest.mark.dds
+def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp_path) -> None:
+    from rosbags.highlevel import AnyReader
+
+    bag, out = tmp_path / 'points', tmp_path / 'out'
+    _points_bag(bag, frames=60)
+    graph = graph_factory('--source', 'bag', '--bag', str(bag), '--record', str(out))
+    assert graph.wait() == 0, graph.text
+    started = re.findall(r'\[graph\] started (\w+) ', graph.text)
+    assert started == ['recorder', 'model_scaler', 'pose_generator', 'bag_player']
+    assert 'bag_player reached the end of its input' in graph.text
+    with AnyReader([out]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        stamps = sorted(
+            reader.deserialize(raw, c.msgtype).header.stamp.sec * 10**9
+            + reader.deserialize(raw, c.msgtype).header.stamp.nanosec
+            for c, _, raw in reader.messages()
+            if c.topic == '/upper_body/joint_states'
+        )
+    assert counts['/mocap/head'] == 60
+    assert counts['/ground_truth/head'] == 60
+    assert counts['/upper_body/joint_states'] == 60
+    assert stamps[0] == 1_700_000_000_000_000_000  # original stamps carried through
+
+
+# -- over DDS, the real nodes ----------------------------------------------------------------
+
+REAL_NODES_MISSING = [n for n in gs.NODE_NAMES
+                      if importlib.util.find_spec(f'mocap_ros.nodes.{n}') is None]
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+@pytest.mark.skipif(bool(REAL_NODES_MISSING),
+                    reason=f'real nodes not landed yet: {", ".join(REAL_NODES_MISSING)}')
+def test_real_graph_publishes_joint_states_and_stops_cleanly(graph_factory) -> None:
+    graph = graph_factory(fake=False)
+    graph.wait_for(r'\[graph\] all nodes up', timeout=90.0)
+    graph.wait_for(r'\[graph\] joint_states \d+\.\d fps', timeout=60.0)
+    graph.proc.send_signal(signal.SIGINT)
+    assert graph.wait() == 0, graph.text
+    assert 'killed after the stop timeout' not in graph.text
