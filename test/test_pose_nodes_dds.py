@@ -1,0 +1,193 @@
+"""pose_generator and model_scaler over real DDS, each in its own process.
+
+The test process publishes head and hand points of a person ``SCALE`` times the model height,
+in a camera optical frame, and receives the joint states, the root pose, the latched
+robot_description and the model scale. It checks the names and stamps (one JointState per head
+frame, stamps carried through), that a missing hand holds its arm, the scale estimate, and the
+URDF consistency: URDF forward kinematics with the received joint positions, placed at the
+received root pose, puts ``l_hand``/``r_hand`` on the published points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ros_harness import NodeProcess, spin_until
+from test_urdf import urdf_forward_kinematics
+
+from mocap_ros.core.body_model import JOINT_NAMES, arm_forward_kinematics, load_body_model
+from mocap_ros.core.root_estimator import RootEstimator
+
+pytestmark = pytest.mark.dds
+
+FRAME = 'stereo_left_optical'
+CAMERA_HEIGHT_M = 1.2
+SCALE = 1.1
+MODEL = load_body_model()
+DIMS = MODEL.scaled(SCALE).dimensions
+# Head centre of a standing person SCALE * 1.70 m tall, 2.2 m in front of a level camera.
+HEAD_HEIGHT = SCALE * (MODEL.dimensions.hip_height_standing + MODEL.dimensions.head_center[2])
+HEAD = np.array([0.15, CAMERA_HEIGHT_M - HEAD_HEIGHT, 2.2])
+START_NS = 1_700_000_000_000_000_000
+PERIOD_NS = 33_333_333
+
+
+def _hand_targets(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-frame hands of a comfortable random pose (forearms forward, away from the body)."""
+    root = RootEstimator().update(HEAD, DIMS)
+    points = []
+    for side in ('left', 'right'):
+        angles = np.array([rng.uniform(-0.9, -0.2), rng.uniform(0.1, 0.5),
+                           rng.uniform(-0.3, 0.3), rng.uniform(0.6, 1.4)])
+        points.append(root.to_camera(arm_forward_kinematics(DIMS, side, angles).hand))
+    return points[0], points[1]
+
+
+@pytest.fixture(scope='module')
+def ros():  # type: ignore[no-untyped-def]
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untyped-def]
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, PoseStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, String
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+    generator = NodeProcess('mocap_ros.nodes.pose_generator',
+                            ['-p', 'pairing_timeout_s:=0.05', '-p', 'markers_rate_hz:=5.0'])
+    scaler = NodeProcess('mocap_ros.nodes.model_scaler',
+                         ['-p', f'camera_height_m:={CAMERA_HEIGHT_M}', '-p', 'min_samples:=5',
+                          '-p', 'window:=20'])
+    with generator, scaler:
+        node = ros.create_node('pose_nodes_probe')
+        try:
+            pubs = {
+                name: node.create_publisher(PointStamped, f'/mocap/{name}', qos.RESULT_QOS)
+                for name in ('head', 'left_hand', 'right_hand')
+            }
+            joints: list[JointState] = []
+            roots: list[PoseStamped] = []
+            urdfs: list[str] = []
+            scales: list[float] = []
+            markers: list[MarkerArray] = []
+            diagnostics: list[DiagnosticArray] = []
+            node.create_subscription(MarkerArray, '/upper_body/markers', markers.append,
+                                     qos.RESULT_QOS)
+            node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append,
+                                     qos.RESULT_QOS)
+            node.create_subscription(JointState, '/upper_body/joint_states', joints.append,
+                                     qos.RESULT_QOS)
+            node.create_subscription(PoseStamped, '/upper_body/root_pose', roots.append,
+                                     qos.RESULT_QOS)
+            node.create_subscription(String, '/upper_body/robot_description',
+                                     lambda m: urdfs.append(m.data), qos.LATCHED_QOS)
+            node.create_subscription(Float64, '/mocap/model_scale',
+                                     lambda m: scales.append(m.data), qos.LATCHED_QOS)
+
+            ready = spin_until(
+                node,
+                lambda: pubs['head'].get_subscription_count() >= 2
+                and pubs['left_hand'].get_subscription_count() >= 1
+                and pubs['right_hand'].get_subscription_count() >= 1
+                and bool(urdfs),
+                timeout=30.0,
+            )
+            assert ready, f'nodes not up:\n{generator.output}\n{scaler.output}'
+            assert generator.alive() and scaler.alive()
+
+            def publish(name: str, stamp_ns: int, point: np.ndarray) -> None:
+                msg = PointStamped()
+                msg.header.stamp = ns_to_stamp(stamp_ns)
+                msg.header.frame_id = FRAME
+                msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+                pubs[name].publish(msg)
+
+            # Phase 1: head only, until the model scale reaches the pose generator.
+            sent_heads: list[int] = []
+            stamp = START_NS
+            for _ in range(10):
+                publish('head', stamp, HEAD)
+                sent_heads.append(stamp)
+                stamp += PERIOD_NS
+                spin_until(node, lambda: False, 0.03)
+            assert spin_until(node, lambda: bool(scales) and len(urdfs) >= 2, 15.0), (
+                f'no scale / second URDF: scales={scales} urdfs={len(urdfs)}'
+            )
+            assert scales[-1] == pytest.approx(SCALE, abs=1e-6)
+
+            # Phase 2: hands; every 4th frame lacks the right hand.
+            rng = np.random.default_rng(7)
+            inputs: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+            for k in range(24):
+                left, right = _hand_targets(rng)
+                publish('head', stamp, HEAD)
+                publish('left_hand', stamp, left)
+                missing = k % 4 == 3
+                if not missing:
+                    publish('right_hand', stamp, right)
+                inputs[stamp] = (left, None if missing else right)
+                sent_heads.append(stamp)
+                stamp += PERIOD_NS
+                spin_until(node, lambda: False, 0.03)
+            if not spin_until(node, lambda: len(joints) >= len(sent_heads), 15.0):
+                generator.stop()
+                pytest.fail(f'{len(joints)} joint states for {len(sent_heads)} head frames; '
+                            f'pose_generator log:\n{generator.output}')
+            spin_until(node, lambda: False, 0.3)  # nothing extra may arrive
+        finally:
+            node.destroy_node()
+
+    # One JointState per head frame, stamps carried through, in order.
+    received = [stamp_to_ns(m.header.stamp) for m in joints]
+    assert received == sent_heads
+    assert [stamp_to_ns(m.header.stamp) for m in roots] == sent_heads
+    for msg in joints:
+        assert list(msg.name) == list(JOINT_NAMES)
+        assert msg.header.frame_id == ''
+        assert len(msg.position) == 8 and np.all(np.isfinite(msg.position))
+    assert all(m.header.frame_id == FRAME for m in roots)
+    assert markers, 'no /upper_body/markers'
+    for marker in markers[-1].markers:
+        assert marker.type == Marker.TRIANGLE_LIST and marker.header.frame_id == FRAME
+        assert len(marker.points) > 0 and len(marker.points) % 3 == 0
+    statuses = [s for a in diagnostics for s in a.status if s.name.startswith('pose_generator')]
+    assert statuses, 'no pose_generator diagnostics'
+    keys = {kv.key for kv in statuses[-1].values}
+    assert {'left_status', 'right_status', 'processing_ms_median'} & keys
+
+    urdf = urdfs[-1]
+    by_stamp = {stamp_to_ns(m.header.stamp): (j, m) for j, m in zip(joints, roots, strict=True)}
+    previous_right = None
+    checked = 0
+    for stamp_ns, (left, right) in inputs.items():
+        joint_msg, root_msg = by_stamp[stamp_ns]
+        p, o = root_msg.pose.position, root_msg.pose.orientation
+        x, y, z, w = o.x, o.y, o.z, o.w
+        rotation = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])
+        poses = urdf_forward_kinematics(
+            urdf, dict(zip(joint_msg.name, joint_msg.position, strict=True)), rotation,
+            np.array([p.x, p.y, p.z]),
+        )
+        np.testing.assert_allclose(poses['l_hand'][1], left, atol=1e-6)
+        right_positions = list(joint_msg.position[4:])
+        if right is None:
+            assert right_positions == previous_right, 'missing right hand: the arm must hold'
+        else:
+            np.testing.assert_allclose(poses['r_hand'][1], right, atol=1e-6)
+            checked += 1
+        previous_right = right_positions
+    assert checked == 18
+    assert generator.output.count('Traceback') == 0 and scaler.output.count('Traceback') == 0
