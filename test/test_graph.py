@@ -32,8 +32,8 @@ class Graph:
     """``mocap_graph`` in a subprocess, its merged output collected line by line."""
 
     def __init__(self, *args: str, fake: bool = True) -> None:
-        env = {**os.environ, 'PYTHONUNBUFFERED': '1',
-               'PYTHONPATH': os.pathsep.join([str(REPO / 'test'), os.environ.get('PYTHONPATH', '')])}
+        path = os.pathsep.join([str(REPO / 'test'), os.environ.get('PYTHONPATH', '')])
+        env = {**os.environ, 'PYTHONUNBUFFERED': '1', 'PYTHONPATH': path}
         cmd = [sys.executable, '-m', 'mocap_ros.tools.graph', *(FAKE if fake else []), *args]
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True)
@@ -154,7 +154,8 @@ def test_record_target_must_not_exist(tmp_path: Path, capsys) -> None:
 
 
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
-    spec = ProcessSpec('crasher', (sys.executable, "-c", "import sys, time; time.sleep(0.3); sys.exit(3)"))
+    code = 'import sys, time; time.sleep(0.3); sys.exit(3)'
+    spec = ProcessSpec('crasher', (sys.executable, '-c', code))
     lines: list[str] = []
 
     class Sink:

@@ -27,6 +27,7 @@ Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import os
 import shutil
@@ -360,16 +361,14 @@ class GraphProbe:
         self._thread.start()
 
     def _spin(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # the context was shut down under us
             self._executor.spin()
-        except Exception:
-            pass
 
     def is_up(self, node_name: str) -> bool:
         """Whether a node of that name is visible in the graph."""
         try:
             return node_name in self.node.get_node_names()
-        except Exception:
+        except Exception:  # graph queries fail only while shutting down
             return False
 
     def close(self) -> None:
