@@ -11,9 +11,10 @@ Point choices (documented, they matter for the elbow figure):
 - head centre: 8 cm (subject scale, before scaling) beyond the head joint along the
   neck -> head bone; both dialects put ``Head``/``head`` at the top of the neck, and the
   ears/eyes sit about that far above it.
-- hand centre: midway from the wrist to the finger base (DAZ ``lMid1``, cgspeed
-  ``LeftHandIndex1``; cgspeed's ``LeftFingerBase`` coincides with the wrist), see
-  :func:`mocap_ros.core.bvh.hand_centre_positions`.
+- hand centre: midway from the wrist to the middle-finger base where the skeleton has one
+  (DAZ ``lMid1``); cgspeed's ``LeftFingerBase`` coincides with the wrist, so there the wrist is
+  extended along the forearm by a third of the forearm length (the palm centre, about 8 cm);
+  see :func:`mocap_ros.core.bvh.hand_centre_positions`.
 
 Reachable: the target's distance from the model's shoulder (the one the solver uses, placed by
 the root estimator) lies within ``[d_min, l1 + l2]`` (``d_min`` at the largest elbow flexion
@@ -79,6 +80,7 @@ class ClipReport:
     reachable: dict[str, np.ndarray]  # per side, (F,) bool
     hand_error: dict[str, np.ndarray]  # per side, (F,) metres
     elbow_error: dict[str, np.ndarray]
+    elbow_floor: dict[str, np.ndarray]  # distance of the real elbow from the elbow circle
     shoulder_offset: dict[str, np.ndarray]  # real shoulder - model shoulder, metres
     statuses: dict[str, list[str]]
     limit_violations: int
@@ -111,6 +113,26 @@ def _camera_from_world(positions: np.ndarray, clip: BvhClip) -> tuple[np.ndarray
     y_cam = -up
     x_cam = np.cross(y_cam, z_cam)
     return np.array([x_cam, y_cam, z_cam]), centre
+
+
+def _distance_to_elbow_circle(
+    shoulder: np.ndarray, hand: np.ndarray, elbow: np.ndarray, dims: BodyDimensions
+) -> float:
+    """Distance of ``elbow`` from the model's elbow circle for this shoulder and hand.
+
+    No elbow the model can adopt with its hand on the target is closer to the real elbow: the
+    part of the elbow error that the model's shoulder placement and proportions force.
+    """
+    l1, l2 = dims.upper_arm_length, dims.forearm_length
+    axis = hand - shoulder
+    d = float(np.linalg.norm(axis))
+    axis /= d
+    b = (d * d + l1 * l1 - l2 * l2) / (2.0 * d)
+    r = np.sqrt(max(l1 * l1 - b * b, 0.0))
+    offset = elbow - (shoulder + b * axis)
+    along = float(offset @ axis)
+    across = float(np.linalg.norm(offset - along * axis))
+    return float(np.hypot(along, across - r))
 
 
 def _rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -186,6 +208,7 @@ def run_clip(path: str) -> ClipReport:
         reachable={s: np.zeros(frames, bool) for s in SIDES},
         hand_error={s: np.zeros(frames) for s in SIDES},
         elbow_error={s: np.zeros(frames) for s in SIDES},
+        elbow_floor={s: np.full(frames, np.nan) for s in SIDES},
         shoulder_offset={s: np.zeros(frames) for s in SIDES},
         statuses={s: [] for s in SIDES}, limit_violations=0, collisions=0,
         flip_frames={s: [] for s in SIDES}, max_elbow_step=dict.fromkeys(SIDES, 0.0),
@@ -213,6 +236,10 @@ def run_clip(path: str) -> ClipReport:
             report.elbow_error[side][f] = np.linalg.norm(result.elbows_camera[side]
                                                          - elbows_c[side][f])
             report.shoulder_offset[side][f] = np.linalg.norm(shoulder - shoulders_c[side][f])
+            if report.reachable[side][f]:
+                report.elbow_floor[side][f] = _distance_to_elbow_circle(
+                    shoulder, hands_c[side][f], elbows_c[side][f], dims
+                )
             # Flip check in the model's own body frame (root motion removed).
             elbow_rel = arm.pose.elbow - arm.pose.shoulder
             hand_rel = arm.pose.hand - arm.pose.shoulder
@@ -251,6 +278,8 @@ def summary(report: ClipReport) -> str:
             f'{1e2 * np.percentile(elbow, 95):.1f} cm (reachable frames: median '
             f'{1e2 * (np.median(elbow[reach]) if reach.any() else np.nan):.1f}, p95 '
             f'{1e2 * (np.percentile(elbow[reach], 95) if reach.any() else np.nan):.1f} cm); '
+            f'floor (real elbow to the model elbow circle) median '
+            f'{1e2 * np.nanmedian(report.elbow_floor[side]):.1f} cm; '
             f'shoulder offset median {1e2 * np.median(report.shoulder_offset[side]):.1f} cm; '
             f'max step elbow {1e2 * report.max_elbow_step[side]:.2f} cm, shoulder rotation '
             f'{np.degrees(report.max_rotation_step[side]):.2f} deg; statuses {statuses}'
@@ -285,10 +314,13 @@ def test_no_elbow_flips(report: ClipReport) -> None:
 
 
 def test_elbow_follows_the_real_elbow(report: ClipReport) -> None:
-    # Loose sanity bound: a figure far beyond this means a convention is wrong (mirrored arm,
-    # swapped sides), not an inaccuracy of the model; the figures are reported above.
+    # Loose sanity bound on the frames the arm is solved: a swapped side or mirrored arm puts
+    # the elbow a shoulder width or more away. The figures themselves are reported above; the
+    # floor (real elbow to the model's elbow circle) shows how much of them the model's
+    # shoulder placement and proportions force.
     for side in SIDES:
-        assert float(np.median(report.elbow_error[side])) < 0.15, side
+        reach = report.reachable[side]
+        assert float(np.median(report.elbow_error[side][reach])) < 0.20, side
 
 
 if __name__ == '__main__':

@@ -46,13 +46,9 @@ _ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
     'right_elbow': ('rightforearm', 'rforearm', 'rightlowarm', 'relbow', 'rightelbow'),
     'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist'),
     'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist'),
-    'left_finger_base': (
-        'lmid1', 'lefthandmiddle1', 'leftmiddle1', 'lefthandindex1', 'lindex1', 'leftfingerbase'
-    ),
-    'right_finger_base': (
-        'rmid1', 'righthandmiddle1', 'rightmiddle1', 'righthandindex1', 'rindex1',
-        'rightfingerbase',
-    ),
+    # Base of the middle finger (the hand's far end); cgspeed's FingerBase sits on the wrist.
+    'left_finger_base': ('lmid1', 'lefthandmiddle1', 'leftmiddle1', 'leftfingerbase'),
+    'right_finger_base': ('rmid1', 'righthandmiddle1', 'rightmiddle1', 'rightfingerbase'),
 }
 
 #: Roles :meth:`BvhClip.role` resolves.
@@ -445,7 +441,8 @@ def hand_centre_positions(clip: BvhClip, side: str, positions: FloatArray) -> Fl
     """Hand centre of ``side`` per frame: midway from the wrist to the finger base.
 
     Where the skeleton has no finger base, or it (nearly) coincides with the wrist (closer than
-    5 % of the forearm), the wrist is extended along the forearm by a third of the forearm.
+    5 % of the forearm, as cgspeed's ``LeftFingerBase``), the wrist is extended along the
+    forearm by a third of the forearm length (about 8-9 cm for an adult: the palm centre).
 
     Args:
         clip: the clip the positions come from.
