@@ -191,3 +191,80 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
         previous_right = right_positions
     assert checked == 18
     assert generator.output.count('Traceback') == 0 and scaler.output.count('Traceback') == 0
+
+
+def test_pose_generator_survives_bad_points(ros) -> None:  # type: ignore[no-untyped-def]
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import JointState
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+    generator = NodeProcess('mocap_ros.nodes.pose_generator', ['-p', 'pairing_timeout_s:=0.02'])
+    with generator:
+        node = ros.create_node('pose_nodes_bad_probe')
+        try:
+            pubs = {
+                name: node.create_publisher(PointStamped, f'/mocap/{name}', qos.RESULT_QOS)
+                for name in ('head', 'left_hand', 'right_hand')
+            }
+            joints: list[JointState] = []
+            node.create_subscription(JointState, '/upper_body/joint_states', joints.append,
+                                     qos.RESULT_QOS)
+            assert spin_until(
+                node, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30.0
+            ), 'pose_generator not up'
+
+            def publish(name: str, stamp_ns: int, point: list[float], frame: str = FRAME) -> None:
+                msg = PointStamped()
+                msg.header.stamp = ns_to_stamp(stamp_ns)
+                msg.header.frame_id = frame
+                msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+                pubs[name].publish(msg)
+                spin_until(node, lambda: False, 0.03)
+
+            good = list(HEAD)
+            hand = list(HEAD + np.array([0.25, 0.45, -0.35]))
+            nan, inf = float('nan'), float('inf')
+            stamp = START_NS
+            expected: list[int] = []
+            for head, left in (
+                (good, hand),                 # fine
+                ([nan, 0.0, 1.0], hand),      # bad head: frame skipped
+                (good, [inf, 0.0, 1.0]),      # bad hand: arm held
+                ([0.0, 0.0, -1.0], hand),     # behind the camera: skipped
+                (good, [0.0, 0.0, 1e6]),      # absurd distance: arm held
+                ([0.0, 0.0, 0.0], None),      # zero: skipped
+                (good, hand),                 # fine again
+            ):
+                publish('head', stamp, head)
+                if left is not None:
+                    publish('left_hand', stamp, left)
+                if np.all(np.isfinite(head)) and head[2] > 0.0:
+                    expected.append(stamp)
+                stamp += PERIOD_NS
+            publish('head', stamp, good)
+            publish('left_hand', stamp, hand, frame='another_frame')  # frame mismatch: held
+            expected.append(stamp)
+            publish('head', stamp, good)  # repeated stamp: dropped
+            publish('head', stamp - PERIOD_NS, good)  # older stamp: dropped
+            stamp += PERIOD_NS
+            publish('head', stamp, good)
+            expected.append(stamp)
+            ok = spin_until(node, lambda: len(joints) >= len(expected), 10.0)
+            spin_until(node, lambda: False, 0.3)
+            assert generator.alive(), 'pose_generator died'
+        finally:
+            node.destroy_node()
+    assert ok, f'{len(joints)} of {len(expected)} joint states\n{generator.output}'
+    assert [stamp_to_ns(m.header.stamp) for m in joints] == expected
+    for msg in joints:
+        assert np.all(np.isfinite(msg.position))
+    held = np.array([m.position[:4] for m in joints])
+    # Frames 1 (bad hand) and 2 (absurd hand) and the frame-id mismatch hold the left arm.
+    np.testing.assert_array_equal(held[1], held[0])
+    np.testing.assert_array_equal(held[2], held[1])
+    np.testing.assert_array_equal(held[4], held[3])
+    assert 'Traceback' not in generator.output
+    # Warnings are throttled per call site, so only the first of each kind is certain.
+    assert 'not three finite numbers' in generator.output
