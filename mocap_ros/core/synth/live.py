@@ -14,6 +14,8 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
+from mocap_ros.core.camera_info import StereoCalibration
+from mocap_ros.core.synth.calibration import calibration_from_intrinsics
 from mocap_ros.core.synth.gestures import ArmAngles, get_gesture
 from mocap_ros.core.synth.renderer import RenderOptions, StereoIntrinsics, StereoRenderer
 from mocap_ros.core.synth.scene import FrameTruth, Scene, ScenePlacement
@@ -66,6 +68,11 @@ class SyntheticStereoSource:
         self.start_ns = time.time_ns() if start_ns is None else int(start_ns)
         self.frame_index = 0
         self.ground_truth: FrameTruth | None = None
+
+    @property
+    def calibration(self) -> StereoCalibration:
+        """The rig as camera_info calibrations (what a driver publishes as camera_info)."""
+        return calibration_from_intrinsics(self.intrinsics)
 
     def stamp_of(self, index: int) -> int:
         """Stamp in nanoseconds of frame ``index``."""

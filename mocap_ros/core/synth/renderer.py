@@ -133,6 +133,16 @@ class RenderOptions:
     hand_length: float = 0.10
     noise_bank: int = 8
 
+    @classmethod
+    def compact(cls) -> RenderOptions:
+        """Return bag-friendly options: no sensor noise, no lighting drift, equal sensors.
+
+        Noise is incompressible (about 3 bits per pixel and channel at sigma 2) and a
+        drifting gain changes every pixel of every frame; without both, the static parts of
+        consecutive frames are byte-identical and compress well.
+        """
+        return cls(noise_sigma=0.0, gain_drift=0.0, offset_drift=0.0, right_gain=1.0)
+
 
 @dataclass(frozen=True)
 class StereoRender:
@@ -365,10 +375,21 @@ class StereoRenderer:
     def _noise_bank(self, rng: np.random.Generator) -> list[ImageU8]:
         shape = (self._camera.height, self._camera.width, 3)
         sigma = self.options.noise_sigma
+        if sigma <= 0.0:
+            return []
         return [
             np.clip(128.0 + sigma * rng.standard_normal(shape), 0, 255).astype(np.uint8)
             for _ in range(max(1, self.options.noise_bank) * 2)
         ]
+
+    def _expose(self, colour: ImageU8, gain: float, offset: float) -> ImageU8:
+        """Apply the global gain and offset and add sensor noise (saturating)."""
+        if self._noise:
+            noise = self._noise[int(self._rng.integers(len(self._noise)))]
+            return np.asarray(cv2.addWeighted(colour, gain, noise, 1.0, offset - 128.0), np.uint8)
+        if gain == 1.0 and offset == 0.0:
+            return colour
+        return np.asarray(cv2.addWeighted(colour, gain, colour, 0.0, offset), np.uint8)
 
     def _lighting(self, time_s: float) -> tuple[float, float]:
         opts, p = self.options, self._phases
@@ -429,9 +450,7 @@ class StereoRenderer:
                 colour.reshape(-1, 3)[frags.pixels] = np.clip(values, 0, 255).astype(np.uint8)
             if not clean:
                 camera_gain = gain * (self.options.right_gain if k == 1 else 1.0)
-                noise = self._noise[int(self._rng.integers(len(self._noise)))]
-                lit = cv2.addWeighted(colour, camera_gain, noise, 1.0, offset - 128.0)
-                colour = np.asarray(lit, dtype=np.uint8)
+                colour = self._expose(colour, camera_gain, offset)
             images.append(colour)
             depths.append(depth)
         return StereoRender(images[0], images[1], depths[0], depths[1])

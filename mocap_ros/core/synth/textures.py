@@ -71,25 +71,37 @@ def _two_tone(
 
 
 def shirt_texture(rng: np.random.Generator) -> Texture:
-    """Long-sleeved shirt: navy and pale-blue blobs of about 2.5 cm (BGR)."""
-    return Texture(_two_tone(rng, 256, 6.0, (110, 45, 25), (235, 215, 190), 0.35), 0.004)
+    """Long-sleeved shirt: flat navy and pale-blue blobs of about 2.5 cm (BGR)."""
+    return Texture(_two_tone(rng, 256, 6.0, (110, 45, 25), (235, 215, 190), 0.0), 0.004)
 
 
 def trousers_texture(rng: np.random.Generator) -> Texture:
-    """Trousers: dark and mid grey-green blobs of about 3 cm."""
-    return Texture(_two_tone(rng, 128, 6.0, (45, 55, 45), (140, 150, 135), 0.3), 0.005)
+    """Trousers: flat dark and mid grey-green blobs of about 3 cm."""
+    return Texture(_two_tone(rng, 128, 6.0, (45, 55, 45), (140, 150, 135), 0.0), 0.005)
+
+
+#: Wall colours (BGR): greens, greys and a steel blue, all far from skin hues.
+WALL_PALETTE: tuple[tuple[int, int, int], ...] = (
+    (60, 100, 50),
+    (120, 165, 110),
+    (85, 90, 80),
+    (170, 180, 160),
+    (45, 60, 40),
+    (150, 120, 90),
+)
 
 
 def background_texture(rng: np.random.Generator) -> Texture:
-    """Back wall: grey, green and blue blobs at several scales, about 4-20 cm."""
+    """Back wall: a printed pattern of flat blobs of six colours, about 5 cm across.
+
+    Flat colours (rather than smooth noise) keep the images compressible in bags while
+    the blob edges still give block matching texture everywhere.
+    """
     size = 512
-    base = np.stack(
-        [_smooth_noise(rng, size, f) for f in (10.0, 14.0, 40.0)], axis=-1
-    )  # per-channel noise at different scales
-    fine = _smooth_noise(rng, size, 4.0)[..., None]
-    bgr = 60.0 + 150.0 * (0.5 * base + 0.5 * fine)
-    bgr[..., 2] *= 0.6  # little red: keeps the wall clear of skin hues
-    return Texture(np.clip(bgr, 0, 255).astype(np.uint8), 0.01)
+    level = np.clip((_smooth_noise(rng, size, 5.0) * 3.0).astype(np.int64), 0, 2)
+    split = _smooth_noise(rng, size, 5.0) > 0.5
+    palette = np.array(WALL_PALETTE, dtype=np.uint8)
+    return Texture(palette[level * 2 + split], 0.01)
 
 
 def skin_texture(rng: np.random.Generator, skin_bgr: FloatArray) -> Texture:
