@@ -170,3 +170,21 @@ def test_mesh_triangles_in_camera_frame() -> None:
         assert np.all(corners[:, 2] > 1.5)  # in front of the camera, around the person
     # The head mesh surrounds the measured head.
     assert np.linalg.norm(meshes['head'].mean(axis=0) - head) < 0.1
+
+
+@pytest.mark.parametrize('module', ['pose_generator', 'model_scaler'])
+def test_node_config_defaults_match_their_specs(module: str) -> None:
+    import importlib
+
+    from mocap_ros.ros.params import check_value, load_defaults
+
+    specs = importlib.import_module(f'mocap_ros.nodes.{module}').PARAMS
+    defaults = load_defaults(module)
+    assert sorted(defaults) == sorted(spec.name for spec in specs)
+    for spec in specs:
+        assert spec.description
+        check_value(spec, defaults[spec.name])
+        if isinstance(defaults[spec.name], (int, float)) and not isinstance(
+            defaults[spec.name], bool
+        ):
+            assert spec.min_value is not None and spec.max_value is not None, spec.name

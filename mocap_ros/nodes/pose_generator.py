@@ -38,7 +38,7 @@ from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 NODE_NAME = 'pose_generator'
 
 PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('alternatives', 'N: alternative elbow poses checked when a pose is invalid '
+    ParamSpec('alternatives', 'N (even): alternative elbow poses checked when a pose is invalid '
               '(paper equation 1)', 2, 200, read_only=True),
     ParamSpec('prefer_lower_elbow', 'in a valid pose, move to a nearest alternative with a '
               'lower elbow', read_only=True),
