@@ -318,3 +318,24 @@ def ideal_stereo(width: int, height: int, focal_px: float, baseline_m: float,
                                  np.eye(3), P)
 
     return StereoCalibration(camera(names[0], P_left), camera(names[1], P_right))
+
+
+def calibration_from_fields(width: int, height: int, camera_name: str, distortion_model: str,
+                            d: Any, k: Any, r: Any, p: Any) -> CameraCalibration:
+    """Build (without validating) from sensor_msgs/CameraInfo fields (d, k, r, p flat).
+
+    Raises:
+        ValueError: k, r or p have the wrong number of values.
+
+    """
+    def matrix(values: Any, rows: int, cols: int, label: str) -> FloatArray:
+        array = np.asarray(values, dtype=np.float64).reshape(-1)
+        if array.size != rows * cols:
+            raise ValueError(f'CameraInfo {label} holds {array.size} values, expected '
+                             f'{rows * cols}')
+        return array.reshape(rows, cols)
+
+    return CameraCalibration(int(width), int(height), camera_name,
+                             matrix(k, 3, 3, 'k'), np.asarray(d, dtype=np.float64).reshape(-1),
+                             distortion_model or 'plumb_bob', matrix(r, 3, 3, 'r'),
+                             matrix(p, 3, 4, 'p'))

@@ -1,0 +1,23 @@
+# disparity: rectified left image, disparity and confidence from the raw stereo pair.
+# Descriptions and ranges: mocap_ros/nodes/disparity.py (PARAMS); the matcher and the
+# confidence are documented in mocap_ros/core/disparity.py.
+disparity:
+  ros__parameters:
+    algorithm: bm                  # bm (block matching, as the paper's SVS) | sgbm
+    min_disparity: 0
+    num_disparities: 64            # 320x240 rig (f 300 px, B 0.12 m): depth >= 0.56 m;
+                                   # use 128 at 640x480 for the same near limit
+    block_size: 9
+    texture_threshold: 10          # bm only
+    uniqueness_ratio: 10           # %
+    speckle_window_size: 100       # px; 0 = no speckle filter
+    speckle_range: 4               # px
+    prefilter_type: xsobel         # bm only: xsobel | normalized_response
+    prefilter_size: 9              # bm normalized_response window
+    prefilter_cap: 31
+    lr_check: internal             # off | internal (cheap gate) | mirrored (2x work, graded)
+    lr_max_diff: 1                 # px
+    confidence_texture: 0.5        # RMS gradient, grey levels/px, at texture confidence 0.5
+    confidence_disparity_std: 0.5  # local disparity std, px, at smoothness confidence 0.5
+    queue_size: 10                 # incomplete stamps kept while pairing
+    diagnostics_period_s: 1.0

@@ -1,0 +1,37 @@
+# stereo_driver: stereo pairs + camera_info from a camera, video, image folder, bag or the
+# synthetic scene. Descriptions and ranges: mocap_ros/nodes/stereo_driver.py (PARAMS).
+stereo_driver:
+  ros__parameters:
+    source: synthetic              # camera | video | images | bag | synthetic
+    rate: 0.0                      # Hz; 0 = the source's own (fps, video file rate, bag timing)
+    loop: false                    # restart video / images / bag at their end
+    exit_at_end: false             # false: stay alive, idle, when a finite source ends
+    # camera and synthetic
+    width: 320
+    height: 240
+    fps: 30.0                      # also the rate of the images source
+    left_device: '0'               # index or /dev/videoN
+    right_device: '1'              # empty: left_device delivers side-by-side frames
+    # video
+    left_video: ''
+    right_video: ''                # empty: left_video is side by side
+    # images
+    image_folder: ''
+    left_pattern: 'left*'          # globs inside image_folder, e.g. left/*.png
+    right_pattern: 'right*'
+    # bag (rosbag2, sqlite3 or MCAP)
+    bag_path: ''
+    left_topic: /stereo/left/image_raw
+    right_topic: /stereo/right/image_raw
+    left_info_topic: /stereo/left/camera_info
+    right_info_topic: /stereo/right/camera_info
+    rate_factor: 1.0               # playback speed relative to the recording
+    # synthetic
+    synthetic_gesture: slow_wave
+    synthetic_seed: 0
+    # calibration (empty = config/stereo_left.yaml, config/stereo_right.yaml); bag and
+    # synthetic sources use their own calibration when they carry one
+    left_camera_info_url: ''
+    right_camera_info_url: ''
+    left_frame_id: stereo_left_optical_frame
+    right_frame_id: stereo_right_optical_frame

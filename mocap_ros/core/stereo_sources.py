@@ -1,0 +1,503 @@
+"""Where stereo pairs come from: cameras, video files, image folders, rosbag2 files, synthetic.
+
+Every source returns :class:`StereoFrame` (left, right, stamp_ns) from :meth:`read`, ``None``
+at the end of a finite source, and raises :class:`FrameError` for one unusable frame (the
+caller skips it). A source that cannot be opened raises :class:`SourceError` (a ValueError)
+from its constructor, with a message that names what is missing.
+
+Stamps: cameras, video files and image folders stamp a pair with the wall-clock time at
+which it was captured (read); the synthetic scene gives its own stamps; a bag keeps its
+recorded header stamps (on later loops shifted by whole loop lengths so that time keeps
+moving forward) and gives each frame ``play_offset_s``, when to play it relative to the first
+frame at the chosen rate.
+"""
+
+from __future__ import annotations
+
+import glob
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields
+from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
+
+# OpenCV's stubs type every result as a generic array.
+Image = npt.NDArray[Any]
+
+
+class SourceError(ValueError):
+    """The source cannot be opened or read at all (missing device, file, bag or topic)."""
+
+
+class FrameError(Exception):
+    """One frame is unusable (truncated, odd size, undecodable); later frames may be fine."""
+
+
+class StereoFrame(NamedTuple):
+    """One captured pair.
+
+    Attributes:
+        left: left image, uint8 (h, w) mono or (h, w, 3) BGR.
+        right: right image, same shape.
+        stamp_ns: capture stamp, integer nanoseconds.
+        play_offset_s: for recordings replayed with their own timing, when to play this frame
+            (seconds after the first one, already divided by the rate factor); else None.
+
+    """
+
+    left: Image
+    right: Image
+    stamp_ns: int
+    play_offset_s: float | None = None
+
+
+def check_pair(left: Any, right: Any) -> None:
+    """Raise FrameError unless both images are non-empty uint8 arrays of one shape."""
+    for side, image in (('left', left), ('right', right)):
+        if not isinstance(image, np.ndarray) or image.size == 0:
+            raise FrameError(f'{side} image is empty')
+        if image.dtype != np.uint8 or image.ndim not in (2, 3):
+            raise FrameError(f'{side} image is {image.dtype}{list(image.shape)}, expected uint8 '
+                             'mono or BGR')
+    if left.shape != right.shape:
+        raise FrameError(f'left {list(left.shape)} and right {list(right.shape)} differ')
+
+
+def split_side_by_side(frame: Image) -> tuple[Image, Image]:
+    """Split one side-by-side frame (left half = left camera) into two images.
+
+    Raises:
+        FrameError: the frame is empty or its width is odd.
+
+    """
+    if frame is None or frame.size == 0:
+        raise FrameError('empty side-by-side frame')
+    width = frame.shape[1]
+    if width % 2:
+        raise FrameError(f'side-by-side frame width {width} is odd')
+    half = width // 2
+    return frame[:, :half], frame[:, half:]
+
+
+class StereoSource(ABC):
+    """Base of all sources.
+
+    Attributes:
+        rate_hz: nominal frame rate.
+        finite: whether the source ends (files, folders, bags without looping).
+        calibration: calibration carried by the source itself (bag camera_info, synthetic
+            rig), or None when it must come from camera_info files.
+
+    """
+
+    rate_hz: float = 30.0
+    finite: bool = False
+    calibration: StereoCalibration | None = None
+
+    @abstractmethod
+    def read(self) -> StereoFrame | None:
+        """Return the next pair, or None at the end.
+
+        Raises:
+            FrameError: this frame is unusable.
+
+        """
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release devices and files."""
+
+    def __iter__(self) -> Iterator[StereoFrame]:
+        """Yield the pairs, skipping unusable frames, until the end."""
+        while True:
+            try:
+                frame = self.read()
+            except FrameError:
+                continue
+            if frame is None:
+                return
+            yield frame
+
+    def __enter__(self) -> StereoSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _open_capture(target: str, what: str) -> cv2.VideoCapture:
+    device: int | str = int(target) if target.strip().isdigit() else target
+    capture = cv2.VideoCapture(device)
+    if not capture.isOpened():
+        capture.release()
+        raise SourceError(f'cannot open {what} {target!r}')
+    return capture
+
+
+class CameraSource(StereoSource):
+    """Two V4L2 devices, or one side-by-side device (``right_device`` empty), via OpenCV."""
+
+    def __init__(self, left_device: str, right_device: str, width: int, height: int,
+                 fps: float) -> None:
+        """Open the device(s) and request the size and rate.
+
+        Raises:
+            SourceError: a device cannot be opened.
+
+        """
+        self.side_by_side = not right_device
+        self.rate_hz = fps
+        self._captures = [_open_capture(left_device, 'camera')]
+        if not self.side_by_side:
+            try:
+                self._captures.append(_open_capture(right_device, 'camera'))
+            except SourceError:
+                self._captures[0].release()
+                raise
+        frame_width = 2 * width if self.side_by_side else width
+        for capture in self._captures:
+            capture.set(cv2.CAP_PROP_FRAME_WIDTH, frame_width)
+            capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
+            capture.set(cv2.CAP_PROP_FPS, fps)
+
+    def read(self) -> StereoFrame | None:
+        """Grab both cameras first, then decode, so the two exposures are close in time."""
+        grabbed = [capture.grab() for capture in self._captures]
+        stamp_ns = time.time_ns()
+        if not all(grabbed):
+            raise FrameError('camera grab failed')
+        frames = [capture.retrieve()[1] for capture in self._captures]
+        if self.side_by_side:
+            left, right = split_side_by_side(frames[0])
+        else:
+            left, right = frames
+        check_pair(left, right)
+        return StereoFrame(left, right, stamp_ns)
+
+    def close(self) -> None:
+        """Release the devices."""
+        for capture in self._captures:
+            capture.release()
+
+
+class VideoSource(StereoSource):
+    """Two video files, or one side-by-side file (``right_path`` empty)."""
+
+    def __init__(self, left_path: str, right_path: str, loop: bool,
+                 rate_hz: float = 0.0) -> None:
+        """Open the file(s); the rate is the file's own unless ``rate_hz`` > 0.
+
+        Raises:
+            SourceError: a file is missing or cannot be decoded.
+
+        """
+        self.side_by_side = not right_path
+        self.loop = loop
+        self.finite = not loop
+        paths = [left_path] if self.side_by_side else [left_path, right_path]
+        for path in paths:
+            if not Path(path).is_file():
+                raise SourceError(f'video file not found: {path!r}')
+        self._captures = [_open_capture(path, 'video file') for path in paths]
+        file_rate = float(self._captures[0].get(cv2.CAP_PROP_FPS) or 0.0)
+        self.rate_hz = rate_hz if rate_hz > 0 else (file_rate if file_rate > 0 else 30.0)
+
+    def read(self) -> StereoFrame | None:
+        """Return the next pair (rewinding first when looping)."""
+        frames = self._read_frames()
+        if frames is None and self.loop:
+            for capture in self._captures:
+                capture.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            frames = self._read_frames()
+        if frames is None:
+            return None
+        if self.side_by_side:
+            left, right = split_side_by_side(frames[0])
+        else:
+            left, right = frames
+        check_pair(left, right)
+        return StereoFrame(left, right, time.time_ns())
+
+    def _read_frames(self) -> list[Image] | None:
+        frames = []
+        for capture in self._captures:
+            ok, frame = capture.read()
+            if not ok:
+                return None
+            frames.append(frame)
+        return frames
+
+    def close(self) -> None:
+        """Release the files."""
+        for capture in self._captures:
+            capture.release()
+
+
+class ImageFolderSource(StereoSource):
+    """Pairs of image files in a folder: the n-th left file (sorted) with the n-th right one.
+
+    Patterns are globs relative to the folder, e.g. ``left*.png`` / ``right*.png`` or
+    ``left/*.png`` / ``right/*.png``. Images are read as they are stored (grey or BGR).
+    """
+
+    def __init__(self, folder: str | Path, left_pattern: str, right_pattern: str,
+                 rate_hz: float, loop: bool = False) -> None:
+        """List the pairs.
+
+        Raises:
+            SourceError: the folder is missing, holds no match, or unequal numbers of images.
+
+        """
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise SourceError(f'image folder not found: {str(folder)!r}')
+        self.left_files = sorted(glob.glob(str(folder / left_pattern)))
+        self.right_files = sorted(glob.glob(str(folder / right_pattern)))
+        if not self.left_files or not self.right_files:
+            raise SourceError(f'no images match {left_pattern!r} / {right_pattern!r} in '
+                              f'{str(folder)!r}')
+        if len(self.left_files) != len(self.right_files):
+            raise SourceError(f'{len(self.left_files)} left images ({left_pattern}) but '
+                              f'{len(self.right_files)} right ones ({right_pattern}) in {folder}')
+        if rate_hz <= 0:
+            raise SourceError(f'rate must be positive, not {rate_hz}')
+        self.rate_hz = rate_hz
+        self.loop = loop
+        self.finite = not loop
+        self._index = 0
+
+    @property
+    def pair_names(self) -> list[str]:
+        """File names of the left images, in reading order."""
+        return [Path(path).name for path in self.left_files]
+
+    def read(self) -> StereoFrame | None:
+        """Return the next pair; FrameError for a file that cannot be decoded."""
+        if self._index >= len(self.left_files):
+            if not self.loop:
+                return None
+            self._index = 0
+        left_path, right_path = self.left_files[self._index], self.right_files[self._index]
+        self._index += 1
+        left = cv2.imread(left_path, cv2.IMREAD_UNCHANGED)
+        right = cv2.imread(right_path, cv2.IMREAD_UNCHANGED)
+        if left is None or right is None:
+            raise FrameError(f'cannot decode {left_path if left is None else right_path}')
+        left, right = _to_mono_or_bgr(left), _to_mono_or_bgr(right)
+        check_pair(left, right)
+        return StereoFrame(left, right, time.time_ns())
+
+
+def _to_mono_or_bgr(image: Image) -> Image:
+    if image.ndim == 3 and image.shape[2] == 4:
+        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGRA2BGR), dtype=np.uint8)
+    if image.ndim == 3 and image.shape[2] == 1:
+        return image[:, :, 0]
+    if image.dtype != np.uint8:
+        raise FrameError(f'image depth {image.dtype} is not 8-bit')
+    return image
+
+
+_IMAGE_TYPE = 'sensor_msgs/msg/Image'
+_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
+
+
+def bag_image_to_array(msg: Any) -> Image:
+    """Decode a (rosbags) sensor_msgs/Image as mono or BGR uint8.
+
+    Raises:
+        FrameError: unsupported encoding, empty, or truncated data.
+
+    """
+    channels = {'mono8': 1, 'bgr8': 3, 'rgb8': 3}.get(msg.encoding)
+    if channels is None:
+        raise FrameError(f'unsupported encoding {msg.encoding!r} (mono8, bgr8, rgb8)')
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    if height == 0 or width == 0:
+        raise FrameError('empty image')
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    row = width * channels
+    if step < row or data.size < step * height:
+        raise FrameError(f'truncated image: {data.size} bytes for {width}x{height} '
+                         f'{msg.encoding} (step {step})')
+    image = data[: step * height].reshape(height, step)[:, :row]
+    image = np.ascontiguousarray(image).reshape((height, width, channels) if channels > 1
+                                                else (height, width))
+    if msg.encoding == 'rgb8':
+        image = np.asarray(cv2.cvtColor(image, cv2.COLOR_RGB2BGR), dtype=np.uint8)
+    return image
+
+
+def _stamp_ns(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+class BagSource(StereoSource):
+    """Left/right image topics of a rosbag2 (sqlite3 or MCAP), paired by header stamp.
+
+    Frames play with the recorded timing divided by ``rate_factor``. The first camera_info
+    message of each info topic, when the bag has both, becomes :attr:`calibration`.
+    """
+
+    def __init__(self, path: str | Path, left_topic: str, right_topic: str,
+                 left_info_topic: str, right_info_topic: str, rate_factor: float = 1.0,
+                 loop: bool = False) -> None:
+        """Open the bag and check its topics.
+
+        Raises:
+            SourceError: the bag is missing or unreadable, or lacks an image topic.
+
+        """
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        path = Path(path)
+        if not path.exists():
+            raise SourceError(f'bag not found: {str(path)!r}')
+        if rate_factor <= 0:
+            raise SourceError(f'rate_factor must be positive, not {rate_factor}')
+        self.rate_factor = rate_factor
+        self.loop = loop
+        self.finite = not loop
+        try:
+            self._reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+            self._reader.open()
+        except Exception as exc:  # rosbags raises many kinds for damaged files
+            raise SourceError(f'cannot open bag {str(path)!r}: {exc}') from exc
+        try:
+            self._setup(left_topic, right_topic, left_info_topic, right_info_topic)
+        except SourceError:
+            self._reader.close()
+            raise
+        except Exception as exc:
+            self._reader.close()
+            raise SourceError(f'cannot read bag {str(path)!r}: {exc}') from exc
+
+    def _setup(self, left_topic: str, right_topic: str, left_info_topic: str,
+               right_info_topic: str) -> None:
+        topics = {c.topic: c for c in self._reader.connections}
+        images = sorted(t for t, c in topics.items() if c.msgtype == _IMAGE_TYPE)
+        for topic in (left_topic, right_topic):
+            connection = topics.get(topic)
+            if connection is None or connection.msgtype != _IMAGE_TYPE:
+                raise SourceError(f'bag has no {_IMAGE_TYPE} topic {topic!r} (image topics: '
+                                  f'{", ".join(images) or "none"})')
+        self._image_connections = [topics[left_topic], topics[right_topic]]
+        self._left_topic = left_topic
+        self.calibration = self._read_calibration(topics, left_info_topic, right_info_topic)
+        first, last, count = None, None, 0
+        for connection, _, raw in self._reader.messages(connections=[topics[left_topic]]):
+            stamp = _stamp_ns(self._reader.deserialize(raw, connection.msgtype))
+            first = stamp if first is None else first
+            last = stamp
+            count += 1
+        if first is None or last is None:
+            raise SourceError(f'bag topic {left_topic!r} holds no messages')
+        self._first_ns = first
+        period_ns = (last - first) / (count - 1) if count > 1 else 1e9 / 30
+        self._loop_ns = int(last - first + period_ns)
+        self.rate_hz = 1e9 / period_ns * self.rate_factor if period_ns > 0 else 30.0
+        self._loop_index = 0
+        self._messages = self._pairs()
+
+    def _read_calibration(self, topics: dict[str, Any], left_topic: str,
+                          right_topic: str) -> StereoCalibration | None:
+        cameras = []
+        for topic in (left_topic, right_topic):
+            connection = topics.get(topic)
+            if connection is None or connection.msgtype != _INFO_TYPE:
+                return None
+            for conn, _, raw in self._reader.messages(connections=[connection]):
+                msg: Any = self._reader.deserialize(raw, conn.msgtype)
+                try:
+                    cameras.append(calibration_from_fields(
+                        msg.width, msg.height, topic, msg.distortion_model, msg.d, msg.k, msg.r,
+                        msg.p))
+                except ValueError as exc:
+                    raise SourceError(f'bag camera_info {topic!r}: {exc}') from exc
+                break
+            else:
+                return None
+        stereo = StereoCalibration(cameras[0], cameras[1])
+        try:
+            stereo.validate()
+        except ValueError as exc:
+            raise SourceError(f'bag camera_info: {exc}') from exc
+        return stereo
+
+    def _pairs(self) -> Iterator[tuple[Any, Any]]:
+        sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(2, queue_size=10)
+        for connection, _, raw in self._reader.messages(connections=self._image_connections):
+            msg = self._reader.deserialize(raw, connection.msgtype)
+            stream = 0 if connection.topic == self._left_topic else 1
+            pair = sync.add(stream, _stamp_ns(msg), msg)
+            if pair is not None:
+                yield pair[0], pair[1]
+
+    def read(self) -> StereoFrame | None:
+        """Return the next pair in recorded order (FrameError for a damaged message)."""
+        try:
+            pair = next(self._messages, None)
+        except Exception as exc:  # a damaged chunk: skip the rest of this pass
+            self._messages = iter(())
+            raise FrameError(f'cannot read bag message: {exc}') from exc
+        if pair is None:
+            if not self.loop:
+                return None
+            self._loop_index += 1
+            self._messages = self._pairs()
+            pair = next(self._messages, None)
+            if pair is None:
+                return None
+        left_msg, right_msg = pair
+        stamp = _stamp_ns(left_msg)
+        left, right = bag_image_to_array(left_msg), bag_image_to_array(right_msg)
+        check_pair(left, right)
+        shifted = stamp + self._loop_index * self._loop_ns
+        offset = (shifted - self._first_ns) / 1e9 / self.rate_factor
+        return StereoFrame(left, right, shifted, offset)
+
+    def close(self) -> None:
+        """Close the bag."""
+        self._reader.close()
+
+
+class SyntheticSource(StereoSource):
+    """The built-in synthetic scene (mocap_ros.core.synth), rendered live at ``rate_hz``."""
+
+    def __init__(self, width: int, height: int, gesture: str, seed: int,
+                 rate_hz: float) -> None:
+        """Create the renderer.
+
+        Raises:
+            SourceError: the synthetic scene module is not available or rejects the settings.
+
+        """
+        try:
+            from mocap_ros.core.synth.live import SyntheticStereoSource
+        except ImportError as exc:
+            raise SourceError(f'synthetic source unavailable (mocap_ros.core.synth.live: '
+                              f'{exc})') from exc
+        try:
+            self._scene = SyntheticStereoSource(width, height, gesture, seed, rate_hz=rate_hz)
+        except (ValueError, KeyError) as exc:
+            raise SourceError(f'synthetic source: {exc}') from exc
+        calibration = getattr(self._scene, 'calibration', None)
+        if calibration is None:
+            from mocap_ros.core.synth.calibration import calibration_from_intrinsics
+
+            calibration = calibration_from_intrinsics(self._scene.intrinsics)
+        self.calibration = calibration
+        self.rate_hz = rate_hz
+
+    def read(self) -> StereoFrame | None:
+        """Render the next pair."""
+        left, right, stamp_ns = self._scene.next_frame()
+        check_pair(left, right)
+        return StereoFrame(left, right, int(stamp_ns))

@@ -1,0 +1,229 @@
+"""disparity node: rectified left image, disparity and confidence from a raw stereo pair.
+
+Modelled on stereo_image_proc's disparity node. Subscribes ``/stereo/left/image_raw``,
+``/stereo/right/image_raw`` (mono8, bgr8 or rgb8), ``/stereo/left/camera_info`` and
+``/stereo/right/camera_info``, paired by identical capture stamp. Publishes, with that stamp
+and the left image's frame id:
+
+* ``/stereo/disparity`` (stereo_msgs/DisparityImage, 32FC1): ``f`` and ``t`` (baseline, m)
+  from the right projection matrix, ``min_disparity``/``max_disparity`` of the search,
+  ``delta_d`` = 1/16 px, ``valid_window``; invalid pixels hold ``min_disparity - 1``.
+* ``/stereo/left/image_rect`` (same encoding as the input).
+* ``/stereo/confidence`` (mono8): per-pixel confidence x 255, 0 where the disparity is invalid
+  (see :mod:`mocap_ros.core.disparity` for what it measures).
+* ``/diagnostics``: pairs processed and skipped, processing time.
+
+The work is :class:`mocap_ros.core.disparity.DisparityProcessor`; its rectification maps are
+rebuilt only when the camera_info content changes. A pair whose images or camera_info are
+unusable is skipped with a rate-limited warning.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import cv2
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
+from stereo_msgs.msg import DisparityImage
+
+from mocap_ros.core.disparity import (
+    ALGORITHMS,
+    LR_CHECKS,
+    PREFILTERS,
+    DisparityParams,
+    DisparityProcessor,
+    DisparityResult,
+)
+from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
+from mocap_ros.ros import qos
+from mocap_ros.ros.camera_info_msg import msgs_to_stereo
+from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
+from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.stamps import stamp_to_ns
+
+NODE_NAME = 'disparity'
+INPUT_ENCODINGS = ('mono8', 'bgr8', 'rgb8')
+STREAMS = ('left image', 'right image', 'left camera_info', 'right camera_info')
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('algorithm', 'bm: block matching (as SVS); sgbm: semi-global', choices=ALGORITHMS,
+              read_only=True),
+    ParamSpec('min_disparity', 'smallest disparity searched, px', -256, 256, read_only=True),
+    ParamSpec('num_disparities', 'disparity range searched, px (multiple of 16)', 16, 512,
+              read_only=True),
+    ParamSpec('block_size', 'matching window, px (odd; bm 5..255, sgbm 1..11)', 1, 255,
+              read_only=True),
+    ParamSpec('texture_threshold', 'bm: minimum window texture (0 = off)', 0, 10000,
+              read_only=True),
+    ParamSpec('uniqueness_ratio', 'best match must beat the second by this % (0 = off)', 0,
+              100, read_only=True),
+    ParamSpec('speckle_window_size', 'largest speckle removed, px (0 = no speckle filter)', 0,
+              10000, read_only=True),
+    ParamSpec('speckle_range', 'disparity step that separates speckles, px', 0, 64,
+              read_only=True),
+    ParamSpec('prefilter_type', 'bm prefilter', choices=PREFILTERS, read_only=True),
+    ParamSpec('prefilter_size', 'bm normalized-response window (odd)', 5, 255, read_only=True),
+    ParamSpec('prefilter_cap', 'prefilter clip', 1, 63, read_only=True),
+    ParamSpec('lr_check', 'left-right check: off, internal (matcher, cheap) or mirrored '
+              '(second match, graded confidence)', choices=LR_CHECKS, read_only=True),
+    ParamSpec('lr_max_diff', 'largest left-right disagreement kept, px', 0, 64, read_only=True),
+    ParamSpec('confidence_texture', 'RMS gradient (grey levels/px) giving texture confidence '
+              '0.5', 0.01, 100.0, read_only=True),
+    ParamSpec('confidence_disparity_std', 'local disparity std (px) giving smoothness '
+              'confidence 0.5', 0.01, 100.0, read_only=True),
+    ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
+)
+
+_WARN_PERIOD_S = 2.0
+
+
+def _info_key(msg: CameraInfo) -> tuple[Any, ...]:
+    return (msg.width, msg.height, msg.distortion_model, tuple(msg.d), tuple(msg.k),
+            tuple(msg.r), tuple(msg.p))
+
+
+class DisparityNode(Node):
+    """Thin ROS wrapper around :class:`DisparityProcessor`."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        self._params = DisparityParams.from_mapping(p)
+        self._params.validate()
+        self._processor: DisparityProcessor | None = None
+        self._info_keys: tuple[Any, ...] | None = None
+        self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
+            len(STREAMS), int(p['queue_size']))
+        self._disparity_pub = self.create_publisher(DisparityImage, '/stereo/disparity',
+                                                    qos.IMAGE_PUB_QOS)
+        self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect',
+                                               qos.IMAGE_PUB_QOS)
+        self._confidence_pub = self.create_publisher(Image, '/stereo/confidence',
+                                                     qos.IMAGE_PUB_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
+        for index, (kind, topic) in enumerate((
+            (Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
+            (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
+        )):
+            self.create_subscription(
+                kind, topic, lambda msg, i=index: self._on_message(i, msg), qos.IMAGE_QOS,
+                qos_overriding_options=qos.overridable())
+        self.processed = 0
+        self.skipped = 0
+        self._last_ms = 0.0
+        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
+        self.get_logger().info(
+            f'disparity ready: {self._params.algorithm}, {self._params.num_disparities} '
+            f'disparities from {self._params.min_disparity}, block {self._params.block_size}, '
+            f'left-right check {self._params.lr_check}')
+
+    def _on_message(self, stream: int, msg: Any) -> None:
+        group = self._sync.add(stream, stamp_to_ns(msg.header.stamp), msg)
+        if group is not None:
+            self._on_pair(*group)
+
+    def _skip(self, reason: str) -> None:
+        self.skipped += 1
+        self.get_logger().warning(f'pair skipped: {reason}', throttle_duration_sec=_WARN_PERIOD_S)
+
+    def _processor_for(self, left_info: CameraInfo,
+                       right_info: CameraInfo) -> DisparityProcessor | None:
+        keys = (_info_key(left_info), _info_key(right_info))
+        if self._processor is not None and keys == self._info_keys:
+            return self._processor
+        try:
+            stereo = msgs_to_stereo(left_info, right_info)
+            if self._processor is None:
+                self._processor = DisparityProcessor(stereo, self._params)
+            elif self._processor.set_calibration(stereo):
+                self.get_logger().info('camera_info changed: rectification maps rebuilt')
+        except ValueError as exc:
+            self._skip(f'bad camera_info: {exc}')
+            return None
+        self._info_keys = keys
+        return self._processor
+
+    def _on_pair(self, left_msg: Image, right_msg: Image, left_info: CameraInfo,
+                 right_info: CameraInfo) -> None:
+        start = time.perf_counter()
+        processor = self._processor_for(left_info, right_info)
+        if processor is None:
+            return
+        if left_msg.encoding != right_msg.encoding:
+            self._skip(f'left is {left_msg.encoding}, right is {right_msg.encoding}')
+            return
+        if left_msg.encoding not in INPUT_ENCODINGS:
+            self._skip(f'unsupported encoding {left_msg.encoding!r} '
+                       f'(supported: {", ".join(INPUT_ENCODINGS)})')
+            return
+        try:
+            left = image_to_array(left_msg)
+            right = image_to_array(right_msg)
+            result = processor.process(left, right, rgb=left_msg.encoding == 'rgb8')
+        except (ImageConversionError, ValueError) as exc:
+            self._skip(str(exc))
+            return
+        self._publish(result, left_msg)
+        self.processed += 1
+        self._last_ms = (time.perf_counter() - start) * 1e3
+
+    def _publish(self, result: DisparityResult, left_msg: Image) -> None:
+        header = left_msg.header
+        disparity = DisparityImage()
+        disparity.header = header
+        disparity.image = array_to_image(result.disparity, '32FC1', header.stamp,
+                                         header.frame_id)
+        disparity.f = result.focal_px
+        disparity.t = result.baseline_m
+        x, y, width, height = result.valid_window
+        disparity.valid_window = RegionOfInterest(x_offset=x, y_offset=y, width=width,
+                                                  height=height)
+        disparity.min_disparity = result.min_disparity
+        disparity.max_disparity = result.max_disparity
+        disparity.delta_d = 1.0 / 16.0
+        confidence = np.asarray(cv2.convertScaleAbs(result.confidence, alpha=255.0),
+                                dtype=np.uint8)
+        self._disparity_pub.publish(disparity)
+        self._rect_pub.publish(array_to_image(result.rect_left, left_msg.encoding, header.stamp,
+                                              header.frame_id))
+        self._confidence_pub.publish(array_to_image(confidence, 'mono8', header.stamp,
+                                                    header.frame_id))
+
+    def _publish_diagnostics(self) -> None:
+        status = DiagnosticStatus()
+        status.name = f'{NODE_NAME}: stereo matching'
+        status.hardware_id = 'stereo'
+        status.level = DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE
+        status.message = 'matching' if self.processed else 'no stereo pair yet'
+        status.values = [
+            KeyValue(key='pairs_processed', value=str(self.processed)),
+            KeyValue(key='pairs_skipped', value=str(self.skipped)),
+            KeyValue(key='incomplete_dropped', value=str(self._sync.dropped)),
+            KeyValue(key='last_processing_ms', value=f'{self._last_ms:.2f}'),
+        ]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self._diag_pub.publish(array)
+
+    def destroy_node(self) -> None:
+        """Stop the processor's worker threads with the node."""
+        if self._processor is not None:
+            self._processor.close()
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the disparity node."""
+    return run_node(DisparityNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

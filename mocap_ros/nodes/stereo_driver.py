@@ -1,0 +1,258 @@
+"""stereo_driver node: stereo pairs from a camera, video, image folder, bag or the synthetic scene.
+
+Publishes ``/stereo/left/image_raw`` and ``/stereo/right/image_raw`` (sensor_msgs/Image,
+``bgr8`` or ``mono8`` as captured) and ``/stereo/left/camera_info``,
+``/stereo/right/camera_info``, all four with the pair's capture stamp. The frames come from
+:mod:`mocap_ros.core.stereo_sources`; the calibration from the bag's camera_info topics or the
+synthetic rig when the source has one, else from the camera_info YAML files
+(``left_camera_info_url`` / ``right_camera_info_url``: a path, ``file://`` path, or empty for
+``config/stereo_left.yaml`` / ``config/stereo_right.yaml``). Frames of another size than the
+calibration but the same aspect ratio get the calibration scaled to them.
+
+A timer publishes at the source rate (``rate`` > 0 overrides it); a bag plays with its
+recorded timing divided by ``rate_factor``. When a finite source (video, folder, bag without
+``loop``) ends, the node logs it and stops publishing; it stays alive (as a camera driver that
+lost its camera would) unless ``exit_at_end`` is true, in which case it shuts down cleanly
+(exit code 0). A source that cannot be opened stops the node at start with one error line.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+
+from mocap_ros.config_paths import config_path
+from mocap_ros.core.camera_info import StereoCalibration, load_stereo_calibration
+from mocap_ros.core.stereo_sources import (
+    BagSource,
+    CameraSource,
+    FrameError,
+    ImageFolderSource,
+    StereoFrame,
+    StereoSource,
+    SyntheticSource,
+    VideoSource,
+)
+from mocap_ros.ros import qos
+from mocap_ros.ros.camera_info_msg import calibration_to_msg
+from mocap_ros.ros.image_conversion import array_to_image
+from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.stamps import ns_to_stamp
+
+NODE_NAME = 'stereo_driver'
+SOURCES = ('camera', 'video', 'images', 'bag', 'synthetic')
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('source', 'where pairs come from', choices=SOURCES, read_only=True),
+    ParamSpec('rate', 'publishing rate, Hz (0 = the source rate: fps, the video file rate or '
+              'the bag timing)', 0.0, 1000.0, read_only=True),
+    ParamSpec('loop', 'restart video, folder and bag sources at their end', read_only=True),
+    ParamSpec('exit_at_end', 'shut the node down when a finite source ends', read_only=True),
+    ParamSpec('width', 'camera/synthetic image width, px (per camera)', 16, 4096,
+              read_only=True),
+    ParamSpec('height', 'camera/synthetic image height, px', 16, 4096, read_only=True),
+    ParamSpec('fps', 'camera/images/synthetic frame rate, Hz', 0.1, 1000.0, read_only=True),
+    ParamSpec('left_device', 'camera: left (or side-by-side) device, index or path',
+              read_only=True),
+    ParamSpec('right_device', 'camera: right device (empty = left_device is side by side)',
+              read_only=True),
+    ParamSpec('left_video', 'video: left (or side-by-side) file', read_only=True),
+    ParamSpec('right_video', 'video: right file (empty = left_video is side by side)',
+              read_only=True),
+    ParamSpec('image_folder', 'images: folder of left/right pairs', read_only=True),
+    ParamSpec('left_pattern', 'images: glob of left images in the folder', read_only=True),
+    ParamSpec('right_pattern', 'images: glob of right images in the folder', read_only=True),
+    ParamSpec('bag_path', 'bag: rosbag2 folder or file (sqlite3 or MCAP)', read_only=True),
+    ParamSpec('left_topic', 'bag: left image topic', read_only=True),
+    ParamSpec('right_topic', 'bag: right image topic', read_only=True),
+    ParamSpec('left_info_topic', 'bag: left camera_info topic (used when present)',
+              read_only=True),
+    ParamSpec('right_info_topic', 'bag: right camera_info topic', read_only=True),
+    ParamSpec('rate_factor', 'bag: playback speed relative to the recording', 0.01, 100.0,
+              read_only=True),
+    ParamSpec('synthetic_gesture', 'synthetic: gesture name', read_only=True),
+    ParamSpec('synthetic_seed', 'synthetic: seed of textures and noise', 0, 2**31 - 1,
+              read_only=True),
+    ParamSpec('left_camera_info_url', 'left camera_info YAML (empty = package default)',
+              read_only=True),
+    ParamSpec('right_camera_info_url', 'right camera_info YAML (empty = package default)',
+              read_only=True),
+    ParamSpec('left_frame_id', 'frame id of the left images', read_only=True),
+    ParamSpec('right_frame_id', 'frame id of the right images', read_only=True),
+)
+
+_WARN_PERIOD_S = 2.0
+_MAX_SKIPPED_IN_A_ROW = 1000
+
+
+def _file_url(url: str, default_name: str) -> Path:
+    if not url:
+        return config_path(default_name)
+    return Path(url.removeprefix('file://'))
+
+
+def open_source(p: dict[str, Any]) -> StereoSource:
+    """Open the source the parameters describe (SourceError, a ValueError, if impossible)."""
+    kind = p['source']
+    if kind == 'camera':
+        return CameraSource(str(p['left_device']), str(p['right_device']), int(p['width']),
+                            int(p['height']), float(p['fps']))
+    if kind == 'video':
+        return VideoSource(p['left_video'], p['right_video'], bool(p['loop']))
+    if kind == 'images':
+        return ImageFolderSource(p['image_folder'], p['left_pattern'], p['right_pattern'],
+                                 float(p['fps']), bool(p['loop']))
+    if kind == 'bag':
+        return BagSource(p['bag_path'], p['left_topic'], p['right_topic'],
+                         p['left_info_topic'], p['right_info_topic'], float(p['rate_factor']),
+                         bool(p['loop']))
+    return SyntheticSource(int(p['width']), int(p['height']), p['synthetic_gesture'],
+                           int(p['synthetic_seed']), float(p['fps']))
+
+
+class StereoDriverNode(Node):
+    """Publishes the pairs of a :class:`StereoSource` with their camera_info."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
+        self._exit_at_end = bool(p['exit_at_end'])
+        self._source = open_source(p)
+        try:
+            calibration = self._source.calibration or load_stereo_calibration(
+                _file_url(p['left_camera_info_url'], 'stereo_left.yaml'),
+                _file_url(p['right_camera_info_url'], 'stereo_right.yaml'))
+        except ValueError:
+            self._source.close()
+            raise
+        self._calibrations: dict[tuple[int, int], StereoCalibration] = {
+            calibration.size: calibration}
+        self._info_msgs: dict[tuple[int, int], tuple[CameraInfo, CameraInfo]] = {}
+        pubs = [self.create_publisher(kind, topic, qos.IMAGE_PUB_QOS) for kind, topic in (
+            (Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
+            (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
+        )]
+        self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
+        rate = float(p['rate'])
+        self._replay = p['source'] == 'bag' and rate <= 0.0
+        period = 1.0 / (rate if rate > 0.0 else self._source.rate_hz)
+        self._start: float | None = None
+        self._pending: StereoFrame | None = None
+        self.published = 0
+        self._timer = self.create_timer(period, self._on_timer)
+        self.get_logger().info(
+            f'stereo_driver: {p["source"]} source, '
+            + ('recorded timing' if self._replay else f'{1.0 / period:.1f} Hz')
+            + f', calibration {calibration.size[0]}x{calibration.size[1]}, '
+            f'baseline {calibration.baseline_m:.4f} m')
+
+    def _read(self) -> tuple[StereoFrame | None, bool]:
+        """Return (frame or None at the end, whether a bad frame was skipped instead)."""
+        try:
+            return self._source.read(), False
+        except FrameError as exc:
+            self.get_logger().warning(f'frame skipped: {exc}',
+                                      throttle_duration_sec=_WARN_PERIOD_S)
+            return None, True
+
+    def _read_good(self) -> StereoFrame | None:
+        """Read past bad frames (a replay keeps its schedule from the next good one)."""
+        for _ in range(_MAX_SKIPPED_IN_A_ROW):
+            frame, skipped = self._read()
+            if not skipped:
+                return frame
+        self.get_logger().error(f'{_MAX_SKIPPED_IN_A_ROW} bad frames in a row')
+        return None
+
+    def _on_timer(self) -> None:
+        if self._replay:
+            frame = self._pending if self._pending is not None else self._read_good()
+            self._pending = None
+        else:
+            frame, skipped = self._read()
+            if skipped:  # a timer-paced source just waits for its next tick
+                return
+        if frame is None:
+            self._finish()
+            return
+        self._publish(frame)
+        if self._replay:
+            self._schedule_next(frame)
+
+    def _schedule_next(self, frame: StereoFrame) -> None:
+        now = time.monotonic()
+        if self._start is None:
+            self._start = now - (frame.play_offset_s or 0.0)
+        self._pending = self._read_good()
+        if self._pending is None:
+            self._finish()
+            return
+        due = self._start + (self._pending.play_offset_s or 0.0)
+        self._timer.timer_period_ns = max(int((due - now) * 1e9), 100_000)
+        self._timer.reset()
+
+    def _calibration_for(self, width: int, height: int) -> StereoCalibration | None:
+        size = (width, height)
+        if size not in self._calibrations:
+            base = next(iter(self._calibrations.values()))
+            try:
+                self._calibrations[size] = base.scaled(width, height)
+            except ValueError as exc:
+                self.get_logger().warning(f'frame skipped: {exc}',
+                                          throttle_duration_sec=_WARN_PERIOD_S)
+                return None
+            self.get_logger().info(f'frames are {width}x{height}: calibration of '
+                                   f'{base.size[0]}x{base.size[1]} scaled to them')
+        return self._calibrations[size]
+
+    def _publish(self, frame: StereoFrame) -> None:
+        height, width = frame.left.shape[:2]
+        calibration = self._calibration_for(width, height)
+        if calibration is None:
+            return
+        infos = self._info_msgs.get((width, height))
+        if infos is None:
+            infos = (calibration_to_msg(calibration.left, ns_to_stamp(0), self._frame_ids[0]),
+                     calibration_to_msg(calibration.right, ns_to_stamp(0), self._frame_ids[1]))
+            self._info_msgs[(width, height)] = infos
+        stamp = ns_to_stamp(frame.stamp_ns)
+        encoding = 'mono8' if frame.left.ndim == 2 else 'bgr8'
+        left = array_to_image(frame.left, encoding, stamp, self._frame_ids[0])
+        right = array_to_image(frame.right, encoding, stamp, self._frame_ids[1])
+        for info in infos:
+            info.header.stamp = stamp
+        self._left_pub.publish(left)
+        self._right_pub.publish(right)
+        self._left_info_pub.publish(infos[0])
+        self._right_info_pub.publish(infos[1])
+        self.published += 1
+
+    def _finish(self) -> None:
+        self._timer.cancel()
+        self.get_logger().info(f'source ended after {self.published} pairs; '
+                               + ('shutting down' if self._exit_at_end
+                                  else 'no more frames will be published'))
+        if self._exit_at_end:
+            rclpy.try_shutdown()
+
+    def destroy_node(self) -> None:
+        """Release the source with the node."""
+        self._source.close()
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the stereo_driver node."""
+    return run_node(StereoDriverNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

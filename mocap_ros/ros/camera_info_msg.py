@@ -1,0 +1,52 @@
+"""sensor_msgs/CameraInfo <-> the core camera calibration."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import CameraInfo
+
+from mocap_ros.core.camera_info import (
+    CameraCalibration,
+    StereoCalibration,
+    calibration_from_fields,
+)
+
+
+def calibration_to_msg(calibration: CameraCalibration, stamp: Time, frame_id: str) -> CameraInfo:
+    """Build the CameraInfo message of ``calibration`` (no binning, full-image ROI)."""
+    msg = CameraInfo()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.width, msg.height = int(calibration.width), int(calibration.height)
+    msg.distortion_model = calibration.distortion_model
+    msg.d = [float(v) for v in calibration.D.reshape(-1)]
+    msg.k = [float(v) for v in calibration.K.reshape(-1)]
+    msg.r = [float(v) for v in calibration.R.reshape(-1)]
+    msg.p = [float(v) for v in calibration.P.reshape(-1)]
+    return msg
+
+
+def msg_to_calibration(msg: CameraInfo, name: str = '') -> CameraCalibration:
+    """Return the validated calibration held by ``msg``.
+
+    Raises:
+        ValueError: the message is uncalibrated (all zeros) or malformed.
+
+    """
+    calibration = calibration_from_fields(msg.width, msg.height, name or msg.header.frame_id,
+                                          msg.distortion_model, msg.d, msg.k, msg.r, msg.p)
+    calibration.validate()
+    return calibration
+
+
+def msgs_to_stereo(left: CameraInfo, right: CameraInfo) -> StereoCalibration:
+    """Return the validated stereo calibration of a left/right CameraInfo pair.
+
+    Raises:
+        ValueError: either message is invalid, or they do not form a rectified pair.
+
+    """
+    stereo = StereoCalibration(msg_to_calibration(left, 'left camera_info'),
+                               msg_to_calibration(right, 'right camera_info'))
+    stereo.validate()
+    return stereo

@@ -1,0 +1,140 @@
+"""camera_info YAML read/write, stereo validation, scaling, and the CameraInfo message."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mocap_ros.config_paths import config_path
+from mocap_ros.core.camera_info import (
+    StereoCalibration,
+    calibration_to_dict,
+    ideal_stereo,
+    load_camera_info,
+    load_stereo_calibration,
+    save_camera_info,
+)
+
+
+def default_rig() -> StereoCalibration:
+    return load_stereo_calibration(config_path('stereo_left.yaml'),
+                                   config_path('stereo_right.yaml'))
+
+
+def test_default_config_is_the_agreed_synthetic_rig() -> None:
+    rig = default_rig()
+    assert rig.size == (320, 240)
+    for camera, name in ((rig.left, 'stereo_left'), (rig.right, 'stereo_right')):
+        assert camera.camera_name == name
+        assert camera.distortion_model == 'plumb_bob'
+        np.testing.assert_array_equal(camera.K, [[300, 0, 159.5], [0, 300, 119.5], [0, 0, 1]])
+        np.testing.assert_array_equal(camera.D, np.zeros(5))
+        np.testing.assert_array_equal(camera.R, np.eye(3))
+        assert camera.is_rectified
+    assert rig.right.P[0, 3] == -36.0
+    assert rig.baseline_m == pytest.approx(0.12)
+    assert rig.focal_px == 300.0
+    assert rig == ideal_stereo(320, 240, 300.0, 0.12)
+
+
+def test_yaml_round_trip_and_standard_keys(tmp_path: Path) -> None:
+    rig = default_rig()
+    camera = replace(rig.left, D=np.array([-0.2, 0.05, 0.001, -0.002, 0.01]))
+    path = tmp_path / 'sub' / 'cam.yaml'
+    save_camera_info(camera, path)
+    data = yaml.safe_load(path.read_text())
+    assert list(data) == ['image_width', 'image_height', 'camera_name', 'camera_matrix',
+                          'distortion_model', 'distortion_coefficients', 'rectification_matrix',
+                          'projection_matrix']
+    assert data['camera_matrix']['rows'] == 3 and data['projection_matrix']['cols'] == 4
+    assert load_camera_info(path) == camera
+
+
+def _write(tmp_path: Path, name: str, data: dict) -> Path:  # type: ignore[type-arg]
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize('mutate, message', [
+    (lambda d: d['camera_matrix'].update(data=[0.0] * 9), 'uncalibrated'),
+    (lambda d: d['projection_matrix'].update(data=[0.0] * 12), 'uncalibrated'),
+    (lambda d: d.pop('camera_matrix'), 'camera_matrix'),
+    (lambda d: d['camera_matrix'].update(rows=2), 'camera_matrix'),
+    (lambda d: d['distortion_coefficients'].update(data=[0.0] * 3, cols=3), 'coefficients'),
+    (lambda d: d.update(distortion_model='fancy'), 'distortion model'),
+    (lambda d: d['rectification_matrix'].update(data=[2.0, 0, 0, 0, 1, 0, 0, 0, 1]),
+     'rotation'),
+    (lambda d: d.update(image_width=0), 'size'),
+    (lambda d: d['camera_matrix'].update(data=[300, 0, 5000, 0, 300, 119.5, 0, 0, 1]),
+     'principal point'),
+])
+def test_invalid_camera_info_is_a_clear_value_error(tmp_path: Path, mutate, message) -> None:  # type: ignore[no-untyped-def]
+    data = calibration_to_dict(default_rig().left)
+    mutate(data)
+    with pytest.raises(ValueError, match=message):
+        load_camera_info(_write(tmp_path, 'bad.yaml', data))
+
+
+def test_missing_and_malformed_files(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match='cannot read'):
+        load_camera_info(tmp_path / 'nope.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('image_width: [1, 2\n')
+    with pytest.raises(ValueError, match='cannot read'):
+        load_camera_info(bad)
+    bad.write_text('- just a list\n')
+    with pytest.raises(ValueError, match='not a mapping'):
+        load_camera_info(bad)
+
+
+def test_inconsistent_stereo_pairs() -> None:
+    rig = default_rig()
+    with pytest.raises(ValueError, match='sizes differ'):
+        StereoCalibration(rig.left, rig.right.scaled(640, 480)).validate()
+    wrong_side = rig.right.P.copy()
+    wrong_side[0, 3] = 36.0
+    with pytest.raises(ValueError, match='negative'):
+        StereoCalibration(rig.left, replace(rig.right, P=wrong_side)).validate()
+    other_focal = rig.right.P.copy()
+    other_focal[0, 0] = other_focal[1, 1] = 310.0
+    with pytest.raises(ValueError, match='not one rectified pair'):
+        StereoCalibration(rig.left, replace(rig.right, P=other_focal)).validate()
+    vertical = rig.right.P.copy()
+    vertical[1, 3] = -36.0
+    with pytest.raises(ValueError, match='vertical'):
+        StereoCalibration(rig.left, replace(rig.right, P=vertical)).validate()
+
+
+def test_scaling_keeps_pixel_centre_convention() -> None:
+    big = default_rig().scaled(640, 480)
+    big.validate()
+    assert big.left.K[0, 0] == 600.0 and big.left.K[0, 2] == 319.5 and big.left.K[1, 2] == 239.5
+    assert big.right.P[0, 3] == -72.0
+    assert big.baseline_m == pytest.approx(0.12)
+    assert big == ideal_stereo(640, 480, 600.0, 0.12)
+    with pytest.raises(ValueError, match='aspect'):
+        default_rig().left.scaled(640, 240)
+
+
+def test_camera_info_message_round_trip() -> None:
+    from builtin_interfaces.msg import Time
+
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg, msg_to_calibration, msgs_to_stereo
+
+    rig = default_rig()
+    left = calibration_to_msg(rig.left, Time(sec=5, nanosec=7), 'stereo_left_optical_frame')
+    right = calibration_to_msg(rig.right, Time(sec=5, nanosec=7), 'stereo_right_optical_frame')
+    assert left.header.frame_id == 'stereo_left_optical_frame'
+    assert left.header.stamp.sec == 5 and left.width == 320 and len(left.p) == 12
+    assert msgs_to_stereo(left, right) == rig
+    empty = calibration_to_msg(rig.left, Time(), 'x')
+    empty.k = [0.0] * 9
+    with pytest.raises(ValueError, match='uncalibrated'):
+        msg_to_calibration(empty)
+    with pytest.raises(ValueError):
+        msgs_to_stereo(right, left)

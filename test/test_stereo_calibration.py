@@ -1,0 +1,108 @@
+"""Chessboard stereo calibration on OpenCV's sample pairs, and the mocap_calibrate tool."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mocap_ros.core.camera_info import load_stereo_calibration
+from mocap_ros.core.rectification import StereoRectifier
+from mocap_ros.core.stereo_calibration import Board, calibrate_stereo, find_corners
+from mocap_ros.tools.calibrate import main as calibrate_main
+
+DATA = Path(__file__).resolve().parent / 'data' / 'opencv_chessboard'
+NAMES = [f'{i:02d}' for i in (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14)]
+
+
+@pytest.fixture(scope='module')
+def pairs() -> list[tuple[str, np.ndarray, np.ndarray]]:
+    return [(n, cv2.imread(str(DATA / f'left{n}.jpg'), 0), cv2.imread(str(DATA / f'right{n}.jpg'), 0))
+            for n in NAMES]
+
+
+@pytest.fixture(scope='module')
+def result(pairs):  # type: ignore[no-untyped-def]
+    return calibrate_stereo(pairs, Board(9, 6, 0.025))
+
+
+def test_board_found_in_all_13_pairs(result) -> None:  # type: ignore[no-untyped-def]
+    assert len(result.detections) == 13
+    assert all(d.usable for d in result.detections)
+    assert result.pairs_used == 13
+
+
+def test_stereo_rms_is_sub_half_pixel_and_baseline_plausible(result) -> None:  # type: ignore[no-untyped-def]
+    # Measured: RMS left 0.409, right 0.459, stereo 0.448 px; baseline 0.0836 m. OpenCV's
+    # stereo_calib sample reports T of about 3.3 squares for these images (~83 mm at 25 mm).
+    print(f'RMS {result.rms_left:.3f} {result.rms_right:.3f} {result.rms_stereo:.3f} px, '
+          f'baseline {result.baseline_m:.4f} m, T {result.translation_m}')
+    assert result.rms_stereo < 0.5
+    assert result.rms_left < 0.5 and result.rms_right < 0.5
+    assert 0.075 < result.baseline_m < 0.095
+    # The right camera sits to the right (negative x of T), nearly no vertical offset.
+    assert result.translation_m[0] < 0 and abs(result.translation_m[1]) < 0.005
+    stereo = result.calibration
+    assert stereo.baseline_m == pytest.approx(result.baseline_m, rel=1e-6)
+    assert stereo.size == (640, 480)
+
+
+def test_rectified_corners_share_rows(pairs, result) -> None:  # type: ignore[no-untyped-def]
+    """After rectification a corner lies on the same row in both images (epipolar check)."""
+    rectifier = StereoRectifier(result.calibration)
+    errors = []
+    for _, left, right in pairs[:4]:
+        left_rect, right_rect = rectifier.rectify(left, right)
+        a, b = find_corners(left_rect, Board()), find_corners(right_rect, Board())
+        assert a is not None and b is not None
+        errors.append(np.abs(a[:, 0, 1] - b[:, 0, 1]))
+        assert np.all(a[:, 0, 0] - b[:, 0, 0] > 0)  # positive disparity
+    assert np.median(np.concatenate(errors)) < 0.5
+
+
+def test_estimated_intrinsics_variant(pairs) -> None:  # type: ignore[no-untyped-def]
+    joint = calibrate_stereo(pairs, Board(), fix_intrinsics=False)
+    assert joint.rms_stereo < 0.5
+    assert joint.baseline_m == pytest.approx(0.0836, abs=0.005)
+
+
+def test_too_few_boards_is_a_value_error(pairs) -> None:  # type: ignore[no-untyped-def]
+    blank = np.full((480, 640), 128, np.uint8)
+    with pytest.raises(ValueError, match='found in both images of only 0'):
+        calibrate_stereo([('a', blank, blank)] * 3, Board())
+    with pytest.raises(ValueError, match='only 0'):
+        calibrate_stereo(pairs[:3], Board(7, 5, 0.03))  # wrong board size: none found
+    with pytest.raises(ValueError, match='no image pairs'):
+        calibrate_stereo([], Board())
+
+
+def test_tool_writes_yaml_that_round_trips(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    rc = calibrate_main(['--images', str(DATA), '--left-pattern', 'left*.jpg',
+                         '--right-pattern', 'right*.jpg', '--board', '9x6', '--square', '0.025',
+                         '--out', str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert out.count('-> ok') == 13
+    assert 'baseline 0.08' in out and 'stereo 0.4' in out
+    stereo = load_stereo_calibration(tmp_path / 'stereo_left.yaml', tmp_path / 'stereo_right.yaml')
+    assert stereo.left.camera_name == 'stereo_left'
+    assert 0.075 < stereo.baseline_m < 0.095
+    assert not stereo.left.is_rectified  # carries R and P of the rectification
+    StereoRectifier(stereo)
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--images', '/nonexistent/folder'], 'image folder not found'),
+    (['--images', str(DATA), '--left-pattern', 'nothing*'], 'no images match'),
+    (['--images', str(DATA), '--board', '7x5'], 'board was found'),
+    (['--images', str(DATA), '--square', '-1'], 'square'),
+])
+def test_tool_user_mistakes_exit_1_with_one_line(tmp_path: Path, capsys, args, message) -> None:  # type: ignore[no-untyped-def]
+    rc = calibrate_main([*args, '--out', str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert err.startswith('error: ') and message in err
+    assert err.count('\n') == 1 and 'Traceback' not in err
+    assert not (tmp_path / 'stereo_left.yaml').exists()
