@@ -58,8 +58,8 @@ def open_bag(path: Path) -> AnyReader:
         raise BagError(f'bag {path} does not exist')
     if path.is_file():
         raise BagError(f'{path} is a file; give the rosbag2 directory (with metadata.yaml)')
-    reader = AnyReader([path])
     try:
+        reader = AnyReader([path])
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for a bad bag
         first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
