@@ -98,7 +98,7 @@ class Stats:
 
 
 def match_stamps(a: IntArray, b: IntArray) -> tuple[IntArray, IntArray]:
-    """Return indices ``(i, j)`` with ``a[i] == b[j]``; the first occurrence of a repeated stamp wins."""
+    """Return indices ``(i, j)`` with ``a[i] == b[j]`` (a repeated stamp: its first occurrence)."""
     _, first_a = np.unique(a, return_index=True)
     _, first_b = np.unique(b, return_index=True)
     common, ia, ib = np.intersect1d(a[first_a], b[first_b], return_indices=True)
@@ -125,7 +125,7 @@ def wrap_angle(angle: FloatArray) -> FloatArray:
 
 
 def joint_angle_errors(truth: Stream, estimate: Stream) -> FloatArray:
-    """Return ``(M, 8)`` absolute angle errors (rad) of stamp-matched frames (JOINT_NAMES order)."""
+    """Return ``(M, 8)`` absolute angle errors (rad) of stamp-matched frames, as JOINT_NAMES."""
     it, ie = match_stamps(truth.stamps, estimate.stamps)
     return np.abs(wrap_angle(estimate.values[ie, :8] - truth.values[it, :8]))
 
