@@ -87,8 +87,8 @@ class FaceParams:
     min_face_frac: float = 0.075
     full_search_every: int = 3
     roi_margin: float = 2.0
-    roi_face_px: float = 36.0
-    size_tolerance: float = 1.4
+    roi_face_px: float = 30.0
+    size_tolerance: float = 1.3
 
 
 def load_cascade() -> cv2.CascadeClassifier:

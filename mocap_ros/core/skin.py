@@ -22,9 +22,10 @@ from mocap_ros.core.face import Box
 UInt8Image = npt.NDArray[np.uint8]
 FloatArray = npt.NDArray[np.float64]
 
-#: Prior: the classic CrCb skin box as a Gaussian (mean, per-axis standard deviation).
+#: Prior: the classic CrCb skin box as a Gaussian (mean, per-axis standard deviation); its
+#: 3-sigma ellipse spans about the box (Cr 133..173, Cb 77..127).
 PRIOR_MEAN_CRCB = (153.0, 102.0)
-PRIOR_STD_CRCB = (10.0, 12.5)
+PRIOR_STD_CRCB = (7.0, 8.5)
 _TRIM_SIGMA2 = 9.0
 
 

@@ -124,11 +124,13 @@ def coarse_blobs(
         area = float(stats[label, cv2.CC_STAT_AREA]) * scale * scale
         if area < min_area_px:
             continue
+        # pyrDown keeps the (smoothed) even pixels: coarse pixel i is centred on i * scale.
         x, y, w, h = (float(v) * scale for v in stats[label, :4])
-        cu, cv_ = (float(c) for c in centroids[label])
-        # Coarse pixel i covers full-resolution pixels [i * s, (i + 1) * s).
-        centroid = ((cu + 0.5) * scale - 0.5, (cv_ + 0.5) * scale - 0.5)
-        blobs.append(Blob(label=label, centroid=centroid, bbox=Box(x, y, w, h), area_px=area))
+        half = 0.5 * scale
+        cu, cv_ = (float(c) * scale for c in centroids[label])
+        centroid = (cu, cv_)
+        box = Box(x - half, y - half, w, h)
+        blobs.append(Blob(label=label, centroid=centroid, bbox=box, area_px=area))
     blobs.sort(key=lambda b: -b.area_px)
     return CoarseBlobs(labels=labels.astype(np.int32, copy=False), level=level, blobs=blobs)
 
@@ -137,18 +139,25 @@ def refine(mask: UInt8Image, candidates: CoarseBlobs, blob: Blob) -> Region | No
     """Return the full-resolution pixels of ``blob`` (evidence inside its coarse component)."""
     height, width = mask.shape
     scale = candidates.scale
-    slices = blob.bbox.scaled_about_center(1.0).clipped_slices(width, height)
+    # Coarse pixels below the density threshold at the blob's rim still hold some of its
+    # pixels: the blob is grown by one coarse pixel before its full-resolution pixels are taken.
+    grown = Box(blob.bbox.x - scale, blob.bbox.y - scale, blob.bbox.w + 2 * scale,
+                blob.bbox.h + 2 * scale)
+    slices = grown.clipped_slices(width, height)
     if slices is None:
         return None
     rows, cols = slices
     crop = mask[rows, cols]
     if scale > 1:
-        coarse_rows = slice(rows.start // scale, -(-rows.stop // scale))
-        coarse_cols = slice(cols.start // scale, -(-cols.stop // scale))
-        owner = (candidates.labels[coarse_rows, coarse_cols] == blob.label).astype(np.uint8)
-        owner = np.repeat(np.repeat(owner, scale, axis=0), scale, axis=1)
-        r0, c0 = rows.start - coarse_rows.start * scale, cols.start - coarse_cols.start * scale
-        owner = owner[r0 : r0 + crop.shape[0], c0 : c0 + crop.shape[1]]
+        labels = candidates.labels
+        coarse_rows = np.minimum((np.arange(rows.start, rows.stop) + scale // 2) // scale,
+                                 labels.shape[0] - 1)
+        coarse_cols = np.minimum((np.arange(cols.start, cols.stop) + scale // 2) // scale,
+                                 labels.shape[1] - 1)
+        own = (labels[coarse_rows[0] : coarse_rows[-1] + 1,
+                      coarse_cols[0] : coarse_cols[-1] + 1] == blob.label).astype(np.uint8)
+        own = cv2.dilate(own, np.ones((3, 3), np.uint8))
+        owner = own[np.ix_(coarse_rows - coarse_rows[0], coarse_cols - coarse_cols[0])]
         crop = cv2.bitwise_and(crop, crop, mask=owner)  # type: ignore[assignment]
     return _region_of(crop, rows, cols)
 
@@ -229,10 +238,10 @@ class RegionTrack:
         """Correct with a measured position and size."""
         p = self.params
         new = np.asarray(position, dtype=np.float64)
-        # After coasting, the correction is spread over the frames missed.
-        step = self.velocity + (new - self.position) / (1 + self.misses)
-        if self.misses == 0:
-            step = new - self.position
+        # Coasting moved the position by the velocity each missed frame; the displacement
+        # since the last measurement is spread over the frames it took.
+        last_measured = self.position - self.misses * self.velocity
+        step = (new - last_measured) / (1 + self.misses)
         self.velocity = (1.0 - p.velocity_gain) * self.velocity + p.velocity_gain * step
         self.position = new
         self.size = (1.0 - p.size_gain) * self.size + p.size_gain * np.asarray(size, float)

@@ -1,0 +1,44 @@
+# attention node (paper section 2.1): face, relevant disparities, silhouette, skin, hands, 3D.
+# Sizes are relative to the face or the image so the same values fit 320x240 and 640x480.
+attention:
+  ros__parameters:
+    # Face: OpenCV's haarcascade_frontalface_default.xml
+    face_scale_factor: 1.1          # cascade pyramid step
+    face_min_neighbors: 4           # detections needed to accept a face
+    face_min_width_frac: 0.075      # smallest face searched while lost / image width
+    face_full_search_every: 3       # while lost, whole-image search every N frames
+    face_roi_margin: 2.0            # tracked search window = predicted face x this
+    face_roi_face_px: 30.0          # tracked window resized so the face is about this wide
+    face_size_tolerance: 1.3        # tracked face may shrink/grow by this factor per search
+    face_redetect_every: 2          # while tracked, cascade every N frames, template between
+    head_max_unconfirmed: 10        # frames followed by template only before the head is lost
+    template_min_score: 0.6         # least normalised correlation of the head template
+    # Relevant disparities and silhouette
+    reach_m: 1.0                    # band = face depth -/+ this (arm reach)
+    min_depth_m: 0.3                # the band never reaches nearer than this
+    min_disparity: 0.5              # smaller (or non-finite) disparities are invalid, px
+    min_confidence: 0.3             # less confident pixels give no disparity (0..1)
+    face_depth_core: 0.6            # central fraction of the face box giving its disparity
+    silhouette_downsample_levels: 1 # connected components at 1/2^N resolution
+    silhouette_close_px: 3          # closing kernel at that resolution (<= 1: none)
+    # Skin colour model (CrCb Gaussian learned from the face)
+    skin_learning_rate: 0.1
+    skin_max_sigma: 3.0             # Mahalanobis distance of skin in CrCb
+    skin_min_luma: 40               # darker pixels are never skin (0..255)
+    skin_min_std: 4.0               # floor of the model's std per chroma axis
+    # Hands
+    hand_min_area_face_frac: 0.05   # smallest hand blob / face box area
+    hand_max_motion_face_widths: 1.5 # search radius per frame, face widths
+    hand_face_exclusion: 1.8        # face box grown this much in width is not a hand
+    hand_hair_exclusion: 0.6        # nor this many face heights above it
+    hand_neck_exclusion: 0.6        # nor this many below it
+    hand_max_misses: 5              # unmatched frames before a hand is dropped
+    hand_max_merged_frames: 15      # frames a hand may share the other hand's blob
+    # Region depth
+    depth_method: robust            # robust | most_confident (the paper's)
+    depth_full_support_px: 20       # valid pixels at which a region's depth is fully trusted
+    depth_gate_px: 2.0              # weakly supported jumps larger than this are rejected
+    # Node
+    sync_queue_size: 10             # stamps waiting for all four inputs
+    attention_image_max_rate_hz: 10.0 # /mocap/attention/image, only with subscribers (0: off)
+    diagnostics_period_s: 1.0

@@ -1,0 +1,334 @@
+"""attention node: rectified left image + disparity -> 3D head and hands (paper section 2.1).
+
+Subscribes ``/stereo/left/image_rect`` (bgr8, rgb8 or mono8), ``/stereo/disparity``
+(stereo_msgs/DisparityImage, 32FC1), ``/stereo/confidence`` (mono8 0..255 or 32FC1 0..1) and
+``/stereo/left/camera_info``, paired by identical capture stamp. Publishes
+``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped in the image's
+frame, the left rectified optical frame; a region not found is not published),
+``/mocap/attention/image`` (only with subscribers, rate-limited) and ``/diagnostics``. All the
+work is done by :class:`mocap_ros.core.attention.AttentionProcessor`.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image
+from stereo_msgs.msg import DisparityImage
+
+from mocap_ros.core.attention import (
+    STAGES,
+    AttentionParams,
+    AttentionProcessor,
+    AttentionResult,
+    InputError,
+    draw_attention,
+)
+from mocap_ros.core.face import FaceParams
+from mocap_ros.core.hands import HandParams
+from mocap_ros.core.region_depth import DEPTH_METHODS, RegionDepthParams
+from mocap_ros.core.silhouette import SilhouetteParams
+from mocap_ros.core.skin import SkinParams
+from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
+from mocap_ros.core.tracking import TrackParams
+from mocap_ros.core.triangulation import Point3, StereoCamera
+from mocap_ros.ros import qos
+from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
+from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.stamps import stamp_to_ns
+
+NODE_NAME = 'attention'
+
+
+def _spec(name: str, text: str, low: float | None = None, high: float | None = None,
+          choices: tuple[str, ...] | None = None) -> ParamSpec:
+    return ParamSpec(name, text, low, high, choices=choices, read_only=True)
+
+
+PARAMS: tuple[ParamSpec, ...] = (
+    _spec('face_scale_factor', 'Viola-Jones pyramid step', 1.01, 2.0),
+    _spec('face_min_neighbors', 'cascade detections needed to accept a face', 1, 20),
+    _spec('face_min_width_frac', 'smallest face searched while lost, fraction of the image '
+          'width', 0.01, 1.0),
+    _spec('face_full_search_every', 'while the head is lost, search the whole image every N '
+          'frames', 1, 100),
+    _spec('face_roi_margin', 'tracked search window = predicted face box grown this much',
+          1.1, 5.0),
+    _spec('face_roi_face_px', 'the tracked window is resized so the face is this wide (px)',
+          24.0, 200.0),
+    _spec('face_size_tolerance', 'the tracked face may be this factor smaller or larger',
+          1.05, 3.0),
+    _spec('face_redetect_every', 'while tracked, run the cascade every N frames and follow '
+          'the face as a template in between', 1, 30),
+    _spec('head_max_unconfirmed', 'frames the head may follow its template without a '
+          'cascade detection before it is lost', 0, 300),
+    _spec('template_min_score', 'least normalised correlation of the head template', 0.0, 1.0),
+    _spec('reach_m', 'relevant disparities: face depth -/+ this (arm reach), m', 0.1, 5.0),
+    _spec('min_depth_m', 'the band of relevant disparities never reaches nearer than this, m',
+          0.05, 5.0),
+    _spec('min_disparity', 'disparities below this (or non-finite) are invalid, px',
+          0.0, 1000.0),
+    _spec('min_confidence', 'pixels less confident than this (0..1) give no disparity',
+          0.0, 1.0),
+    _spec('face_depth_core', 'central fraction of the face box whose disparity is the '
+          "face's", 0.1, 1.0),
+    _spec('silhouette_downsample_levels', 'silhouette components found at 1/2^N resolution',
+          0, 3),
+    _spec('silhouette_close_px', 'closing kernel side at that resolution (<= 1: none)', 0, 15),
+    _spec('skin_learning_rate', 'weight of each detected face in the skin model', 0.0, 1.0),
+    _spec('skin_max_sigma', 'Mahalanobis distance in CrCb up to which a pixel is skin',
+          0.5, 10.0),
+    _spec('skin_min_luma', 'darker pixels (Y, 0..255) are never skin', 0, 255),
+    _spec('skin_min_std', 'floor of the skin model standard deviation per axis', 0.5, 50.0),
+    _spec('hand_min_area_face_frac', 'smallest hand blob, fraction of the face box area',
+          0.0, 10.0),
+    _spec('hand_max_motion_face_widths', 'hand search radius per frame, in face widths',
+          0.1, 20.0),
+    _spec('hand_face_exclusion', 'the face box grown this much in width is not a hand',
+          1.0, 5.0),
+    _spec('hand_hair_exclusion', 'nor this many face heights above the face', 0.0, 5.0),
+    _spec('hand_neck_exclusion', 'nor this many face heights below the face', 0.0, 5.0),
+    _spec('hand_max_misses', 'unmatched frames before a hand is dropped', 0, 100),
+    _spec('hand_max_merged_frames', 'frames a hand may share the other hand\'s blob', 0, 1000),
+    _spec('depth_method', 'region disparity: robust (weighted median, filtered) or '
+          "most_confident (the paper's)", choices=DEPTH_METHODS),
+    _spec('depth_full_support_px', 'valid pixels at which a region depth is fully trusted',
+          1, 10000),
+    _spec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
+          0.0, 100.0),
+    _spec('sync_queue_size', 'stamps kept while waiting for all four inputs', 1, 100),
+    _spec('attention_image_max_rate_hz', 'maximum rate of /mocap/attention/image, published '
+          'only with subscribers (0: off)', 0.0, 1000.0),
+    _spec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
+)
+
+_WARN_PERIOD_S = 2.0
+_STREAMS = ('image', 'disparity', 'confidence', 'camera_info')
+
+
+def attention_params(p: dict[str, Any]) -> AttentionParams:
+    """Map the node's flat parameters onto :class:`AttentionParams`."""
+    return AttentionParams(
+        min_confidence=float(p['min_confidence']),
+        face_depth_core=float(p['face_depth_core']),
+        face_redetect_every=int(p['face_redetect_every']),
+        head_max_unconfirmed=int(p['head_max_unconfirmed']),
+        template_min_score=float(p['template_min_score']),
+        face=FaceParams(
+            scale_factor=float(p['face_scale_factor']),
+            min_neighbors=int(p['face_min_neighbors']),
+            min_face_frac=float(p['face_min_width_frac']),
+            full_search_every=int(p['face_full_search_every']),
+            roi_margin=float(p['face_roi_margin']),
+            roi_face_px=float(p['face_roi_face_px']),
+            size_tolerance=float(p['face_size_tolerance']),
+        ),
+        skin=SkinParams(
+            learning_rate=float(p['skin_learning_rate']),
+            max_sigma=float(p['skin_max_sigma']),
+            min_luma=int(p['skin_min_luma']),
+            min_std=float(p['skin_min_std']),
+        ),
+        silhouette=SilhouetteParams(
+            reach_m=float(p['reach_m']),
+            min_depth_m=float(p['min_depth_m']),
+            min_disparity=float(p['min_disparity']),
+            downsample_levels=int(p['silhouette_downsample_levels']),
+            close_px=int(p['silhouette_close_px']),
+        ),
+        hands=HandParams(
+            min_area_face_frac=float(p['hand_min_area_face_frac']),
+            max_motion_face_widths=float(p['hand_max_motion_face_widths']),
+            face_exclusion=float(p['hand_face_exclusion']),
+            hair_exclusion=float(p['hand_hair_exclusion']),
+            neck_exclusion=float(p['hand_neck_exclusion']),
+            max_merged_frames=int(p['hand_max_merged_frames']),
+            track=TrackParams(max_misses=int(p['hand_max_misses'])),
+        ),
+        depth=RegionDepthParams(
+            method=p['depth_method'],
+            min_disparity=float(p['min_disparity']),
+            min_confidence=float(p['min_confidence']),
+            full_support_px=int(p['depth_full_support_px']),
+            gate_px=float(p['depth_gate_px']),
+        ),
+    )
+
+
+def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoCamera:
+    """Rectified calibration: f and T from the disparity image, fy, cx, cy from P.
+
+    Raises:
+        InputError: the focal length, baseline or projection matrix is unusable.
+
+    """
+    p = info.p
+    try:
+        return StereoCamera(fx=float(disparity.f), fy=float(p[5]), cx=float(p[2]),
+                            cy=float(p[6]), baseline_m=float(disparity.t))
+    except ValueError as exc:
+        raise InputError(f'unusable calibration: {exc}') from exc
+
+
+class AttentionNode(Node):
+    """Thin ROS wrapper around :class:`AttentionProcessor`."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        self._processor = AttentionProcessor(attention_params(params))
+        self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
+            len(_STREAMS), int(params['sync_queue_size'])
+        )
+        rate = float(params['attention_image_max_rate_hz'])
+        self._image_period = 1.0 / rate if rate > 0.0 else None
+        self._last_image = -np.inf
+        self._frames = 0
+        self._skipped = 0
+        self._found = {'head': 0, 'left_hand': 0, 'right_hand': 0}
+        self._times: dict[str, list[float]] = {stage: [] for stage in STAGES}
+        self._last_error = ''
+        self._last_head_source = 'none'
+
+        self._pubs = {
+            name: self.create_publisher(PointStamped, f'/mocap/{name}', qos.RESULT_QOS)
+            for name in ('head', 'left_hand', 'right_hand')
+        }
+        self._image_pub = self.create_publisher(Image, '/mocap/attention/image',
+                                                qos.IMAGE_PUB_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
+        topics = (
+            (Image, '/stereo/left/image_rect'),
+            (DisparityImage, '/stereo/disparity'),
+            (Image, '/stereo/confidence'),
+            (CameraInfo, '/stereo/left/camera_info'),
+        )
+        for index, (msg_type, topic) in enumerate(topics):
+            self.create_subscription(
+                msg_type, topic, self._callback(index), qos.IMAGE_QOS,
+                qos_overriding_options=qos.overridable(),
+            )
+        self.create_timer(float(params['diagnostics_period_s']), self._publish_diagnostics)
+        self.get_logger().info(
+            f'attention ready: reach {params["reach_m"]} m, depth {params["depth_method"]}'
+        )
+
+    def _callback(self, index: int):  # type: ignore[no-untyped-def]
+        def callback(msg: Any) -> None:
+            complete = self._sync.add(index, stamp_to_ns(msg.header.stamp), msg)
+            if complete is not None:
+                self._on_frame(*complete)
+
+        return callback
+
+    def _on_frame(self, image: Image, disparity: DisparityImage, confidence: Image,
+                  info: CameraInfo) -> None:
+        try:
+            left = image_to_array(image)
+            if image.encoding not in ('bgr8', 'rgb8', 'mono8'):
+                raise InputError(f'image_rect encoding {image.encoding!r} is not bgr8/rgb8/mono8')
+            if image.encoding == 'rgb8':
+                left = np.ascontiguousarray(left[:, :, ::-1])
+            if disparity.image.encoding != '32FC1':
+                raise InputError(f'disparity encoding {disparity.image.encoding!r} is not 32FC1')
+            if confidence.encoding not in ('mono8', '32FC1'):
+                raise InputError(
+                    f'confidence encoding {confidence.encoding!r} is not mono8 or 32FC1'
+                )
+            result = self._processor.process(
+                left,  # type: ignore[arg-type]
+                image_to_array(disparity.image),  # type: ignore[arg-type]
+                image_to_array(confidence),
+                camera_from_messages(disparity, info),
+            )
+        except (InputError, ImageConversionError) as exc:
+            self._skipped += 1
+            self._last_error = str(exc)
+            self.get_logger().warning(
+                f'frame skipped: {exc}', throttle_duration_sec=_WARN_PERIOD_S
+            )
+            return
+        self._frames += 1
+        self._publish(image, result)
+        self._publish_image(image, left, result)
+
+    def _publish(self, image: Image, result: AttentionResult) -> None:
+        points: dict[str, Point3 | None] = {
+            'head': result.head, 'left_hand': result.left_hand, 'right_hand': result.right_hand,
+        }
+        for name, point in points.items():
+            if point is None:
+                continue
+            msg = PointStamped()
+            msg.header = image.header
+            msg.point.x, msg.point.y, msg.point.z = point.x, point.y, point.z
+            self._pubs[name].publish(msg)
+            self._found[name] += 1
+        for stage in STAGES:
+            self._times[stage].append(result.timings_ms.get(stage, 0.0))
+        self._last_head_source = result.head_source
+
+    def _publish_image(self, image: Image, left: np.ndarray, result: AttentionResult) -> None:
+        if self._image_period is None or self._image_pub.get_subscription_count() == 0:
+            return
+        now = time.monotonic()
+        if now - self._last_image < self._image_period:
+            return
+        self._last_image = now
+        canvas = draw_attention(left, result)
+        self._image_pub.publish(
+            array_to_image(canvas, 'bgr8', image.header.stamp, image.header.frame_id)
+        )
+
+    def _publish_diagnostics(self) -> None:
+        status = DiagnosticStatus(name='attention: head and hands', hardware_id=NODE_NAME)
+        frames = self._frames
+        if frames == 0:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'no frame processed' + (
+                f' ({self._skipped} skipped: {self._last_error})' if self._skipped else ''
+            )
+        elif self._found['head'] == 0:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'no head found'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f'head {self._last_head_source}'
+        values = [
+            KeyValue(key='frames', value=str(frames)),
+            KeyValue(key='skipped', value=str(self._skipped)),
+            KeyValue(key='head_state', value=self._last_head_source),
+        ]
+        for name, count in self._found.items():
+            values.append(KeyValue(key=f'{name}_found', value=f'{count}/{frames}'))
+        for stage, times in self._times.items():
+            if times:
+                values.append(KeyValue(key=f'{stage}_ms_median',
+                                       value=f'{statistics.median(times):.3f}'))
+        if self._last_error:
+            values.append(KeyValue(key='last_error', value=self._last_error))
+        status.values = values
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self._diag_pub.publish(array)
+        self._frames = self._skipped = 0
+        self._found = dict.fromkeys(self._found, 0)
+        self._times = {stage: [] for stage in STAGES}
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the attention node."""
+    return run_node(AttentionNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,98 @@
+"""Face stage: Viola-Jones finds the real faces, near a prediction and over the whole image."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from attention_scene import make_scene
+
+from mocap_ros.core.face import Box, FaceDetector, FaceParams
+
+FACES = Path(__file__).resolve().parent / 'data' / 'faces'
+#: Faces labelled by hand (hairline or brow to chin, cheek to cheek), not by the detector.
+EXPECTED = {
+    'skimage_astronaut.png': Box(180, 75, 88, 90),
+    'matplotlib_grace_hopper.jpg': Box(160, 130, 205, 195),
+}
+
+
+def grey(name: str) -> np.ndarray:
+    image = cv2.imread(str(FACES / name), cv2.IMREAD_GRAYSCALE)
+    assert image is not None, name
+    return image
+
+
+@pytest.mark.parametrize('name', sorted(EXPECTED))
+def test_full_search_finds_the_real_face(name: str) -> None:
+    face = FaceDetector(FaceParams()).detect_full(grey(name))
+    assert face is not None
+    assert face.iou(EXPECTED[name]) > 0.6
+
+
+@pytest.mark.parametrize('name', sorted(EXPECTED))
+def test_near_search_follows_a_displaced_prediction(name: str) -> None:
+    # Tracking predicts last frame's detection moved by the head's motion (about a tenth of
+    # a face width per frame at 30 fps) and the face may change size a little.
+    detector = FaceDetector(FaceParams())
+    truth = EXPECTED[name]
+    image = grey(name)
+    previous = detector.detect_full(image)
+    assert previous is not None
+    for du, dv, scale in (
+        (0.15, -0.15, 1.0), (-0.15, 0.1, 1.1), (0.0, 0.15, 0.9), (0.2, 0.0, 1.0), (0.0, -0.2, 1.0)
+    ):
+        predicted = previous.shifted(du * previous.w, dv * previous.h).scaled_about_center(scale)
+        face = detector.detect_near(image, predicted)
+        assert face is not None, (du, dv, scale)
+        assert face.iou(truth) > 0.6
+
+
+def test_near_search_does_not_look_elsewhere() -> None:
+    image = grey('skimage_astronaut.png')
+    # A prediction over the flag, far from the face: nothing there, nothing found.
+    assert FaceDetector(FaceParams()).detect_near(image, Box(10, 300, 90, 90)) is None
+
+
+def test_no_face_in_a_blank_image() -> None:
+    image = np.full((240, 320), 128, np.uint8)
+    assert FaceDetector(FaceParams()).detect_full(image) is None
+
+
+@pytest.mark.parametrize('width', [320, 640])
+def test_pasted_face_found_in_generated_scene(width: int) -> None:
+    scene = make_scene(width=width)
+    image = cv2.cvtColor(scene.left, cv2.COLOR_BGR2GRAY)
+    face = FaceDetector(FaceParams()).detect_full(image)
+    assert face is not None
+    assert face.iou(scene.face_box) > 0.6
+
+
+def test_whole_search_only_every_k_frames_while_lost(monkeypatch: pytest.MonkeyPatch) -> None:
+    detector = FaceDetector(FaceParams(full_search_every=3))
+    calls: list[int] = []
+    monkeypatch.setattr(detector, 'detect_full', lambda image: calls.append(1))
+    image = np.zeros((240, 320), np.uint8)
+    for _ in range(9):
+        assert detector.find(image, None) is None
+    assert len(calls) == 3
+
+
+def test_find_uses_the_prediction_when_tracked(monkeypatch: pytest.MonkeyPatch) -> None:
+    detector = FaceDetector(FaceParams())
+    monkeypatch.setattr(detector, 'detect_full', lambda image: pytest.fail('full search'))
+    image = grey('skimage_astronaut.png')
+    face = detector.find(image, EXPECTED['skimage_astronaut.png'])
+    assert face is not None and face.iou(EXPECTED['skimage_astronaut.png']) > 0.6
+
+
+def test_box_geometry() -> None:
+    box = Box(10, 20, 30, 40)
+    assert box.center == (24.5, 39.5)
+    assert box.scaled_about_center(2.0) == Box(-5, 0, 60, 80)
+    assert box.iou(box) == 1.0
+    assert box.iou(Box(100, 100, 5, 5)) == 0.0
+    assert box.clipped_slices(25, 100) == (slice(20, 60), slice(10, 25))
+    assert Box(-50, -50, 10, 10).clipped_slices(100, 100) is None

@@ -1,0 +1,108 @@
+"""Skin stage: prior, learning from the face, adaptation to a colour cast, against true masks."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from attention_scene import iou, make_scene
+
+from mocap_ros.core.skin import PRIOR_MEAN_CRCB, SkinModel, SkinParams, to_ycrcb
+
+
+def hands_mask(scene) -> np.ndarray:  # type: ignore[no-untyped-def]
+    return scene.hand_masks['left'] | scene.hand_masks['right']
+
+
+def not_skin_mask(scene) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Pixels that are certainly not skin: background, shirt and sleeves (not the face)."""
+    head = np.zeros_like(scene.silhouette)
+    box = scene.face_box.scaled_about_center(2.2)
+    slices = box.clipped_slices(head.shape[1], head.shape[0])
+    head[slices] = True
+    return ~(hands_mask(scene) | scene.near_mask | scene.far_mask | head)
+
+
+def clothes_mask(scene) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Silhouette pixels that are clothes (where a false skin pixel could become a hand)."""
+    return scene.silhouette & not_skin_mask(scene)
+
+
+def colour_cast(image: np.ndarray, gains_bgr: tuple[float, float, float]) -> np.ndarray:
+    return np.clip(image.astype(np.float32) * np.array(gains_bgr), 0, 255).astype(np.uint8)
+
+
+def test_prior_finds_the_hands_before_any_face() -> None:
+    scene = make_scene(near_object=False, far_object=False)
+    model = SkinModel(SkinParams())
+    assert not model.learned
+    skin = model.segment(to_ycrcb(scene.left)) > 0
+    assert iou(skin & ~not_skin_mask(scene) & hands_mask(scene), hands_mask(scene)) > 0.9
+    assert np.count_nonzero(skin & not_skin_mask(scene)) < 0.01 * skin.size
+
+
+def test_learning_from_the_face_moves_the_model_to_the_face_colour() -> None:
+    scene = make_scene()
+    ycrcb = to_ycrcb(scene.left)
+    model = SkinModel(SkinParams())
+    assert model.learn(ycrcb, scene.face_box)
+    core = scene.face_box.scaled_about_center(0.5).clipped_slices(320, 240)
+    assert core is not None
+    face_crcb = np.median(ycrcb[core].reshape(-1, 3)[:, 1:], axis=0)
+    assert np.abs(model.mean - face_crcb).max() < 3.0
+    assert np.abs(model.mean - PRIOR_MEAN_CRCB).max() > 3.0
+    skin = model.segment(ycrcb) > 0
+    assert iou(skin & hands_mask(scene), hands_mask(scene)) > 0.9
+    assert np.count_nonzero(skin & not_skin_mask(scene)) < 0.01 * skin.size
+
+
+def test_colour_cast_needs_no_tuning_once_a_face_is_seen() -> None:
+    """Under a strong blue-green cast the prior misses the hands; the learned model does not."""
+    scene = make_scene(near_object=False, far_object=False)
+    cast = colour_cast(scene.left, (1.35, 1.1, 0.7))
+    ycrcb = to_ycrcb(cast)
+    prior = SkinModel(SkinParams())
+    prior_iou = iou(prior.segment(ycrcb) > 0, hands_mask(scene))
+    learned = SkinModel(SkinParams())
+    assert learned.learn(ycrcb, scene.face_box)
+    skin = learned.segment(ycrcb) > 0
+    learned_iou = iou(skin & hands_mask(scene), hands_mask(scene))
+    clothes = np.count_nonzero(skin & clothes_mask(scene)) / np.count_nonzero(clothes_mask(scene))
+    print(f'\ncolour cast: hands IoU prior {prior_iou:.2f}, learned {learned_iou:.2f}, '
+          f'clothes taken for skin {clothes:.4f}')
+    assert prior_iou < 0.3
+    assert learned_iou > 0.9
+    # The grey background turns skin-like under this cast, but only the silhouette matters.
+    assert clothes < 0.01
+
+
+def test_learning_rate_blends_old_and_new() -> None:
+    scene = make_scene()
+    ycrcb = to_ycrcb(scene.left)
+    model = SkinModel(SkinParams(learning_rate=0.25))
+    model.learn(ycrcb, scene.face_box)
+    first = model.mean.copy()
+    shifted = to_ycrcb(colour_cast(scene.left, (1.3, 1.0, 0.8)))
+    model.learn(shifted, scene.face_box)
+    single = SkinModel(SkinParams())
+    single.learn(shifted, scene.face_box)
+    # One update moves a quarter of the way towards the new face colour.
+    assert np.allclose(model.mean, 0.75 * first + 0.25 * single.mean)
+
+
+def test_too_dark_pixels_are_never_skin() -> None:
+    model = SkinModel(SkinParams(min_luma=40))
+    ycrcb = np.zeros((4, 4, 3), np.uint8)
+    ycrcb[..., 1:] = PRIOR_MEAN_CRCB
+    ycrcb[:2, :, 0] = 20
+    ycrcb[2:, :, 0] = 120
+    skin = model.segment(ycrcb)
+    assert not skin[:2].any() and skin[2:].all()
+
+
+def test_learning_from_a_box_outside_the_image_is_refused() -> None:
+    model = SkinModel(SkinParams())
+    from mocap_ros.core.face import Box
+
+    ycrcb = cv2.cvtColor(np.zeros((50, 50, 3), np.uint8), cv2.COLOR_BGR2YCrCb)
+    assert not model.learn(ycrcb, Box(100, 100, 20, 20))
+    assert not model.learned
