@@ -50,7 +50,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_typestore
 
-#: Depth of every recording subscription: generous, so a burst is not dropped before written.
+#: Recording subscriptions keep all samples: with KEEP_LAST a burst that outruns the writer
+#: would overwrite samples already received. (A KEEP_LAST publisher is never blocked by this.)
 RECORD_DEPTH = 1000
 #: After a stop request, drain until nothing arrived for this long (bounded by DRAIN_MAX_S).
 DRAIN_QUIET_S = 0.3
@@ -91,7 +92,7 @@ def recording_qos(offered: Sequence[QoSProfile], latched: bool = False) -> QoSPr
     else:
         reliable = True
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
+        history=HistoryPolicy.KEEP_ALL,
         depth=RECORD_DEPTH,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
@@ -102,7 +103,7 @@ def bag_qos(profile: QoSProfile) -> Qos:
     """Return the rosbags form of ``profile`` for the bag's ``offered_qos_profiles``."""
     zero = QosTime(0, 0)
     return Qos(
-        history=QosHistory.KEEP_LAST,
+        history=QosHistory(int(profile.history)),
         depth=int(profile.depth),
         reliability=QosReliability(int(profile.reliability)),
         durability=QosDurability(int(profile.durability)),
