@@ -124,7 +124,11 @@ def test_scaling_keeps_pixel_centre_convention() -> None:
 def test_camera_info_message_round_trip() -> None:
     from builtin_interfaces.msg import Time
 
-    from mocap_ros.ros.camera_info_msg import calibration_to_msg, msg_to_calibration, msgs_to_stereo
+    from mocap_ros.ros.camera_info_msg import (
+        calibration_to_msg,
+        msg_to_calibration,
+        msgs_to_stereo,
+    )
 
     rig = default_rig()
     left = calibration_to_msg(rig.left, Time(sec=5, nanosec=7), 'stereo_left_optical_frame')

@@ -19,8 +19,8 @@ NAMES = [f'{i:02d}' for i in (1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14)]
 
 @pytest.fixture(scope='module')
 def pairs() -> list[tuple[str, np.ndarray, np.ndarray]]:
-    return [(n, cv2.imread(str(DATA / f'left{n}.jpg'), 0), cv2.imread(str(DATA / f'right{n}.jpg'), 0))
-            for n in NAMES]
+    return [(n, cv2.imread(str(DATA / f'left{n}.jpg'), 0),
+             cv2.imread(str(DATA / f'right{n}.jpg'), 0)) for n in NAMES]
 
 
 @pytest.fixture(scope='module')

@@ -1,0 +1,305 @@
+"""Disparity and confidence: Middlebury Aloe quality, known synthetic geometry, bad input.
+
+Quality figures (measured with this code; ``python -m pytest test/test_disparity.py -s``
+prints them): Aloe at a quarter of its size (320x277, the pipeline's working size), default
+parameters: bad-pixel rate (|d - gt| > 2 px over pixels the matcher marks valid and the ground
+truth knows) 3.4 %, density (valid / known) 58 %. With ``lr_check: mirrored`` 2.3 % at 56 %;
+without any left-right check 5.8 % at 60 %. Confidence: bad-pixel rate above the median
+confidence about 1 %, below it about 6 %.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mocap_ros.config_paths import config_path
+from mocap_ros.core.camera_info import StereoCalibration, ideal_stereo
+from mocap_ros.core.disparity import DisparityParams, DisparityProcessor, DisparityResult
+from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
+from mocap_ros.ros.params import load_defaults
+
+ALOE = Path(__file__).resolve().parent / 'data' / 'middlebury_aloe'
+
+
+Images = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def textured_pair(width: int = 320, height: int = 240, background_d: int = 12,
+                  foreground_d: int = 30, seed: int = 0) -> Images:
+    """Left/right grey images of a textured wall with a textured box in front of it.
+
+    Returns (left, right, true left disparity). The box spans the central third of the left
+    image; the right image is the left one seen ``d`` px further left per layer.
+    """
+    rng = np.random.default_rng(seed)
+
+    def texture(w: int) -> np.ndarray:
+        noise = cv2.GaussianBlur(rng.uniform(0, 255, (height, w)).astype(np.float32), (0, 0), 1.0)
+        return cv2.normalize(noise, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+
+    margin = 64
+    wall, box = texture(width + margin), texture(width + margin)
+    x0, x1, y0, y1 = width // 3, 2 * width // 3, height // 3, 2 * height // 3
+    left = wall[:, :width].copy()
+    left[y0:y1, x0:x1] = box[y0:y1, x0:x1]
+    truth = np.full((height, width), float(background_d), np.float32)
+    truth[y0:y1, x0:x1] = foreground_d
+    right = wall[:, background_d: background_d + width].copy()
+    # A left pixel x of the box appears at x - d in the right image.
+    right[y0:y1, x0 - foreground_d: x1 - foreground_d] = box[y0:y1, x0:x1]
+    return left, right, truth
+
+
+def default_params() -> DisparityParams:
+    return DisparityParams.from_mapping(load_defaults('disparity'))
+
+
+def test_config_defaults_equal_core_defaults() -> None:
+    yaml_params = load_defaults('disparity')
+    for field in fields(DisparityParams):
+        assert yaml_params[field.name] == getattr(DisparityParams(), field.name), field.name
+
+
+@pytest.fixture(scope='module')
+def aloe_quarter() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    left = cv2.imread(str(ALOE / 'aloeL.jpg'))
+    right = cv2.imread(str(ALOE / 'aloeR.jpg'))
+    truth = cv2.imread(str(ALOE / 'aloeGT.png'), cv2.IMREAD_UNCHANGED).astype(np.float32)
+    height, width = left.shape[0] // 4, left.shape[1] // 4
+    shrink = (width, height)
+    return (cv2.resize(left, shrink, interpolation=cv2.INTER_AREA),
+            cv2.resize(right, shrink, interpolation=cv2.INTER_AREA),
+            cv2.resize(truth, shrink, interpolation=cv2.INTER_NEAREST) / 4.0)
+
+
+def aloe_scores(result: DisparityResult,
+                truth: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
+    known = truth > 0
+    scored = result.valid & known
+    bad = np.abs(result.disparity - truth) > 2.0
+    return (float((bad & scored).sum() / scored.sum()), float(scored.sum() / known.sum()),
+            scored, bad)
+
+
+def run_aloe(images, params: DisparityParams) -> DisparityResult:  # type: ignore[no-untyped-def]
+    left, right, _ = images
+    height, width = left.shape[:2]
+    return DisparityProcessor(ideal_stereo(width, height, 500.0, 0.1), params).process(left, right)
+
+
+def test_aloe_ground_truth_scale_is_full_size_pixels(aloe_quarter) -> None:  # type: ignore[no-untyped-def]
+    """aloeGT.png holds full-size disparity in px: at 1/4 size it matches value / 4, not
+    value / 4 x 2 or x 1/2 (the other scalings that occur in Middlebury files)."""
+    result = run_aloe(aloe_quarter, default_params())
+    truth = aloe_quarter[2]
+    for factor, expected_good in ((1.0, True), (2.0, False), (0.5, False)):
+        bad_rate, _, _, _ = aloe_scores(result, truth * factor)
+        assert (bad_rate < 0.2) == expected_good, (factor, bad_rate)
+
+
+def test_aloe_bad_pixel_rate_and_density(aloe_quarter) -> None:  # type: ignore[no-untyped-def]
+    """Bound: measured 3.4 % bad at 58 % density (default parameters); the bounds (5 % bad,
+    50 % density) leave room for OpenCV version differences in JPEG decoding and matching, and
+    stay well below what breaks (no left-right check: 5.8 %)."""
+    bad_rate, density, _, _ = aloe_scores(run_aloe(aloe_quarter, default_params()),
+                                          aloe_quarter[2])
+    print(f'Aloe 1/4 default: bad {bad_rate:.4f}, density {density:.3f}')
+    assert bad_rate < 0.05
+    assert density > 0.50
+
+
+def test_aloe_left_right_checks_improve_quality(aloe_quarter) -> None:  # type: ignore[no-untyped-def]
+    rates = {}
+    for mode in ('off', 'internal', 'mirrored'):
+        rates[mode], density, _, _ = aloe_scores(
+            run_aloe(aloe_quarter, replace(default_params(), lr_check=mode)), aloe_quarter[2])
+        print(f'Aloe 1/4 lr_check={mode}: bad {rates[mode]:.4f}, density {density:.3f}')
+    assert rates['mirrored'] < rates['internal'] < rates['off']
+    assert rates['mirrored'] < 0.035
+
+
+@pytest.mark.parametrize('mode', ['internal', 'mirrored'])
+def test_confidence_is_informative(aloe_quarter, mode) -> None:  # type: ignore[no-untyped-def]
+    result = run_aloe(aloe_quarter, replace(default_params(), lr_check=mode))
+    _, _, scored, bad = aloe_scores(result, aloe_quarter[2])
+    confidence = result.confidence
+    threshold = np.median(confidence[scored])
+    high, low = scored & (confidence > threshold), scored & (confidence <= threshold)
+    high_rate, low_rate = bad[high].mean(), bad[low].mean()
+    print(f'{mode}: bad above median confidence {high_rate:.4f}, below {low_rate:.4f}')
+    assert high_rate < 0.5 * low_rate
+
+
+def test_known_geometry_and_result_conventions() -> None:
+    left, right, truth = textured_pair()
+    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12), default_params())
+    result = processor.process(left, right)
+    assert result.disparity.dtype == np.float32 and result.confidence.dtype == np.float32
+    assert result.focal_px == 300.0 and result.baseline_m == pytest.approx(0.12)
+    assert result.min_disparity == 0.0 and result.max_disparity == 63.0
+    x, y, w, h = result.valid_window
+    assert (x, y) == (63 + 4, 4) and x + w <= 320 and y + h <= 240
+    valid = result.valid
+    error = np.abs(result.disparity - truth)[valid]
+    assert valid.mean() > 0.6
+    assert np.median(error) < 0.25 and np.mean(error > 1.0) < 0.02
+    # Invalid pixels: below min_disparity, confidence exactly 0; valid ones in (0, 1].
+    assert np.all(result.disparity[~valid] == -1.0)
+    assert np.all(result.confidence[~valid] == 0.0)
+    assert result.confidence.min() >= 0.0 and result.confidence.max() <= 1.0
+    assert np.all(result.confidence[valid] > 0.0)
+    # Nothing valid left of the valid window (no match possible there).
+    assert not valid[:, : x - 4].any()
+    # The box's depth edges are less confident than the box's inside.
+    inside = result.confidence[100:140, 130:190].mean()
+    edge = result.confidence[100:140, 104:110].mean()
+    assert edge < inside
+
+
+def test_sgbm_and_color_inputs() -> None:
+    left, right, truth = textured_pair(seed=3)
+    calibration = ideal_stereo(320, 240, 300.0, 0.12)
+    sgbm = DisparityProcessor(calibration, replace(default_params(), algorithm='sgbm',
+                                                   block_size=5))
+    result = sgbm.process(left, right)
+    assert np.median(np.abs(result.disparity - truth)[result.valid]) < 0.25
+    bgr = DisparityProcessor(calibration, default_params()).process(
+        cv2.cvtColor(left, cv2.COLOR_GRAY2BGR), cv2.cvtColor(right, cv2.COLOR_GRAY2BGR))
+    assert bgr.rect_left.shape == (240, 320, 3)
+    mono = DisparityProcessor(calibration, default_params()).process(left, right)
+    np.testing.assert_array_equal(bgr.disparity, mono.disparity)
+
+
+def test_rectification_maps_built_once_per_calibration() -> None:
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    processor = DisparityProcessor(rig, default_params())
+    assert not processor.set_calibration(ideal_stereo(320, 240, 300.0, 0.12))
+    distorted = StereoCalibration(replace(rig.left, D=np.array([-0.1, 0.01, 0, 0, 0])),
+                                  rig.right)
+    assert processor.set_calibration(distorted)
+    assert processor.calibration == distorted
+    left, right, _ = textured_pair()
+    result = processor.process(left, right)
+    assert not np.array_equal(result.rect_left, left)  # rectified through the maps
+    with pytest.raises(ValueError):
+        processor.set_calibration(StereoCalibration(rig.right, rig.left))
+    assert processor.calibration == distorted  # the old one stays in use
+
+
+def test_distorted_rig_is_undistorted_before_matching() -> None:
+    """Images distorted by a known lens model come out right once rectified."""
+    left, right, truth = textured_pair(seed=5)
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    D = np.array([-0.15, 0.02, 0.0, 0.0, 0.0])
+    # Distort: sample the ideal image where each raw pixel's undistorted ray lands.
+    grid = np.stack(np.meshgrid(np.arange(320.0), np.arange(240.0)), -1).reshape(-1, 1, 2)
+    ideal = cv2.undistortPoints(grid, rig.left.K, D, P=rig.left.K).reshape(240, 320, 2)
+    map_x, map_y = ideal[..., 0].astype(np.float32), ideal[..., 1].astype(np.float32)
+    raw_left = cv2.remap(left, map_x, map_y, cv2.INTER_LINEAR)
+    raw_right = cv2.remap(right, map_x, map_y, cv2.INTER_LINEAR)
+    distorted = StereoCalibration(replace(rig.left, D=D), replace(rig.right, D=D))
+    result = DisparityProcessor(distorted, default_params()).process(raw_left, raw_right)
+    core = result.valid.copy()
+    core[:40], core[-40:], core[:, :100], core[:, -40:] = False, False, False, False
+    assert core.sum() > 10000
+    assert np.median(np.abs(result.disparity - truth)[core]) < 0.3
+
+
+@pytest.mark.parametrize('left, right, message', [
+    (np.zeros((240, 320), np.uint8), np.zeros((120, 160), np.uint8), 'right image is 160x120'),
+    (np.zeros((120, 160), np.uint8), np.zeros((120, 160), np.uint8), 'calibration is 320x240'),
+    (np.zeros((240, 320), np.uint16), np.zeros((240, 320), np.uint16), 'uint8'),
+    (np.zeros((0, 0), np.uint8), np.zeros((0, 0), np.uint8), 'empty'),
+    (np.zeros((240, 320, 4), np.uint8), np.zeros((240, 320, 4), np.uint8), 'channels'),
+])
+def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ignore[no-untyped-def]
+    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12), default_params())
+    with pytest.raises(ValueError, match=message):
+        processor.process(left, right)
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'num_disparities': 50}, 'multiple of 16'),
+    ({'block_size': 8}, 'odd'),
+    ({'block_size': 3}, 'block_size'),
+    ({'algorithm': 'magic'}, 'algorithm'),
+    ({'lr_check': 'yes'}, 'lr_check'),
+    ({'prefilter_cap': 0}, 'prefilter_cap'),
+    ({'uniqueness_ratio': -1}, 'uniqueness_ratio'),
+])
+def test_bad_params_raise_value_error(change, message) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValueError, match=message):
+        DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
+                           replace(default_params(), **change))
+
+
+def test_uncalibrated_camera_is_rejected() -> None:
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    with pytest.raises(ValueError, match='uncalibrated'):
+        DisparityProcessor(StereoCalibration(replace(rig.left, K=np.zeros((3, 3))), rig.right),
+                           default_params())
+
+
+def test_pairing_by_stamp_when_streams_arrive_out_of_order() -> None:
+    """The node's 4-stream exact-stamp pairing: right before left, infos interleaved."""
+    sync: ExactTimeSynchronizer[str] = ExactTimeSynchronizer(4, queue_size=10)
+    arrivals = [(1, 200), (3, 200), (1, 100), (0, 100), (2, 100), (3, 100), (0, 200),
+                (2, 200), (3, 300), (0, 300), (1, 300), (2, 300)]
+    complete = []
+    for stream, stamp in arrivals:
+        group = sync.add(stream, stamp, f'{stream}@{stamp}')
+        if group is not None:
+            complete.append(group)
+    assert complete == [tuple(f'{s}@{t}' for s in range(4)) for t in (100, 200, 300)]
+
+
+def test_node_pairs_out_of_order_messages_in_process() -> None:
+    """DisparityNode's subscription callbacks, called directly in a shuffled order."""
+    import rclpy
+    from sensor_msgs.msg import Image
+
+    from mocap_ros.nodes.disparity import DisparityNode
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    rclpy.init()
+    try:
+        node = DisparityNode()
+        pairs: list[int] = []
+        node._publish = lambda result, msg: pairs.append(msg.header.stamp.nanosec)  # type: ignore[method-assign]
+
+        def messages(ns: int) -> list:  # type: ignore[type-arg]
+            stamp = ns_to_stamp(ns)
+            return [array_to_image(left, 'mono8', stamp, 'l'),
+                    array_to_image(right, 'mono8', stamp, 'r'),
+                    calibration_to_msg(rig.left, stamp, 'l'),
+                    calibration_to_msg(rig.right, stamp, 'r')]
+
+        a, b = messages(1000), messages(2000)
+        for stream, msg in [(1, b[1]), (1, a[1]), (3, a[3]), (2, b[2]), (0, a[0]), (2, a[2]),
+                            (3, b[3]), (0, b[0])]:
+            node._on_message(stream, msg)
+        assert pairs == [1000, 2000]
+        # Bad input is skipped and counted, not published.
+        bad = messages(3000)
+        bad[1] = Image(header=bad[1].header, encoding='bgr8', width=320, height=240, step=960,
+                       data=bytes(10))
+        for stream, msg in enumerate(bad):
+            node._on_message(stream, msg)
+        assert pairs == [1000, 2000] and node.skipped == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_node_config_loads() -> None:
+    assert config_path('disparity.yaml').is_file()
+    assert set(load_defaults('disparity')) >= {f.name for f in fields(DisparityParams)}

@@ -1,0 +1,282 @@
+"""Frame sources: image folders, video files, rosbag2 (sqlite3 and MCAP), camera, synthetic."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mocap_ros.core.camera_info import ideal_stereo
+from mocap_ros.core.stereo_sources import (
+    BagSource,
+    CameraSource,
+    FrameError,
+    ImageFolderSource,
+    SourceError,
+    VideoSource,
+    bag_image_to_array,
+    split_side_by_side,
+)
+
+WIDTH, HEIGHT = 64, 48
+START_NS = 1_700_000_000_000_000_000
+PERIOD_NS = 50_000_000
+
+
+def pair_images(index: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(index)
+    left = rng.integers(0, 255, (HEIGHT, WIDTH, 3), dtype=np.uint8)
+    return left, np.roll(left, -4, axis=1)
+
+
+def write_folder(folder: Path, count: int, layout: str = 'flat') -> None:
+    for i in range(count):
+        left, right = pair_images(i)
+        if layout == 'flat':
+            paths = (folder / f'left{i:02d}.png', folder / f'right{i:02d}.png')
+        else:
+            paths = (folder / 'left' / f'{i:02d}.png', folder / 'right' / f'{i:02d}.png')
+        for path, image in zip(paths, (left, right), strict=True):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(path), image)
+
+
+def test_image_folder_flat_and_subfolders(tmp_path: Path) -> None:
+    write_folder(tmp_path / 'flat', 3)
+    write_folder(tmp_path / 'sub', 3, layout='sub')
+    for folder, patterns in ((tmp_path / 'flat', ('left*.png', 'right*.png')),
+                             (tmp_path / 'sub', ('left/*.png', 'right/*.png'))):
+        source = ImageFolderSource(folder, *patterns, rate_hz=15.0)
+        assert source.rate_hz == 15.0 and source.finite
+        frames = list(source)
+        assert len(frames) == 3
+        for i, frame in enumerate(frames):
+            np.testing.assert_array_equal(frame.left, pair_images(i)[0])
+            np.testing.assert_array_equal(frame.right, pair_images(i)[1])
+        stamps = [f.stamp_ns for f in frames]
+        assert stamps == sorted(stamps) and frames[0].play_offset_s is None
+        assert source.read() is None
+
+
+def test_image_folder_loop_and_errors(tmp_path: Path) -> None:
+    write_folder(tmp_path, 2)
+    looping = ImageFolderSource(tmp_path, 'left*', 'right*', rate_hz=10.0, loop=True)
+    assert not looping.finite
+    assert all(looping.read() is not None for _ in range(5))
+    with pytest.raises(SourceError, match='not found'):
+        ImageFolderSource(tmp_path / 'missing', 'left*', 'right*', 10.0)
+    with pytest.raises(SourceError, match='no images match'):
+        ImageFolderSource(tmp_path, 'x*', 'y*', 10.0)
+    (tmp_path / 'left99.png').write_bytes(b'not a png')
+    with pytest.raises(SourceError, match='3 left images'):
+        ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
+    (tmp_path / 'right99.png').write_bytes(b'not a png either')
+    source = ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
+    assert source.read() is not None and source.read() is not None
+    with pytest.raises(FrameError, match='cannot decode'):
+        source.read()
+    assert len(list(ImageFolderSource(tmp_path, 'left*', 'right*', 10.0))) == 2  # skips it
+
+
+def test_image_folder_rejects_pairs_of_different_sizes(tmp_path: Path) -> None:
+    cv2.imwrite(str(tmp_path / 'left0.png'), np.zeros((48, 64), np.uint8))
+    cv2.imwrite(str(tmp_path / 'right0.png'), np.zeros((48, 62), np.uint8))
+    with pytest.raises(FrameError, match='differ'):
+        ImageFolderSource(tmp_path, 'left*', 'right*', 10.0).read()
+
+
+def test_side_by_side_split() -> None:
+    frame = np.arange(4 * 10, dtype=np.uint8).reshape(4, 10)
+    left, right = split_side_by_side(frame)
+    np.testing.assert_array_equal(left, frame[:, :5])
+    np.testing.assert_array_equal(right, frame[:, 5:])
+    with pytest.raises(FrameError, match='odd'):
+        split_side_by_side(np.zeros((4, 9), np.uint8))
+    with pytest.raises(FrameError, match='empty'):
+        split_side_by_side(np.zeros((0, 0), np.uint8))
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: float = 12.0) -> None:
+    height, width = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), fps, (width, height))
+    assert writer.isOpened()
+    for frame in frames:
+        writer.write(frame)
+    writer.release()
+
+
+def test_video_two_files_and_side_by_side(tmp_path: Path) -> None:
+    # Flat frames of distinct brightness survive MJPG compression recognisably.
+    pairs = [(np.full((HEIGHT, WIDTH, 3), 30 + 50 * i, np.uint8),
+              np.full((HEIGHT, WIDTH, 3), 40 + 50 * i, np.uint8)) for i in range(4)]
+    write_video(tmp_path / 'l.avi', [p[0] for p in pairs])
+    write_video(tmp_path / 'r.avi', [p[1] for p in pairs])
+    write_video(tmp_path / 'sbs.avi', [np.hstack(p) for p in pairs])
+    two = VideoSource(str(tmp_path / 'l.avi'), str(tmp_path / 'r.avi'), loop=False)
+    assert two.rate_hz == pytest.approx(12.0) and two.finite
+    frames = list(two)
+    assert len(frames) == 4 and frames[0].left.shape == (HEIGHT, WIDTH, 3)
+    for frame, (left, right) in zip(frames, pairs, strict=True):
+        assert np.abs(frame.left.astype(int) - left).mean() < 4
+        assert np.abs(frame.right.astype(int) - right).mean() < 4
+    sbs = VideoSource(str(tmp_path / 'sbs.avi'), '', loop=True, rate_hz=5.0)
+    assert sbs.rate_hz == 5.0
+    looped = [sbs.read() for _ in range(9)]
+    assert all(f is not None and f.left.shape == (HEIGHT, WIDTH, 3) for f in looped)
+    brightness = [int(f.left.mean() + 0.5) for f in looped]  # type: ignore[union-attr]
+    assert brightness[4] == brightness[0] and brightness[8] == brightness[0]  # rewound
+    assert abs(looped[1].right.mean() - 90) < 4  # type: ignore[union-attr]
+    with pytest.raises(SourceError, match='not found'):
+        VideoSource(str(tmp_path / 'none.avi'), '', loop=False)
+    (tmp_path / 'junk.avi').write_bytes(b'\x00' * 100)
+    with pytest.raises(SourceError):
+        VideoSource(str(tmp_path / 'junk.avi'), '', loop=False)
+
+
+def test_missing_camera_device() -> None:
+    with pytest.raises(SourceError, match='cannot open camera'):
+        CameraSource('/dev/video_does_not_exist', '', 320, 240, 30.0)
+
+
+def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = True,
+              truncate: int | None = None, shuffle_right: bool = False) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Image = ts.types['sensor_msgs/msg/Image']
+    CameraInfo = ts.types['sensor_msgs/msg/CameraInfo']
+    Header = ts.types['std_msgs/msg/Header']
+    Time = ts.types['builtin_interfaces/msg/Time']
+    RegionOfInterest = ts.types['sensor_msgs/msg/RegionOfInterest']
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    rig = ideal_stereo(WIDTH, HEIGHT, 60.0, 0.1)
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        conns = {topic: writer.add_connection(topic, kind.__msgtype__, typestore=ts)
+                 for topic, kind in (('/stereo/left/image_raw', Image),
+                                     ('/stereo/right/image_raw', Image),
+                                     ('/stereo/left/camera_info', CameraInfo),
+                                     ('/stereo/right/camera_info', CameraInfo))}
+        for i in range(count):
+            stamp_ns = START_NS + i * PERIOD_NS
+            header = Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+                            frame_id='cam')
+            images = pair_images(i)
+            order = ['right', 'left'] if shuffle_right and i % 2 else ['left', 'right']
+            for side in order:
+                image = images[0] if side == 'left' else images[1]
+                data = image.reshape(-1)
+                if truncate is not None and i == truncate:
+                    data = data[:100]
+                msg = Image(header=header, height=HEIGHT, width=WIDTH, encoding='bgr8',
+                            is_bigendian=0, step=WIDTH * 3, data=data)
+                writer.write(conns[f'/stereo/{side}/image_raw'], stamp_ns + 1000,
+                             ts.serialize_cdr(msg, Image.__msgtype__))
+            if with_info:
+                for side, camera in (('left', rig.left), ('right', rig.right)):
+                    info = CameraInfo(
+                        header=header, height=HEIGHT, width=WIDTH, distortion_model='plumb_bob',
+                        d=camera.D.copy(), k=camera.K.reshape(-1).copy(),
+                        r=camera.R.reshape(-1).copy(), p=camera.P.reshape(-1).copy(),
+                        binning_x=0, binning_y=0,
+                        roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0,
+                                             do_rectify=False))
+                    writer.write(conns[f'/stereo/{side}/camera_info'], stamp_ns + 2000,
+                                 ts.serialize_cdr(info, CameraInfo.__msgtype__))
+
+
+TOPICS = ('/stereo/left/image_raw', '/stereo/right/image_raw', '/stereo/left/camera_info',
+          '/stereo/right/camera_info')
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_bag_replays_original_stamps_and_calibration(tmp_path: Path, storage: str) -> None:
+    bag = tmp_path / 'bag'
+    write_bag(bag, 5, storage=storage, shuffle_right=True)
+    source = BagSource(bag, *TOPICS, rate_factor=2.0)
+    assert source.calibration == ideal_stereo(WIDTH, HEIGHT, 60.0, 0.1)
+    assert source.calibration is not None
+    assert source.calibration.baseline_m == pytest.approx(0.1)
+    assert source.rate_hz == pytest.approx(2.0 * 1e9 / PERIOD_NS)
+    frames = list(source)
+    assert [f.stamp_ns for f in frames] == [START_NS + i * PERIOD_NS for i in range(5)]
+    assert [f.play_offset_s for f in frames] == pytest.approx(
+        [i * PERIOD_NS / 1e9 / 2.0 for i in range(5)])
+    for i, frame in enumerate(frames):
+        np.testing.assert_array_equal(frame.left, pair_images(i)[0])
+        np.testing.assert_array_equal(frame.right, pair_images(i)[1])
+    source.close()
+
+
+def test_bag_loop_keeps_time_moving_forward(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', 3, with_info=False)
+    source = BagSource(tmp_path / 'bag', *TOPICS, loop=True)
+    assert source.calibration is None
+    stamps = [source.read().stamp_ns for _ in range(7)]  # type: ignore[union-attr]
+    assert stamps[:3] == [START_NS + i * PERIOD_NS for i in range(3)]
+    assert stamps[3] == START_NS + 3 * PERIOD_NS  # one period after the last frame
+    assert all(b - a == PERIOD_NS for a, b in itertools.pairwise(stamps))
+
+
+def test_bag_errors(tmp_path: Path) -> None:
+    with pytest.raises(SourceError, match='bag not found'):
+        BagSource(tmp_path / 'none', *TOPICS)
+    write_bag(tmp_path / 'bag', 2)
+    with pytest.raises(SourceError, match=r"no sensor_msgs/msg/Image topic '/cam/left'.*"
+                                          r'/stereo/left/image_raw'):
+        BagSource(tmp_path / 'bag', '/cam/left', *TOPICS[1:])
+    corrupt = tmp_path / 'corrupt'
+    corrupt.mkdir()
+    (corrupt / 'metadata.yaml').write_text('rosbag2_bagfile_information: [garbage\n')
+    with pytest.raises(SourceError, match='cannot open bag'):
+        BagSource(corrupt, *TOPICS)
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'\x89MCAP0\r\n' + b'\x00' * 64)
+    with pytest.raises(SourceError):
+        BagSource(junk, *TOPICS)
+
+
+def test_bag_truncated_frame_is_skipped(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', 4, truncate=1)
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    assert source.read() is not None
+    with pytest.raises(FrameError, match='truncated'):
+        source.read()
+    rest = list(source)
+    assert [f.stamp_ns for f in rest] == [START_NS + 2 * PERIOD_NS, START_NS + 3 * PERIOD_NS]
+
+
+def test_bag_image_decoding() -> None:
+    class Msg:
+        def __init__(self, encoding: str, data: np.ndarray, width: int = 4, height: int = 2,
+                     step: int | None = None) -> None:
+            self.encoding, self.data, self.width, self.height = encoding, data, width, height
+            channels = 1 if encoding == 'mono8' else 3
+            self.step = step if step is not None else width * channels
+
+    rgb = np.arange(24, dtype=np.uint8)
+    bgr = bag_image_to_array(Msg('rgb8', rgb))
+    np.testing.assert_array_equal(bgr[..., ::-1].reshape(-1), rgb)
+    padded = np.arange(2 * 6, dtype=np.uint8)  # step 6 for 4 mono pixels
+    np.testing.assert_array_equal(bag_image_to_array(Msg('mono8', padded, step=6)),
+                                  padded.reshape(2, 6)[:, :4])
+    with pytest.raises(FrameError, match='unsupported encoding'):
+        bag_image_to_array(Msg('yuv422', rgb))
+    with pytest.raises(FrameError, match='empty'):
+        bag_image_to_array(Msg('mono8', rgb, width=0))
+
+
+def test_synthetic_source() -> None:
+    pytest.importorskip('mocap_ros.core.synth.live')
+    from mocap_ros.core.stereo_sources import SyntheticSource
+
+    source = SyntheticSource(160, 120, 'slow_wave', 1, 30.0)
+    first, second = source.read(), source.read()
+    assert first is not None and second is not None
+    assert first.left.shape == (120, 160, 3) and first.left.dtype == np.uint8
+    assert second.stamp_ns - first.stamp_ns == pytest.approx(1e9 / 30, abs=1)
+    assert source.calibration is not None and source.calibration.size == (160, 120)
+    assert source.calibration.baseline_m == pytest.approx(0.12)
