@@ -64,9 +64,9 @@ def segments_hit_boxes(
     """Slab test: whether segments ``start + t direction``, ``t in [0, 1]``, meet boxes.
 
     Component-major: axis 0 of every argument is x, y, z; the other axes broadcast. Touching
-    counts as meeting. Call under ``np.errstate(divide='ignore', invalid='ignore')``: a zero
-    direction component gives infinite slab parameters (NaN on a face, which ``fmin``/``fmax``
-    ignore, i.e. the axis does not constrain).
+    counts as meeting. Call under ``np.errstate(divide='ignore', invalid='ignore',
+    over='ignore')``: a zero direction component gives infinite slab parameters (NaN on a
+    face, which ``fmin``/``fmax`` ignore, i.e. the axis does not constrain).
     """
     inverse = 1.0 / direction
     t_low = (low - start) * inverse
@@ -206,7 +206,7 @@ class CollisionChecker:
         Returns:
             ``(hit (K,), unknown (2, K, 3))``: a link's axis passes through a box (the pose
             collides); the (link, pose, box) pairs FCL must decide. Call under
-            ``np.errstate(divide='ignore', invalid='ignore')``.
+            ``np.errstate(divide='ignore', invalid='ignore', over='ignore')``.
 
         """
         met = segments_hit_boxes(starts[..., None], directions[..., None], self._low, self._high)
@@ -323,7 +323,7 @@ class CollisionChecker:
             box = BOX_LINKS.index(b)
             starts = np.broadcast_to(start.reshape(3, 1, 1), (3, 2, 1))
             directions = np.broadcast_to(direction.reshape(3, 1, 1), (3, 2, 1))
-            with np.errstate(divide='ignore', invalid='ignore'):
+            with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
                 met = segments_hit_boxes(
                     starts[..., None], directions[..., None], self._low, self._high
                 )
