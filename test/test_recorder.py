@@ -129,3 +129,40 @@ def test_recorder_refuses_an_existing_bag(tmp_path: Path) -> None:
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'exists already' in result.stderr and 'Traceback' not in result.stderr
+
+
+@pytest.mark.dds
+def test_stop_path_writes_what_is_still_queued(tmp_path: Path) -> None:
+    """Messages received but not yet taken when the stop comes are drained into the bag."""
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from mocap_ros.ros.recorder import BagRecorder, drain
+
+    bag = tmp_path / 'queued'
+    rclpy.init()
+    try:
+        recorder_node = rclpy.create_node('queued_recorder')
+        feeder = rclpy.create_node('queued_feeder')
+        executor = SingleThreadedExecutor()
+        executor.add_node(recorder_node)
+        recorder = BagRecorder(recorder_node, bag, ['/queued'], {'/queued': 'std_msgs/msg/String'})
+        publisher = feeder.create_publisher(
+            String, '/queued', QoSProfile(depth=N, reliability=ReliabilityPolicy.RELIABLE))
+        assert spin_until(feeder, lambda: publisher.get_subscription_count() > 0, timeout=30.0)
+        for k in range(N):
+            publisher.publish(String(data=str(k)))
+        assert publisher.wait_for_all_acked(Duration(seconds=30))
+        assert recorder.total == 0  # nothing taken yet: the recorder's executor never spun
+        drain(executor, recorder)
+        recorder.close()
+        executor.shutdown()
+        recorder_node.destroy_node()
+        feeder.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    rosbags_counts, mcap_counts, _ = _read_counts(bag)
+    assert rosbags_counts == mcap_counts == {'/queued': N}

@@ -55,7 +55,7 @@ from rosbags.typesys import Stores, get_typestore
 RECORD_DEPTH = 1000
 #: After a stop request, drain until nothing arrived for this long (bounded by DRAIN_MAX_S).
 DRAIN_QUIET_S = 0.3
-DRAIN_MAX_S = 3.0
+DRAIN_MAX_S = 10.0
 DISCOVERY_PERIOD_S = 0.2
 
 
