@@ -52,6 +52,8 @@ class ProcessSpec:
         finite: the child ends by itself when its input ends (a bag without looping); its
             exit with status 0 then stops the graph cleanly instead of counting as a failure.
         restartable: whether ``restart`` applies to it (a recorder is not restarted).
+        stop_timeout: seconds it may take to exit after SIGINT, if longer than the
+            supervisor's (a recorder draining its queues).
 
     """
 
@@ -61,6 +63,7 @@ class ProcessSpec:
     stage: int = 1
     finite: bool = False
     restartable: bool = True
+    stop_timeout: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -372,7 +375,8 @@ class Supervisor:
             for child in running:
                 assert child.proc is not None
                 child.proc.send_signal(signal.SIGINT)
-            deadline = time.monotonic() + self._stop_timeout
+            timeout = max([self._stop_timeout, *(c.spec.stop_timeout for c in running)])
+            deadline = time.monotonic() + timeout
             while any(c.alive() for c in running):
                 if self._force.is_set() or time.monotonic() > deadline:
                     for child in running:

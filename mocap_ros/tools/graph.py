@@ -53,6 +53,8 @@ DEFAULT_DEMO_DURATION_S = 20.0
 STATS_PERIOD_S = 1.0
 #: A latency above this means the stamps are not live (a bag replayed with its stamps).
 LIVE_LATENCY_LIMIT_S = 10.0
+#: The recorder drains its queues (up to 10 s) before closing the bag: never kill it sooner.
+RECORDER_STOP_TIMEOUT_S = 20.0
 
 
 class UsageError(ValueError):
@@ -285,7 +287,7 @@ def _recorder_process(args: argparse.Namespace) -> ProcessSpec:
         if topic in gs.LATCHED_TOPICS:
             argv += ['--latched', topic]
     return ProcessSpec('recorder', tuple(argv), node_name='mocap_recorder', stage=0,
-                       restartable=False)
+                       restartable=False, stop_timeout=RECORDER_STOP_TIMEOUT_S)
 
 
 # -- live statistics ----------------------------------------------------------------------
