@@ -213,7 +213,9 @@ class Supervisor:
                 if self._stop.is_set():
                     return self._requested_outcome()
                 for child in group:
-                    if not child.alive():
+                    if self._finished(child):
+                        child.up = True  # a short input may end before it shows up: fine
+                    elif not child.alive():
                         return self._failure('startup_failed', child, self._death_text(child))
                 if time.monotonic() > deadline:
                     late = next(c for c in group if not c.up)
@@ -255,7 +257,7 @@ class Supervisor:
                 return self._died(child, f'{child.spec.name} did not come up within '
                                          f'{self._startup_timeout:g} s after a restart')
             return None
-        if child.spec.finite and child.proc is not None and child.proc.returncode == 0:
+        if self._finished(child):
             return Outcome('input_finished', None, f'{child.spec.name} reached the end of its '
                            'input', {}, ())
         return self._died(child, self._death_text(child))
@@ -301,6 +303,10 @@ class Supervisor:
         else:
             how = f'exited with status {code}'
         return f'{child.spec.name} {how}'
+
+    def _finished(self, child: _Child) -> bool:
+        """Whether a finite child ended normally (the end of its input)."""
+        return child.spec.finite and child.proc is not None and child.proc.poll() == 0
 
     def _check_up(self, child: _Child) -> bool:
         if not child.up and child.alive():

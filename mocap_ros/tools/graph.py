@@ -75,12 +75,17 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument('--source', choices=gs.SOURCES, default='synthetic',
                      help='where frames come from (default: the built-in synthetic scene)')
     src.add_argument('--bag', type=Path, help='rosbag2 directory for --source bag')
-    src.add_argument('--video', type=Path, help='video file for --source video')
+    src.add_argument('--video', type=Path,
+                     help='video for --source video (left, or side by side)')
+    src.add_argument('--video-right', type=Path, help='right video, when they are two files')
     src.add_argument('--images', type=Path, help='folder of left/right pairs for --source images')
     src.add_argument('--gesture', help='built-in gesture of the synthetic scene')
-    src.add_argument('--rate', type=float, help='replay speed factor of a bag or video')
-    src.add_argument('--fps', type=float, help='frame rate of the synthetic scene or camera')
-    src.add_argument('--loop', action='store_true', help='start a bag or video over at its end')
+    src.add_argument('--rate', type=float, help='replay speed factor of a bag (default 1)')
+    src.add_argument('--fps', type=float,
+                     help='frame rate of the synthetic scene, camera or image folder')
+    src.add_argument('--loop', action='store_true',
+                     help='start a bag, video or image folder over at its end (else the graph '
+                          'stops there)')
 
     sel = parser.add_argument_group('which nodes')
     sel.add_argument('--nodes', help=f'comma-separated subset of: {",".join(gs.NODE_NAMES)}')
@@ -146,16 +151,24 @@ def _ros_value(value: object) -> str:
     return str(value)
 
 
+def _finite_source(args: argparse.Namespace) -> bool:
+    return args.source in ('bag', 'video', 'images') and not args.loop
+
+
 def _source_params(args: argparse.Namespace, bag_images: bool) -> dict[str, object]:
+    """Parameters of stereo_driver (names as in config/stereo_driver.yaml)."""
     params: dict[str, object] = {'source': args.source}
     optional = {
         'bag_path': args.bag if bag_images else None,
-        'video_path': args.video,
-        'images_path': args.images,
-        'gesture': args.gesture,
-        'rate': args.rate,
+        'rate_factor': args.rate if bag_images else None,
+        'left_video': args.video,
+        'right_video': args.video_right,
+        'image_folder': args.images,
+        'synthetic_gesture': args.gesture,
         'fps': args.fps,
         'loop': True if args.loop else None,
+        # The graph ends with its input, so that a replay can be recorded and evaluated.
+        'exit_at_end': True if _finite_source(args) else None,
     }
     params.update({k: (str(v) if isinstance(v, Path) else v)
                    for k, v in optional.items() if v is not None})
@@ -215,7 +228,7 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object])
     for key, value in extra.items():
         argv += ['-p', f'{key}:={_ros_value(value)}']
     is_source = name == 'stereo_driver'
-    finite = is_source and args.source in ('bag', 'video', 'images') and not args.loop
+    finite = is_source and _finite_source(args)
     return ProcessSpec(name, tuple(argv), node_name=name, stage=2 if is_source else 1,
                        finite=finite)
 

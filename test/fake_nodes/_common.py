@@ -58,7 +58,8 @@ class FakeNode(Node):
         return default
 
     def _tick(self) -> None:
-        if self._max_frames and self._frames >= self._max_frames:
+        if self._param('exit_at_end', False) and self._max_frames and \
+                self._frames >= self._max_frames:
             self.get_logger().info('end of input')
             raise SystemExit(0)
         now = time.time_ns()

@@ -1,12 +1,16 @@
+# The real driver's source parameters (mocap_graph passes them), plus max_frames of the stand-in.
 stereo_driver:
   ros__parameters:
     fail_at_start: false
     source: synthetic
-    fps: 30.0
-    max_frames: 0
-    bag_path: ''
-    video_path: ''
-    images_path: ''
-    gesture: wave
-    rate: 1.0
+    rate: 0.0
     loop: false
+    exit_at_end: false
+    fps: 30.0
+    left_video: ''
+    right_video: ''
+    image_folder: ''
+    bag_path: ''
+    rate_factor: 1.0
+    synthetic_gesture: slow_wave
+    max_frames: 0
