@@ -98,26 +98,26 @@ def _both_arms_up(t: float) -> ArmAngles:
 def _near_body_arm(t: float, phase: float) -> FloatArray:
     return np.array(
         [
-            -0.35 + 0.15 * _wave(t, 3.0, phase),
+            -0.2 + 0.1 * _wave(t, 3.0, phase),
             0.25 + 0.05 * _wave(t, 3.0, phase + 1.0),
-            0.45 + 0.15 * _wave(t, 1.5, phase),
-            1.85 + 0.3 * _wave(t, 1.5, phase + 2.0),
+            0.5 + 0.15 * _wave(t, 1.5, phase),
+            2.15 + 0.25 * _wave(t, 1.5, phase + 2.0),
         ]
     )
 
 
 def _hands_near_body(t: float) -> ArmAngles:
-    # Hands circling in front of belly and chest, 10-25 cm in front of the torso.
+    # Hands circling in front of belly and chest, 10-20 cm in front of the torso.
     return _near_body_arm(t, 0.0), _near_body_arm(t, np.pi)
 
 
 def _fast_large_arm(t: float, phase: float) -> FloatArray:
     return np.array(
         [
-            -1.0 + 0.9 * _wave(t, 2.0, phase),
-            0.75 + 0.55 * _wave(t, 2.0, phase + 1.3),
+            -1.0 + 1.0 * _wave(t, 2.0, phase),
+            0.7 + 0.6 * _wave(t, 2.0, phase + 1.3),
             0.2 + 0.3 * _wave(t, 1.0, phase),
-            1.35 + 0.85 * _wave(t, 2.0, phase + 2.2),
+            1.5 + 1.0 * _wave(t, 2.0, phase + 2.2),
         ]
     )
 

@@ -80,26 +80,28 @@ def trousers_texture(rng: np.random.Generator) -> Texture:
     return Texture(_two_tone(rng, 128, 6.0, (45, 55, 45), (140, 150, 135), 0.0), 0.005)
 
 
-#: Wall colours (BGR): greens, greys and a steel blue, all far from skin hues.
+#: Wall colours (BGR): muted greens, greys and a steel blue, all far from skin hues. The
+#: contrast is moderate: a busy, high-contrast wall next to a face 25 px wide makes the
+#: Viola-Jones cascade miss it in about a fifth of the frames.
 WALL_PALETTE: tuple[tuple[int, int, int], ...] = (
-    (60, 100, 50),
-    (120, 165, 110),
-    (85, 90, 80),
-    (170, 180, 160),
-    (45, 60, 40),
-    (150, 120, 90),
+    (70, 100, 60),
+    (110, 140, 100),
+    (90, 95, 85),
+    (140, 150, 130),
+    (60, 75, 55),
+    (130, 115, 95),
 )
 
 
 def background_texture(rng: np.random.Generator) -> Texture:
-    """Back wall: a printed pattern of flat blobs of six colours, about 5 cm across.
+    """Back wall: a printed pattern of flat blobs of six colours, about 8 cm across.
 
     Flat colours (rather than smooth noise) keep the images compressible in bags while
     the blob edges still give block matching texture everywhere.
     """
     size = 512
-    level = np.clip((_smooth_noise(rng, size, 5.0) * 3.0).astype(np.int64), 0, 2)
-    split = _smooth_noise(rng, size, 5.0) > 0.5
+    level = np.clip((_smooth_noise(rng, size, 8.0) * 3.0).astype(np.int64), 0, 2)
+    split = _smooth_noise(rng, size, 8.0) > 0.5
     palette = np.array(WALL_PALETTE, dtype=np.uint8)
     return Texture(palette[level * 2 + split], 0.01)
 
