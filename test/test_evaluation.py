@@ -301,3 +301,15 @@ def test_mocap_eval_corrupt_bag(tmp_path: Path, damage: str) -> None:
     else:
         (bag / 'metadata.yaml').unlink()
     _assert_one_line_error(_run_cli(str(bag)), 'cannot read bag')
+
+
+def test_replayed_stamps_give_latency_from_the_first_recorded_stage() -> None:
+    truth, joints = true_run()
+    outputs = outputs_with_known_errors(truth, joints)
+    late = 3600 * 10**9  # replayed an hour after the recording
+    outputs = {k: Stream(s.stamps, s.received + late, s.values) for k, s in outputs.items()}
+    report = evaluate(outputs, truth, MODEL, check_collisions=False)
+    assert 'stereo_driver' not in report.latency
+    assert report.latency['attention'].median == pytest.approx(5.0)
+    assert report.latency['end_to_end'].median == pytest.approx(7.0)
+    assert any('not live' in note for note in report.notes)

@@ -13,6 +13,7 @@ reported in degrees; times in integer nanoseconds in, latencies reported in mill
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -32,6 +33,9 @@ IntArray = npt.NDArray[np.int64]
 REGIONS: tuple[str, ...] = ('head', 'left_hand', 'right_hand')
 ELBOWS: tuple[str, ...] = ('left_elbow', 'right_elbow')
 LIMIT_TOLERANCE_RAD = 1e-6
+#: A capture-to-arrival time above this means the stamps are not live (a bag replayed with
+#: its original stamps): latencies are then measured from the first recorded stage's arrival.
+LIVE_LATENCY_LIMIT_NS = 10_000_000_000
 
 
 @dataclass(frozen=True)
@@ -255,29 +259,50 @@ STAGES: tuple[tuple[str, str], ...] = (
 )
 
 
+def stamps_are_live(stream: Stream) -> bool:
+    """Whether the stream arrived within :data:`LIVE_LATENCY_LIMIT_NS` of its capture stamps."""
+    if len(stream) == 0:
+        return False
+    return bool(abs(np.median(stream.received - stream.stamps)) < LIVE_LATENCY_LIMIT_NS)
+
+
 def stage_latencies(streams: Mapping[str, Stream]) -> dict[str, Stats]:
     """Per-stage latency (ms): arrival of a stage's output minus the previous stage's arrival.
 
-    The first stage is measured from the capture stamp. ``end_to_end`` is the joint states'
-    arrival minus the capture stamp. Stages whose topic was not recorded are skipped.
+    With live stamps the first stage is measured from the capture stamp and ``end_to_end`` is
+    the joint states' arrival minus the capture stamp. With replayed stamps (see
+    :func:`stamps_are_live`) the first recorded stage has no latency of its own and
+    ``end_to_end`` starts at its arrival. Stages whose topic was not recorded are skipped.
     """
+    recorded = [(stage, streams[key]) for stage, key in STAGES
+                if key in streams and len(streams[key])]
+    if not recorded:
+        return {}
     out: dict[str, Stats] = {}
-    previous: Stream | None = None
-    for stage, key in STAGES:
-        stream = streams.get(key)
-        if stream is None or len(stream) == 0:
-            continue
-        if previous is None:
-            delta = stream.received - stream.stamps
-        else:
-            ip, ic = match_stamps(previous.stamps, stream.stamps)
-            delta = stream.received[ic] - previous.received[ip]
-        out[stage] = Stats.of(delta, 1e-6)
-        previous = stream
+    first = recorded[0][1]
+    live = stamps_are_live(first)
+    if live:
+        out[recorded[0][0]] = Stats.of(first.received - first.stamps, 1e-6)
+    for (_, previous), (stage, stream) in itertools.pairwise(recorded):
+        ip, ic = match_stamps(previous.stamps, stream.stamps)
+        out[stage] = Stats.of(stream.received[ic] - previous.received[ip], 1e-6)
     joints = streams.get('joint_states')
     if joints is not None and len(joints):
-        out['end_to_end'] = Stats.of(joints.received - joints.stamps, 1e-6)
+        if live:
+            out['end_to_end'] = Stats.of(joints.received - joints.stamps, 1e-6)
+        else:
+            i_first, i_joints = match_stamps(first.stamps, joints.stamps)
+            out['end_to_end'] = Stats.of(joints.received[i_joints] - first.received[i_first],
+                                         1e-6)
     return out
+
+
+def _latency_notes(streams: Mapping[str, Stream]) -> list[str]:
+    first = next((streams[key] for _, key in STAGES if key in streams and len(streams[key])),
+                 None)
+    if first is None or stamps_are_live(first):
+        return []
+    return ['stamps are not live (a replayed bag): latencies start at the first recorded stage']
 
 
 def evaluate(
@@ -380,5 +405,5 @@ def evaluate(
         collisions=collisions,
         pose_frames=len(joints),
         latency=stage_latencies(streams),
-        notes=notes,
+        notes=notes + _latency_notes(streams),
     )

@@ -82,7 +82,8 @@ def read_run(path: Path) -> tuple[dict[str, Stream], dict[str, Stream], list[str
         topics = {c.topic for c in reader.connections}
         if not any(t in topics for t in TRUTH_TOPICS.values()):
             raise EvalError(f'bag {path} has no /ground_truth/* topic: nothing to compare with '
-                            '(record a synthetic run, e.g. mocap_graph --record OUT)')
+                            '(replay a mocap_synth bag: mocap_graph --source bag --bag BAG '
+                            '--record OUT)')
         rows: dict[tuple[str, str], list[tuple[int, int, list[float]]]] = {}
         skipped: dict[str, int] = {}
         connections = [c for c in reader.connections if c.topic in wanted]
