@@ -317,3 +317,32 @@ def test_bad_alternative_counts_are_rejected() -> None:
         assert values[2 * i + 1] == -values[2 * i]
     assert np.all(np.diff(np.abs(values[0::2])) > 0)  # nearest first
     assert alternative_angles(2).tolist() == pytest.approx([math.pi / 100, -math.pi / 100])
+
+
+def test_scalar_fast_path_decides_exactly_like_the_batch() -> None:
+    rng = np.random.default_rng(16)
+    fast, batch = UpperBodySolver(MODEL), UpperBodySolver(MODEL)
+    batch._scalar_fast_path = False
+    _, hands = valid_pose_targets(150, seed=17)
+    noise = [
+        (
+            DIMS.shoulder + rng.normal(size=3) * 0.25,
+            MIRROR_BODY @ DIMS.shoulder + rng.normal(size=3) * 0.25,
+        )
+        for _ in range(150)
+    ]
+    sweep = [  # hands crossing in front: arm against arm
+        (np.array([0.3, 0.25 - 0.5 * t, 0.35]), np.array([0.3, -0.25 + 0.5 * t, 0.35]))
+        for t in np.linspace(0.0, 1.0, 60)
+    ]
+    frames = list(hands) + noise + sweep
+    statuses = set()
+    for left, right in frames:
+        a, b = fast.solve(left, right), batch.solve(left, right)
+        for x, y in ((a.left, b.left), (a.right, b.right)):
+            assert x.status == y.status
+            assert x.alternative_index == y.alternative_index
+            np.testing.assert_allclose(x.pose.angles, y.pose.angles, atol=1e-9)
+            np.testing.assert_allclose(x.pose.elbow, y.pose.elbow, atol=1e-9)
+            statuses.add(x.status)
+    assert {'direct', 'lowered', 'alternative', 'held'} <= statuses

@@ -126,6 +126,52 @@ def point_segment_distance(
     return math.sqrt(gx * gx + gy * gy + gz * gz)
 
 
+Vec3 = tuple[float, float, float]
+
+
+def segment_meets_box(start: Vec3, direction: Vec3, low: Vec3, high: Vec3) -> bool:
+    """Scalar slab test of one segment ``start + t direction``, ``t in [0, 1]``, and one box."""
+    t_enter, t_leave = 0.0, 1.0
+    for i in range(3):
+        p, d = start[i], direction[i]
+        if d == 0.0:
+            if p < low[i] or p > high[i]:
+                return False
+            continue
+        a = (low[i] - p) / d
+        b = (high[i] - p) / d
+        if a > b:
+            a, b = b, a
+        if a > t_enter:
+            t_enter = a
+        if b < t_leave:
+            t_leave = b
+        if t_enter > t_leave:
+            return False
+    return True
+
+
+def segment_distance(p0: Vec3, d0: Vec3, p1: Vec3, d1: Vec3) -> float:
+    """Scalar :func:`segment_distances` for one pair of segments of non-zero length."""
+    rx, ry, rz = p0[0] - p1[0], p0[1] - p1[1], p0[2] - p1[2]
+    a = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2]
+    e = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    b = d0[0] * d1[0] + d0[1] * d1[1] + d0[2] * d1[2]
+    c = d0[0] * rx + d0[1] * ry + d0[2] * rz
+    f = d1[0] * rx + d1[1] * ry + d1[2] * rz
+    denominator = a * e - b * b
+    s = 0.0 if denominator <= 1e-12 * a * e else min(max((b * f - c * e) / denominator, 0.0), 1.0)
+    t = (b * s + f) / e
+    if t < 0.0:
+        t, s = 0.0, min(max(-c / a, 0.0), 1.0)
+    elif t > 1.0:
+        t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
+    gx = rx + s * d0[0] - t * d1[0]
+    gy = ry + s * d0[1] - t * d1[1]
+    gz = rz + s * d0[2] - t * d1[2]
+    return math.sqrt(gx * gx + gy * gy + gz * gz)
+
+
 class CollisionChecker:
     """Collision model of one body scale: meshes, FCL objects and the numpy pre-tests.
 
@@ -165,6 +211,21 @@ class CollisionChecker:
             (high[:, None] + grow, np.broadcast_to(high[:, None], (3, 2, 3))), axis=2
         )[:, :, None]
         self._pair_radius = (self.link_radii[:, None] + self.link_radii[None, :])[:, :, None]
+        # The same boxes as tuples for the scalar pre-test: per link, (grown, raw) per box.
+        self._scalar_boxes: list[list[tuple[Vec3, Vec3, Vec3, Vec3]]] = []
+        for link in range(2):
+            g = float(self.link_radii[link])
+            boxes_of_link = []
+            for k in range(len(BOX_LINKS)):
+                lo = (float(low[0, k]), float(low[1, k]), float(low[2, k]))
+                hi = (float(high[0, k]), float(high[1, k]), float(high[2, k]))
+                grown_lo = (lo[0] - g, lo[1] - g, lo[2] - g)
+                grown_hi = (hi[0] + g, hi[1] + g, hi[2] + g)
+                boxes_of_link.append((grown_lo, grown_hi, lo, hi))
+            self._scalar_boxes.append(boxes_of_link)
+        self.pair_radius_scalar = [
+            [float(self.link_radii[a] + self.link_radii[b]) for b in range(2)] for a in range(2)
+        ]
 
     # -- segments and pre-tests ------------------------------------------------------------
 
@@ -213,6 +274,23 @@ class CollisionChecker:
         near, inside = met[..., :3], met[..., 3:]
         hit = inside[0].any(axis=1) | inside[1].any(axis=1)
         return hit, near & ~inside
+
+    def screen_link_scalar(self, link: int, start: Vec3, direction: Vec3) -> tuple[int, ...]:
+        """Scalar :meth:`screen_body` for one link (0 upper arm, 1 forearm) of one pose.
+
+        Returns:
+            One code (:data:`FREE`, :data:`HIT`, :data:`UNKNOWN`) per box of :data:`BOX_LINKS`.
+
+        """
+        codes = []
+        for grown_lo, grown_hi, lo, hi in self._scalar_boxes[link]:
+            if not segment_meets_box(start, direction, grown_lo, grown_hi):
+                codes.append(FREE)
+            elif segment_meets_box(start, direction, lo, hi):
+                codes.append(HIT)
+            else:
+                codes.append(UNKNOWN)
+        return tuple(codes)
 
     def screen_arms(
         self,

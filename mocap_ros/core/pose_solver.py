@@ -32,7 +32,7 @@ import numpy.typing as npt
 
 from mocap_ros.core.alternatives import DEFAULT_ALTERNATIVES, alternative_angles
 from mocap_ros.core.arm_ik import (
-    CircleFrames,
+    ElbowCircle,
     bring_within_reach,
     choose_elbow_axis,
     circle_frames,
@@ -51,9 +51,13 @@ from mocap_ros.core.body_model import (
     rest_angles,
     shoulder_rotation,
 )
-from mocap_ros.core.collision import CollisionChecker
+from mocap_ros.core.collision import HIT, UNKNOWN, CollisionChecker, segment_distance
 from mocap_ros.core.meshes import BOX_LINKS, arm_link_transforms, side_rotation
-from mocap_ros.core.shoulder_angles import batch_angles_within_limits
+from mocap_ros.core.shoulder_angles import (
+    LIMIT_TOLERANCE,
+    batch_angles_within_limits,
+    shoulder_angles_from_columns,
+)
 
 STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target')
 _LINKS = ('upper_arm', 'forearm')
@@ -132,6 +136,13 @@ class UpperBodySolver:
         phis = np.concatenate(([0.0], self._alternatives))
         self._cos = np.cos(phis)
         self._sin = np.sin(phis)
+        self._cos_list: list[float] = self._cos.tolist()
+        self._sin_list: list[float] = self._sin.tolist()
+        self._lower = tuple(float(v) for v in model.limits.lower)
+        self._upper = tuple(float(v) for v in model.limits.upper)
+        #: Evaluate the IK pose and its two nearest alternatives in plain floats (tests
+        #: switch it off to check that the numpy batch decides identically).
+        self._scalar_fast_path = True
         self._ratio = 1.0
         self._states: dict[Side, _ArmState] = {}
         self._fcl_dirty: dict[Side, bool] = {}
@@ -265,80 +276,45 @@ class UpperBodySolver:
         p, clamped = reached
         circle = elbow_circle(p, self._l1, self._l2)
         axis = choose_elbow_axis(circle.axis, state.elbow_axis, state.upper_arm)
-        frames = circle_frames(circle, axis, self._l1, self._cos, self._sin)
-        angles, within = batch_angles_within_limits(
-            frames.x1, frames.y1, frames.z1, frames.theta4, self._limits, state.pose.angles
-        )
-        # Body frame (side-correct): body = shoulder + R_BS @ w, R_BS swaps x, y and negates z.
-        sign_y = 1.0 if side == 'left' else -1.0
-        shoulder = self._shoulder_side[side]
-        sx, sy, sz = shoulder.tolist()
-        elbow_w = frames.elbow
-        elbows = np.empty_like(elbow_w)
-        elbows[0] = elbow_w[1] + sx
-        np.multiply(elbow_w[0], sign_y, out=elbows[1])
-        elbows[1] += sy
-        np.subtract(sz, elbow_w[2], out=elbows[2])
-        px, py, pz = p.tolist()
-        hand = np.array([sx + py, sy + sign_y * px, sz - pz])
-        other = self._states[_OTHER[side]]
-        checker = self._checker
-        starts, directions = checker.arm_segments(shoulder, elbows, hand)
-        hit, unknown_body = checker.screen_body(starts, directions)  # (K,), (link, K, box)
-        needs_fcl = unknown_body[0].any(axis=1) | unknown_body[1].any(axis=1)
-        # Every candidate lies in the ball around the circle's centre through the shoulder,
-        # the hand and the circle: far from the other arm, no per-candidate test is needed.
-        b, r = circle.center_offset, circle.radius
-        ux, uy, uz = circle.axis.tolist()
-        center = (sx + b * uy, sy + sign_y * b * ux, sz - b * uz)
-        ball = max(abs(b), abs(circle.distance - b), r)
-        if checker.arms_apart(center, ball, other.starts, other.directions):
-            unknown_arm = None
-        else:
-            unknown_arm = checker.screen_arms(starts, directions, other.starts, other.directions)
-            needs_fcl |= unknown_arm[0, 0] | unknown_arm[0, 1] | unknown_arm[1, 0]
-            needs_fcl |= unknown_arm[1, 1]
-        passes = (within & ~hit).tolist()
-        search = _CandidateSearch(
-            self, side, frames, elbows, passes, needs_fcl.tolist(), unknown_body, unknown_arm
-        )
-
-        chosen: int | None = None
+        search = _CandidateSearch(self, side, p, circle, axis)
+        chosen: _Candidate | None = None
         status = 'held'
-        if search.valid(0):
-            chosen, status = 0, 'direct'
+        first = search.candidate(0)
+        if first.valid:
+            chosen, status = first, 'direct'
             if self._prefer_lower:
-                z0, z1, z2 = elbows[2, :3].tolist()
-                for k, z in sorted(((1, z1), (2, z2)), key=lambda item: item[1]):
-                    if z < z0 - 1e-12 and search.valid(k):
-                        chosen, status = k, 'lowered'
+                for k in search.lower_nearest():
+                    candidate = search.candidate(k)
+                    if candidate.valid:
+                        chosen, status = candidate, 'lowered'
                         break
         else:
-            for k in range(1, len(passes)):
-                if search.valid(k):
-                    chosen, status = k, 'alternative'
+            for k in range(1, len(self._alternatives) + 1):
+                candidate = search.candidate(k)
+                if candidate.valid:
+                    chosen, status = candidate, 'alternative'
                     break
         if chosen is None:
             return self._hold(side, 'held', clamped)
         pose = ArmPose(
-            angles=angles[chosen].copy(),
-            shoulder=shoulder,
-            elbow=elbows[:, chosen].copy(),
-            hand=hand,
+            angles=chosen.angles,
+            shoulder=self._shoulder_side[side],
+            elbow=chosen.elbow,
+            hand=search.hand_array,
         )
         self._states[side] = _ArmState(
             pose=pose,
-            elbow_axis=frames.x1[:, chosen].copy(),
-            upper_arm=frames.z1[:, chosen].copy(),
+            elbow_axis=chosen.elbow_axis,
+            upper_arm=chosen.upper_arm,
             hand_w=p,
-            starts=starts[:, :, chosen].copy(),
-            directions=directions[:, :, chosen].copy(),
+            starts=chosen.starts,
+            directions=chosen.directions,
         )
         self._fcl_dirty[side] = True
         return ArmResult(
             pose=pose,
             status=status,
-            alternative_index=None if chosen == 0 else chosen - 1,
+            alternative_index=None if chosen.index == 0 else chosen.index - 1,
             target_clamped=clamped,
         )
 
@@ -353,47 +329,223 @@ class UpperBodySolver:
         self._fcl_dirty[side] = False
 
 
+@dataclass(frozen=True)
+class _Candidate:
+    """One elbow position on the circle, evaluated. Index 0 = IK, k = alternative k - 1."""
+
+    index: int
+    valid: bool
+    angles: FloatArray
+    elbow: FloatArray  # body frame, side-correct
+    elbow_axis: FloatArray  # x2 in w
+    upper_arm: FloatArray  # z1 in w
+    starts: FloatArray  # (3, 2)
+    directions: FloatArray  # (3, 2)
+
+
+_INVALID = np.zeros(0)
+
+
 class _CandidateSearch:
-    """Lazy validity of the candidates of one arm solve (FCL only when asked)."""
+    """Candidates on one arm's elbow circle, evaluated on demand.
+
+    The IK pose and, in a valid pose, the two nearest alternatives are evaluated one at a
+    time in plain floats (the common case: numpy's per-call overhead would dominate); when the
+    IK pose is invalid, all alternatives are placed, converted and pre-tested in one numpy
+    batch. FCL runs only for the candidates actually asked for, and only for the pairs the
+    pre-test left open.
+    """
 
     def __init__(
         self,
         solver: UpperBodySolver,
         side: Side,
-        frames: CircleFrames,
-        elbows: FloatArray,
-        passes: list[bool],
-        needs_fcl: list[bool],
-        unknown_body: npt.NDArray[np.bool_],
-        unknown_arm: npt.NDArray[np.bool_] | None,
+        target_w: FloatArray,
+        circle: ElbowCircle,
+        elbow_axis: FloatArray,
     ) -> None:
         self._solver = solver
         self._side = side
-        self._frames = frames
-        self._elbows = elbows
-        self._passes = passes
-        self._needs_fcl = needs_fcl
-        self._unknown_body = unknown_body
-        self._unknown_arm = unknown_arm
+        self._circle = circle
+        self._other = solver._states[_OTHER[side]]
+        self._previous = solver._states[side].pose.angles
+        self._sign_y = 1.0 if side == 'left' else -1.0
+        self._shoulder = solver._shoulder_side[side].tolist()
+        sx, sy, sz = self._shoulder
+        px, py, pz = target_w.tolist()
+        self._hand = (sx + py, sy + self._sign_y * px, sz - pz)
+        self.hand_array = np.array(self._hand)
+        self._u = circle.axis.tolist()
+        self._x0 = elbow_axis.tolist()
+        ux, uy, uz = self._u
+        xx, xy, xz = self._x0
+        self._e0 = (xy * uz - xz * uy, xz * ux - xx * uz, xx * uy - xy * ux)  # x0 x u
+        self._elbow_axis = elbow_axis
         self._forearm_local: FloatArray | None = None
+        # Every candidate lies in the ball about the circle's centre through the shoulder, the
+        # hand and the circle: far enough from the other arm, no pair needs a closer look.
+        b, r = circle.center_offset, circle.radius
+        center = (sx + b * uy, sy + self._sign_y * b * ux, sz - b * uz)
+        ball = max(abs(b), abs(circle.distance - b), r)
+        self._arms_apart = solver._checker.arms_apart(
+            center, ball, self._other.starts, self._other.directions
+        )
+        self._batch: _Batch | None = None
+        self._scalar_done = False
+        self._cache: dict[int, _Candidate] = {}
 
-    def valid(self, k: int) -> bool:
-        """Whether candidate ``k`` is within limits and collision-free."""
-        if not self._passes[k]:
-            return False
-        if not self._needs_fcl[k]:
-            return True
-        return not self._fcl_collides(k)
+    def lower_nearest(self) -> list[int]:
+        """Return the nearest alternatives (indices 1, 2) that lower the elbow, lowest first."""
+        solver = self._solver
+        b, r = self._circle.center_offset, self._circle.radius
+        e0z, x0z = self._e0[2], self._x0[2]
+        # body z = shoulder z - (elbow in w).z: lower elbow <=> larger w z.
+        base = b * self._u[2] + r * e0z
+        gains = []
+        for k in (1, 2):
+            c, s = solver._cos_list[k], solver._sin_list[k]
+            gain = b * self._u[2] + r * (c * e0z + s * x0z) - base
+            if gain > 1e-12:
+                gains.append((gain, k))
+        return [k for _, k in sorted(gains, reverse=True)]
 
-    def _fcl_collides(self, k: int) -> bool:
+    def candidate(self, k: int) -> _Candidate:
+        """Evaluate candidate ``k`` (0 = the IK pose, ``k`` = alternative ``k - 1``)."""
+        found = self._cache.get(k)
+        if found is None:
+            use_scalar = self._solver._scalar_fast_path and self._batch is None and k <= 2
+            found = self._scalar(k) if use_scalar else self._from_batch(k)
+            self._cache[k] = found
+        return found
+
+    # -- one candidate in plain floats ------------------------------------------------------
+
+    def _scalar(self, k: int) -> _Candidate:
+        solver = self._solver
+        c, s = solver._cos_list[k], solver._sin_list[k]
+        ux, uy, uz = self._u
+        x0x, x0y, x0z = self._x0
+        e0x, e0y, e0z = self._e0
+        ex, ey, ez = c * e0x + s * x0x, c * e0y + s * x0y, c * e0z + s * x0z
+        x2 = (c * x0x - s * e0x, c * x0y - s * e0y, c * x0z - s * e0z)
+        circle = self._circle
+        b, r, l1 = circle.center_offset, circle.radius, solver._l1
+        ew = (b * ux + r * ex, b * uy + r * ey, b * uz + r * ez)
+        z1 = (ew[0] / l1, ew[1] / l1, ew[2] / l1)
+        ry, by = r / l1, b / l1
+        y1 = (ry * ux - by * ex, ry * uy - by * ey, ry * uz - by * ez)
+        lower, upper = solver._lower, solver._upper
+        theta4 = circle.theta4
+        if not lower[3] - LIMIT_TOLERANCE <= theta4 <= upper[3] + LIMIT_TOLERANCE:
+            return self._invalid(k)
+        shoulder_angles = shoulder_angles_from_columns(
+            x2, y1, z1, lower, upper, tuple(self._previous.tolist())
+        )
+        if shoulder_angles is None:
+            return self._invalid(k)
+        sx, sy, sz = self._shoulder
+        sign_y = self._sign_y
+        elbow = (sx + ew[1], sy + sign_y * ew[0], sz - ew[2])
+        f = solver._checker.upper_arm_start_fraction
+        arm = (elbow[0] - sx, elbow[1] - sy, elbow[2] - sz)
+        segments = (
+            ((sx + f * arm[0], sy + f * arm[1], sz + f * arm[2]), tuple((1 - f) * a for a in arm)),
+            (elbow, tuple(h - e for h, e in zip(self._hand, elbow, strict=True))),
+        )
+        checker = solver._checker
+        unknown_body: list[tuple[int, int]] = []
+        for link, (start, direction) in enumerate(segments):
+            codes = checker.screen_link_scalar(link, start, direction)
+            if HIT in codes:
+                return self._invalid(k)
+            unknown_body += [(link, box) for box, code in enumerate(codes) if code == UNKNOWN]
+        unknown_arm: list[tuple[int, int]] = []
+        if not self._arms_apart:
+            other_starts = self._other.starts.T.tolist()
+            other_directions = self._other.directions.T.tolist()
+            radii = checker.pair_radius_scalar
+            for link, (start, direction) in enumerate(segments):
+                for other in range(2):
+                    gap = segment_distance(
+                        start,
+                        direction,
+                        other_starts[other],
+                        other_directions[other],
+                    )
+                    if gap <= radii[link][other]:
+                        unknown_arm.append((link, other))
+        if (unknown_body or unknown_arm) and self._fcl_collides(
+            np.array([x2, y1, z1]).T, theta4, elbow, unknown_body, unknown_arm
+        ):
+            return self._invalid(k)
+        return _Candidate(
+            index=k,
+            valid=True,
+            angles=np.array([*shoulder_angles, min(max(theta4, lower[3]), upper[3])]),
+            elbow=np.array(elbow),
+            elbow_axis=np.array(x2),
+            upper_arm=np.array(z1),
+            starts=np.array([segments[0][0], segments[1][0]]).T,
+            directions=np.array([segments[0][1], segments[1][1]]).T,
+        )
+
+    @staticmethod
+    def _invalid(k: int) -> _Candidate:
+        return _Candidate(k, False, _INVALID, _INVALID, _INVALID, _INVALID, _INVALID, _INVALID)
+
+    # -- all alternatives in one numpy batch -------------------------------------------------
+
+    def _from_batch(self, k: int) -> _Candidate:
+        if self._batch is None:
+            self._batch = _Batch(self)
+        batch = self._batch
+        if not batch.passes[k]:
+            return self._invalid(k)
+        if batch.needs_fcl[k]:
+            unknown_body = [
+                (link, box)
+                for link in range(2)
+                for box in range(len(BOX_LINKS))
+                if batch.unknown_body[link, k, box]
+            ]
+            unknown_arm = []
+            if batch.unknown_arm is not None:
+                unknown_arm = [
+                    (a, b) for a in range(2) for b in range(2) if batch.unknown_arm[a, b, k]
+                ]
+            frames = batch.frames
+            rotation = frames.rotation(k)
+            elbow = tuple(batch.elbows[:, k].tolist())
+            if self._fcl_collides(rotation, frames.theta4, elbow, unknown_body, unknown_arm):
+                return self._invalid(k)
+        return _Candidate(
+            index=k,
+            valid=True,
+            angles=batch.angles[k].copy(),
+            elbow=batch.elbows[:, k].copy(),
+            elbow_axis=batch.frames.x1[:, k].copy(),
+            upper_arm=batch.frames.z1[:, k].copy(),
+            starts=batch.starts[:, :, k].copy(),
+            directions=batch.directions[:, :, k].copy(),
+        )
+
+    # -- FCL ----------------------------------------------------------------------------------
+
+    def _fcl_collides(
+        self,
+        rotation_w: FloatArray,
+        theta4: float,
+        elbow: tuple[float, ...],
+        unknown_body: list[tuple[int, int]],
+        unknown_arm: list[tuple[int, int]],
+    ) -> bool:
         solver, side = self._solver, self._side
         checker = solver._checker
         prefix = _PREFIX[side]
-        frames = self._frames
-        rotation = frames.rotation(k)
-        upper = np.array([rotation[1], rotation[0], -rotation[2]])  # R_BS @ wR1
+        upper = rotation_w[[1, 0, 2]]  # R_BS @ wR1: swap rows x, y and negate z
+        upper[2] *= -1.0
         if self._forearm_local is None:
-            c, s = math.cos(frames.theta4), math.sin(frames.theta4)
+            c, s = math.cos(theta4), math.sin(theta4)
             self._forearm_local = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
         forearm = upper @ self._forearm_local  # flexion about -x1
         solver._fcl_dirty[side] = True  # own objects will hold a candidate, not the state
@@ -401,24 +553,55 @@ class _CandidateSearch:
             f'{prefix}_upper_arm', side_rotation(side, upper), solver._shoulder_side[side]
         )
         checker.set_link_transform(
-            f'{prefix}_forearm', side_rotation(side, forearm), self._elbows[:, k].copy()
+            f'{prefix}_forearm', side_rotation(side, forearm), np.array(elbow)
         )
-        other = _OTHER[side]
-        other_prefix = _PREFIX[other]
-        synced = False
-        for link_index, link in enumerate(_LINKS):
-            own = f'{prefix}_{link}'
-            for box_index, box in enumerate(BOX_LINKS):
-                if self._unknown_body[link_index, k, box_index] and checker.fcl_collide(own, box):
-                    return True
-            if self._unknown_arm is None:
-                continue
-            for other_index, other_link in enumerate(_LINKS):
-                if not self._unknown_arm[link_index, other_index, k]:
-                    continue
-                if not synced:
-                    solver._sync_fcl(other)
-                    synced = True
-                if checker.fcl_collide(own, f'{other_prefix}_{other_link}'):
+        for link, box in unknown_body:
+            if checker.fcl_collide(f'{prefix}_{_LINKS[link]}', BOX_LINKS[box]):
+                return True
+        if unknown_arm:
+            other = _OTHER[side]
+            solver._sync_fcl(other)
+            for link, other_link in unknown_arm:
+                own = f'{prefix}_{_LINKS[link]}'
+                if checker.fcl_collide(own, f'{_PREFIX[other]}_{_LINKS[other_link]}'):
                     return True
         return False
+
+
+class _Batch:
+    """Every candidate of a search placed, converted to angles and pre-tested at once."""
+
+    def __init__(self, search: _CandidateSearch) -> None:
+        solver = search._solver
+        circle = search._circle
+        frames = circle_frames(circle, search._elbow_axis, solver._l1, solver._cos, solver._sin)
+        self.frames = frames
+        self.angles, within = batch_angles_within_limits(
+            frames.x1, frames.y1, frames.z1, frames.theta4, solver._limits, search._previous
+        )
+        # Body frame (side-correct): body = shoulder + R_BS @ w, R_BS swaps x, y and negates z.
+        sx, sy, sz = search._shoulder
+        sign_y = search._sign_y
+        elbow_w = frames.elbow
+        elbows = np.empty_like(elbow_w)
+        elbows[0] = elbow_w[1] + sx
+        np.multiply(elbow_w[0], sign_y, out=elbows[1])
+        elbows[1] += sy
+        np.subtract(sz, elbow_w[2], out=elbows[2])
+        self.elbows = elbows
+        checker = solver._checker
+        shoulder = solver._shoulder_side[search._side]
+        self.starts, self.directions = checker.arm_segments(shoulder, elbows, search.hand_array)
+        hit, self.unknown_body = checker.screen_body(self.starts, self.directions)
+        needs_fcl = self.unknown_body[0].any(axis=1) | self.unknown_body[1].any(axis=1)
+        self.unknown_arm: npt.NDArray[np.bool_] | None = None
+        if not search._arms_apart:
+            other = search._other
+            unknown_arm = checker.screen_arms(
+                self.starts, self.directions, other.starts, other.directions
+            )
+            needs_fcl |= unknown_arm[0, 0] | unknown_arm[0, 1] | unknown_arm[1, 0]
+            needs_fcl |= unknown_arm[1, 1]
+            self.unknown_arm = unknown_arm
+        self.passes: list[bool] = (within & ~hit).tolist()
+        self.needs_fcl: list[bool] = needs_fcl.tolist()

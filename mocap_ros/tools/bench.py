@@ -112,19 +112,23 @@ def _inside_torso(model: BodyModel, count: int, rng: np.random.Generator) -> Flo
     return rng.uniform(low + margin, high - margin, size=(count, 2, 3))
 
 
-def _time_frames(solver: Any, targets: FloatArray, repeat: int) -> tuple[FloatArray, Counter[str]]:
+def _time_frames(
+    solver: Any, targets: FloatArray, repeat: int
+) -> tuple[FloatArray, FloatArray, Counter[str]]:
+    """Wall-clock and thread-CPU milliseconds per frame, and the statuses seen."""
     statuses: Counter[str] = Counter()
-    times = []
-    clock = time.perf_counter_ns
+    wall, cpu = [], []
+    wall_clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
     for _ in range(repeat):
         solver.reset()
         for left, right in targets:
-            start = clock()
+            start, start_cpu = wall_clock(), cpu_clock()
             result = solver.solve(left, right)
-            times.append(clock() - start)
+            cpu.append(cpu_clock() - start_cpu)
+            wall.append(wall_clock() - start)
             statuses[result.left.status] += 1
             statuses[result.right.status] += 1
-    return np.array(times, dtype=np.float64) * 1e-6, statuses
+    return np.array(wall) * 1e-6, np.array(cpu) * 1e-6, statuses
 
 
 def _disable_pretest(solver: Any) -> None:
@@ -165,10 +169,12 @@ def run_solver(args: argparse.Namespace) -> int:
     info = machine_info()
     _print_machine(info)
     print(
-        f'alternatives N = {args.alternatives}; {args.repeat} passes; times per frame, both arms'
+        f'alternatives N = {args.alternatives}; {args.repeat} passes; time per frame, both arms '
+        "(wall clock; cpu = this thread's CPU time, robust to other load on the machine)"
     )
     header = (
-        f'{"case":42s} {"frames":>7s} {"median ms":>10s} {"p99 ms":>8s} {"max ms":>8s}  statuses'
+        f'{"case":42s} {"frames":>6s} {"median ms":>9s} {"p99 ms":>7s} {"max ms":>7s} '
+        f'{"cpu median":>10s} {"cpu p99":>7s}  statuses'
     )
     print(header)
     print('-' * len(header))
@@ -178,20 +184,23 @@ def run_solver(args: argparse.Namespace) -> int:
         if patch is not None:
             patch(solver)
         _time_frames(solver, targets[: min(50, len(targets))], 1)  # warm-up
-        times, statuses = _time_frames(solver, targets, args.repeat)
+        times, cpu, statuses = _time_frames(solver, targets, args.repeat)
         row = {
             'case': name,
             'frames': int(times.size),
             'median_ms': float(np.median(times)),
             'p99_ms': float(np.percentile(times, 99)),
             'max_ms': float(times.max()),
+            'cpu_median_ms': float(np.median(cpu)),
+            'cpu_p99_ms': float(np.percentile(cpu, 99)),
             'statuses': dict(statuses),
         }
         rows.append(row)
         status_text = ' '.join(f'{k}={v}' for k, v in sorted(statuses.items()))
         print(
-            f'{name:42s} {row["frames"]:7d} {row["median_ms"]:10.3f} {row["p99_ms"]:8.3f} '
-            f'{row["max_ms"]:8.3f}  {status_text}'
+            f'{name:42s} {row["frames"]:6d} {row["median_ms"]:9.3f} {row["p99_ms"]:7.3f} '
+            f'{row["max_ms"]:7.3f} {row["cpu_median_ms"]:10.3f} {row["cpu_p99_ms"]:7.3f}  '
+            f'{status_text}'
         )
     if args.json is not None:
         payload = {'machine': info, 'alternatives': args.alternatives, 'cases': rows}
