@@ -10,12 +10,14 @@ arm direction is ``(s2, -s1 c2, c1 c2)``, which gives ``theta1, theta2`` up to t
 ``(theta1 + pi, pi - theta2)``; the forearm in the upper arm's frame gives ``theta4`` (its
 angle to the upper arm) and ``theta3`` (where it points around the upper arm). Of the
 solutions the one inside the joint limits and nearest the previous frame is kept; ``theta3``
-is undefined with a straight elbow, so it then holds its previous value. Angles outside the
+is undefined with a straight elbow, so it then holds its previous value, and likewise theta1
+with the arm straight out sideways (theta2 near pi/2, gimbal lock). Angles outside the
 limits are clamped (the direction error reports what that costs).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -40,6 +42,8 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Below this ``sin(theta4)`` the humeral rotation is unobservable and fades to the last value.
 _STRAIGHT_ELBOW_SIN = 0.15
+#: Below this ``|cos(theta2)|`` the shoulder is near gimbal lock and theta1 holds its last value.
+_GIMBAL_COS = 0.15
 
 
 def _unit(vectors: FloatArray) -> FloatArray:
@@ -83,6 +87,11 @@ def arm_angles_from_directions(
     for t1, t2 in ((theta1, theta2), (theta1 + np.pi, np.pi - theta2)):
         for base in (reference[0], centre[0]):
             t1w = _wrap_near(t1, base)
+            if previous is not None:
+                # Near theta2 = +-pi/2 theta1 and theta3 turn about the same axis: theta1 is
+                # unobservable there, so hold it and let theta3 (from the forearm) take over.
+                hold = 1.0 - float(np.clip(abs(np.cos(t2)) / _GIMBAL_COS, 0.0, 1.0))
+                t1w = (1.0 - hold) * t1w + hold * _wrap_near(reference[0], t1w)
             in_upper = rot_x(t1w) @ rot_y(t2)
             f = in_upper.T @ d2  # forearm in frame 1 before the humeral rotation
             theta4 = float(np.arccos(np.clip(f[2], -1.0, 1.0)))
@@ -181,6 +190,50 @@ def retarget_arms(arms: SubjectArms, limits: JointLimits) -> tuple[FloatArray, F
     return out[0], out[1]
 
 
+#: ``(left, right) -> colliding link pairs``, e.g. ``CollisionChecker.colliding_pairs``.
+CollisionQuery = Callable[[FloatArray, FloatArray], list[tuple[str, str]]]
+
+
+def avoid_collisions(
+    left: FloatArray,
+    right: FloatArray,
+    colliding_pairs: CollisionQuery,
+    limits: JointLimits,
+    step: float = 0.05,
+    max_offset: float = 1.0,
+) -> tuple[FloatArray, FloatArray, int]:
+    """Raise the arms sideways (theta2) in frames where the retargeted model collides.
+
+    The model's torso and limbs are not the subject's, so a hand on the belly can put the
+    model's forearm through its torso. Each colliding arm is abducted by the smallest multiple
+    of ``step`` (up to ``max_offset``) that frees the pose; the rest of the pose is kept.
+
+    Returns:
+        ``(left, right, adjusted)``: corrected ``(F, 4)`` copies and how many frames changed.
+
+    """
+    left, right = left.copy(), right.copy()
+    adjusted = 0
+    for f in range(left.shape[0]):
+        pairs = colliding_pairs(left[f], right[f])
+        if not pairs:
+            continue
+        sides = {name[:2] for pair in pairs for name in pair}
+        for offset in np.arange(step, max_offset + 1e-9, step):
+            trial_left, trial_right = left[f].copy(), right[f].copy()
+            if 'l_' in sides:
+                trial_left[1] += offset
+            if 'r_' in sides:
+                trial_right[1] += offset
+            trial_left = np.clip(trial_left, limits.lower, limits.upper)
+            trial_right = np.clip(trial_right, limits.lower, limits.upper)
+            if not colliding_pairs(trial_left, trial_right):
+                left[f], right[f] = trial_left, trial_right
+                adjusted += 1
+                break
+    return left, right, adjusted
+
+
 def subject_arms_from_clip(clip: BvhClip) -> SubjectArms:
     """Extract the retarget's joints from a BVH clip (z-up metres, hand centres).
 
@@ -207,7 +260,10 @@ def subject_arms_from_clip(clip: BvhClip) -> SubjectArms:
 
 
 def retarget_clip(
-    clip: BvhClip, limits: JointLimits, frame_time: float | None = None
+    clip: BvhClip,
+    limits: JointLimits,
+    frame_time: float | None = None,
+    colliding_pairs: CollisionQuery | None = None,
 ) -> RetargetedMotion:
     """Retarget a whole clip onto the model.
 
@@ -215,6 +271,7 @@ def retarget_clip(
         clip: the parsed BVH clip.
         limits: the model's joint limits.
         frame_time: seconds per frame; None uses the clip's ``Frame Time``.
+        colliding_pairs: if given, colliding frames are corrected by :func:`avoid_collisions`.
 
     Raises:
         ValueError: the skeleton lacks a needed joint, or the clip has no frames.
@@ -226,6 +283,8 @@ def retarget_clip(
     if not np.isfinite(step) or step <= 0.0:
         raise ValueError(f'frame time must be positive, got {step!r}')
     left, right = retarget_arms(subject_arms_from_clip(clip), limits)
+    if colliding_pairs is not None:
+        left, right, _ = avoid_collisions(left, right, colliding_pairs, limits)
     times = np.arange(clip.frame_count, dtype=np.float64) * float(step)
     return RetargetedMotion(times, left, right)
 

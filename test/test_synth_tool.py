@@ -1,0 +1,175 @@
+"""mocap_synth: the bag it writes (rosbags and mcap-ros2-support read it) and its errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocap_ros.core.body_model import JOINT_NAMES
+from mocap_ros.core.synth.live import SyntheticStereoSource
+from mocap_ros.core.synth.renderer import RenderOptions
+from mocap_ros.tools import synth
+
+FRAMES = 6
+EXPECTED_TOPICS = {
+    '/stereo/left/image_raw': 'sensor_msgs/msg/Image',
+    '/stereo/right/image_raw': 'sensor_msgs/msg/Image',
+    '/stereo/left/camera_info': 'sensor_msgs/msg/CameraInfo',
+    '/stereo/right/camera_info': 'sensor_msgs/msg/CameraInfo',
+    '/ground_truth/joint_states': 'sensor_msgs/msg/JointState',
+    '/ground_truth/head': 'geometry_msgs/msg/PointStamped',
+    '/ground_truth/left_hand': 'geometry_msgs/msg/PointStamped',
+    '/ground_truth/right_hand': 'geometry_msgs/msg/PointStamped',
+    '/ground_truth/left_elbow': 'geometry_msgs/msg/PointStamped',
+    '/ground_truth/right_elbow': 'geometry_msgs/msg/PointStamped',
+    '/ground_truth/model_scale': 'std_msgs/msg/Float64',
+}
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp('synth') / 'reach'
+    code = synth.main(['--gesture', 'reach', '--frames', str(FRAMES), '--seed', '7', '--compact',
+                       '--person-height', '1.87', '--quiet', '-o', str(out)])
+    assert code == 0
+    return out
+
+
+def _read_all(path: Path) -> dict[str, list[tuple[int, object]]]:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out: dict[str, list[tuple[int, object]]] = {}
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == EXPECTED_TOPICS
+        for connection, timestamp, raw in reader.messages():
+            message = reader.deserialize(raw, connection.msgtype)
+            out.setdefault(connection.topic, []).append((timestamp, message))
+    return out
+
+
+def _stamp(message: object) -> int:
+    stamp = message.header.stamp  # type: ignore[attr-defined]
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def test_rosbags_reads_topics_counts_and_paired_stamps(bag: Path) -> None:
+    messages = _read_all(bag)
+    assert {topic: len(items) for topic, items in messages.items()} == dict.fromkeys(
+        EXPECTED_TOPICS, FRAMES
+    )
+    left = [_stamp(m) for _, m in messages['/stereo/left/image_raw']]
+    right = [_stamp(m) for _, m in messages['/stereo/right/image_raw']]
+    assert left == right == sorted(left) and len(set(left)) == FRAMES
+    assert np.allclose(np.diff(left), 1e9 / 30.0, atol=1)
+    for topic in EXPECTED_TOPICS:
+        if topic != '/ground_truth/model_scale':
+            assert [_stamp(m) for _, m in messages[topic]] == left
+        # Bag receive times equal the capture stamps, so replays keep the timing.
+        assert [t for t, _ in messages[topic]] == left
+
+
+def test_message_contents(bag: Path) -> None:
+    messages = _read_all(bag)
+    image = messages['/stereo/left/image_raw'][0][1]
+    assert (image.encoding, image.width, image.height, image.step) == ('bgr8', 320, 240, 960)
+    assert image.header.frame_id == 'stereo_left_optical_frame'
+    right_info = messages['/stereo/right/camera_info'][0][1]
+    assert right_info.header.frame_id == 'stereo_right_optical_frame'
+    assert right_info.p[0] == 300.0 and right_info.p[3] == pytest.approx(-300.0 * 0.12)
+    assert right_info.k[2] == 159.5 and list(right_info.d) == [0.0] * 5
+    joints = messages['/ground_truth/joint_states'][0][1]
+    assert tuple(joints.name) == JOINT_NAMES and len(joints.position) == 8
+    head = messages['/ground_truth/head'][0][1]
+    assert head.header.frame_id == 'stereo_left_optical_frame' and 1.5 < head.point.z < 2.5
+    assert messages['/ground_truth/model_scale'][0][1].data == pytest.approx(1.1)
+
+
+def test_bag_images_and_truth_are_the_live_source_frames(bag: Path) -> None:
+    from mocap_ros.core.synth.scene import ScenePlacement
+
+    messages = _read_all(bag)
+    source = SyntheticStereoSource(
+        gesture='reach', seed=7, options=RenderOptions.compact(),
+        placement=ScenePlacement(person_height=1.87), start_ns=synth.DEFAULT_START_S * 10**9,
+    )
+    for k in range(2):
+        left, right, stamp = source.next_frame()
+        got = messages['/stereo/right/image_raw'][k][1]
+        assert np.array_equal(np.asarray(got.data).reshape(240, 320, 3), right)
+        got_left = messages['/stereo/left/image_raw'][k][1]
+        assert np.array_equal(np.asarray(got_left.data).reshape(240, 320, 3), left)
+        truth = source.ground_truth
+        assert truth is not None and stamp == _stamp(got)
+        hand = messages['/ground_truth/left_hand'][k][1].point
+        assert np.allclose([hand.x, hand.y, hand.z], truth.left_hand)
+        joints = messages['/ground_truth/joint_states'][k][1]
+        assert np.allclose(joints.position, truth.joint_positions)
+
+
+@pytest.mark.filterwarnings('ignore::DeprecationWarning')
+def test_mcap_ros2_support_reads_the_bag(bag: Path) -> None:
+    from mcap_ros2.reader import read_ros2_messages
+
+    (mcap_file,) = bag.glob('*.mcap')
+    counts: dict[str, int] = {}
+    for item in read_ros2_messages(str(mcap_file)):
+        counts[item.channel.topic] = counts.get(item.channel.topic, 0) + 1
+        if item.channel.topic == '/stereo/left/image_raw':
+            assert item.ros_msg.encoding == 'bgr8'
+    assert counts == dict.fromkeys(EXPECTED_TOPICS, FRAMES)
+
+
+def test_duration_and_size_options(tmp_path: Path) -> None:
+    out = tmp_path / 'small'
+    assert synth.main(['--gesture', 'fast_large', '--duration', '0.2', '--fps', '15', '--width',
+                       '160', '--height', '120', '--quiet', '-o', str(out)]) == 0
+    messages = _read_all(out)
+    assert len(messages['/stereo/left/image_raw']) == 3
+    assert messages['/stereo/left/camera_info'][0][1].k[0] == pytest.approx(150.0)
+
+
+def test_bvh_clip_is_rendered(shared_mocap_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / 'wave'
+    clip = shared_mocap_dir / 'cmu_141_16_wave_hello.bvh'
+    assert synth.main(['--bvh', str(clip), '--bvh-fps', '60', '--frames', '3', '--quiet', '-o',
+                       str(out)]) == 0
+    assert len(_read_all(out)['/ground_truth/right_hand']) == 3
+
+
+@pytest.mark.parametrize(
+    ('args', 'message'),
+    [
+        (['--gesture', 'moonwalk'], 'unknown gesture'),
+        (['--frames', '0'], '--frames must be positive'),
+        (['--duration', '-1'], '--duration must be positive'),
+        (['--fps', '0'], '--fps must be positive'),
+        (['--person-height', '7'], 'person_height'),
+        (['--bvh', '/nonexistent/clip.bvh'], 'clip.bvh'),
+        (['--noise', '-2'], '--noise'),
+        (['--width', '4'], 'image size'),
+    ],
+)
+def test_user_mistakes_give_one_line_and_exit_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    assert synth.main([*args, '--quiet', '-o', str(tmp_path / 'out')]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and message in err and err.startswith('mocap_synth: error:')
+
+
+def test_existing_output_is_not_overwritten(
+    bag: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    before = sorted(p.stat().st_mtime_ns for p in bag.iterdir())
+    assert synth.main(['--frames', '1', '--quiet', '-o', str(bag)]) == 1
+    assert 'exists' in capsys.readouterr().err
+    assert sorted(p.stat().st_mtime_ns for p in bag.iterdir()) == before
+
+
+def test_progress_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert synth.main(['--frames', '20', '-o', str(tmp_path / 'p')]) == 0
+    err = capsys.readouterr().err
+    assert '20/20 frames (100 %)' in err and 'wrote 20 frames' in err
