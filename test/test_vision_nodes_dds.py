@@ -1,0 +1,240 @@
+"""stereo_driver and disparity over real DDS, each in its own process.
+
+The test process is the probe: it receives the driver's raw pairs and the disparity node's
+outputs and checks stamps (carried through, identical per pair), content and bad-input
+handling; it also feeds the disparity node itself in a shuffled order.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from ros_harness import NodeProcess, spin_until
+from test_disparity import textured_pair
+from test_stereo_sources import PERIOD_NS, START_NS, TOPICS, write_bag
+
+pytestmark = pytest.mark.dds
+
+BOX = (slice(90, 150), slice(120, 200))  # inside the textured box at disparity 30
+
+
+@pytest.fixture(scope='module')
+def ros():  # type: ignore[no-untyped-def]
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+@pytest.fixture()
+def pair_folder(tmp_path: Path) -> Path:
+    for i in range(3):
+        left, right, _ = textured_pair(seed=i)
+        cv2.imwrite(str(tmp_path / f'left{i}.png'), left)
+        cv2.imwrite(str(tmp_path / f'right{i}.png'), right)
+    return tmp_path
+
+
+class Probe:
+    """Subscribes the raw and processed stereo topics and keeps messages by stamp."""
+
+    def __init__(self, ros) -> None:  # type: ignore[no-untyped-def]
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import Image
+        from stereo_msgs.msg import DisparityImage
+
+        from mocap_ros.ros.stamps import stamp_to_ns
+
+        self.node = ros.create_node(f'vision_probe_{time.monotonic_ns()}')
+        self.received: dict[str, dict[int, object]] = {}
+        profile = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        for topic, kind in (('/stereo/left/image_raw', Image), ('/stereo/right/image_raw', Image),
+                            ('/stereo/disparity', DisparityImage),
+                            ('/stereo/left/image_rect', Image), ('/stereo/confidence', Image)):
+            self.received[topic] = {}
+            self.node.create_subscription(
+                kind, topic,
+                lambda msg, t=topic: self.received[t].__setitem__(
+                    stamp_to_ns(msg.header.stamp), msg), profile)
+
+    def complete(self) -> set[int]:
+        """Stamps seen on all three outputs."""
+        outputs = ('/stereo/disparity', '/stereo/left/image_rect', '/stereo/confidence')
+        return set.intersection(*(set(self.received[t]) for t in outputs))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+def test_driver_and_disparity_pipeline(ros, pair_folder: Path) -> None:  # type: ignore[no-untyped-def]
+    from mocap_ros.ros.image_conversion import image_to_array
+
+    probe = Probe(ros)
+
+    def seen_everywhere() -> set[int]:
+        return (probe.complete() & set(probe.received['/stereo/left/image_raw'])
+                & set(probe.received['/stereo/right/image_raw']))
+
+    driver_args = ['-p', 'source:=images', '-p', f'image_folder:={pair_folder}',
+                   '-p', 'left_pattern:=left*.png', '-p', 'right_pattern:=right*.png',
+                   '-p', 'fps:=15.0', '-p', 'loop:=true']
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity') as disparity, \
+                NodeProcess('mocap_ros.nodes.stereo_driver', driver_args) as driver:
+            # Discovery of the two nodes may finish at different times: wait for stamps seen
+            # both raw (from the driver) and processed.
+            ok = spin_until(probe.node, lambda: len(seen_everywhere()) >= 6, timeout=30.0)
+            assert driver.alive() and disparity.alive()
+        assert ok, f'outputs: { {t: len(v) for t, v in probe.received.items()} }\n' \
+                   f'{driver.output}\n{disparity.output}'
+        raw_left = probe.received['/stereo/left/image_raw']
+        raw_right = probe.received['/stereo/right/image_raw']
+        # The driver stamps both sides of a pair identically.
+        assert len(set(raw_left) & set(raw_right)) >= 6
+        for stamp in seen_everywhere():
+            msg = probe.received['/stereo/disparity'][stamp]
+            assert msg.f == pytest.approx(300.0) and msg.t == pytest.approx(0.12)
+            assert msg.min_disparity == 0.0 and msg.max_disparity == 63.0
+            assert msg.delta_d == pytest.approx(1 / 16)
+            assert msg.header.frame_id == 'stereo_left_optical_frame'
+            assert msg.image.encoding == '32FC1'
+            assert (msg.image.width, msg.image.height) == (320, 240)
+            assert msg.valid_window.x_offset == 67 and msg.valid_window.width > 200
+            disparity_px = image_to_array(msg.image)
+            box = disparity_px[BOX]
+            assert np.median(box[box >= 0]) == pytest.approx(30.0, abs=0.5)
+            rect = probe.received['/stereo/left/image_rect'][stamp]
+            assert rect.encoding == 'mono8'
+            # Identity rectification for the default (already rectified) rig.
+            np.testing.assert_array_equal(image_to_array(rect), image_to_array(raw_left[stamp]))
+            confidence = image_to_array(probe.received['/stereo/confidence'][stamp])
+            assert confidence.dtype == np.uint8
+            assert np.all(confidence[disparity_px < 0] == 0)
+            assert np.median(confidence[BOX]) > 100
+    finally:
+        probe.close()
+
+
+def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # type: ignore[no-untyped-def]
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from mocap_ros.core.camera_info import ideal_stereo
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    probe = Probe(ros)
+    diagnostics: dict[str, str] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith('disparity'):
+                diagnostics.update({kv.key: kv.value for kv in status.values})
+
+    probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    pubs = [probe.node.create_publisher(kind, topic, qos.IMAGE_PUB_QOS) for kind, topic in (
+        (Image, TOPICS[0]), (Image, TOPICS[1]), (CameraInfo, TOPICS[2]), (CameraInfo, TOPICS[3]))]
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    orders = [(1, 3, 2, 0), (0, 2, 3, 1), (3, 1, 0, 2), (2, 0, 1, 3)]
+    good = [START_NS + i * PERIOD_NS for i in range(4)]
+    bad_size, bad_info = START_NS + 10 * PERIOD_NS, START_NS + 11 * PERIOD_NS
+
+    def publish(stamp_ns: int, order, right_image=right, right_info=rig.right) -> None:  # type: ignore[no-untyped-def]
+        stamp = ns_to_stamp(stamp_ns)
+        msgs = [array_to_image(left, 'mono8', stamp, 'stereo_left_optical_frame'),
+                array_to_image(right_image, 'mono8', stamp, 'stereo_right_optical_frame'),
+                calibration_to_msg(rig.left, stamp, 'stereo_left_optical_frame'),
+                calibration_to_msg(right_info, stamp, 'stereo_right_optical_frame')]
+        for index in order:
+            pubs[index].publish(msgs[index])
+            spin_until(probe.node, lambda: False, timeout=0.05)
+
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity') as disparity:
+            connected = spin_until(
+                probe.node, lambda: all(p.get_subscription_count() > 0 for p in pubs), 20.0)
+            assert connected, disparity.output
+            spin_until(probe.node, lambda: False, timeout=1.0)  # let discovery settle
+            for stamp_ns, order in zip(good[:2], orders[:2], strict=True):
+                publish(stamp_ns, order)
+            publish(bad_size, orders[0], right_image=right[::2, ::2].copy())
+            uncalibrated = replace(rig.right, K=np.zeros((3, 3)))
+            publish(bad_info, orders[1], right_info=uncalibrated)
+            for stamp_ns, order in zip(good[2:], orders[2:], strict=True):
+                publish(stamp_ns, order)
+            spin_until(probe.node, lambda: probe.complete() >= set(good), timeout=15.0)
+            # Both bad pairs are counted (the log is rate-limited, so one line may cover both).
+            counted = spin_until(probe.node, lambda: diagnostics.get('pairs_skipped') == '2'
+                                 and diagnostics.get('pairs_processed') == '4', timeout=5.0)
+            assert disparity.alive()
+        assert probe.complete() == set(good), disparity.output
+        assert counted, (diagnostics, disparity.output)
+        assert 'pair skipped: right image is 160x120 but the calibration is 320x240' \
+            in disparity.output
+    finally:
+        probe.close()
+
+
+def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Looping, so that pairs keep coming after discovery: stamps stay on the recorded grid
+    (later loops shifted by whole loop lengths), identical left and right."""
+    write_bag(tmp_path / 'bag', 6)
+    probe = Probe(ros)
+    args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
+            '-p', 'rate_factor:=2.0', '-p', 'loop:=true']
+    try:
+        with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
+            ok = spin_until(probe.node,
+                            lambda: len(probe.received['/stereo/right/image_raw']) >= 12, 30.0)
+        assert ok, driver.output
+        left = set(probe.received['/stereo/left/image_raw'])
+        right = set(probe.received['/stereo/right/image_raw'])
+        assert len(left & right) >= 10
+        for stamp in left | right:
+            assert (stamp - START_NS) % PERIOD_NS == 0
+        assert any((stamp - START_NS) // PERIOD_NS >= 6 for stamp in left)  # a later loop
+    finally:
+        probe.close()
+
+
+def test_driver_exits_cleanly_at_the_end_when_asked(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', 6)
+    args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
+            '-p', 'rate_factor:=4.0', '-p', 'exit_at_end:=true']
+    with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
+        deadline = time.monotonic() + 20.0
+        while driver.alive() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        code = driver.stop()
+    assert code == 0, driver.output
+    assert 'source ended after 6 pairs; shutting down' in driver.output
+
+
+@pytest.mark.parametrize('args, message', [
+    (['-p', 'source:=images', '-p', 'image_folder:=/nonexistent'], 'image folder not found'),
+    (['-p', 'source:=bag', '-p', 'bag_path:=/nonexistent.mcap'], 'bag not found'),
+    (['-p', 'source:=video', '-p', 'left_video:=/nonexistent.avi'], 'video file not found'),
+    (['-p', 'source:=camera', '-p', 'left_device:=/dev/no_such_camera',
+      '-p', "right_device:=''"], 'cannot open camera'),
+    (['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
+      '-p', 'left_camera_info_url:=/nonexistent.yaml'], 'cannot read camera_info'),
+])
+def test_driver_start_errors_are_one_line(args, message) -> None:  # type: ignore[no-untyped-def]
+    with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
+        deadline = time.monotonic() + 20.0
+        while driver.alive() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        code = driver.stop()
+    assert code == 1, driver.output
+    errors = [line for line in driver.output.splitlines() if line.startswith('error: ')]
+    assert len(errors) == 1 and message in errors[0], driver.output
+    assert 'Traceback' not in driver.output
