@@ -1,0 +1,166 @@
+"""AttentionProcessor end to end on generated scenes: 3D head and hands against truth."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from attention_scene import make_scene
+
+from mocap_ros.core.attention import (
+    HAND_COLOUR_BGR,
+    HEAD_COLOUR_BGR,
+    STAGES,
+    AttentionParams,
+    AttentionProcessor,
+    InputError,
+    draw_attention,
+)
+from mocap_ros.core.region_depth import RegionDepthParams
+from mocap_ros.core.triangulation import Point3
+
+
+def distance(a: Point3 | None, b: Point3) -> float:
+    assert a is not None
+    return float(np.linalg.norm(a.as_array() - b.as_array()))
+
+
+@pytest.mark.parametrize('width', [320, 640])
+def test_head_and_hands_in_3d(width: int) -> None:
+    processor = AttentionProcessor(AttentionParams())
+    for k in range(6):
+        scene = make_scene(width=width, seed=k)
+        result = processor.process(scene.left, scene.disparity, scene.confidence, scene.camera)
+        # The head point is the face box centre at the face's depth.
+        assert distance(result.head, scene.head) < 0.02, k
+        assert distance(result.left_hand, scene.hands['left']) < 0.015, k
+        assert distance(result.right_hand, scene.hands['right']) < 0.015, k
+        assert set(result.timings_ms) == set(STAGES)
+        assert all(t >= 0.0 for t in result.timings_ms.values())
+        assert result.silhouette is not None
+    assert result.head_source in ('face', 'template')
+
+
+def test_the_paper_estimator_works_too_on_a_clean_region() -> None:
+    params = AttentionParams(depth=RegionDepthParams(method='most_confident'))
+    processor = AttentionProcessor(params)
+    scene = make_scene()
+    result = processor.process(scene.left, scene.disparity, scene.confidence, scene.camera)
+    assert distance(result.head, scene.head) < 0.05
+
+
+def test_uint8_confidence_gives_the_same_points() -> None:
+    scene = make_scene()
+    as_float = AttentionProcessor(AttentionParams()).process(
+        scene.left, scene.disparity, scene.confidence, scene.camera
+    )
+    mono8 = np.round(scene.confidence * 255).astype(np.uint8)
+    as_uint8 = AttentionProcessor(AttentionParams()).process(
+        scene.left, scene.disparity, mono8, scene.camera
+    )
+    for a, b in ((as_float.head, as_uint8.head), (as_float.left_hand, as_uint8.left_hand)):
+        assert a is not None and b is not None
+        assert np.allclose(a.as_array(), b.as_array(), atol=0.005)
+
+
+def test_missing_hand_is_none_for_that_frame() -> None:
+    processor = AttentionProcessor(AttentionParams())
+    scene = make_scene(right_hand=None)
+    result = processor.process(scene.left, scene.disparity, scene.confidence, scene.camera)
+    assert result.right_hand is None and result.hands['right'] is None
+    assert distance(result.left_hand, scene.hands['left']) < 0.015
+
+
+def test_no_person_no_points() -> None:
+    scene = make_scene()
+    empty = np.full_like(scene.left, 120)
+    processor = AttentionProcessor(AttentionParams())
+    for _ in range(4):
+        result = processor.process(empty, scene.disparity, scene.confidence, scene.camera)
+        assert result.head is None and result.left_hand is None and result.right_hand is None
+        assert result.head_source == 'none'
+
+
+def test_head_lost_then_found_again() -> None:
+    processor = AttentionProcessor(AttentionParams(head_max_unconfirmed=3))
+    scene = make_scene()
+    empty = np.full_like(scene.left, 120)
+    assert processor.process(scene.left, scene.disparity, scene.confidence,
+                             scene.camera).head is not None
+    for _ in range(8):
+        result = processor.process(empty, scene.disparity, scene.confidence, scene.camera)
+    assert result.head is None and not processor.head_track.active
+    found = None
+    for _ in range(processor.params.face.full_search_every):
+        found = processor.process(scene.left, scene.disparity, scene.confidence,
+                                  scene.camera).head or found
+    assert found is not None and distance(found, scene.head) < 0.02
+
+
+def test_mono_image_gives_head_only() -> None:
+    scene = make_scene()
+    grey = cv2.cvtColor(scene.left, cv2.COLOR_BGR2GRAY)
+    result = AttentionProcessor(AttentionParams()).process(
+        grey, scene.disparity, scene.confidence, scene.camera
+    )
+    assert distance(result.head, scene.head) < 0.02
+    assert result.left_hand is None and result.right_hand is None
+
+
+def test_face_without_valid_disparity_gives_no_points() -> None:
+    scene = make_scene()
+    disparity = scene.disparity.copy()
+    box = scene.face_box.scaled_about_center(1.5).clipped_slices(320, 240)
+    assert box is not None
+    disparity[box] = np.nan
+    result = AttentionProcessor(AttentionParams()).process(
+        scene.left, disparity, scene.confidence, scene.camera
+    )
+    assert result.head_box is not None
+    assert result.head is None and result.silhouette is None
+    assert result.left_hand is None and result.right_hand is None
+
+
+@pytest.mark.parametrize(
+    'change',
+    ['disparity_size', 'confidence_size', 'disparity_dtype', 'confidence_dtype', 'no_valid',
+     'image_channels'],
+)
+def test_bad_input_is_refused(change: str) -> None:
+    scene = make_scene()
+    left, disparity, confidence = scene.left, scene.disparity, scene.confidence
+    if change == 'disparity_size':
+        disparity = disparity[:-1]
+    elif change == 'confidence_size':
+        confidence = confidence[:, :-2]
+    elif change == 'disparity_dtype':
+        disparity = disparity.astype(np.float64)
+    elif change == 'confidence_dtype':
+        confidence = (confidence * 1000).astype(np.uint16)
+    elif change == 'no_valid':
+        disparity = np.full_like(disparity, -1.0)
+    else:
+        left = np.dstack([left, left[..., :1]])
+    with pytest.raises(InputError):
+        AttentionProcessor(AttentionParams()).process(left, disparity, confidence, scene.camera)
+
+
+def test_drawing_marks_head_yellow_and_hands_green() -> None:
+    scene = make_scene()
+    result = AttentionProcessor(AttentionParams()).process(
+        scene.left, scene.disparity, scene.confidence, scene.camera
+    )
+    canvas = draw_attention(scene.left, result)
+    assert canvas.shape == scene.left.shape and canvas is not scene.left
+    yellow = np.all(canvas == HEAD_COLOUR_BGR, axis=2)
+    green = np.all(canvas == HAND_COLOUR_BGR, axis=2)
+    assert result.head_box is not None
+    box = result.head_box.scaled_about_center(1.3).clipped_slices(320, 240)
+    assert box is not None
+    assert yellow[box].sum() > 0.9 * yellow.sum() > 0
+    for hand in result.hands.values():
+        assert hand is not None
+        near = hand.region.bbox.scaled_about_center(1.5).clipped_slices(320, 240)
+        assert near is not None and green[near].sum() > 20
+    assert not np.array_equal(canvas, scene.left)
+    assert np.array_equal(scene.left, make_scene().left)  # the input is untouched

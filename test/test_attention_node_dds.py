@@ -1,0 +1,215 @@
+"""attention node over real DDS: the node in its own process, inputs and outputs in this one.
+
+The test publishes generated frames (rectified left image, disparity, confidence, camera_info
+with one capture stamp each) and checks that ``/mocap/head``, ``/mocap/left_hand`` and
+``/mocap/right_hand`` come back with the same stamp and frame, at the true 3D positions; that a
+missing hand is not published; that inputs which do not share a stamp are not paired; that bad
+input is skipped with a warning while the node keeps running; and that the attention image and
+the diagnostics are published.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from attention_scene import RIGHT_HAND, Scene, make_scene
+from ros_harness import NodeProcess, spin_until
+
+from mocap_ros.core.triangulation import Point3
+
+pytestmark = pytest.mark.dds
+
+FRAME = 'stereo_left_optical'
+START_NS = 1_700_000_000_000_000_000
+PERIOD_NS = 33_333_333
+OUTPUTS = ('head', 'left_hand', 'right_hand')
+
+
+@pytest.fixture(scope='module')
+def ros():  # type: ignore[no-untyped-def]
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+def messages(scene: Scene, stamp_ns: int, confidence_stamp_ns: int | None = None,
+             mono8_confidence: bool = False):  # type: ignore[no-untyped-def]
+    from sensor_msgs.msg import CameraInfo
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    stamp = ns_to_stamp(stamp_ns)
+    image = array_to_image(scene.left, 'bgr8', stamp, FRAME)
+    disparity = DisparityImage()
+    disparity.header = image.header
+    disparity.image = array_to_image(scene.disparity, '32FC1', stamp, FRAME)
+    disparity.f = float(scene.camera.fx)
+    disparity.t = float(scene.camera.baseline_m)
+    disparity.min_disparity = 0.0
+    disparity.max_disparity = 64.0
+    disparity.delta_d = 1.0 / 16.0
+    if mono8_confidence:
+        confidence_array = np.round(scene.confidence * 255).astype(np.uint8)
+        encoding = 'mono8'
+    else:
+        confidence_array, encoding = scene.confidence, '32FC1'
+    confidence = array_to_image(
+        confidence_array, encoding,
+        ns_to_stamp(confidence_stamp_ns if confidence_stamp_ns is not None else stamp_ns), FRAME,
+    )
+    info = CameraInfo()
+    info.header = image.header
+    info.height, info.width = scene.left.shape[:2]
+    c = scene.camera
+    info.k = [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0]
+    info.p = [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return image, disparity, confidence, info
+
+
+def test_attention_node(ros) -> None:  # type: ignore[no-untyped-def]
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import CameraInfo, Image
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.image_conversion import array_to_image, image_to_array
+    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+    node_process = NodeProcess('mocap_ros.nodes.attention',
+                               ['-p', 'diagnostics_period_s:=0.5'])
+    received: dict[str, dict[int, PointStamped]] = {name: {} for name in OUTPUTS}
+    images: list[Image] = []
+    diagnostics: list[DiagnosticArray] = []
+    with node_process:
+        node = ros.create_node('attention_probe')
+        try:
+            pubs = (
+                node.create_publisher(Image, '/stereo/left/image_rect', qos.IMAGE_PUB_QOS),
+                node.create_publisher(DisparityImage, '/stereo/disparity', qos.IMAGE_PUB_QOS),
+                node.create_publisher(Image, '/stereo/confidence', qos.IMAGE_PUB_QOS),
+                node.create_publisher(CameraInfo, '/stereo/left/camera_info',
+                                      qos.IMAGE_PUB_QOS),
+            )
+            for name in OUTPUTS:
+                node.create_subscription(
+                    PointStamped, f'/mocap/{name}',
+                    lambda m, n=name: received[n].__setitem__(stamp_to_ns(m.header.stamp), m),
+                    qos.RESULT_QOS,
+                )
+            node.create_subscription(Image, '/mocap/attention/image', images.append,
+                                     qos.IMAGE_QOS)
+            node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append,
+                                     qos.RESULT_QOS)
+            ready = spin_until(
+                node, lambda: all(p.get_subscription_count() >= 1 for p in pubs), 30.0
+            )
+            assert ready, f'attention node not up:\n{node_process.output}'
+
+            def send(msgs, wait_for: str | None, stamp_ns: int) -> bool:  # type: ignore[no-untyped-def]
+                """Publish one frame; with ``wait_for``, resend it until that output arrives.
+
+                Images are best effort: a message lost on the way leaves the frame unpaired, and
+                resending the same stamp completes it. Large best-effort messages published
+                back to back are often lost here, hence the short pause after each.
+                """
+                for _ in range(1 if wait_for is None else 4):
+                    for pub, msg in zip(pubs, msgs, strict=True):
+                        pub.publish(msg)
+                        spin_until(node, lambda: False, 0.02)
+                    if wait_for is None:
+                        spin_until(node, lambda: False, 0.3)
+                        return True
+                    if spin_until(node, lambda: stamp_ns in received[wait_for], 1.5):
+                        return True
+                return False
+
+            # Warm-up: best-effort images sent before both sides have matched are lost, so
+            # send until the first head comes back (these stamps are not checked).
+            stamp = START_NS - 100 * PERIOD_NS
+            warm = make_scene(seed=99)
+            for _ in range(20):
+                for pub, msg in zip(pubs, messages(warm, stamp), strict=True):
+                    pub.publish(msg)
+                    spin_until(node, lambda: False, 0.02)
+                warm_stamp = stamp
+                stamp += PERIOD_NS
+                if spin_until(node, lambda s=warm_stamp: s in received['head'], 0.5):
+                    break
+            assert received['head'], f'no head during warm-up:\n{node_process.output}'
+
+            truth: dict[int, dict[str, Point3 | None]] = {}
+            stamp = START_NS
+            # Frames of a person; frame 5 without the right hand; confidence as mono8 on odd
+            # frames (both encodings are accepted).
+            for k in range(8):
+                scene = make_scene(seed=k, right_hand=None if k == 5 else RIGHT_HAND)
+                msgs = messages(scene, stamp, mono8_confidence=k % 2 == 1)
+                if not send(msgs, 'head', stamp):
+                    node_process.stop()
+                    pytest.fail(f'no head for frame {k}; node log:\n{node_process.output}')
+                spin_until(node, lambda: False, 0.1)
+                truth[stamp] = {'head': scene.head, 'left_hand': scene.hands.get('left'),
+                                'right_hand': scene.hands.get('right')}
+                stamp += PERIOD_NS
+            good = dict(truth)
+
+            # Inputs that do not share a stamp are not paired: nothing for either stamp.
+            scene = make_scene(seed=20)
+            unpaired = stamp
+            send(messages(scene, unpaired, confidence_stamp_ns=unpaired + 1), None, unpaired)
+            stamp += PERIOD_NS
+            # Bad input: confidence of another size. Skipped, node alive.
+            bad = stamp
+            image, disparity, confidence, info = messages(scene, bad)
+            confidence = array_to_image(np.ones((100, 100), np.float32), '32FC1',
+                                        ns_to_stamp(bad), FRAME)
+            for _ in range(3):  # best effort: make sure it gets there at least once
+                send((image, disparity, confidence, info), None, bad)
+            stamp += PERIOD_NS
+            # And the node still works afterwards.
+            after = stamp
+            if not send(messages(scene, after), 'head', after):
+                node_process.stop()
+                pytest.fail(f'no head after bad input; node log:\n{node_process.output}')
+            good[after] = {'head': scene.head, 'left_hand': scene.hands['left'],
+                           'right_hand': scene.hands['right']}
+            spin_until(node, lambda: any(
+                s.name.startswith('attention') and any(kv.key == 'skipped' and kv.value != '0'
+                                                       for kv in s.values)
+                for a in diagnostics for s in a.status), 3.0)
+            spin_until(node, lambda: False, 0.3)
+            assert node_process.alive(), node_process.output
+        finally:
+            node.destroy_node()
+
+    for stamp_ns, expected in good.items():
+        for name, point in expected.items():
+            if point is None:
+                assert stamp_ns not in received[name], f'{name} published though not there'
+                continue
+            msg = received[name].get(stamp_ns)
+            assert msg is not None, f'no {name} for stamp {stamp_ns}'
+            assert msg.header.frame_id == FRAME
+            measured = np.array([msg.point.x, msg.point.y, msg.point.z])
+            assert np.linalg.norm(measured - point.as_array()) < 0.03, (name, measured, point)
+    for name in OUTPUTS:
+        sent = set(good) | {s for s in received[name] if s < START_NS}  # warm-up stamps
+        assert set(received[name]) <= sent, f'{name} published for a stamp not sent'
+        assert unpaired not in received[name] and bad not in received[name]
+    assert 'frame skipped' in node_process.output and 'confidence' in node_process.output
+    assert 'Traceback' not in node_process.output
+    # The attention image: the left image with the head in yellow, same stamp and frame.
+    assert images, 'no /mocap/attention/image'
+    last = images[-1]
+    assert stamp_to_ns(last.header.stamp) in good and last.header.frame_id == FRAME
+    canvas = image_to_array(last)
+    assert np.all(canvas == (0, 255, 255), axis=2).sum() > 50
+    statuses = [s for a in diagnostics for s in a.status if s.name.startswith('attention')]
+    assert statuses, 'no attention diagnostics'
+    keys = {kv.key for s in statuses for kv in s.values}
+    assert {'frames', 'skipped', 'head_found', 'face_ms_median', 'total_ms_median'} <= keys
