@@ -285,3 +285,22 @@ def test_live_source_other_sizes() -> None:
     left, right, _ = source.next_frame()
     assert left.shape == right.shape == (480, 640, 3) and source.intrinsics.fx == 600.0
     assert len(_faces(left)) >= 1
+
+
+def test_pitched_camera_and_standing_person_keep_truth_and_image_consistent() -> None:
+    placement = ScenePlacement(posture='standing', camera_height=1.75, camera_pitch=0.15,
+                               distance=2.2, lateral_offset=0.1, person_height=1.80)
+    scene = Scene(placement)
+    renderer = StereoRenderer(INTRINSICS, scene.dimensions, scene.camera_from_body, seed=5)
+    left, right = get_gesture('both_arms_up')(1.0)
+    frame = renderer.render(left, right, clean=True)
+    truth = scene.truth(left, right)
+    u, v = np.round(INTRINSICS.camera.project(truth.head[None])[0]).astype(int)
+    semi_x = scene.dimensions.head_box.size[0] / 2
+    # Seen from above at an angle the head surface is a little farther than its front pole.
+    assert 0.0 < truth.head[2] - frame.left_depth[v, u] <= semi_x + 0.005
+    # The camera looks down: the optical axis meets the person below the level of the camera.
+    hips = scene.to_camera(np.zeros(3))
+    assert hips[1] > 0 and truth.head[1] < hips[1]
+    faces = _faces(frame.left).reshape(-1, 4)
+    assert any(x <= u <= x + w and y <= v <= y + h for x, y, w, h in faces)

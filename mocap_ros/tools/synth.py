@@ -198,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the clip's real frame rate (default: its Frame Time)",
     )
+    parser.add_argument('--keep-collisions', action='store_true',
+                        help='with --bvh: keep retargeted frames where the model intersects '
+                        'itself (default: raise the arm sideways until it is free)')
     length = parser.add_mutually_exclusive_group()
     length.add_argument('--frames', type=int, help='number of frames')
     length.add_argument(
@@ -220,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
         help='camera-to-hips distance in metres (default 2.0)',
     )
     parser.add_argument('--posture', choices=('seated', 'standing'), default='seated')
+    parser.add_argument('--camera-pitch', type=float, default=0.0,
+                        help='downward tilt of the camera in radians (default 0)')
     parser.add_argument(
         '--start-time',
         type=float,
@@ -254,7 +259,13 @@ def _motion(args: argparse.Namespace) -> tuple[Motion, float]:
             raise ValueError(f'--bvh-fps must be positive, got {args.bvh_fps}')
         clip = load_bvh(args.bvh)
         frame_time = None if args.bvh_fps is None else 1.0 / args.bvh_fps
-        motion = retarget_clip(clip, load_body_model().limits, frame_time)
+        model = load_body_model().scaled(args.person_height / 1.70)
+        query = None
+        if not args.keep_collisions:
+            from mocap_ros.core.collision import CollisionChecker
+
+            query = CollisionChecker(model.dimensions).colliding_pairs
+        motion = retarget_clip(clip, model.limits, frame_time, query)
         return motion, motion.duration
     gesture = get_gesture(args.gesture or 'slow_wave')
     return gesture, gesture.period
@@ -307,7 +318,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         motion, natural_s = _motion(args)
         frames = _frame_count(args, natural_s)
         placement = ScenePlacement(
-            person_height=args.person_height, distance=args.distance, posture=args.posture
+            person_height=args.person_height,
+            distance=args.distance,
+            posture=args.posture,
+            camera_pitch=args.camera_pitch,
         )
         if not math.isfinite(args.start_time) or args.start_time < 0:
             raise ValueError(f'--start-time must be a non-negative number, got {args.start_time}')
