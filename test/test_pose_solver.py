@@ -346,3 +346,28 @@ def test_scalar_fast_path_decides_exactly_like_the_batch() -> None:
             np.testing.assert_allclose(x.pose.elbow, y.pose.elbow, atol=1e-9)
             statuses.add(x.status)
     assert {'direct', 'lowered', 'alternative', 'held'} <= statuses
+
+
+def test_max_elbow_swing_limits_the_alternatives_tried() -> None:
+    everything = alternative_angles(20)
+    limited = UpperBodySolver(MODEL, max_elbow_swing=0.2)
+    full = UpperBodySolver(MODEL)
+    _, hands = valid_pose_targets(200, seed=18)
+    beyond = 0
+    for left, right in hands:
+        a, b = limited.solve(left, right), full.solve(left, right)
+        for arm in (a.left, a.right):
+            if arm.alternative_index is not None:
+                assert abs(everything[arm.alternative_index]) <= 0.2
+        for arm in (b.left, b.right):
+            if arm.alternative_index is not None and abs(everything[arm.alternative_index]) > 0.2:
+                beyond += 1
+        limited.reset()
+        full.reset()
+    assert beyond > 0  # the full search did use wider swings on the same frames
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError):
+            UpperBodySolver(MODEL, max_elbow_swing=bad)
+    only_direct = UpperBodySolver(MODEL, max_elbow_swing=0.01)  # below pi/100: no alternatives
+    result = only_direct.solve(np.array([0.35, 0.3, 0.3]), None).left
+    assert result.status in ('direct', 'held')

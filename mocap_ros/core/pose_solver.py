@@ -10,9 +10,11 @@ Per arm, in the left arm's canonical space and its shoulder frame ``w``:
 4. an invalid pose is replaced by the nearest valid alternative of equation (1)
    (``'alternative'``), or else the arm keeps its last valid pose (``'held'``).
 
-All ``N + 1`` elbow positions (the IK one and the alternatives) are placed, converted to
-angles and pre-tested against the boxes and the other arm in one vectorised batch; FCL only
-runs for candidates the pre-test cannot decide, and only as far down the list as needed.
+Speed: the IK pose and its two nearest alternatives are evaluated one at a time in plain
+floats (numpy's per-call overhead would dominate for three 3-vectors); when the IK pose is
+invalid, all ``N`` alternatives are placed, converted to angles and pre-tested against the
+boxes and the other arm in one numpy batch. FCL only runs for the candidates actually
+examined, for the pairs the conservative pre-test leaves open (:mod:`collision`).
 
 Arm against arm: the left arm is solved against the body and the right arm's previous pose,
 then the right arm against the body and the new left pose. If the right arm finds nothing
@@ -98,6 +100,13 @@ class UpperBodyResult:
         return angles_to_joint_positions(self.left.pose.angles, self.right.pose.angles)
 
 
+def _frozen_pose(pose: ArmPose) -> ArmPose:
+    """Make the pose's arrays read-only: held poses are handed out again on later frames."""
+    for array in (pose.angles, pose.shoulder, pose.elbow, pose.hand):
+        array.setflags(write=False)
+    return pose
+
+
 @dataclass(frozen=True)
 class _ArmState:
     """Last valid pose of one arm plus what the next solve needs from it."""
@@ -117,9 +126,13 @@ class UpperBodySolver:
         model: the body model (unscaled; see :meth:`set_scale`).
         alternatives: ``N`` of equation (1), positive and even.
         prefer_lower_elbow: apply the paper's lower-elbow preference in valid poses.
+        max_elbow_swing: only alternatives rotating the elbow by at most this (radians) are
+            tried; beyond it the arm holds instead of swinging its elbow around in one frame.
+            The default (pi) tries all of equation (1), as the paper does.
 
     Raises:
-        ValueError: bad ``alternatives``, or the rest pose is not valid for ``model``.
+        ValueError: bad ``alternatives`` or ``max_elbow_swing``, or the rest pose is not valid
+            for ``model``.
 
     """
 
@@ -128,11 +141,17 @@ class UpperBodySolver:
         model: BodyModel,
         alternatives: int = DEFAULT_ALTERNATIVES,
         prefer_lower_elbow: bool = True,
+        max_elbow_swing: float = math.pi,
     ) -> None:
+        swing = float(max_elbow_swing)
+        if not swing > 0.0:  # also rejects NaN
+            raise ValueError(f'max_elbow_swing must be positive, got {max_elbow_swing!r}')
         self._model = model
         self._limits = model.limits
         self._prefer_lower = bool(prefer_lower_elbow)
-        self._alternatives = alternative_angles(alternatives)
+        # Equation (1) is ordered by |angle|, so dropping the wide ones keeps the indices.
+        every = alternative_angles(alternatives)
+        self._alternatives = every[np.abs(every) <= swing + 1e-12]
         phis = np.concatenate(([0.0], self._alternatives))
         self._cos = np.cos(phis)
         self._sin = np.sin(phis)
@@ -206,7 +225,7 @@ class UpperBodySolver:
         }
 
     def _state_from_angles(self, side: Side, angles: FloatArray) -> _ArmState:
-        pose = arm_forward_kinematics(self._dimensions, side, angles)
+        pose = _frozen_pose(arm_forward_kinematics(self._dimensions, side, angles))
         rotation = shoulder_rotation(*(float(a) for a in angles[:3]))
         sign = np.array([1.0, 1.0 if side == 'left' else -1.0, 1.0])
         relative = (pose.hand - pose.shoulder) * sign
@@ -296,11 +315,13 @@ class UpperBodySolver:
                     break
         if chosen is None:
             return self._hold(side, 'held', clamped)
-        pose = ArmPose(
-            angles=chosen.angles,
-            shoulder=self._shoulder_side[side],
-            elbow=chosen.elbow,
-            hand=search.hand_array,
+        pose = _frozen_pose(
+            ArmPose(
+                angles=chosen.angles,
+                shoulder=self._shoulder_side[side].copy(),
+                elbow=chosen.elbow,
+                hand=search.hand_array,
+            )
         )
         self._states[side] = _ArmState(
             pose=pose,
@@ -402,7 +423,7 @@ class _CandidateSearch:
         # body z = shoulder z - (elbow in w).z: lower elbow <=> larger w z.
         base = b * self._u[2] + r * e0z
         gains = []
-        for k in (1, 2):
+        for k in range(1, min(2, len(solver._alternatives)) + 1):
             c, s = solver._cos_list[k], solver._sin_list[k]
             gain = b * self._u[2] + r * (c * e0z + s * x0z) - base
             if gain > 1e-12:
