@@ -26,6 +26,17 @@ from mocap_ros.tools.graph import main as graph_main
 REPO = Path(__file__).resolve().parent.parent
 FAKE_CONFIG = REPO / 'test' / 'fake_nodes' / 'config'
 FAKE = ['--node-package', 'fake_nodes', '--config-dir', str(FAKE_CONFIG)]
+REAL_NODES_MISSING = [n for n in gs.NODE_NAMES
+                      if importlib.util.find_spec(f'mocap_ros.nodes.{n}') is None]
+#: Parametrisation over the stand-ins and, once installed, the real nodes.
+FAKE_AND_REAL = [
+    pytest.param(True, id='stand-ins'),
+    pytest.param(False, id='real-nodes', marks=[
+        pytest.mark.slow,
+        pytest.mark.skipif(bool(REAL_NODES_MISSING),
+                           reason=f'real nodes not landed yet: {", ".join(REAL_NODES_MISSING)}'),
+    ]),
+]
 
 
 class Graph:
@@ -230,33 +241,41 @@ def test_graph_stops_nonzero_when_a_node_dies(graph_factory) -> None:
 
 
 @pytest.mark.dds
-def test_graph_restarts_a_dead_node_and_joint_states_resume(graph_factory) -> None:
+@pytest.mark.parametrize('fake', FAKE_AND_REAL)
+def test_graph_restarts_a_dead_node_and_joint_states_resume(graph_factory, fake) -> None:
     import rclpy
     from ros_harness import spin_until
     from sensor_msgs.msg import JointState
 
     from mocap_ros.ros.qos import RESULT_QOS
 
-    graph = graph_factory('--on-failure', 'restart')
-    graph.wait_for(r'\[graph\] all nodes up')
+    graph = graph_factory('--on-failure', 'restart', fake=fake)
+    graph.wait_for(r'\[graph\] all nodes up', timeout=90.0)
     rclpy.init()
     try:
         node = rclpy.create_node('restart_probe')
-        arrivals: list[float] = []
-        node.create_subscription(JointState, '/upper_body/joint_states',
-                                 lambda msg: arrivals.append(time.monotonic()), RESULT_QOS)
-        assert spin_until(node, lambda: len(arrivals) >= 10, timeout=30.0)
-        killed_at = time.monotonic()
+        # (capture stamp, arrival), both wall-clock ns: frames captured after the kill can only
+        # have been processed by the restarted pose_generator.
+        arrivals: list[tuple[int, int]] = []
+        node.create_subscription(
+            JointState, '/upper_body/joint_states',
+            lambda msg: arrivals.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                                         time.time_ns())), RESULT_QOS)
+        assert spin_until(node, lambda: len(arrivals) >= 10, timeout=60.0)
+        killed_at = time.time_ns()
         os.kill(graph.pid_of('pose_generator'), signal.SIGKILL)
-        graph.wait_for(r'restarting pose_generator \(restart 1\)')
-        assert spin_until(node, lambda: any(t > killed_at + 0.2 for t in arrivals) and
-                          sum(t > killed_at for t in arrivals) >= 10, timeout=30.0), graph.text
-        resumed = next(t for t in arrivals if t > killed_at + 0.2)
-        print(f'joint states resumed {resumed - killed_at:.2f} s after the kill')
+
+        def after_kill() -> list[tuple[int, int]]:
+            return [a for a in arrivals if a[0] > killed_at]
+
+        assert spin_until(node, lambda: len(after_kill()) >= 10, timeout=60.0), graph.text
+        print(f'joint states resumed {(after_kill()[0][1] - killed_at) / 1e9:.2f} s after the '
+              'kill')
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
     assert graph.proc.poll() is None  # still running under `restart`
+    graph.wait_for(r'restarting pose_generator \(restart 1\)')
     graph.proc.send_signal(signal.SIGINT)
     assert graph.wait() == 0
     assert 'restarts: pose_generator 1' in graph.text
@@ -357,15 +376,12 @@ def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp
 
 # -- over DDS, the real nodes ----------------------------------------------------------------
 
-REAL_NODES_MISSING = [n for n in gs.NODE_NAMES
-                      if importlib.util.find_spec(f'mocap_ros.nodes.{n}') is None]
-
-
 @pytest.mark.dds
 @pytest.mark.slow
 @pytest.mark.skipif(bool(REAL_NODES_MISSING),
                     reason=f'real nodes not landed yet: {", ".join(REAL_NODES_MISSING)}')
 def test_real_graph_publishes_joint_states_and_stops_cleanly(graph_factory) -> None:
+    """The real nodes on the synthetic scene: up, joint states, clean stop."""
     graph = graph_factory(fake=False)
     graph.wait_for(r'\[graph\] all nodes up', timeout=90.0)
     graph.wait_for(r'\[graph\] joint_states \d+\.\d fps', timeout=60.0)

@@ -151,17 +151,22 @@ class BagPlayer:
         """Topics this player publishes."""
         return sorted(self._tracks)
 
-    def wait_for_subscribers(self, topics: Sequence[str], stop: threading.Event,
+    def wait_for_subscribers(self, wanted: dict[str, int], stop: threading.Event,
                              timeout: float = WAIT_SUBSCRIBERS_S) -> list[str]:
-        """Wait until each of ``topics`` (that we publish) has a subscriber; return the rest."""
-        wanted = [t for t in topics if t in self._tracks]
+        """Wait until each topic has the given number of subscribers; return those short of it."""
+        wanted = {t: n for t, n in wanted.items() if t in self._tracks}
+
+        def short() -> list[str]:
+            return [t for t, n in wanted.items()
+                    if self._tracks[t].publisher.get_subscription_count() < n]
+
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
-            if all(self._tracks[t].publisher.get_subscription_count() for t in wanted):
+            if not short():
                 time.sleep(SETTLE_S)
                 return []
             time.sleep(0.05)
-        return [t for t in wanted if self._tracks[t].publisher.get_subscription_count() == 0]
+        return short()
 
     def _messages(self) -> Iterator[tuple[str, int, bytes]]:
         for connection, timestamp, data in self._reader.messages(connections=self._connections):
@@ -206,8 +211,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('topics', nargs='+', help='topic names or fnmatch patterns')
     parser.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
     parser.add_argument('--loop', action='store_true', help='start over at the end')
-    parser.add_argument('--wait-for', action='append', default=[], metavar='TOPIC',
-                        help='before playing, wait until TOPIC has a subscriber')
+    parser.add_argument('--wait-for', action='append', default=[], metavar='TOPIC[=N]',
+                        help='before playing, wait until TOPIC has N subscribers (default 1)')
     parser.add_argument('--node-name', default='mocap_bag_player')
     args = parser.parse_args(argv)
     stop = threading.Event()
@@ -222,9 +227,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     player: BagPlayer | None = None
     try:
         player = BagPlayer(node, args.bag, args.topics)
-        missing = player.wait_for_subscribers(args.wait_for, stop)
+        wanted = {}
+        for item in args.wait_for:
+            topic, _, count = item.partition('=')
+            wanted[topic] = int(count) if count.isdigit() else 1
+        missing = player.wait_for_subscribers(wanted, stop)
         if missing:
-            print(f'warning: no subscriber on {", ".join(missing)}; playing anyway', flush=True)
+            print(f'warning: too few subscribers on {", ".join(missing)}; playing anyway',
+                  flush=True)
         print(f'playing {", ".join(player.topics)} from {args.bag}', flush=True)
         player.play(stop, rate=args.rate, loop=args.loop)
         if not stop.is_set():

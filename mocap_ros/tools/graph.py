@@ -46,6 +46,7 @@ from typing import Any
 import yaml
 
 from mocap_ros.config_paths import config_path
+from mocap_ros.ros.recorder import matches
 from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
 
@@ -255,8 +256,6 @@ def plan_run(args: argparse.Namespace) -> Plan:
         processes.append(_node_process(args, name, extra))
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
-        from mocap_ros.ros.recorder import matches
-
         present = [t for t in bag if matches(t, replay)]
         if present:
             processes.append(_player_process(args, present, names))
@@ -278,21 +277,27 @@ def _player_process(args: argparse.Namespace, topics: list[str],
         argv += ['--rate', str(args.rate)]
     if args.loop:
         argv.append('--loop')
-    consumed = {t for n in names for t in gs.node_spec(n).subscribes}
+    # Every subscriber must have matched before the first message, or the first frames are lost
+    # to it (discovery takes a few hundred ms per pair).
     for topic in topics:
-        if topic in consumed or args.record is not None:
-            argv += ['--wait-for', topic]
+        count = sum(topic in gs.node_spec(n).subscribes for n in names)
+        if args.record is not None and matches(topic, _record_topics(args)):
+            count += 1
+        if count:
+            argv += ['--wait-for', f'{topic}={count}']
     return ProcessSpec('bag_player', tuple(argv), node_name='mocap_bag_player', stage=2,
                        finite=not args.loop)
+
+
+def _record_topics(args: argparse.Namespace) -> list[str]:
+    return [*gs.RECORD_TOPICS, *(gs.RECORD_IMAGE_TOPICS if args.record_images else ())]
 
 
 def _recorder_process(args: argparse.Namespace) -> ProcessSpec:
     out: Path = args.record
     if out.exists():
         raise UsageError(f'{out} exists already; choose a new name for --record')
-    topics = list(gs.RECORD_TOPICS)
-    if args.record_images:
-        topics += gs.RECORD_IMAGE_TOPICS
+    topics = _record_topics(args)
     argv = [sys.executable, '-m', 'mocap_ros.ros.recorder', str(out), *topics]
     for topic in topics:
         if topic in gs.TOPIC_TYPES:
