@@ -223,6 +223,7 @@ class CollisionChecker:
                 grown_hi = (hi[0] + g, hi[1] + g, hi[2] + g)
                 boxes_of_link.append((grown_lo, grown_hi, lo, hi))
             self._scalar_boxes.append(boxes_of_link)
+        self._largest_radius = float(self.link_radii.max())
         self.pair_radius_scalar = [
             [float(self.link_radii[a] + self.link_radii[b]) for b in range(2)] for a in range(2)
         ]
@@ -282,9 +283,22 @@ class CollisionChecker:
             One code (:data:`FREE`, :data:`HIT`, :data:`UNKNOWN`) per box of :data:`BOX_LINKS`.
 
         """
+        x0, y0, z0 = start
+        x1, y1, z1 = x0 + direction[0], y0 + direction[1], z0 + direction[2]
+        x_lo, x_hi = (x0, x1) if x0 <= x1 else (x1, x0)
+        y_lo, y_hi = (y0, y1) if y0 <= y1 else (y1, y0)
+        z_lo, z_hi = (z0, z1) if z0 <= z1 else (z1, z0)
         codes = []
         for grown_lo, grown_hi, lo, hi in self._scalar_boxes[link]:
-            if not segment_meets_box(start, direction, grown_lo, grown_hi):
+            if (  # the segment's bounding box misses the grown box: free
+                x_hi < grown_lo[0]
+                or x_lo > grown_hi[0]
+                or y_hi < grown_lo[1]
+                or y_lo > grown_hi[1]
+                or z_hi < grown_lo[2]
+                or z_lo > grown_hi[2]
+                or not segment_meets_box(start, direction, grown_lo, grown_hi)
+            ):
                 codes.append(FREE)
             elif segment_meets_box(start, direction, lo, hi):
                 codes.append(HIT)
@@ -323,19 +337,20 @@ class CollisionChecker:
 
     def arms_apart(
         self,
-        center: tuple[float, float, float],
+        center: Vec3,
         radius: float,
-        other_starts: FloatArray,
-        other_directions: FloatArray,
+        other_segments: list[tuple[Vec3, Vec3]],
     ) -> bool:
         """Whether every pose inside the ball ``(center, radius)`` is clear of the other arm.
 
-        ``radius`` bounds the link axes; the links' radii are added here.
+        Args:
+            center: centre of a ball holding every link axis of the arm being solved.
+            radius: its radius (the links' own radii are added here).
+            other_segments: ``(start, direction)`` of the other arm's upper arm and forearm.
+
         """
-        clearance = radius + 2.0 * float(self.link_radii.max())
-        for link in range(2):
-            start = other_starts[:, link].tolist()
-            direction = other_directions[:, link].tolist()
+        clearance = radius + 2.0 * self._largest_radius
+        for start, direction in other_segments:
             if point_segment_distance(center, start, direction) <= clearance:
                 return False
         return True

@@ -27,7 +27,7 @@ scaling and the angles are kept).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -53,7 +53,7 @@ from mocap_ros.core.body_model import (
     rest_angles,
     shoulder_rotation,
 )
-from mocap_ros.core.collision import HIT, UNKNOWN, CollisionChecker, segment_distance
+from mocap_ros.core.collision import HIT, UNKNOWN, CollisionChecker, Vec3, segment_distance
 from mocap_ros.core.meshes import BOX_LINKS, arm_link_transforms, side_rotation
 from mocap_ros.core.shoulder_angles import (
     LIMIT_TOLERANCE,
@@ -117,6 +117,12 @@ class _ArmState:
     hand_w: FloatArray  # hand relative to the shoulder, in w
     starts: FloatArray  # (3, 2) mesh axis segments (xyz, link), body frame
     directions: FloatArray  # (3, 2)
+    segments: list[tuple[Vec3, Vec3]] = field(init=False)  # the same as plain floats
+
+    def __post_init__(self) -> None:
+        starts, directions = self.starts.T.tolist(), self.directions.T.tolist()
+        segments = [(tuple(starts[k]), tuple(directions[k])) for k in range(2)]
+        object.__setattr__(self, 'segments', segments)
 
 
 class UpperBodySolver:
@@ -390,6 +396,7 @@ class _CandidateSearch:
         self._circle = circle
         self._other = solver._states[_OTHER[side]]
         self._previous = solver._states[side].pose.angles
+        self._previous_tuple = tuple(self._previous.tolist())
         self._sign_y = 1.0 if side == 'left' else -1.0
         self._shoulder = solver._shoulder_side[side].tolist()
         sx, sy, sz = self._shoulder
@@ -408,9 +415,7 @@ class _CandidateSearch:
         b, r = circle.center_offset, circle.radius
         center = (sx + b * uy, sy + self._sign_y * b * ux, sz - b * uz)
         ball = max(abs(b), abs(circle.distance - b), r)
-        self._arms_apart = solver._checker.arms_apart(
-            center, ball, self._other.starts, self._other.directions
-        )
+        self._arms_apart = solver._checker.arms_apart(center, ball, self._other.segments)
         self._batch: _Batch | None = None
         self._scalar_done = False
         self._cache: dict[int, _Candidate] = {}
@@ -460,7 +465,7 @@ class _CandidateSearch:
         if not lower[3] - LIMIT_TOLERANCE <= theta4 <= upper[3] + LIMIT_TOLERANCE:
             return self._invalid(k)
         shoulder_angles = shoulder_angles_from_columns(
-            x2, y1, z1, lower, upper, tuple(self._previous.tolist())
+            x2, y1, z1, lower, upper, self._previous_tuple
         )
         if shoulder_angles is None:
             return self._invalid(k)
@@ -468,10 +473,12 @@ class _CandidateSearch:
         sign_y = self._sign_y
         elbow = (sx + ew[1], sy + sign_y * ew[0], sz - ew[2])
         f = solver._checker.upper_arm_start_fraction
-        arm = (elbow[0] - sx, elbow[1] - sy, elbow[2] - sz)
+        ax, ay, az = elbow[0] - sx, elbow[1] - sy, elbow[2] - sz
+        g = 1.0 - f
+        hx, hy, hz = self._hand
         segments = (
-            ((sx + f * arm[0], sy + f * arm[1], sz + f * arm[2]), tuple((1 - f) * a for a in arm)),
-            (elbow, tuple(h - e for h, e in zip(self._hand, elbow, strict=True))),
+            ((sx + f * ax, sy + f * ay, sz + f * az), (g * ax, g * ay, g * az)),
+            (elbow, (hx - elbow[0], hy - elbow[1], hz - elbow[2])),
         )
         checker = solver._checker
         unknown_body: list[tuple[int, int]] = []
@@ -479,20 +486,14 @@ class _CandidateSearch:
             codes = checker.screen_link_scalar(link, start, direction)
             if HIT in codes:
                 return self._invalid(k)
-            unknown_body += [(link, box) for box, code in enumerate(codes) if code == UNKNOWN]
+            if UNKNOWN in codes:
+                unknown_body += [(link, box) for box, code in enumerate(codes) if code == UNKNOWN]
         unknown_arm: list[tuple[int, int]] = []
         if not self._arms_apart:
-            other_starts = self._other.starts.T.tolist()
-            other_directions = self._other.directions.T.tolist()
             radii = checker.pair_radius_scalar
             for link, (start, direction) in enumerate(segments):
-                for other in range(2):
-                    gap = segment_distance(
-                        start,
-                        direction,
-                        other_starts[other],
-                        other_directions[other],
-                    )
+                for other, (other_start, other_direction) in enumerate(self._other.segments):
+                    gap = segment_distance(start, direction, other_start, other_direction)
                     if gap <= radii[link][other]:
                         unknown_arm.append((link, other))
         if (unknown_body or unknown_arm) and self._fcl_collides(

@@ -177,6 +177,8 @@ def batch_angles_within_limits(
 
 def _wrap_scalar(angle: float, lower: float, upper: float, reference: float) -> float | None:
     """Scalar :func:`wrap_into_limits`; ``None`` when no representation is within limits."""
+    if lower <= angle <= upper and angle - TWO_PI < lower and angle + TWO_PI > upper:
+        return angle  # the only representation within limits (the common case)
     k_low = math.ceil((lower - LIMIT_TOLERANCE - angle) / TWO_PI)
     k_high = math.floor((upper + LIMIT_TOLERANCE - angle) / TWO_PI)
     if k_low > k_high:
