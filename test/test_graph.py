@@ -231,6 +231,46 @@ def _is_zombie(pid: int) -> bool:
         return True
 
 
+def _tcp_listening_inodes() -> set[str]:
+    inodes = set()
+    for table in ('/proc/net/tcp', '/proc/net/tcp6'):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            fields = row.split()
+            if fields[3] == '0A':  # LISTEN
+                inodes.add(fields[9])
+    return inodes
+
+
+def _socket_inodes(pid: int) -> set[str]:
+    inodes = set()
+    for fd in Path(f'/proc/{pid}/fd').iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith('socket:['):
+            inodes.add(target[8:-1])
+    return inodes
+
+
+@pytest.mark.dds
+def test_graph_uses_the_domain_id_localhost_only_and_listens_on_no_tcp_port(
+        graph_factory) -> None:
+    domain = (int(os.environ.get('ROS_DOMAIN_ID', '0')) + 1) % 100 + 100
+    graph = graph_factory('--nodes', 'pose_generator', '--domain-id', str(domain))
+    graph.wait_for(r'\[graph\] all nodes up')
+    graph.wait_for(rf'fake pose_generator up \(domain {domain}, discovery LOCALHOST\)')
+    listening = _tcp_listening_inodes()
+    for pid in (graph.proc.pid, graph.pid_of('pose_generator')):
+        assert not _socket_inodes(pid) & listening, f'process {pid} listens on a TCP port'
+    graph.proc.send_signal(signal.SIGINT)
+    assert graph.wait() == 0
+
+
 @pytest.mark.dds
 def test_graph_stops_nonzero_when_a_node_dies(graph_factory) -> None:
     graph = graph_factory()
@@ -380,11 +420,12 @@ def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp
 @pytest.mark.slow
 @pytest.mark.skipif(bool(REAL_NODES_MISSING),
                     reason=f'real nodes not landed yet: {", ".join(REAL_NODES_MISSING)}')
-def test_real_graph_publishes_joint_states_and_stops_cleanly(graph_factory) -> None:
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_real_graph_publishes_joint_states_and_stops_cleanly(graph_factory, sig) -> None:
     """The real nodes on the synthetic scene: up, joint states, clean stop."""
     graph = graph_factory(fake=False)
     graph.wait_for(r'\[graph\] all nodes up', timeout=90.0)
     graph.wait_for(r'\[graph\] joint_states \d+\.\d fps', timeout=60.0)
-    graph.proc.send_signal(signal.SIGINT)
+    graph.proc.send_signal(sig)
     assert graph.wait() == 0, graph.text
     assert 'killed after the stop timeout' not in graph.text

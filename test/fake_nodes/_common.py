@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -25,7 +26,9 @@ class FakeNode(Node):
         role = self.get_name()
         if self._param('fail_at_start', False):
             raise ValueError(f'{role}: fail_at_start is set')
-        self.get_logger().info(f'fake {role} up')
+        self.get_logger().info(
+            f'fake {role} up (domain {os.environ.get("ROS_DOMAIN_ID", "0")}, discovery '
+            f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "unset")})')
         print(f'fake {role} stdout line', flush=True)
         if role == 'stereo_driver':
             self._left = self.create_publisher(CameraInfo, '/stereo/left/camera_info',
