@@ -336,22 +336,24 @@ class DisparityProcessor:
     def _finish(self, rect_left: Image, gray_left: Image, disp16: Disparity16,
                 right_disp16: Disparity16 | None) -> DisparityResult:
         p = self.params
-        sixteenth = np.float32(1.0 / 16.0)
-        matched = np.multiply(disp16, sixteenth, dtype=np.float32)
+        # The matchers already mark invalid pixels (min_disparity - 1) * 16.
+        matched = np.multiply(disp16, np.float32(1.0 / 16.0), dtype=np.float32)
         valid = disp16 >= p.min_disparity * 16
         confidence = self._texture(gray_left)
         if right_disp16 is not None:
             agreement = self._agreement(matched, right_disp16)
-            valid &= agreement > 0.0
+            rejected = valid & (agreement <= 0.0)
+            valid &= ~rejected
+            matched[rejected] = np.float32(p.min_disparity - 1)
             cv2.multiply(confidence, agreement, dst=confidence)
-        cv2.multiply(confidence, self._smoothness(matched, valid), dst=confidence)
+        valid_u8 = valid.view(np.uint8)
+        cv2.multiply(confidence, self._smoothness(matched, valid_u8), dst=confidence)
+        # Zero confidence wherever the disparity is invalid, in the same pass.
+        cv2.multiply(confidence, valid_u8, dst=confidence, dtype=cv2.CV_32F)
         offset = self._rectifier.calibration.cx_offset_px
         min_d = float(p.min_disparity) - offset
         if offset:
             matched -= np.float32(offset)
-        invalid = ~valid
-        matched[invalid] = np.float32(min_d - 1.0)
-        confidence[invalid] = 0.0
         return DisparityResult(
             rect_left=rect_left, disparity=matched, confidence=confidence,
             min_disparity=min_d, max_disparity=min_d + p.num_disparities - 1,
@@ -382,16 +384,17 @@ class DisparityProcessor:
         energy = cv2.sqrBoxFilter(gradient, cv2.CV_32F, window, normalize=True)
         return cv2.divide(energy, energy + self._texture_energy)
 
-    def _smoothness(self, matched: FloatImage, valid: npt.NDArray[np.bool_]) -> FloatImage:
+    def _smoothness(self, matched: FloatImage, valid_u8: Image) -> FloatImage:
+        """``s^2 / (s^2 + var)`` of the valid disparities in the window around each pixel."""
         window = (_SMOOTHNESS_WINDOW, _SMOOTHNESS_WINDOW)
-        weight = valid.view(np.uint8)
-        values = cv2.multiply(matched, weight, dtype=cv2.CV_32F)
-        count = cv2.boxFilter(weight, cv2.CV_32F, window, normalize=False)
-        total = cv2.boxFilter(values, -1, window, normalize=False)
+        values = cv2.multiply(matched, valid_u8, dtype=cv2.CV_32F)
+        count = cv2.boxFilter(valid_u8, cv2.CV_32F, window, normalize=False)
+        total = cv2.boxFilter(values, cv2.CV_32F, window, normalize=False)
         squares = cv2.sqrBoxFilter(values, cv2.CV_32F, window, normalize=False)
-        np.maximum(count, 1.0, out=count)
-        mean = cv2.divide(total, count)
-        variance = cv2.divide(squares, count) - mean * mean
-        np.maximum(variance, 0.0, out=variance)
-        variance += self._disparity_variance
-        return np.reciprocal(variance, out=variance) * self._disparity_variance
+        # With n values, n^2 var = n sum(d^2) - sum(d)^2, so the ratio needs no division by n.
+        scaled = cv2.multiply(count, count, scale=float(self._disparity_variance))
+        spread = cv2.subtract(cv2.multiply(squares, count), cv2.multiply(total, total))
+        # Rounding can make the spread slightly negative; the floor also keeps 0 / 0 (no valid
+        # neighbour) from giving NaN.
+        np.maximum(spread, 1e-6, out=spread)
+        return cv2.divide(scaled, cv2.add(scaled, spread))
