@@ -10,9 +10,12 @@ attention:
     face_roi_margin: 2.0            # tracked search window = predicted face x this
     face_roi_face_px: 30.0          # tracked window resized so the face is about this wide
     face_size_tolerance: 1.3        # tracked face may shrink/grow by this factor per search
-    face_redetect_every: 2          # while tracked, cascade every N frames, template between
+    face_redetect_every: 3          # while tracked, cascade every N frames, template between
     head_max_unconfirmed: 10        # frames followed by template only before the head is lost
+    head_depth_offset_m: 0.08       # head centre behind the face surface (body model head_center)
+    hand_depth_offset_m: 0.02       # hand centre behind its visible surface
     template_min_score: 0.6         # least normalised correlation of the head template
+    head_max_motion_face_widths: 0.5 # head template search radius per frame, face widths
     # Relevant disparities and silhouette
     reach_m: 1.0                    # band = face depth -/+ this (arm reach)
     min_depth_m: 0.3                # the band never reaches nearer than this

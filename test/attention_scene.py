@@ -17,6 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from mocap_ros.core.attention import AttentionParams
 from mocap_ros.core.face import Box
 from mocap_ros.core.triangulation import Point3, StereoCamera, project
 
@@ -27,6 +28,9 @@ FACE_WIDTH_M = 0.18
 HAND_SIZE_M = (0.09, 0.11)
 SHIRT_BGR = (120, 60, 30)
 BACKGROUND_Z_M = 5.0
+#: Visible surfaces lie this far in front of the centres the truth gives (head, hands).
+HEAD_SURFACE_M = AttentionParams().head_depth_offset_m
+HAND_SURFACE_M = AttentionParams().hand_depth_offset_m
 NEAR_OBJECT_Z_M = 0.6
 
 
@@ -102,8 +106,10 @@ def make_scene(
     f = camera.fx
     v_grid, u_grid = np.mgrid[0:height, 0:width]
 
-    def px(point: Point3) -> tuple[float, float, float]:
-        return project(point, camera)
+    def px(point: Point3, surface_m: float = 0.0) -> tuple[float, float, float]:
+        """Pixel of ``point``, and the disparity of the surface ``surface_m`` in front."""
+        u, v, _ = project(point, camera)
+        return u, v, camera.disparity(point.z - surface_m)
 
     # Background: textured plane far behind.
     image = np.clip(rng.normal(135.0, 18.0, (height, width, 3)), 0, 255).astype(np.uint8)
@@ -116,8 +122,8 @@ def make_scene(
 
     person = np.zeros((height, width), bool)
     # Torso.
-    hu, hv, hd = px(head)
-    torso_z = head.z + 0.05
+    hu, hv, hd = px(head, HEAD_SURFACE_M)
+    torso_z = head.z - HEAD_SURFACE_M + 0.05
     tu, tv_top, td = px(Point3(head.x, head.y + 0.15, torso_z))
     _, tv_bottom, _ = px(Point3(head.x, head.y + 0.85, torso_z))
     half_w = 0.21 * f / torso_z
@@ -135,7 +141,7 @@ def make_scene(
         sign = 1.0 if side == 'left' else -1.0
         shoulder = Point3(head.x + sign * 0.18, head.y + 0.22, torso_z)
         su, sv, sd = px(shoulder)
-        eu, ev, ed = px(hand)
+        eu, ev, ed = px(hand, HAND_SURFACE_M)
         sleeve = np.zeros((height, width), np.uint8)
         thickness = max(2, round(0.08 * f / hand.z))
         cv2.line(sleeve, (round(su), round(sv)), (round(eu), round(ev)), 255, thickness)
@@ -149,7 +155,7 @@ def make_scene(
         person |= sleeve_mask
 
     # Head: the astronaut's face, scaled so its cascade box is FACE_WIDTH_M wide.
-    face_px = FACE_WIDTH_M * f / head.z
+    face_px = FACE_WIDTH_M * f / (head.z - HEAD_SURFACE_M)
     x0, y0, w0, _ = ASTRONAUT_FACE
     scale = face_px / w0
     margin = 0.4 * w0
@@ -175,7 +181,7 @@ def make_scene(
         hand = hands[side]
         if hand is None:
             continue
-        u, v, d = px(hand)
+        u, v, d = px(hand, HAND_SURFACE_M)
         a = 0.5 * HAND_SIZE_M[0] * f / hand.z
         b = 0.5 * HAND_SIZE_M[1] * f / hand.z
         mask = ((u_grid - u) / a) ** 2 + ((v_grid - v) / b) ** 2 <= 1.0

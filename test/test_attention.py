@@ -164,3 +164,16 @@ def test_drawing_marks_head_yellow_and_hands_green() -> None:
         assert near is not None and green[near].sum() > 20
     assert not np.array_equal(canvas, scene.left)
     assert np.array_equal(scene.left, make_scene().left)  # the input is untouched
+
+
+def test_node_config_is_complete_and_matches_core_defaults() -> None:
+    from mocap_ros.nodes.attention import PARAMS, attention_params
+    from mocap_ros.ros.params import check_value, load_defaults
+
+    defaults = load_defaults('attention')
+    assert {spec.name for spec in PARAMS} == set(defaults)
+    for spec in PARAMS:
+        check_value(spec, defaults[spec.name])
+        assert spec.description
+    # The tests above run the core defaults: they must be what the node runs.
+    assert attention_params(defaults) == AttentionParams()

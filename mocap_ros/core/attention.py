@@ -73,11 +73,16 @@ class AttentionParams:
     Attributes:
         min_confidence: pixels below this confidence (0..1) give no disparity.
         face_depth_core: central fraction of the face box whose disparity is the face's.
+        head_depth_offset_m: the head point (the head's centre, as the body model's
+            ``head_center``) lies this far behind the face surface that stereo sees.
+        hand_depth_offset_m: the hand centre lies this far behind the hand's visible surface.
         face_redetect_every: while tracked, the cascade runs every this many frames; the
             frames in between follow the last detected face as a template.
         head_max_unconfirmed: frames the head may follow its template without a cascade
             detection before it is lost.
         template_min_score: least normalised correlation of a template match.
+        head_max_motion_face_widths: the template search radius around the predicted head,
+            in face widths per frame.
         face: face detector settings.
         skin: skin model settings.
         silhouette: band and silhouette settings.
@@ -89,9 +94,12 @@ class AttentionParams:
 
     min_confidence: float = 0.3
     face_depth_core: float = 0.6
-    face_redetect_every: int = 2
+    head_depth_offset_m: float = 0.08
+    hand_depth_offset_m: float = 0.02
+    face_redetect_every: int = 3
     head_max_unconfirmed: int = 10
     template_min_score: float = 0.6
+    head_max_motion_face_widths: float = 0.5
     face: FaceParams = field(default_factory=FaceParams)
     skin: SkinParams = field(default_factory=SkinParams)
     silhouette: SilhouetteParams = field(default_factory=SilhouetteParams)
@@ -105,7 +113,8 @@ class AttentionResult:
     """Outcome of one frame.
 
     Attributes:
-        head: head centre in the left rectified optical frame (metres), or None.
+        head: head centre in the left rectified optical frame (metres), or None: the face
+            box centre's viewing ray at the face's depth plus ``head_depth_offset_m``.
         left_hand: the person's left hand, or None.
         right_hand: the person's right hand, or None.
         head_box: face box in pixels, or None.
@@ -254,7 +263,7 @@ class AttentionProcessor:
             source = 'face'
         template = self._template if self._unconfirmed < p.head_max_unconfirmed else None
         if face is None and predicted is not None and template is not None:
-            radius = p.hands.max_motion_face_widths * predicted.w
+            radius = p.head_max_motion_face_widths * predicted.w
             match = match_template(grey, template, predicted, radius)
             if match is not None and match.score >= p.template_min_score:
                 face, source = match.box, 'template'
@@ -330,7 +339,7 @@ class AttentionProcessor:
                 )
                 if d is not None:
                     u, v = result.head_box.center
-                    result.head = triangulate(u, v, d, camera)
+                    result.head = triangulate(u, v, d, camera, p.head_depth_offset_m)
         for side in SIDES:
             estimator = self._hand_depth[side]
             if side in self.hand_tracker.acquired:
@@ -345,7 +354,8 @@ class AttentionProcessor:
             )
             if d is None:
                 continue
-            point = triangulate(hand.centroid[0], hand.centroid[1], d, camera)
+            point = triangulate(hand.centroid[0], hand.centroid[1], d, camera,
+                                p.hand_depth_offset_m)
             if side == 'left':
                 result.left_hand = point
             else:

@@ -95,7 +95,7 @@ class RegionDepthParams:
 
     method: DepthMethod = 'robust'
     min_disparity: float = 0.5
-    min_confidence: float = 0.0
+    min_confidence: float = 0.3
     full_support_px: int = 20
     min_gain: float = 0.05
     gate_px: float = 2.0

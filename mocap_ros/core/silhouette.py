@@ -114,6 +114,9 @@ def extract_silhouette(
     x, y, w, h = (int(v) for v in stats[label, :4])
     component = (labels == label).astype(np.uint8) * 255
     if levels:
+        # The coarse rim loses partly covered pixels; grown by one coarse pixel and cut by the
+        # full-resolution band mask, the component gets them back.
+        component = cv2.dilate(component, np.ones((3, 3), np.uint8))
         component = cv2.resize(
             component, (width, height), interpolation=cv2.INTER_NEAREST
         )

@@ -269,12 +269,30 @@ class TemplateMatch:
 
 
 def match_template(
-    grey: UInt8Image, template: UInt8Image, predicted: Box, radius_px: float
+    grey: UInt8Image,
+    template: UInt8Image,
+    predicted: Box,
+    radius_px: float,
+    coarse_px: float = 16.0,
 ) -> TemplateMatch | None:
     """Find ``template`` (normalised cross-correlation) within ``radius_px`` of ``predicted``.
 
-    The template has the predicted box's size; only shifts up to the radius are searched.
+    Coarse to fine: the search window and the template are reduced with ``cv2.pyrDown`` until
+    the template is about ``coarse_px`` wide, the best shift is found there, then refined at
+    full resolution within one coarse pixel. The template has the predicted box's size.
     """
+    th, tw = template.shape
+    levels = choose_levels(float(min(th, tw)), coarse_px, 3)
+    scale = 2**levels
+    coarse = _match(grey, template, predicted, radius_px, levels)
+    if coarse is None or levels == 0:
+        return coarse
+    return _match(grey, template, coarse.box, float(scale), 0)
+
+
+def _match(
+    grey: UInt8Image, template: UInt8Image, predicted: Box, radius_px: float, levels: int
+) -> TemplateMatch | None:
     height, width = grey.shape
     th, tw = template.shape
     window = Box(predicted.x - radius_px, predicted.y - radius_px,
@@ -286,7 +304,15 @@ def match_template(
     search = grey[rows, cols]
     if search.shape[0] < th or search.shape[1] < tw:
         return None
-    scores = cv2.matchTemplate(search, template, cv2.TM_CCOEFF_NORMED)
+    small_search, small_template = search, template
+    for _ in range(levels):
+        small_search = cv2.pyrDown(small_search)  # type: ignore[assignment]
+        small_template = cv2.pyrDown(small_template)  # type: ignore[assignment]
+    if (small_search.shape[0] < small_template.shape[0]
+            or small_search.shape[1] < small_template.shape[1]):
+        return None
+    scores = cv2.matchTemplate(small_search, small_template, cv2.TM_CCOEFF_NORMED)
     _, best, _, (x, y) = cv2.minMaxLoc(scores)
-    box = Box(float(cols.start + x), float(rows.start + y), float(tw), float(th))
+    scale = 2**levels
+    box = Box(float(cols.start + x * scale), float(rows.start + y * scale), float(tw), float(th))
     return TemplateMatch(box=box, score=float(best))

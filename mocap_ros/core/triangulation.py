@@ -73,16 +73,20 @@ class StereoCamera:
         return self.fx * self.baseline_m / depth_m
 
 
-def triangulate(u: float, v: float, disparity_px: float, camera: StereoCamera) -> Point3:
+def triangulate(
+    u: float, v: float, disparity_px: float, camera: StereoCamera, depth_offset_m: float = 0.0
+) -> Point3:
     """Return the 3D point seen at pixel ``(u, v)`` with disparity ``disparity_px``.
 
-    ``Z = fx T / d``, ``X = (u - cx) Z / fx``, ``Y = (v - cy) Z / fy``.
+    ``Z = fx T / d + depth_offset_m``, ``X = (u - cx) Z / fx``, ``Y = (v - cy) Z / fy``: the
+    offset moves the point along its viewing ray, from the visible surface to a point behind
+    it (the centre of the head behind the face).
 
     Raises:
         ValueError: the disparity is not positive.
 
     """
-    z = camera.depth(disparity_px)
+    z = camera.depth(disparity_px) + depth_offset_m
     return Point3(x=(u - camera.cx) * z / camera.fx, y=(v - camera.cy) * z / camera.fy, z=z)
 
 

@@ -71,6 +71,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('head_max_unconfirmed', 'frames the head may follow its template without a '
           'cascade detection before it is lost', 0, 300),
     _spec('template_min_score', 'least normalised correlation of the head template', 0.0, 1.0),
+    _spec('head_max_motion_face_widths', 'head template search radius per frame, in face '
+          'widths', 0.05, 5.0),
+    _spec('head_depth_offset_m', 'the published head (its centre) lies this far behind the '
+          'face surface, m', -0.5, 0.5),
+    _spec('hand_depth_offset_m', 'the published hand centre lies this far behind its visible '
+          'surface, m', -0.5, 0.5),
     _spec('reach_m', 'relevant disparities: face depth -/+ this (arm reach), m', 0.1, 5.0),
     _spec('min_depth_m', 'the band of relevant disparities never reaches nearer than this, m',
           0.05, 5.0),
@@ -122,6 +128,9 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
         face_redetect_every=int(p['face_redetect_every']),
         head_max_unconfirmed=int(p['head_max_unconfirmed']),
         template_min_score=float(p['template_min_score']),
+        head_max_motion_face_widths=float(p['head_max_motion_face_widths']),
+        head_depth_offset_m=float(p['head_depth_offset_m']),
+        hand_depth_offset_m=float(p['hand_depth_offset_m']),
         face=FaceParams(
             scale_factor=float(p['face_scale_factor']),
             min_neighbors=int(p['face_min_neighbors']),
