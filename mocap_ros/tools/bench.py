@@ -6,7 +6,9 @@ Subcommands:
         case where every alternative is checked.
 
 Further subcommands (``stages``, ``graph``, ``peer``) register themselves in
-:data:`SUBCOMMANDS` with an ``add_<name>_parser`` function.
+:data:`SUBCOMMANDS` with an ``add_<name>_parser(subparsers)`` function that sets
+``run=<function(args) -> exit status>`` as the parser default; :data:`DEFAULT_RUN` lists what a
+bare ``mocap_bench`` runs.
 """
 
 from __future__ import annotations
@@ -222,11 +224,17 @@ def add_solver_parser(subparsers: Any) -> None:
 
 #: Subcommand registrars; add ``stages``, ``graph``, ``peer`` here.
 SUBCOMMANDS: list[Callable[[Any], None]] = [add_solver_parser]
+#: What a bare ``mocap_bench`` (``make bench``) runs, each with its default options.
+DEFAULT_RUN: tuple[str, ...] = ('solver',)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the ``mocap_bench`` argument parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(prog='mocap_bench', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog='mocap_bench',
+        description=__doc__.splitlines()[0],
+        epilog=f'without a command, runs: {", ".join(DEFAULT_RUN)}',
+    )
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
     for register in SUBCOMMANDS:
         register(subparsers)
@@ -237,11 +245,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``mocap_bench``."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, 'run', None) is None:
-        parser.print_help()
-        return 2
-    result: int = args.run(args)
-    return result
+    if getattr(args, 'run', None) is not None:
+        result: int = args.run(args)
+        return result
+    status = 0
+    for name in DEFAULT_RUN:
+        print(f'== mocap_bench {name}')
+        default_args = parser.parse_args([name])
+        status = max(status, int(default_args.run(default_args)))
+    return status
 
 
 if __name__ == '__main__':
