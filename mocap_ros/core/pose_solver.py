@@ -189,7 +189,8 @@ class UpperBodySolver:
     def set_scale(self, ratio: float) -> None:
         """Scale the model to ``ratio`` times its height; rebuilds meshes and FCL once.
 
-        The arms keep their angles (uniform scaling keeps them valid).
+        The arms keep their angles (uniform scaling keeps them valid; should rounding make a
+        touching pose collide, both arms go back to the rest pose).
 
         Raises:
             ValueError: ``ratio`` is not a positive finite number.
@@ -206,6 +207,9 @@ class UpperBodySolver:
             side: self._state_from_angles(side, self._states[side].pose.angles) for side in SIDES
         }
         self._fcl_dirty = {side: True for side in SIDES}
+        left, right = (self._states[side].pose.angles for side in SIDES)
+        if self._checker.collides(left, right):  # only rounding at a touching pose could do it
+            self.reset()
 
     def reset(self) -> None:
         """Put both arms back to :func:`body_model.rest_angles`."""
