@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -42,10 +43,15 @@ FAKE_AND_REAL = [
 class Graph:
     """``mocap_graph`` in a subprocess, its merged output collected line by line."""
 
-    def __init__(self, *args: str, fake: bool = True) -> None:
+    def __init__(self, *args: str, fake: bool = True, netns: str | None = None,
+                 peer: str | None = None) -> None:
         path = os.pathsep.join([str(REPO / 'test'), os.environ.get('PYTHONPATH', '')])
         env = {**os.environ, 'PYTHONUNBUFFERED': '1', 'PYTHONPATH': path}
+        if peer is not None:
+            env['ROS_STATIC_PEERS'] = peer
         cmd = [sys.executable, '-m', 'mocap_ros.tools.graph', *(FAKE if fake else []), *args]
+        if netns is not None:
+            cmd = ['ip', 'netns', 'exec', netns, *cmd]
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
@@ -99,8 +105,9 @@ class Graph:
 def graph_factory():
     graphs: list[Graph] = []
 
-    def make(*args: str, fake: bool = True) -> Graph:
-        graph = Graph(*args, fake=fake)
+    def make(*args: str, fake: bool = True, netns: str | None = None,
+             peer: str | None = None) -> Graph:
+        graph = Graph(*args, fake=fake, netns=netns, peer=peer)
         graphs.append(graph)
         return graph
 
@@ -429,3 +436,66 @@ def test_real_graph_publishes_joint_states_and_stops_cleanly(graph_factory, sig)
     graph.proc.send_signal(sig)
     assert graph.wait() == 0, graph.text
     assert 'killed after the stop timeout' not in graph.text
+
+
+# -- a graph split across two hosts: two network namespaces joined by a veth pair -------------
+
+
+def _can_make_netns() -> bool:
+    if os.geteuid() != 0 or shutil.which('ip') is None:
+        return False
+    name = f'mocapprobe{os.getpid()}'
+    made = subprocess.run(['ip', 'netns', 'add', name], capture_output=True).returncode == 0
+    if made:
+        subprocess.run(['ip', 'netns', 'del', name], capture_output=True)
+    return made
+
+
+@pytest.fixture
+def two_hosts():
+    """Namespaces ``camera`` and ``body`` with addresses on one veth link; removed afterwards."""
+    if not _can_make_netns():
+        pytest.skip('needs root and `ip netns` to make network namespaces')
+    tag = os.getpid() % 100000
+    net = f'10.213.{tag % 250}'
+    hosts = {'camera': (f'mocap{tag}c', f'{net}.1', f'mv{tag}c'),
+             'body': (f'mocap{tag}b', f'{net}.2', f'mv{tag}b')}
+
+    def ip(*args: str) -> None:
+        subprocess.run(['ip', *args], check=True, capture_output=True)
+
+    try:
+        for ns, _, _ in hosts.values():
+            ip('netns', 'add', ns)
+        ip('link', 'add', hosts['camera'][2], 'type', 'veth', 'peer', 'name', hosts['body'][2])
+        for ns, address, dev in hosts.values():
+            ip('link', 'set', dev, 'netns', ns)
+            ip('-n', ns, 'addr', 'add', f'{address}/24', 'dev', dev)
+            ip('-n', ns, 'link', 'set', dev, 'up')
+            ip('-n', ns, 'link', 'set', 'lo', 'up')
+        yield {role: (ns, address) for role, (ns, address, _) in hosts.items()}
+    finally:
+        for ns, _, _ in hosts.values():
+            subprocess.run(['ip', 'netns', 'del', ns], capture_output=True)
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+@pytest.mark.parametrize('fake', FAKE_AND_REAL)
+def test_graph_split_across_two_hosts_delivers_joint_states(graph_factory, two_hosts,
+                                                             fake) -> None:
+    (camera_ns, camera_ip), (body_ns, body_ip) = two_hosts['camera'], two_hosts['body']
+    # Each half is `mocap_graph --split ... --network` with the other host as its static peer.
+    camera = graph_factory('--split', 'camera', '--network', fake=fake,
+                           netns=camera_ns, peer=body_ip)
+    body = graph_factory('--split', 'body', '--network', fake=fake, netns=body_ns,
+                         peer=camera_ip)
+    body.wait_for(r'\[graph\] all nodes up', timeout=90.0)
+    camera.wait_for(r'\[graph\] all nodes up', timeout=90.0)
+    body.wait_for(r'\[graph\] joint_states \d+\.\d fps', timeout=60.0)
+    for half in (body, camera):
+        half.proc.send_signal(signal.SIGINT)
+    assert body.wait() == 0, body.text
+    assert camera.wait() == 0, camera.text
+    assert 'discovery SUBNET' in body.text
+    assert re.search(r'summary: .*joint_states: \d+ messages', body.text)
