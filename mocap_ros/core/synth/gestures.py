@@ -86,11 +86,13 @@ def _reach(t: float) -> ArmAngles:
 
 
 def _arms_up_arm(s: float) -> FloatArray:
-    return np.array([-0.15, 0.35 + 2.5 * s, 0.0, 0.3 + 0.2 * s])
+    # Raised forwards and a little sideways: the hands stay within the camera's
+    # disparity window, which a T-pose at 2 m would leave.
+    return np.array([-0.15 - 2.6 * s, 0.35 + 0.25 * s, 0.0, 0.3 + 0.2 * s])
 
 
 def _both_arms_up(t: float) -> ArmAngles:
-    # Both arms raised sideways over the head and lowered again, slowly.
+    # Both arms raised over the head in a V and lowered again, slowly.
     s = _ease(t, 6.0)
     return _arms_up_arm(s), _arms_up_arm(s)
 

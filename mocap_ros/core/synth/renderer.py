@@ -14,9 +14,10 @@ arms (about a thousand front-facing triangles) on top of it, then applies the gl
 drift and sensor noise with two OpenCV calls.
 
 Appearance: a long-sleeved patterned shirt (torso, shoulders, arms down to the wrist), patterned
-trousers, skin-coloured hands (the last ``hand_length`` of the arm, centred on the hand centre
-that the tracker measures), and a head with a real face photo on its front, hair on top and at
-the back. Shading is Lambertian per triangle normal from a light above-left of the camera.
+trousers, skin-coloured hands (flat ellipsoids 10 cm long centred on the hand centre that the
+tracker measures, so the skin blob's centroid is the hand centre), and a head with a real face
+photo on its front, hair on top and at the back. Shading is Lambertian per triangle normal
+from a light above-left of the camera.
 """
 
 from __future__ import annotations
@@ -118,8 +119,8 @@ class RenderOptions:
         offset_drift: amplitude of the slow global offset variation, grey levels.
         right_gain: fixed gain of the right sensor relative to the left.
         ambient: share of light that does not depend on the surface normal.
-        hand_length: length of the skin-coloured hand, centred on the hand centre, metres
-            (scaled with the person).
+        hand_size: thickness, width and length of the skin-coloured hand, an ellipsoid
+            centred on the hand centre, metres (scaled with the person).
         noise_bank: number of pre-drawn noise images per camera cycled at random.
 
     """
@@ -130,7 +131,7 @@ class RenderOptions:
     offset_drift: float = 5.0
     right_gain: float = 0.98
     ambient: float = 0.55
-    hand_length: float = 0.10
+    hand_size: tuple[float, float, float] = (0.05, 0.09, 0.10)
     noise_bank: int = 8
 
     @classmethod
@@ -333,15 +334,17 @@ class StereoRenderer:
     def _arm_template(self) -> _ArmTemplate:
         d = self.dimensions
         scale = d.height / 1.70
-        hand_half = 0.5 * self.options.hand_length * scale
-        sleeve = max(d.forearm_length - hand_half, 0.01)
+        hand = 0.5 * scale * np.array(self.options.hand_size)
+        # The sleeve's rounded cuff ends where the hand begins.
+        sleeve = max(d.forearm_length - hand[2] - d.forearm_radius, 0.01)
         meshes = [
             capsule(d.upper_arm_length, d.upper_arm_radius),
             capsule(sleeve, d.forearm_radius),
-            capsule(2.0 * hand_half, 1.15 * d.forearm_radius, around=12),
+            # The hand: a flat ellipsoid centred on the hand centre, palm facing along x_2.
+            ellipsoid(hand, around=16, rings=10).transformed(
+                np.eye(3), np.array([0.0, 0.0, d.forearm_length])
+            ),
         ]
-        # The hand segment starts hand_half before the hand centre, in the forearm frame.
-        meshes[2] = meshes[2].transformed(np.eye(3), np.array([0.0, 0.0, sleeve]))
         merged, triangle_part = merge(meshes)
         vertex_part = np.concatenate(
             [np.full(m.vertices.shape[0], k, dtype=np.int64) for k, m in enumerate(meshes)]

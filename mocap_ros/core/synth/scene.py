@@ -46,7 +46,10 @@ class ScenePlacement:
         camera_height: left camera above the floor; None puts it at chest height
             (hips + 0.45 m, scaled), which frames the arms raised and lowered.
         camera_pitch: downward tilt of the camera, radians.
-        lateral_offset: the person's hips along the camera's x axis, metres.
+        lateral_offset: the person's hips along the camera's x axis, metres. The default
+            0.2 m centres the person in the part of the left image where block matching gives
+            disparities (it leaves the first ``num_disparities`` = 64 columns empty), so a
+            hand stretched out to the person's right still has depth.
         yaw: the person's turn about the vertical (positive turns the person's front to
             their left, i.e. to the camera's right), radians.
 
@@ -58,7 +61,7 @@ class ScenePlacement:
     seat_height: float = 0.45
     camera_height: float | None = None
     camera_pitch: float = 0.0
-    lateral_offset: float = 0.0
+    lateral_offset: float = 0.2
     yaw: float = 0.0
 
     def __post_init__(self) -> None:
