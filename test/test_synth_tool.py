@@ -173,3 +173,24 @@ def test_progress_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert synth.main(['--frames', '20', '-o', str(tmp_path / 'p')]) == 0
     err = capsys.readouterr().err
     assert '20/20 frames (100 %)' in err and 'wrote 20 frames' in err
+
+
+@pytest.mark.parametrize('args', [['--frames', '2'], ['--bogus', '-o', 'x'],
+                                  ['--gesture', 'reach', '--bvh', 'a.bvh', '-o', 'x']])
+def test_command_line_mistakes_give_one_line_and_exit_2(
+    capsys: pytest.CaptureFixture[str], args: list[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        synth.main(args)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('mocap_synth: error:')
+
+
+def test_benchmark_prints_figures_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert synth.main(['--benchmark', '--frames', '5', '--gesture', 'rest']) == 0
+    out = capsys.readouterr().out
+    assert 'median' in out and 'p95' in out and 'fps' in out
+    assert list(tmp_path.iterdir()) == []

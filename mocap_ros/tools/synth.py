@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -182,9 +182,16 @@ class BagWriter:
         self.writer.abort()
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``--help`` shows the usage)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Command-line options."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog='mocap_synth',
         description='Render a synthetic stereo sequence with ground truth into a rosbag2 (MCAP).',
         epilog='gestures: ' + '; '.join(f'{g.name}: {g.description}' for g in GESTURES.values()),
@@ -244,8 +251,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help='sensor noise sigma in grey levels (default 2.0; 0 with --compact)')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     parser.add_argument(
-        '-o', '--output', type=Path, required=True, help='bag directory to create (must not exist)'
+        '-o', '--output', type=Path, help='bag directory to create (must not exist)'
     )
+    parser.add_argument('--benchmark', action='store_true',
+                        help='render the frames without writing a bag and print the render '
+                        'time per stereo frame (median, p95) and the fps it allows')
     return parser
 
 
@@ -308,9 +318,30 @@ class _Progress:
         print(line, end=end, file=sys.stderr, flush=True)
 
 
+def _benchmark(source: SyntheticStereoSource, frames: int, args: argparse.Namespace) -> None:
+    """Render ``frames`` frames (after 5 warm-up frames) and print the timing figures."""
+    for _ in range(5):
+        source.next_frame()
+    times = []
+    for _ in range(frames):
+        start = time.perf_counter()
+        source.next_frame()
+        times.append(time.perf_counter() - start)
+    ms = 1000.0 * np.array(times)
+    median = float(np.median(ms))
+    print(
+        f'mocap_synth benchmark: {args.width}x{args.height}, {frames} frames: render (both '
+        f'cameras) median {median:.2f} ms, p95 {float(np.percentile(ms, 95)):.2f} ms, '
+        f'max {float(ms.max()):.2f} ms -> {1000.0 / median:.0f} fps'
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the tool; user mistakes print one line and return 1."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.output is None and not args.benchmark:
+        parser.error('the following arguments are required: -o/--output')
     writer: BagWriter | None = None
     try:
         if args.width < 16 or args.height < 16:
@@ -340,6 +371,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             motion=motion,
             start_ns=round(args.start_time * 1e9),
         )
+        if args.benchmark:
+            _benchmark(source, frames, args)
+            return 0
         writer = BagWriter(args.output, source.intrinsics, args.compression == 'zstd')
         progress = _Progress(frames, args.quiet)
         for k in range(frames):
