@@ -67,14 +67,14 @@ class Graph:
     def text(self) -> str:
         return '\n'.join(self.lines)
 
-    def wait_for(self, pattern: str, timeout: float = 60.0, start: int = 0) -> re.Match[str]:
+    def wait_for(self, pattern: str, timeout: float = 60.0, count: int = 1) -> re.Match[str]:
+        """Wait for the ``count``-th line matching ``pattern``."""
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for line in self.lines[start:]:
-                match = regex.search(line)
-                if match:
-                    return match
+            found = [m for m in map(regex.search, list(self.lines)) if m]
+            if len(found) >= count:
+                return found[count - 1]
             if self.proc.poll() is not None and not self._reader.is_alive():
                 break
             time.sleep(0.05)
@@ -419,6 +419,50 @@ def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp
     assert counts['/ground_truth/head'] == 60
     assert counts['/upper_body/joint_states'] == 60
     assert stamps[0] == 1_700_000_000_000_000_000  # original stamps carried through
+
+
+def _stamps_by_topic(bag: Path) -> tuple[dict[str, list[int]], int]:
+    """Header stamps per topic, and the number of messages (headerless ones too)."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list[int]] = {}
+    total = 0
+    with AnyReader([bag]) as reader:
+        for connection, _, raw in reader.messages():
+            total += 1
+            msg = reader.deserialize(raw, connection.msgtype)
+            if hasattr(msg, 'header'):
+                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                out.setdefault(connection.topic, []).append(stamp)
+    return out, total
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_graph_record_keeps_the_last_frames_when_stopped(graph_factory, tmp_path, sig) -> None:
+    from mcap_ros2.reader import read_ros2_messages
+
+    out = tmp_path / 'run'
+    graph = graph_factory('--record', str(out))
+    # A few seconds of frames: DDS takes a moment to match the recorder with a new publisher.
+    graph.wait_for(r'\[graph\] joint_states \d+\.\d fps', count=3)
+    graph.proc.send_signal(sig)
+    assert graph.wait() == 0, graph.text
+    stamps, total = _stamps_by_topic(out)
+    inputs = sorted(stamps['/stereo/left/camera_info'])
+    outputs = set(stamps['/upper_body/joint_states'])
+    assert len(inputs) > 10
+    # The source stops first and the recorder last: the frames in flight still reach the bag.
+    assert set(inputs[-5:]) <= outputs
+    assert sum(1 for _ in read_ros2_messages(str(out / 'run.mcap'))) == total
+    assert re.search(r'\[recorder\] wrote \d+ messages', graph.text)
+
+
+@pytest.mark.dds
+def test_demo_hook_records_a_run(graph_factory, tmp_path) -> None:
+    graph = graph_factory('--demo', str(tmp_path / 'demo'), '--duration', '2')
+    assert graph.wait() == 0, graph.text
+    assert (tmp_path / 'demo' / 'run' / 'metadata.yaml').is_file()
 
 
 # -- over DDS, the real nodes ----------------------------------------------------------------
