@@ -5,8 +5,9 @@ disparity:
   ros__parameters:
     algorithm: bm                  # bm (block matching, as the paper's SVS) | sgbm
     min_disparity: 0
-    num_disparities: 64            # 320x240 rig (f 300 px, B 0.12 m): depth >= 0.56 m;
-                                   # use 128 at 640x480 for the same near limit
+    num_disparities: 64            # used only when min_depth_m is 0
+    min_depth_m: 1.0               # nearest depth matched: the range becomes f*T/1.0 m,
+                                   # 48 px at 320x240 and 80 px at 640x480 for the default rig
     block_size: 9
     texture_threshold: 10          # bm only
     uniqueness_ratio: 10           # %

@@ -87,6 +87,8 @@ def aloe_scores(result: DisparityResult,
 
 
 def run_aloe(images, params: DisparityParams) -> DisparityResult:  # type: ignore[no-untyped-def]
+    """Match with 64 disparities: Aloe at 1/4 size spans 0..53 px."""
+    params = replace(params, min_depth_m=0.0, num_disparities=64)
     left, right, _ = images
     height, width = left.shape[:2]
     return DisparityProcessor(ideal_stereo(width, height, 500.0, 0.1), params).process(left, right)
@@ -141,9 +143,11 @@ def test_known_geometry_and_result_conventions() -> None:
     result = processor.process(left, right)
     assert result.disparity.dtype == np.float32 and result.confidence.dtype == np.float32
     assert result.focal_px == 300.0 and result.baseline_m == pytest.approx(0.12)
-    assert result.min_disparity == 0.0 and result.max_disparity == 63.0
+    # min_depth_m 1.0 m: f T / 1 m = 36 px, rounded up to 48 disparities.
+    assert processor.num_disparities == 48
+    assert result.min_disparity == 0.0 and result.max_disparity == 47.0
     x, y, w, h = result.valid_window
-    assert (x, y) == (63 + 4, 4) and x + w <= 320 and y + h <= 240
+    assert (x, y) == (47 + 4, 4) and x + w <= 320 and y + h <= 240
     valid = result.valid
     error = np.abs(result.disparity - truth)[valid]
     assert valid.mean() > 0.6
@@ -173,6 +177,17 @@ def test_sgbm_and_color_inputs() -> None:
     assert bgr.rect_left.shape == (240, 320, 3)
     mono = DisparityProcessor(calibration, default_params()).process(left, right)
     np.testing.assert_array_equal(bgr.disparity, mono.disparity)
+
+
+def test_disparity_range_follows_min_depth_and_calibration() -> None:
+    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
+                                   replace(default_params(), min_depth_m=0.5))
+    assert processor.num_disparities == 80  # 72 px at 0.5 m
+    assert processor.set_calibration(ideal_stereo(640, 480, 600.0, 0.12))
+    assert processor.num_disparities == 160  # 144 px at 0.5 m needs 145 values
+    fixed = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
+                               replace(default_params(), min_depth_m=0.0, num_disparities=32))
+    assert fixed.num_disparities == 32
 
 
 def test_rectification_maps_built_once_per_calibration() -> None:

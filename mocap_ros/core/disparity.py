@@ -32,7 +32,7 @@ is below ``DisparityResult.min_disparity`` (invalid pixels hold ``min_disparity 
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import cv2
@@ -60,7 +60,11 @@ class DisparityParams:
     Attributes:
         algorithm: ``bm`` (block matching) or ``sgbm`` (semi-global).
         min_disparity: smallest disparity searched, px.
-        num_disparities: disparity range searched, px (positive multiple of 16).
+        num_disparities: disparity range searched, px (positive multiple of 16); used as is
+            when ``min_depth_m`` is 0.
+        min_depth_m: nearest depth to match, metres; when positive the disparity range is
+            derived from it and the calibration (``f * T / min_depth_m`` rounded up to a
+            multiple of 16), so one setting fits every image size.
         block_size: matching window side, px (odd, 5..255 for bm, 1..11 for sgbm).
         texture_threshold: bm only: minimum window texture for a match (0 = off).
         uniqueness_ratio: best cost must beat the second best by this percentage (0 = off).
@@ -83,6 +87,7 @@ class DisparityParams:
     algorithm: str = 'bm'
     min_disparity: int = 0
     num_disparities: int = 64
+    min_depth_m: float = 1.0
     block_size: int = 9
     texture_threshold: int = 10
     uniqueness_ratio: int = 10
@@ -122,6 +127,8 @@ class DisparityParams:
                      'speckle_range', 'lr_max_diff'):
             if getattr(self, name) < 0:
                 raise ValueError(f'{name} must not be negative')
+        if self.min_depth_m < 0:
+            raise ValueError('min_depth_m must not be negative (0 = use num_disparities)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
             raise ValueError('confidence_texture and confidence_disparity_std must be positive')
 
@@ -229,8 +236,9 @@ class DisparityProcessor:
         params.validate()
         self.params = params
         self._rectifier = StereoRectifier(calibration)
-        self._left_matcher = _make_matcher(params)
-        self._right_matcher = _make_matcher(params)
+        self._matching = self._matching_params(calibration)
+        self._left_matcher = _make_matcher(self._matching)
+        self._right_matcher = _make_matcher(self._matching)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix='disparity')
         self._grid: tuple[FloatImage, FloatImage] | None = None
         texture_energy = (8.0 * params.confidence_texture) ** 2  # 3x3 Sobel gain is 8
@@ -251,8 +259,29 @@ class DisparityProcessor:
         """
         if calibration == self._rectifier.calibration:
             return False
-        self._rectifier = StereoRectifier(calibration)
+        rectifier = StereoRectifier(calibration)
+        matching = self._matching_params(calibration)
+        if matching != self._matching:
+            self._left_matcher = _make_matcher(matching)
+            self._right_matcher = _make_matcher(matching)
+            self._matching = matching
+        self._rectifier = rectifier
         return True
+
+    def _matching_params(self, calibration: StereoCalibration) -> DisparityParams:
+        """Return the parameters with the disparity range that ``min_depth_m`` asks for."""
+        p = self.params
+        if p.min_depth_m <= 0:
+            return p
+        farthest = calibration.focal_px * calibration.baseline_m / p.min_depth_m
+        needed = max(16, int(np.ceil((farthest + calibration.cx_offset_px
+                                      - p.min_disparity + 1) / 16.0)) * 16)
+        return replace(p, num_disparities=needed)
+
+    @property
+    def num_disparities(self) -> int:
+        """The disparity range searched with the current calibration."""
+        return self._matching.num_disparities
 
     def close(self) -> None:
         """Stop the worker threads."""
@@ -260,7 +289,7 @@ class DisparityProcessor:
 
     def valid_window(self) -> tuple[int, int, int, int]:
         """(x, y, width, height) of the pixels the matcher can fill (as stereo_image_proc)."""
-        p = self.params
+        p = self._matching
         width, height = self._rectifier.calibration.size
         border = p.block_size // 2
         left = p.min_disparity + p.num_disparities + border - 1
@@ -292,7 +321,7 @@ class DisparityProcessor:
         # Grey before remapping the right image: a third of the remap work.
         gray_left = _gray(rect_left, rgb)
         gray_right = self._rectifier.rectify_right(_gray(right, rgb))
-        p = self.params
+        p = self._matching
         if p.lr_check == 'mirrored':
             left_job = self._pool.submit(self._left_matcher.compute, gray_left, gray_right)
             right_disp16 = self._match_right(gray_left, gray_right)
@@ -318,7 +347,7 @@ class DisparityProcessor:
     def _match_right(self, gray_left: Image, gray_right: Image) -> Disparity16:
         # Mirrored, the right image becomes a left one. Padding by the disparity range lets the
         # matcher reach the columns it would otherwise leave empty (its left margin).
-        pad = self.params.num_disparities + max(self.params.min_disparity, 0)
+        pad = self._matching.num_disparities + max(self._matching.min_disparity, 0)
         mirrored_left = cv2.copyMakeBorder(cv2.flip(gray_right, 1), 0, 0, pad, 0,
                                            cv2.BORDER_REPLICATE)
         mirrored_right = cv2.copyMakeBorder(cv2.flip(gray_left, 1), 0, 0, pad, 0,
@@ -335,7 +364,7 @@ class DisparityProcessor:
 
     def _finish(self, rect_left: Image, gray_left: Image, disp16: Disparity16,
                 right_disp16: Disparity16 | None) -> DisparityResult:
-        p = self.params
+        p = self._matching
         # The matchers already mark invalid pixels (min_disparity - 1) * 16.
         matched = np.multiply(disp16, np.float32(1.0 / 16.0), dtype=np.float32)
         valid = disp16 >= p.min_disparity * 16

@@ -57,6 +57,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('min_disparity', 'smallest disparity searched, px', -256, 256, read_only=True),
     ParamSpec('num_disparities', 'disparity range searched, px (multiple of 16)', 16, 512,
               read_only=True),
+    ParamSpec('min_depth_m', 'nearest depth matched, m: sets the disparity range from the '
+              'calibration (0 = use num_disparities)', 0.0, 100.0, read_only=True),
     ParamSpec('block_size', 'matching window, px (odd; bm 5..255, sgbm 1..11)', 1, 255,
               read_only=True),
     ParamSpec('texture_threshold', 'bm: minimum window texture (0 = off)', 0, 10000,
@@ -119,10 +121,13 @@ class DisparityNode(Node):
         self.skipped = 0
         self._last_ms = 0.0
         self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
+        range_text = (f'disparities for depths from {self._params.min_depth_m} m'
+                      if self._params.min_depth_m > 0
+                      else f'{self._params.num_disparities} disparities')
         self.get_logger().info(
-            f'disparity ready: {self._params.algorithm}, {self._params.num_disparities} '
-            f'disparities from {self._params.min_disparity}, block {self._params.block_size}, '
-            f'left-right check {self._params.lr_check}')
+            f'disparity ready: {self._params.algorithm}, {range_text}, from '
+            f'{self._params.min_disparity}, block {self._params.block_size}, left-right check '
+            f'{self._params.lr_check}')
 
     def _on_message(self, stream: int, msg: Any) -> None:
         group = self._sync.add(stream, stamp_to_ns(msg.header.stamp), msg)
@@ -144,6 +149,13 @@ class DisparityNode(Node):
                 self._processor = DisparityProcessor(stereo, self._params)
             elif self._processor.set_calibration(stereo):
                 self.get_logger().info('camera_info changed: rectification maps rebuilt')
+            else:
+                self._info_keys = keys
+                return self._processor
+            self.get_logger().info(
+                f'calibration {stereo.size[0]}x{stereo.size[1]}, f {stereo.focal_px:.1f} px, '
+                f'baseline {stereo.baseline_m:.4f} m: {self._processor.num_disparities} '
+                'disparities')
         except ValueError as exc:
             self._skip(f'bad camera_info: {exc}')
             return None
