@@ -22,7 +22,7 @@ from a light above-left of the camera.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -178,7 +178,7 @@ class _Textures:
     skin: textures.Texture
     face: ImageU8
     skin_bgr: FloatArray
-    hair_bgr: FloatArray = field(default_factory=lambda: np.array([60.0, 80.0, 110.0]))
+    hair_bgr: FloatArray
 
 
 def _lambert(normals: FloatArray, ambient: float) -> FloatArray:
@@ -233,6 +233,13 @@ class StereoRenderer:
         self._camera = intrinsics.camera
         self._right_offset = np.array([intrinsics.baseline, 0.0, 0.0])
         self._arm = self._arm_template()
+        arm = self._arm
+        # Both arms share the template: topology and surface coordinates of the pair, once.
+        self._arms_topology = (
+            np.concatenate([arm.mesh.triangles, arm.mesh.triangles + arm.mesh.vertices.shape[0]]),
+            np.concatenate([arm.triangle_segment, arm.triangle_segment]),
+            np.concatenate([arm.mesh.surface, arm.mesh.surface]),
+        )
         self._layers = (self._static_layer(np.zeros(3)), self._static_layer(self._right_offset))
         self._noise = self._noise_bank(rng)
         self._rng = rng
@@ -423,12 +430,7 @@ class StereoRenderer:
 
         """
         body_vertices = self._arms_in_body(np.asarray(left_angles), np.asarray(right_angles))
-        arm = self._arm
-        triangles = np.concatenate(
-            [arm.mesh.triangles, arm.mesh.triangles + arm.mesh.vertices.shape[0]]
-        )
-        triangle_segment = np.concatenate([arm.triangle_segment, arm.triangle_segment])
-        surface = np.concatenate([arm.mesh.surface, arm.mesh.surface])
+        triangles, triangle_segment, surface = self._arms_topology
         gain, offset = self._lighting(time_s)
         images: list[ImageU8] = []
         depths: list[DepthImage] = []
