@@ -18,7 +18,18 @@ from mocap_ros.core.synth.calibration import (
 from mocap_ros.core.synth.gestures import GESTURES, get_gesture
 from mocap_ros.core.synth.live import SyntheticStereoSource
 from mocap_ros.core.synth.raster import rasterize
-from mocap_ros.core.synth.renderer import RenderOptions, StereoIntrinsics, StereoRenderer
+from mocap_ros.core.synth.renderer import (
+    LABEL_BODY,
+    LABEL_HEAD,
+    LABEL_LEFT_ARM,
+    LABEL_LEFT_HAND,
+    LABEL_RIGHT_ARM,
+    LABEL_RIGHT_HAND,
+    LABEL_WALL,
+    RenderOptions,
+    StereoIntrinsics,
+    StereoRenderer,
+)
 from mocap_ros.core.synth.scene import Scene, ScenePlacement
 
 INTRINSICS = StereoIntrinsics.default()
@@ -304,3 +315,36 @@ def test_pitched_camera_and_standing_person_keep_truth_and_image_consistent() ->
     assert hips[1] > 0 and truth.head[1] < hips[1]
     faces = _faces(frame.left).reshape(-1, 4)
     assert any(x <= u <= x + w and y <= v <= y + h for x, y, w, h in faces)
+
+
+def test_part_labels_match_the_ground_truth_points(scene: Scene, renderer: StereoRenderer):
+    gesture = get_gesture('slow_wave')
+    for t in np.linspace(0.0, gesture.period, 5, endpoint=False):
+        left, right = gesture(t)
+        frame = renderer.render(left, right, time_s=t)
+        truth = scene.truth(left, right)
+        labels = frame.left_labels
+        for point, label in ((truth.left_hand, LABEL_LEFT_HAND),
+                             (truth.right_hand, LABEL_RIGHT_HAND), (truth.head, LABEL_HEAD)):
+            u, v = np.round(INTRINSICS.camera.project(point[None])[0]).astype(int)
+            assert labels[v, u] == label
+        present = set(np.unique(labels).tolist())
+        assert {LABEL_WALL, LABEL_BODY, LABEL_LEFT_ARM, LABEL_RIGHT_ARM} <= present
+        assert np.all(np.isfinite(frame.left_depth))  # the wall fills the whole view
+        assert frame.right_labels.shape == labels.shape
+
+
+def test_only_the_face_and_the_hands_look_like_skin(renderer: StereoRenderer) -> None:
+    skin = pytest.importorskip('mocap_ros.core.skin')
+    model = skin.SkinModel(skin.SkinParams())
+    for name in ('slow_wave', 'hands_near_body', 'fast_large'):
+        pose = get_gesture(name)(0.4)
+        frame = renderer.render(*pose, time_s=0.4)
+        mask = model.segment(skin.to_ycrcb(frame.left)) > 0
+        labels = frame.left_labels
+        skin_parts = np.isin(labels, (LABEL_HEAD, LABEL_LEFT_HAND, LABEL_RIGHT_HAND))
+        assert mask.sum() > 100
+        assert (mask & ~skin_parts).sum() < 0.02 * mask.sum()
+        for hand in (LABEL_LEFT_HAND, LABEL_RIGHT_HAND):
+            visible = labels == hand
+            assert (mask & visible).sum() > 0.5 * visible.sum()

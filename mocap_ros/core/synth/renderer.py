@@ -145,20 +145,38 @@ class RenderOptions:
         return cls(noise_sigma=0.0, gain_drift=0.0, offset_drift=0.0, right_gain=1.0)
 
 
+#: Values of the per-pixel part labels (ground-truth segmentation) of :class:`StereoRender`.
+LABEL_WALL, LABEL_BODY, LABEL_HEAD = 0, 1, 2
+LABEL_LEFT_ARM, LABEL_RIGHT_ARM, LABEL_LEFT_HAND, LABEL_RIGHT_HAND = 3, 4, 5, 6
+
+
 @dataclass(frozen=True)
 class StereoRender:
-    """One rendered stereo pair and its depth buffers (``inf`` where nothing was drawn)."""
+    """One rendered stereo pair with its depth buffers and part labels.
+
+    Attributes:
+        left: left BGR image.
+        right: right BGR image.
+        left_depth: ``Z`` of the visible surface per left pixel, metres (``inf``: nothing).
+        right_depth: the same for the right camera.
+        left_labels: which part each left pixel shows (``LABEL_*``; the person's sides).
+        right_labels: the same for the right camera.
+
+    """
 
     left: ImageU8
     right: ImageU8
     left_depth: DepthImage
     right_depth: DepthImage
+    left_labels: ImageU8
+    right_labels: ImageU8
 
 
 @dataclass
 class _Layer:
     colour: ImageU8
     depth: DepthImage
+    labels: ImageU8
 
 
 @dataclass(frozen=True)
@@ -240,6 +258,13 @@ class StereoRenderer:
             np.concatenate([arm.triangle_segment, arm.triangle_segment]),
             np.concatenate([arm.mesh.surface, arm.mesh.surface]),
         )
+        is_hand = arm.triangle_segment == 2
+        self._arm_labels = np.concatenate(
+            [
+                np.where(is_hand, LABEL_LEFT_HAND, LABEL_LEFT_ARM),
+                np.where(is_hand, LABEL_RIGHT_HAND, LABEL_RIGHT_ARM),
+            ]
+        ).astype(np.uint8)
         self._layers = (self._static_layer(np.zeros(3)), self._static_layer(self._right_offset))
         self._noise = self._noise_bank(rng)
         self._rng = rng
@@ -279,6 +304,7 @@ class StereoRenderer:
         width, height = camera.width, camera.height
         depth = np.full((height, width), np.inf, dtype=np.float32)
         colour = np.zeros((height * width, 3), dtype=np.uint8)
+        labels = np.full(height * width, LABEL_WALL, dtype=np.uint8)
 
         # The wall: a plane at the set depth in the left camera, seen by both cameras.
         z = opts.background_depth
@@ -313,7 +339,8 @@ class StereoRenderer:
                 shade = _lambert(normals, opts.ambient)
                 values = texture.sample(frags.attributes[:, :2]) * shade[:, None]
             colour[frags.pixels] = np.clip(values, 0, 255).astype(np.uint8)
-        return _Layer(colour.reshape(height, width, 3), depth)
+            labels[frags.pixels] = LABEL_HEAD if name == 'head' else LABEL_BODY
+        return _Layer(colour.reshape(height, width, 3), depth, labels.reshape(height, width))
 
     def _head_colours(self, local: FloatArray, normals: FloatArray) -> FloatArray:
         """Face photo on the front (orthographic along the body x axis), hair and skin elsewhere.
@@ -426,7 +453,7 @@ class StereoRenderer:
             clean: skip lighting drift and noise (exact texture values, for tests).
 
         Returns:
-            The images (BGR) and depth buffers of both cameras.
+            The images (BGR), depth buffers and part labels of both cameras.
 
         """
         body_vertices = self._arms_in_body(np.asarray(left_angles), np.asarray(right_angles))
@@ -434,11 +461,13 @@ class StereoRenderer:
         gain, offset = self._lighting(time_s)
         images: list[ImageU8] = []
         depths: list[DepthImage] = []
+        part_labels: list[ImageU8] = []
         for k, layer in enumerate(self._layers):
             camera_offset = self._right_offset if k == 1 else np.zeros(3)
             vertices = self._to_camera(body_vertices, camera_offset)
             depth = layer.depth.copy()
             colour = layer.colour.copy()
+            labels = layer.labels.copy()
             frags = rasterize(self._camera, vertices, triangles, surface, depth)
             if frags.pixels.size:
                 normals = _triangle_normals(vertices, triangles)[frags.triangles]
@@ -453,9 +482,13 @@ class StereoRenderer:
                     * shade[:, None]
                 )
                 colour.reshape(-1, 3)[frags.pixels] = np.clip(values, 0, 255).astype(np.uint8)
+                labels.reshape(-1)[frags.pixels] = self._arm_labels[frags.triangles]
             if not clean:
                 camera_gain = gain * (self.options.right_gain if k == 1 else 1.0)
                 colour = self._expose(colour, camera_gain, offset)
             images.append(colour)
             depths.append(depth)
-        return StereoRender(images[0], images[1], depths[0], depths[1])
+            part_labels.append(labels)
+        return StereoRender(
+            images[0], images[1], depths[0], depths[1], part_labels[0], part_labels[1]
+        )
