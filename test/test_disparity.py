@@ -179,6 +179,24 @@ def test_sgbm_and_color_inputs() -> None:
     np.testing.assert_array_equal(bgr.disparity, mono.disparity)
 
 
+def test_downsampled_matching_returns_full_size_disparity() -> None:
+    left, right, truth = textured_pair(640, 480, background_d=24, foreground_d=60)
+    processor = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
+                                   replace(default_params(), downsample=2))
+    assert processor.num_disparities == 48  # 72 px at 1 m, in half-size pixels: 36 -> 48
+    result = processor.process(left, right)
+    assert result.disparity.shape == (480, 640) and result.confidence.shape == (480, 640)
+    assert result.delta_d == pytest.approx(1 / 8)
+    assert result.max_disparity == 94.0 and result.valid_window[:2] == (102, 8)
+    valid = result.valid
+    assert valid.mean() > 0.6
+    assert np.median(np.abs(result.disparity - truth)[valid]) < 0.5
+    assert np.all(result.confidence[~valid] == 0.0)
+    with pytest.raises(ValueError, match='divisible'):
+        DisparityProcessor(ideal_stereo(321, 240, 300.0, 0.12),
+                           replace(default_params(), downsample=2))
+
+
 def test_disparity_range_follows_min_depth_and_calibration() -> None:
     processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
                                    replace(default_params(), min_depth_m=0.5))
@@ -246,6 +264,8 @@ def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ig
     ({'lr_check': 'yes'}, 'lr_check'),
     ({'prefilter_cap': 0}, 'prefilter_cap'),
     ({'uniqueness_ratio': -1}, 'uniqueness_ratio'),
+    ({'downsample': 3}, 'downsample'),
+    ({'min_depth_m': -1.0}, 'min_depth_m'),
 ])
 def test_bad_params_raise_value_error(change, message) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=message):

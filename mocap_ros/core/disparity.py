@@ -81,6 +81,10 @@ class DisparityParams:
             term of the confidence is 0.5.
         confidence_disparity_std: local disparity standard deviation, px, at which the
             smoothness term of the confidence is 0.5.
+        downsample: match at 1/downsample of the image size (1 = full size), for speed on
+            large images; disparities come back in full-size pixels with delta_d =
+            downsample / 16. The pixel settings above (disparities, block, speckle range,
+            lr_max_diff) are then in matching-size pixels.
 
     """
 
@@ -100,6 +104,7 @@ class DisparityParams:
     lr_max_diff: int = 1
     confidence_texture: float = 0.5
     confidence_disparity_std: float = 0.5
+    downsample: int = 1
 
     def validate(self) -> None:
         """Raise ValueError naming the first setting OpenCV would reject."""
@@ -127,6 +132,8 @@ class DisparityParams:
                      'speckle_range', 'lr_max_diff'):
             if getattr(self, name) < 0:
                 raise ValueError(f'{name} must not be negative')
+        if self.downsample not in (1, 2, 4):
+            raise ValueError(f'downsample {self.downsample} must be 1, 2 or 4')
         if self.min_depth_m < 0:
             raise ValueError('min_depth_m must not be negative (0 = use num_disparities)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
@@ -144,10 +151,12 @@ class DisparityResult:
 
     Attributes:
         rect_left: rectified left image, same channels and dtype as the input.
-        disparity: float32 px (see module docstring); invalid pixels = ``min_disparity - 1``.
+        disparity: float32 px (see module docstring); invalid pixels hold
+            ``min_disparity - downsample`` (``min_disparity - 1`` at full-size matching).
         confidence: float32 in [0, 1], exactly 0 where the disparity is invalid.
         min_disparity: smallest valid disparity value (in ``disparity``'s convention).
         max_disparity: largest valid disparity value.
+        delta_d: disparity resolution, px (1/16 x downsample).
         valid_window: (x, y, width, height) of the region the matcher can fill.
         focal_px: rectified focal length.
         baseline_m: stereo baseline.
@@ -159,6 +168,7 @@ class DisparityResult:
     confidence: FloatImage
     min_disparity: float
     max_disparity: float
+    delta_d: float
     valid_window: tuple[int, int, int, int]
     focal_px: float
     baseline_m: float
@@ -217,6 +227,13 @@ def _check_pair(left: Image, right: Image, size: tuple[int, int]) -> None:
                              f'{size[0]}x{size[1]}')
 
 
+def _check_divisible(calibration: StereoCalibration, downsample: int) -> None:
+    width, height = calibration.size
+    if width % downsample or height % downsample:
+        raise ValueError(f'image size {width}x{height} is not divisible by downsample '
+                         f'{downsample}')
+
+
 class DisparityProcessor:
     """Rectification, matching and confidence for one calibration.
 
@@ -235,6 +252,7 @@ class DisparityProcessor:
         """
         params.validate()
         self.params = params
+        _check_divisible(calibration, params.downsample)
         self._rectifier = StereoRectifier(calibration)
         self._matching = self._matching_params(calibration)
         self._left_matcher = _make_matcher(self._matching)
@@ -259,6 +277,7 @@ class DisparityProcessor:
         """
         if calibration == self._rectifier.calibration:
             return False
+        _check_divisible(calibration, self.params.downsample)
         rectifier = StereoRectifier(calibration)
         matching = self._matching_params(calibration)
         if matching != self._matching:
@@ -273,9 +292,10 @@ class DisparityProcessor:
         p = self.params
         if p.min_depth_m <= 0:
             return p
-        farthest = calibration.focal_px * calibration.baseline_m / p.min_depth_m
-        needed = max(16, int(np.ceil((farthest + calibration.cx_offset_px
-                                      - p.min_disparity + 1) / 16.0)) * 16)
+        # In matching-size pixels.
+        farthest = (calibration.focal_px * calibration.baseline_m / p.min_depth_m
+                    + calibration.cx_offset_px) / p.downsample
+        needed = max(16, int(np.ceil((farthest - p.min_disparity + 1) / 16.0)) * 16)
         return replace(p, num_disparities=needed)
 
     @property
@@ -290,14 +310,16 @@ class DisparityProcessor:
     def valid_window(self) -> tuple[int, int, int, int]:
         """(x, y, width, height) of the pixels the matcher can fill (as stereo_image_proc)."""
         p = self._matching
+        k = p.downsample
         width, height = self._rectifier.calibration.size
+        width, height = width // k, height // k
         border = p.block_size // 2
         left = p.min_disparity + p.num_disparities + border - 1
         margin = border + p.min_disparity if p.min_disparity >= 0 else max(border,
                                                                              -p.min_disparity)
         right = width - 1 - margin
         top, bottom = border, height - 1 - border
-        return left, top, max(0, right - left), max(0, bottom - top)
+        return left * k, top * k, max(0, right - left) * k, max(0, bottom - top) * k
 
     def process(self, left: Image, right: Image, rgb: bool = False) -> DisparityResult:
         """Rectify and match one pair.
@@ -322,6 +344,10 @@ class DisparityProcessor:
         gray_left = _gray(rect_left, rgb)
         gray_right = self._rectifier.rectify_right(_gray(right, rgb))
         p = self._matching
+        if p.downsample > 1:
+            shrunk = (size[0] // p.downsample, size[1] // p.downsample)
+            gray_left = cv2.resize(gray_left, shrunk, interpolation=cv2.INTER_AREA)
+            gray_right = cv2.resize(gray_right, shrunk, interpolation=cv2.INTER_AREA)
         if p.lr_check == 'mirrored':
             left_job = self._pool.submit(self._left_matcher.compute, gray_left, gray_right)
             right_disp16 = self._match_right(gray_left, gray_right)
@@ -379,15 +405,21 @@ class DisparityProcessor:
         cv2.multiply(confidence, self._smoothness(matched, valid_u8), dst=confidence)
         # Zero confidence wherever the disparity is invalid, in the same pass.
         cv2.multiply(confidence, valid_u8, dst=confidence, dtype=cv2.CV_32F)
+        k = p.downsample
+        if k > 1:
+            # Nearest neighbour keeps invalid markers from blending into valid disparities.
+            full = self._rectifier.calibration.size
+            matched = cv2.resize(matched, full, interpolation=cv2.INTER_NEAREST) * np.float32(k)
+            confidence = cv2.resize(confidence, full, interpolation=cv2.INTER_NEAREST)
         offset = self._rectifier.calibration.cx_offset_px
-        min_d = float(p.min_disparity) - offset
+        min_d = float(p.min_disparity * k) - offset
         if offset:
             matched -= np.float32(offset)
         return DisparityResult(
             rect_left=rect_left, disparity=matched, confidence=confidence,
-            min_disparity=min_d, max_disparity=min_d + p.num_disparities - 1,
-            valid_window=self.valid_window(), focal_px=self._rectifier.focal_px,
-            baseline_m=self._rectifier.baseline_m)
+            min_disparity=min_d, max_disparity=min_d + (p.num_disparities - 1) * k,
+            delta_d=k / 16.0, valid_window=self.valid_window(),
+            focal_px=self._rectifier.focal_px, baseline_m=self._rectifier.baseline_m)
 
     def _agreement(self, matched: FloatImage, right_disp16: Disparity16) -> FloatImage:
         """1 where the right image confirms the left disparity, falling to 0 at max diff + 1."""

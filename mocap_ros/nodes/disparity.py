@@ -7,7 +7,8 @@ and the left image's frame id:
 
 * ``/stereo/disparity`` (stereo_msgs/DisparityImage, 32FC1): ``f`` and ``t`` (baseline, m)
   from the right projection matrix, ``min_disparity``/``max_disparity`` of the search,
-  ``delta_d`` = 1/16 px, ``valid_window``; invalid pixels hold ``min_disparity - 1``.
+  ``delta_d`` = 1/16 px (x ``downsample``), ``valid_window``; invalid pixels hold a value below
+  ``min_disparity`` (``min_disparity - 1`` when matching at full size).
 * ``/stereo/left/image_rect`` (same encoding as the input).
 * ``/stereo/confidence`` (mono8): per-pixel confidence x 255, 0 where the disparity is invalid
   (see :mod:`mocap_ros.core.disparity` for what it measures).
@@ -79,6 +80,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               '0.5', 0.01, 100.0, read_only=True),
     ParamSpec('confidence_disparity_std', 'local disparity std (px) giving smoothness '
               'confidence 0.5', 0.01, 100.0, read_only=True),
+    ParamSpec('downsample', 'match at 1/downsample of the size (1, 2 or 4), for speed', 1, 4,
+              read_only=True),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
 )
@@ -199,7 +202,7 @@ class DisparityNode(Node):
                                                   height=height)
         disparity.min_disparity = result.min_disparity
         disparity.max_disparity = result.max_disparity
-        disparity.delta_d = 1.0 / 16.0
+        disparity.delta_d = result.delta_d
         confidence = np.asarray(cv2.convertScaleAbs(result.confidence, alpha=255.0),
                                 dtype=np.uint8)
         self._disparity_pub.publish(disparity)
