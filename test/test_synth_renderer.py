@@ -282,6 +282,7 @@ def test_live_source_frames_stamps_and_truth() -> None:
         stamps.append(stamp)
     assert np.diff(stamps).tolist() == [40_000_000, 40_000_000]
     assert source.intrinsics == INTRINSICS
+    assert source.last_render is not None and np.array_equal(source.last_render.left, left)
     assert source.calibration.baseline_m == pytest.approx(0.12)
     expected = get_gesture('reach')(2 / 25.0)
     assert np.allclose(source.ground_truth.left_angles, expected[0])

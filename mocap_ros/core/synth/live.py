@@ -17,7 +17,12 @@ import numpy.typing as npt
 from mocap_ros.core.camera_info import StereoCalibration
 from mocap_ros.core.synth.calibration import calibration_from_intrinsics
 from mocap_ros.core.synth.gestures import ArmAngles, get_gesture
-from mocap_ros.core.synth.renderer import RenderOptions, StereoIntrinsics, StereoRenderer
+from mocap_ros.core.synth.renderer import (
+    RenderOptions,
+    StereoIntrinsics,
+    StereoRender,
+    StereoRenderer,
+)
 from mocap_ros.core.synth.scene import FrameTruth, Scene, ScenePlacement
 
 ImageU8 = npt.NDArray[np.uint8]
@@ -68,6 +73,8 @@ class SyntheticStereoSource:
         self.start_ns = time.time_ns() if start_ns is None else int(start_ns)
         self.frame_index = 0
         self.ground_truth: FrameTruth | None = None
+        #: The last frame with its depth buffers and part labels (true disparity, masks).
+        self.last_render: StereoRender | None = None
 
     @property
     def calibration(self) -> StereoCalibration:
@@ -82,7 +89,8 @@ class SyntheticStereoSource:
         """Render the next frame.
 
         Returns:
-            ``(left_bgr, right_bgr, stamp_ns)``; :attr:`ground_truth` then describes it.
+            ``(left_bgr, right_bgr, stamp_ns)``; :attr:`ground_truth` and :attr:`last_render`
+            then describe it.
 
         """
         index = self.frame_index
@@ -91,5 +99,6 @@ class SyntheticStereoSource:
         stamp = self.stamp_of(index)
         frame = self.renderer.render(left_angles, right_angles, time_s)
         self.ground_truth = self.scene.truth(left_angles, right_angles, stamp)
+        self.last_render = frame
         self.frame_index = index + 1
         return frame.left, frame.right, stamp
