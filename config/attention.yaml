@@ -6,9 +6,12 @@ attention:
     face_scale_factor: 1.1          # cascade pyramid step
     face_min_neighbors: 4           # detections needed to accept a face
     face_min_width_frac: 0.075      # smallest face searched while lost / image width
-    face_full_search_every: 3       # while lost, whole-image search every N frames
+    face_max_width_frac: 0.5        # largest face searched while lost / image width
+    face_full_search_every: 10      # while lost, whole-image search every N frames
+    face_skin_candidates: 3         # while lost, skin blobs searched for a face each frame
+    face_candidate_tolerance: 1.6   # size tolerance of a search around a skin blob
     face_roi_margin: 2.0            # tracked search window = predicted face x this
-    face_roi_face_px: 30.0          # tracked window resized so the face is about this wide
+    face_roi_face_px: 36.0          # tracked window resized so the face is about this wide
     face_size_tolerance: 1.3        # tracked face may shrink/grow by this factor per search
     face_redetect_every: 3          # while tracked, cascade every N frames, template between
     head_max_unconfirmed: 10        # frames followed by template only before the head is lost
@@ -45,3 +48,4 @@ attention:
     sync_queue_size: 10             # stamps waiting for all four inputs
     attention_image_max_rate_hz: 10.0 # /mocap/attention/image, only with subscribers (0: off)
     diagnostics_period_s: 1.0
+    opencv_threads: 1               # OpenCV threads of this process (0: OpenCV default)

@@ -177,3 +177,24 @@ def test_node_config_is_complete_and_matches_core_defaults() -> None:
         assert spec.description
     # The tests above run the core defaults: they must be what the node runs.
     assert attention_params(defaults) == AttentionParams()
+
+
+def test_stream_validity_limit_is_respected() -> None:
+    # A matcher searching from 17 px marks invalid pixels 16 (= min_disparity - 1), which
+    # lies inside this person's band: unless the stream's limit is used, the "invalid"
+    # background joins the silhouette.
+    scene = make_scene(near_object=False, far_object=False)
+    disparity = scene.disparity.copy()
+    invalid = ~np.isfinite(disparity) | (disparity < 10.0)
+    disparity[invalid] = 16.0
+    strict = AttentionProcessor(AttentionParams()).process(
+        scene.left, disparity, scene.confidence, scene.camera, min_disparity=17.0
+    )
+    assert strict.silhouette is not None
+    assert np.count_nonzero((strict.silhouette.mask > 0) & invalid) == 0
+    assert distance(strict.left_hand, scene.hands['left']) < 0.015
+    loose = AttentionProcessor(AttentionParams()).process(
+        scene.left, disparity, scene.confidence, scene.camera
+    )
+    assert loose.silhouette is not None
+    assert np.count_nonzero((loose.silhouette.mask > 0) & invalid) > 10000

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from attention_scene import make_scene
 
-from mocap_ros.core.face import Box, FaceDetector, FaceParams
+from mocap_ros.core.face import Box, FaceDetector, FaceParams, skin_face_candidates
 
 FACES = Path(__file__).resolve().parent / 'data' / 'faces'
 #: Faces labelled by hand (hairline or brow to chin, cheek to cheek), not by the detector.
@@ -96,3 +96,30 @@ def test_box_geometry() -> None:
     assert box.iou(Box(100, 100, 5, 5)) == 0.0
     assert box.clipped_slices(25, 100) == (slice(20, 60), slice(10, 25))
     assert Box(-50, -50, 10, 10).clipped_slices(100, 100) is None
+
+
+@pytest.mark.parametrize('width', [320, 640])
+def test_lost_face_found_on_skin_blobs_without_whole_image_search(
+    width: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mocap_ros.core.skin import SkinModel, SkinParams, to_ycrcb
+
+    scene = make_scene(width=width)
+    image = cv2.cvtColor(scene.left, cv2.COLOR_BGR2GRAY)
+    skin = SkinModel(SkinParams()).segment(to_ycrcb(scene.left))  # the prior: no face seen
+    candidates = skin_face_candidates(skin, 24.0, 3)
+    assert any(box.iou(scene.face_box) > 0.3 for box in candidates)
+    detector = FaceDetector(FaceParams())
+    monkeypatch.setattr(detector, 'detect_full', lambda image: pytest.fail('full search'))
+    detector._lost_frames = 1  # not the first lost frame: the whole-image search is not due
+    face = detector.find(image, None, skin)
+    assert face is not None and face.iou(scene.face_box) > 0.6
+
+
+def test_skin_candidates_skip_blobs_narrower_than_a_face() -> None:
+    skin = np.zeros((240, 320), np.uint8)
+    skin[100:110, 50:60] = 255  # a 10 px hand-sized blob
+    skin[40:90, 150:190] = 255  # a 40 px face-sized blob (with neck)
+    boxes = skin_face_candidates(skin, 24.0, 3)
+    assert len(boxes) == 1
+    assert boxes[0].x == pytest.approx(150, abs=2) and boxes[0].w == pytest.approx(40, abs=3)

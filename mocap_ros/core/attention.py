@@ -2,8 +2,8 @@
 
 Per frame, in this order:
 
-1. face: Viola-Jones near the tracked head, or over the whole image when lost
-   (:mod:`mocap_ros.core.face`). While tracked, the cascade runs every
+1. face: Viola-Jones near the tracked head, or when lost around the skin blobs and, less
+   often, over the whole image (:mod:`mocap_ros.core.face`). While tracked, the cascade runs every
    ``face_redetect_every`` frames; in between, and when it misses (a turned head), the head
    follows the last detected face as a template within the search window (the paper's
    template tracking), for at most ``head_max_unconfirmed`` frames without a detection;
@@ -186,6 +186,7 @@ class AttentionProcessor:
         self._hand_depth = {s: RegionDepthEstimator(params.depth) for s in SIDES}
         self._template: UInt8Image | None = None
         self._unconfirmed = 0
+        self._min_disparity = params.depth.min_disparity
 
     def process(
         self,
@@ -193,6 +194,7 @@ class AttentionProcessor:
         disparity: npt.NDArray[np.float32],
         confidence: npt.NDArray[np.generic],
         camera: StereoCamera,
+        min_disparity: float | None = None,
     ) -> AttentionResult:
         """Find head and hands in one rectified frame.
 
@@ -202,13 +204,19 @@ class AttentionProcessor:
             disparity: float32 disparity in pixels (invalid: below the minimum or non-finite).
             confidence: uint8 0..255 or float32 0..1 per pixel.
             camera: rectified calibration of the left camera.
+            min_disparity: the stream's smallest valid disparity (DisparityImage
+                ``min_disparity``), if stricter than ``params.depth.min_disparity``.
 
         Raises:
             InputError: the images do not fit together (see :func:`validate_inputs`).
 
         """
         p = self.params
-        validate_inputs(left_rect, disparity, confidence, p.depth.min_disparity)
+        lowest = p.depth.min_disparity
+        if min_disparity is not None and np.isfinite(min_disparity):
+            lowest = max(lowest, float(min_disparity))
+        self._min_disparity = lowest
+        validate_inputs(left_rect, disparity, confidence, lowest)
         result = AttentionResult()
         clock = _Clock(result.timings_ms)
         colour = left_rect if left_rect.ndim == 3 else None
@@ -216,16 +224,17 @@ class AttentionProcessor:
         if colour is not None:
             grey = cv2.cvtColor(left_rect, cv2.COLOR_BGR2GRAY)  # type: ignore[assignment]
 
-        face = self._find_head(grey, result)
+        face = self._find_head(grey, colour, result)
         clock.lap('face')
 
         if face is not None:
             result.face_disparity = self._face_disparity(disparity, confidence, face)
         if face is not None and result.face_disparity is not None:
-            band = disparity_band(
+            near, far = disparity_band(
                 camera.depth(result.face_disparity), camera.fx, camera.baseline_m,
                 p.silhouette.reach_m, p.silhouette.min_depth_m,
             )
+            band = (max(near, lowest), far)
             result.silhouette = extract_silhouette(disparity, band, face, p.silhouette)
         clock.lap('silhouette')
 
@@ -251,7 +260,9 @@ class AttentionProcessor:
         result.timings_ms['total'] = clock.total()
         return result
 
-    def _find_head(self, grey: UInt8Image, result: AttentionResult) -> Box | None:
+    def _find_head(
+        self, grey: UInt8Image, colour: UInt8Image | None, result: AttentionResult
+    ) -> Box | None:
         p = self.params
         track = self.head_track
         predicted = track.predicted_box() if track.active else None
@@ -259,7 +270,11 @@ class AttentionProcessor:
         source: HeadSource = 'none'
         due = self._unconfirmed + 1 >= p.face_redetect_every
         if predicted is None or due:
-            face = self.face_detector.find(grey, predicted)
+            # While lost, the face is first looked for on the skin blobs.
+            skin = None
+            if predicted is None and colour is not None and p.face.skin_candidates > 0:
+                skin = self.skin.segment(to_ycrcb(colour))
+            face = self.face_detector.find(grey, predicted, skin)
             source = 'face'
         template = self._template if self._unconfirmed < p.head_max_unconfirmed else None
         if face is None and predicted is not None and template is not None:
@@ -299,7 +314,7 @@ class AttentionProcessor:
         crop = disparity[slices]
         values, weights = region_samples(
             crop, confidence[slices], np.ones(crop.shape, dtype=bool),
-            p.depth.min_disparity, p.min_confidence,
+            self._min_disparity, p.min_confidence,
         )
         return weighted_median(values, weights)
 
@@ -335,7 +350,8 @@ class AttentionProcessor:
             if slices is not None:
                 crop = disparity[slices]
                 d = self._head_depth.estimate(
-                    crop, confidence[slices], np.ones(crop.shape, dtype=bool)
+                    crop, confidence[slices], np.ones(crop.shape, dtype=bool),
+                    self._min_disparity,
                 )
                 if d is not None:
                     u, v = result.head_box.center
@@ -350,7 +366,7 @@ class AttentionProcessor:
             region = hand.region
             d = estimator.estimate(
                 disparity[region.rows, region.cols], confidence[region.rows, region.cols],
-                region.mask,
+                region.mask, self._min_disparity,
             )
             if d is None:
                 continue
@@ -376,6 +392,16 @@ class _Clock:
 
     def total(self) -> float:
         return (time.perf_counter() - self._start) * 1e3
+
+
+def set_opencv_threads(threads: int) -> None:
+    """Set OpenCV's worker threads for this process.
+
+    At 320x240..640x480 the stages are short, and OpenCV's parallel loops cost more CPU in
+    hand-over than they save in wall time on a loaded 2-core machine: one thread measured
+    about 1.7 ms CPU per tracked 320x240 frame against 2.5 ms with two, at equal wall time.
+    """
+    cv2.setNumThreads(int(threads))
 
 
 def _face_template(grey: UInt8Image, face: Box) -> UInt8Image | None:

@@ -2,9 +2,13 @@
 
 When the head is tracked the cascade searches only a window around the predicted face, resized
 so the face is about ``roi_face_px`` wide and with a narrow band of window sizes, which costs a
-fraction of a whole-image search. When the head is lost the whole image is searched, resized so
-the smallest face of interest (``min_face_frac`` of the image width) maps to the cascade's
-24-pixel window, and only every ``full_search_every`` frames, so a person-free scene is cheap.
+fraction of a whole-image search. When the head is lost, every frame the cascade looks around the
+few biggest skin-coloured blobs at least a face wide (:func:`skin_face_candidates`), which
+finds a face that comes into view within a frame or two at the cost of a tracked search per
+blob; and every ``full_search_every`` frames it searches the whole image, resized so the
+smallest face of interest (``min_face_frac`` of the image width) maps to the cascade's 24-pixel
+window, in case the skin model misses the face. The whole-image search costs tens of
+milliseconds on a textured 320x240 scene, hence its low rate.
 """
 
 from __future__ import annotations
@@ -75,7 +79,11 @@ class FaceParams:
         scale_factor: cascade pyramid step.
         min_neighbors: cascade detections needed to accept a face.
         min_face_frac: smallest face searched while lost, as a fraction of the image width.
+        max_face_frac: largest face searched while lost, as a fraction of the image width.
         full_search_every: while lost, search the whole image only every this many frames.
+        skin_candidates: while lost, skin blobs searched for a face per frame (0: none).
+        candidate_tolerance: size tolerance of the search around a skin blob (its width is
+            only roughly the face's).
         roi_margin: the tracked search window is the predicted face grown by this factor.
         roi_face_px: the tracked window is resized so the face is about this wide.
         size_tolerance: faces in the tracked window may be this factor smaller or larger.
@@ -85,9 +93,12 @@ class FaceParams:
     scale_factor: float = 1.1
     min_neighbors: int = 4
     min_face_frac: float = 0.075
-    full_search_every: int = 3
+    max_face_frac: float = 0.5
+    full_search_every: int = 10
+    skin_candidates: int = 3
+    candidate_tolerance: float = 1.6
     roi_margin: float = 2.0
-    roi_face_px: float = 30.0
+    roi_face_px: float = 36.0
     size_tolerance: float = 1.3
 
 
@@ -130,14 +141,22 @@ class FaceDetector:
             size = (max(1, round(width * scale)), max(1, round(height * scale)))
             image = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
             scale = size[0] / width
+        max_px = max(CASCADE_WINDOW_PX, int(p.max_face_frac * width * scale))
         boxes = self._cascade.detectMultiScale(
-            image, p.scale_factor, p.min_neighbors, minSize=(CASCADE_WINDOW_PX,) * 2
+            image, p.scale_factor, p.min_neighbors, minSize=(CASCADE_WINDOW_PX,) * 2,
+            maxSize=(max_px, max_px),
         )
         return _largest(boxes, scale, 0.0, 0.0)
 
-    def detect_near(self, grey: npt.NDArray[np.uint8], predicted: Box) -> Box | None:
-        """Search a window around ``predicted`` for a face of about its size."""
+    def detect_near(
+        self, grey: npt.NDArray[np.uint8], predicted: Box, tolerance: float | None = None
+    ) -> Box | None:
+        """Search a window around ``predicted`` for a face of about its size.
+
+        ``tolerance`` overrides ``size_tolerance``: faces this factor smaller or larger.
+        """
         p = self.params
+        size_tolerance = p.size_tolerance if tolerance is None else tolerance
         height, width = grey.shape[:2]
         slices = predicted.scaled_about_center(p.roi_margin).clipped_slices(width, height)
         if slices is None:
@@ -146,12 +165,12 @@ class FaceDetector:
         roi = grey[rows, cols]
         face_px = max(predicted.w, 1.0)
         # The smallest accepted face must still fill the cascade window.
-        target_px = max(p.roi_face_px, CASCADE_WINDOW_PX * p.size_tolerance)
+        target_px = max(p.roi_face_px, CASCADE_WINDOW_PX * size_tolerance)
         scale = target_px / face_px
         size = (max(1, round(roi.shape[1] * scale)), max(1, round(roi.shape[0] * scale)))
         scale_x = size[0] / roi.shape[1]
-        min_px = int(np.floor(face_px * scale_x / p.size_tolerance))
-        max_px = int(np.ceil(face_px * scale_x * p.size_tolerance))
+        min_px = int(np.floor(face_px * scale_x / size_tolerance))
+        max_px = int(np.ceil(face_px * scale_x * size_tolerance))
         if min(size) < min_px:
             return None
         interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
@@ -162,20 +181,57 @@ class FaceDetector:
         )
         return _largest(boxes, scale_x, float(cols.start), float(rows.start))
 
-    def find(self, grey: npt.NDArray[np.uint8], predicted: Box | None) -> Box | None:
-        """Return the face for this frame: near ``predicted`` if given, else a full search.
+    def find(
+        self,
+        grey: npt.NDArray[np.uint8],
+        predicted: Box | None,
+        skin: npt.NDArray[np.uint8] | None = None,
+    ) -> Box | None:
+        """Return the face for this frame: near ``predicted`` if given, else by a lost search.
 
-        While lost, the full search runs on the first lost frame and then every
-        ``full_search_every`` frames; in between None is returned without searching.
+        While lost, the face is looked for around the skin blobs of ``skin`` (a 0/255 mask, if
+        given) every frame, and over the whole image on the first lost frame and then every
+        ``full_search_every`` frames.
         """
+        p = self.params
         if predicted is not None:
             self._lost_frames = 0
             return self.detect_near(grey, predicted)
-        due = self._lost_frames % max(1, self.params.full_search_every) == 0
+        due = self._lost_frames % max(1, p.full_search_every) == 0
         self._lost_frames += 1
-        if not due:
-            return None
-        face = self.detect_full(grey)
+        face = None
+        if skin is not None and p.skin_candidates > 0:
+            min_px = max(CASCADE_WINDOW_PX, p.min_face_frac * grey.shape[1])
+            for box in skin_face_candidates(skin, min_px, p.skin_candidates):
+                face = self.detect_near(grey, box, p.candidate_tolerance)
+                if face is not None:
+                    break
+        if face is None and due:
+            face = self.detect_full(grey)
         if face is not None:
             self._lost_frames = 0
         return face
+
+
+def skin_face_candidates(
+    skin: npt.NDArray[np.uint8], min_face_px: float, max_count: int
+) -> list[Box]:
+    """Return square boxes on the tops of the biggest skin blobs at least a face wide.
+
+    The blobs are found at half resolution; a face blob usually continues into the neck, so
+    the box is as wide as the blob and as tall as it is wide, from the blob's top.
+    """
+    height, width = skin.shape
+    small = cv2.resize(skin, ((width + 1) // 2, (height + 1) // 2), interpolation=cv2.INTER_AREA)
+    binary = cv2.threshold(small, 96, 255, cv2.THRESH_BINARY)[1]
+    count, _, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    boxes: list[tuple[int, Box]] = []
+    for label in range(1, count):
+        x, y, w, h, area = (int(v) for v in stats[label])
+        # A face is at least min_face_px wide and not much wider than tall.
+        if 2 * w < 0.7 * min_face_px or 2 * h < 0.7 * min_face_px or w > 2.5 * h:
+            continue
+        side = 2.0 * w
+        boxes.append((area, Box(2.0 * x, 2.0 * y, side, side)))
+    boxes.sort(key=lambda item: -item[0])
+    return [box for _, box in boxes[:max_count]]

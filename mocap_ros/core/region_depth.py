@@ -120,15 +120,18 @@ class RegionDepthEstimator:
         self._rejections = 0
         self._held = 0
 
-    def estimate(self, disparity: Array, confidence: Array, mask: Array) -> float | None:
+    def estimate(
+        self, disparity: Array, confidence: Array, mask: Array, min_disparity: float | None = None
+    ) -> float | None:
         """Return the region's disparity for this frame, or None when it has none.
 
-        ``disparity``, ``confidence`` and ``mask`` are the same-shaped crops around the region.
+        ``disparity``, ``confidence`` and ``mask`` are the same-shaped crops around the region;
+        ``min_disparity`` raises the smallest valid disparity for this frame (the stream's own
+        validity limit).
         """
         p = self.params
-        values, weights = region_samples(
-            disparity, confidence, mask, p.min_disparity, p.min_confidence
-        )
+        lowest = p.min_disparity if min_disparity is None else max(p.min_disparity, min_disparity)
+        values, weights = region_samples(disparity, confidence, mask, lowest, p.min_confidence)
         if p.method == 'most_confident':
             return most_confident_disparity(values, weights)
         measured = weighted_median(values, weights)

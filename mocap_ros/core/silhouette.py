@@ -27,7 +27,6 @@ class SilhouetteParams:
     Attributes:
         reach_m: depth either side of the face that the person can occupy (arm reach).
         min_depth_m: the band's near limit never comes closer to the camera than this.
-        min_disparity: smallest valid disparity in pixels.
         downsample_levels: the component search runs at ``1 / 2 ** levels`` resolution.
         close_px: side of the closing kernel at that resolution (0 or 1: no closing).
 
@@ -35,7 +34,6 @@ class SilhouetteParams:
 
     reach_m: float = 1.0
     min_depth_m: float = 0.3
-    min_disparity: float = 0.5
     downsample_levels: int = 1
     close_px: int = 3
 

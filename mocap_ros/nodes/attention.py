@@ -30,6 +30,7 @@ from mocap_ros.core.attention import (
     AttentionResult,
     InputError,
     draw_attention,
+    set_opencv_threads,
 )
 from mocap_ros.core.face import FaceParams
 from mocap_ros.core.hands import HandParams
@@ -58,6 +59,12 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('face_min_neighbors', 'cascade detections needed to accept a face', 1, 20),
     _spec('face_min_width_frac', 'smallest face searched while lost, fraction of the image '
           'width', 0.01, 1.0),
+    _spec('face_max_width_frac', 'largest face searched while lost, fraction of the image '
+          'width', 0.05, 1.0),
+    _spec('face_skin_candidates', 'while lost, skin blobs searched for a face each frame '
+          '(0: none)', 0, 20),
+    _spec('face_candidate_tolerance', 'size tolerance of the face search around a skin blob',
+          1.05, 4.0),
     _spec('face_full_search_every', 'while the head is lost, search the whole image every N '
           'frames', 1, 100),
     _spec('face_roi_margin', 'tracked search window = predicted face box grown this much',
@@ -114,6 +121,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('attention_image_max_rate_hz', 'maximum rate of /mocap/attention/image, published '
           'only with subscribers (0: off)', 0.0, 1000.0),
     _spec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
+    _spec('opencv_threads', 'OpenCV worker threads of this process (0: OpenCV default); one '
+          'costs the least CPU per frame at these image sizes', 0, 16),
 )
 
 _WARN_PERIOD_S = 2.0
@@ -135,7 +144,10 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
             scale_factor=float(p['face_scale_factor']),
             min_neighbors=int(p['face_min_neighbors']),
             min_face_frac=float(p['face_min_width_frac']),
+            max_face_frac=float(p['face_max_width_frac']),
             full_search_every=int(p['face_full_search_every']),
+            skin_candidates=int(p['face_skin_candidates']),
+            candidate_tolerance=float(p['face_candidate_tolerance']),
             roi_margin=float(p['face_roi_margin']),
             roi_face_px=float(p['face_roi_face_px']),
             size_tolerance=float(p['face_size_tolerance']),
@@ -149,7 +161,6 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
         silhouette=SilhouetteParams(
             reach_m=float(p['reach_m']),
             min_depth_m=float(p['min_depth_m']),
-            min_disparity=float(p['min_disparity']),
             downsample_levels=int(p['silhouette_downsample_levels']),
             close_px=int(p['silhouette_close_px']),
         ),
@@ -193,6 +204,8 @@ class AttentionNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        if int(params['opencv_threads']) > 0:
+            set_opencv_threads(int(params['opencv_threads']))
         self._processor = AttentionProcessor(attention_params(params))
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
             len(_STREAMS), int(params['sync_queue_size'])
@@ -257,6 +270,7 @@ class AttentionNode(Node):
                 image_to_array(disparity.image),  # type: ignore[arg-type]
                 image_to_array(confidence),
                 camera_from_messages(disparity, info),
+                float(disparity.min_disparity),
             )
         except (InputError, ImageConversionError) as exc:
             self._skipped += 1
