@@ -20,6 +20,7 @@ disparity:
     lr_max_diff: 1                 # px
     confidence_texture: 0.5        # RMS gradient, grey levels/px, at texture confidence 0.5
     confidence_disparity_std: 0.5  # local disparity std, px, at smoothness confidence 0.5
-    downsample: 1                  # 2: match at half size (about 4x faster; 640x480 -> 320x240)
+    max_match_width: 320           # wider images matched at 1/2 or 1/4 size (640x480 -> 320x240,
+                                   # about 4x faster); 0 = always full size
     queue_size: 10                 # incomplete stamps kept while pairing
     diagnostics_period_s: 1.0

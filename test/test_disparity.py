@@ -140,7 +140,9 @@ def test_confidence_is_informative(aloe_quarter, mode) -> None:  # type: ignore[
 def test_known_geometry_and_result_conventions() -> None:
     left, right, truth = textured_pair()
     processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12), default_params())
+    assert processor.downsample == 1
     result = processor.process(left, right)
+    assert result.delta_d == pytest.approx(1 / 16)
     assert result.disparity.dtype == np.float32 and result.confidence.dtype == np.float32
     assert result.focal_px == 300.0 and result.baseline_m == pytest.approx(0.12)
     # min_depth_m 1.0 m: f T / 1 m = 36 px, rounded up to 48 disparities.
@@ -182,7 +184,8 @@ def test_sgbm_and_color_inputs() -> None:
 def test_downsampled_matching_returns_full_size_disparity() -> None:
     left, right, truth = textured_pair(640, 480, background_d=24, foreground_d=60)
     processor = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
-                                   replace(default_params(), downsample=2))
+                                   replace(default_params(), max_match_width=320))
+    assert processor.downsample == 2
     assert processor.num_disparities == 48  # 72 px at 1 m, in half-size pixels: 36 -> 48
     result = processor.process(left, right)
     assert result.disparity.shape == (480, 640) and result.confidence.shape == (480, 640)
@@ -192,14 +195,27 @@ def test_downsampled_matching_returns_full_size_disparity() -> None:
     assert valid.mean() > 0.6
     assert np.median(np.abs(result.disparity - truth)[valid]) < 0.5
     assert np.all(result.confidence[~valid] == 0.0)
-    with pytest.raises(ValueError, match='divisible'):
-        DisparityProcessor(ideal_stereo(321, 240, 300.0, 0.12),
-                           replace(default_params(), downsample=2))
+    full = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
+                              replace(default_params(), max_match_width=0))
+    assert full.downsample == 1 and full.num_disparities == 80
+    assert np.median(np.abs(full.process(left, right).disparity - truth)[valid]) < 0.25
+
+
+def test_downsample_factor() -> None:
+    from mocap_ros.core.disparity import downsample_factor
+
+    assert downsample_factor(320, 240, 320) == 1
+    assert downsample_factor(640, 480, 320) == 2
+    assert downsample_factor(1280, 960, 320) == 4
+    assert downsample_factor(2560, 1920, 320) == 4  # at most 4
+    assert downsample_factor(642, 481, 320) == 1  # 2 does not divide 481
+    assert downsample_factor(1280, 960, 0) == 1
 
 
 def test_disparity_range_follows_min_depth_and_calibration() -> None:
     processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
-                                   replace(default_params(), min_depth_m=0.5))
+                                   replace(default_params(), min_depth_m=0.5,
+                                           max_match_width=0))
     assert processor.num_disparities == 80  # 72 px at 0.5 m
     assert processor.set_calibration(ideal_stereo(640, 480, 600.0, 0.12))
     assert processor.num_disparities == 160  # 144 px at 0.5 m needs 145 values
@@ -264,7 +280,7 @@ def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ig
     ({'lr_check': 'yes'}, 'lr_check'),
     ({'prefilter_cap': 0}, 'prefilter_cap'),
     ({'uniqueness_ratio': -1}, 'uniqueness_ratio'),
-    ({'downsample': 3}, 'downsample'),
+    ({'max_match_width': -1}, 'max_match_width'),
     ({'min_depth_m': -1.0}, 'min_depth_m'),
 ])
 def test_bad_params_raise_value_error(change, message) -> None:  # type: ignore[no-untyped-def]

@@ -81,10 +81,11 @@ class DisparityParams:
             term of the confidence is 0.5.
         confidence_disparity_std: local disparity standard deviation, px, at which the
             smoothness term of the confidence is 0.5.
-        downsample: match at 1/downsample of the image size (1 = full size), for speed on
-            large images; disparities come back in full-size pixels with delta_d =
-            downsample / 16. The pixel settings above (disparities, block, speckle range,
-            lr_max_diff) are then in matching-size pixels.
+        max_match_width: images wider than this are matched at 1/2 or 1/4 of their size
+            (the smallest factor that fits, e.g. 640x480 -> 320x240), for speed; 0 = always
+            full size. Disparities come back in full-size pixels with delta_d = factor / 16;
+            the pixel settings above (disparities, block, speckle range, lr_max_diff) are
+            then in matching-size pixels.
 
     """
 
@@ -104,7 +105,7 @@ class DisparityParams:
     lr_max_diff: int = 1
     confidence_texture: float = 0.5
     confidence_disparity_std: float = 0.5
-    downsample: int = 1
+    max_match_width: int = 320
 
     def validate(self) -> None:
         """Raise ValueError naming the first setting OpenCV would reject."""
@@ -132,8 +133,8 @@ class DisparityParams:
                      'speckle_range', 'lr_max_diff'):
             if getattr(self, name) < 0:
                 raise ValueError(f'{name} must not be negative')
-        if self.downsample not in (1, 2, 4):
-            raise ValueError(f'downsample {self.downsample} must be 1, 2 or 4')
+        if self.max_match_width < 0:
+            raise ValueError('max_match_width must not be negative (0 = no limit)')
         if self.min_depth_m < 0:
             raise ValueError('min_depth_m must not be negative (0 = use num_disparities)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
@@ -152,11 +153,11 @@ class DisparityResult:
     Attributes:
         rect_left: rectified left image, same channels and dtype as the input.
         disparity: float32 px (see module docstring); invalid pixels hold
-            ``min_disparity - downsample`` (``min_disparity - 1`` at full-size matching).
+            ``min_disparity - factor`` (``min_disparity - 1`` at full-size matching).
         confidence: float32 in [0, 1], exactly 0 where the disparity is invalid.
         min_disparity: smallest valid disparity value (in ``disparity``'s convention).
         max_disparity: largest valid disparity value.
-        delta_d: disparity resolution, px (1/16 x downsample).
+        delta_d: disparity resolution, px (1/16 x the downsampling factor).
         valid_window: (x, y, width, height) of the region the matcher can fill.
         focal_px: rectified focal length.
         baseline_m: stereo baseline.
@@ -227,11 +228,17 @@ def _check_pair(left: Image, right: Image, size: tuple[int, int]) -> None:
                              f'{size[0]}x{size[1]}')
 
 
-def _check_divisible(calibration: StereoCalibration, downsample: int) -> None:
-    width, height = calibration.size
-    if width % downsample or height % downsample:
-        raise ValueError(f'image size {width}x{height} is not divisible by downsample '
-                         f'{downsample}')
+def downsample_factor(width: int, height: int, max_match_width: int) -> int:
+    """Smallest factor in (1, 2, 4) bringing ``width`` within ``max_match_width`` (0 = 1).
+
+    The factor must divide the image size; a size it does not divide is matched at the
+    largest factor that does.
+    """
+    factor = 1
+    while (max_match_width and width // factor > max_match_width and factor < 4
+           and width % (2 * factor) == 0 and height % (2 * factor) == 0):
+        factor *= 2
+    return factor
 
 
 class DisparityProcessor:
@@ -252,9 +259,9 @@ class DisparityProcessor:
         """
         params.validate()
         self.params = params
-        _check_divisible(calibration, params.downsample)
         self._rectifier = StereoRectifier(calibration)
         self._matching = self._matching_params(calibration)
+        self._downsample = self._factor(calibration)
         self._left_matcher = _make_matcher(self._matching)
         self._right_matcher = _make_matcher(self._matching)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix='disparity')
@@ -277,15 +284,18 @@ class DisparityProcessor:
         """
         if calibration == self._rectifier.calibration:
             return False
-        _check_divisible(calibration, self.params.downsample)
         rectifier = StereoRectifier(calibration)
         matching = self._matching_params(calibration)
-        if matching != self._matching:
+        if matching != self._matching or self._downsample != self._factor(calibration):
             self._left_matcher = _make_matcher(matching)
             self._right_matcher = _make_matcher(matching)
             self._matching = matching
         self._rectifier = rectifier
+        self._downsample = self._factor(calibration)
         return True
+
+    def _factor(self, calibration: StereoCalibration) -> int:
+        return downsample_factor(*calibration.size, self.params.max_match_width)
 
     def _matching_params(self, calibration: StereoCalibration) -> DisparityParams:
         """Return the parameters with the disparity range that ``min_depth_m`` asks for."""
@@ -294,9 +304,14 @@ class DisparityProcessor:
             return p
         # In matching-size pixels.
         farthest = (calibration.focal_px * calibration.baseline_m / p.min_depth_m
-                    + calibration.cx_offset_px) / p.downsample
+                    + calibration.cx_offset_px) / self._factor(calibration)
         needed = max(16, int(np.ceil((farthest - p.min_disparity + 1) / 16.0)) * 16)
         return replace(p, num_disparities=needed)
+
+    @property
+    def downsample(self) -> int:
+        """Factor by which images are shrunk for matching with the current calibration."""
+        return self._downsample
 
     @property
     def num_disparities(self) -> int:
@@ -310,7 +325,7 @@ class DisparityProcessor:
     def valid_window(self) -> tuple[int, int, int, int]:
         """(x, y, width, height) of the pixels the matcher can fill (as stereo_image_proc)."""
         p = self._matching
-        k = p.downsample
+        k = self._downsample
         width, height = self._rectifier.calibration.size
         width, height = width // k, height // k
         border = p.block_size // 2
@@ -344,8 +359,8 @@ class DisparityProcessor:
         gray_left = _gray(rect_left, rgb)
         gray_right = self._rectifier.rectify_right(_gray(right, rgb))
         p = self._matching
-        if p.downsample > 1:
-            shrunk = (size[0] // p.downsample, size[1] // p.downsample)
+        if self._downsample > 1:
+            shrunk = (size[0] // self._downsample, size[1] // self._downsample)
             gray_left = cv2.resize(gray_left, shrunk, interpolation=cv2.INTER_AREA)
             gray_right = cv2.resize(gray_right, shrunk, interpolation=cv2.INTER_AREA)
         if p.lr_check == 'mirrored':
@@ -405,7 +420,7 @@ class DisparityProcessor:
         cv2.multiply(confidence, self._smoothness(matched, valid_u8), dst=confidence)
         # Zero confidence wherever the disparity is invalid, in the same pass.
         cv2.multiply(confidence, valid_u8, dst=confidence, dtype=cv2.CV_32F)
-        k = p.downsample
+        k = self._downsample
         if k > 1:
             # Nearest neighbour keeps invalid markers from blending into valid disparities.
             full = self._rectifier.calibration.size

@@ -7,8 +7,8 @@ and the left image's frame id:
 
 * ``/stereo/disparity`` (stereo_msgs/DisparityImage, 32FC1): ``f`` and ``t`` (baseline, m)
   from the right projection matrix, ``min_disparity``/``max_disparity`` of the search,
-  ``delta_d`` = 1/16 px (x ``downsample``), ``valid_window``; invalid pixels hold a value below
-  ``min_disparity`` (``min_disparity - 1`` when matching at full size).
+  ``delta_d`` = 1/16 px (x the matching downsampling), ``valid_window``; invalid pixels hold a
+  value below ``min_disparity`` (``min_disparity - 1`` when matching at full size).
 * ``/stereo/left/image_rect`` (same encoding as the input).
 * ``/stereo/confidence`` (mono8): per-pixel confidence x 255, 0 where the disparity is invalid
   (see :mod:`mocap_ros.core.disparity` for what it measures).
@@ -80,8 +80,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               '0.5', 0.01, 100.0, read_only=True),
     ParamSpec('confidence_disparity_std', 'local disparity std (px) giving smoothness '
               'confidence 0.5', 0.01, 100.0, read_only=True),
-    ParamSpec('downsample', 'match at 1/downsample of the size (1, 2 or 4), for speed', 1, 4,
-              read_only=True),
+    ParamSpec('max_match_width', 'wider images are matched at 1/2 or 1/4 size, for speed '
+              '(0 = always full size)', 0, 8192, read_only=True),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
 )
@@ -158,7 +158,7 @@ class DisparityNode(Node):
             self.get_logger().info(
                 f'calibration {stereo.size[0]}x{stereo.size[1]}, f {stereo.focal_px:.1f} px, '
                 f'baseline {stereo.baseline_m:.4f} m: {self._processor.num_disparities} '
-                'disparities')
+                f'disparities, matched at 1/{self._processor.downsample} size')
         except ValueError as exc:
             self._skip(f'bad camera_info: {exc}')
             return None
