@@ -198,3 +198,42 @@ def test_stream_validity_limit_is_respected() -> None:
     )
     assert loose.silhouette is not None
     assert np.count_nonzero((loose.silhouette.mask > 0) & invalid) > 10000
+
+
+def test_rendered_person_from_the_synthetic_renderer() -> None:
+    """The team's renderer (body model, real face texture, shaded sleeves and hands) with its
+    true disparity plus noise: head and hand centres within the paper's 5 cm, mostly far
+    better."""
+    from mocap_ros.core.synth.renderer import StereoIntrinsics, StereoRenderer
+    from mocap_ros.core.synth.scene import Scene, ScenePlacement
+    from mocap_ros.core.triangulation import StereoCamera
+
+    intrinsics = StereoIntrinsics.default(320, 240)
+    person = Scene(ScenePlacement(distance=2.0))
+    renderer = StereoRenderer(intrinsics, person.dimensions, person.camera_from_body, seed=1)
+    camera = StereoCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+                          intrinsics.baseline)
+    processor = AttentionProcessor(AttentionParams())
+    rng = np.random.default_rng(0)
+    errors: dict[str, list[float]] = {'head': [], 'left': [], 'right': []}
+    for k in range(12):
+        t = k / 30.0
+        left = np.array([-0.6 - 0.5 * np.sin(2 * t), 0.3, 0.0, 1.0 + 0.3 * np.sin(3 * t)])
+        right = np.array([-0.7 - 0.4 * np.cos(2 * t), 0.35, 0.0, 1.2])
+        frame = renderer.render(left, right, time_s=t)
+        truth = person.truth(left, right)
+        disparity = intrinsics.disparity(frame.left_depth)
+        disparity += rng.normal(0.0, 0.2, disparity.shape).astype(np.float32)
+        disparity[~np.isfinite(frame.left_depth)] = -1.0
+        confidence = np.full(disparity.shape, 0.9, np.float32)
+        result = processor.process(frame.left, disparity, confidence, camera)
+        for name, point, true in (('head', result.head, truth.head),
+                                  ('left', result.left_hand, truth.left_hand),
+                                  ('right', result.right_hand, truth.right_hand)):
+            assert point is not None, (k, name)
+            errors[name].append(float(np.linalg.norm(point.as_array() - true)))
+    print('\nrendered person, 3D error median/max (m): ' + ', '.join(
+        f'{name} {np.median(v):.3f}/{max(v):.3f}' for name, v in errors.items()))
+    for name, values in errors.items():
+        assert max(values) < 0.04, name
+        assert np.median(values) < 0.02, name
