@@ -194,3 +194,15 @@ def test_benchmark_prints_figures_and_writes_nothing(
     out = capsys.readouterr().out
     assert 'median' in out and 'p95' in out and 'fps' in out
     assert list(tmp_path.iterdir()) == []
+
+
+def test_scene_set_up_is_recorded_in_the_bag_metadata(bag: Path) -> None:
+    import yaml
+
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    custom = info['custom_data']
+    assert custom['mocap_synth.posture'] == 'seated'
+    assert float(custom['mocap_synth.camera_height_m']) == 1.0
+    assert float(custom['mocap_synth.person_height_m']) == pytest.approx(1.87)
+    assert custom['mocap_synth.motion'] == 'reach' and custom['mocap_synth.seed'] == '7'
+    assert custom['mocap_synth.command'].startswith('mocap_synth --gesture reach')

@@ -94,6 +94,31 @@ class BagWriter:
             )
         self.infos = self._camera_infos()
 
+    def describe_scene(
+        self, placement: ScenePlacement, args: argparse.Namespace, argv: Sequence[str] | None
+    ) -> None:
+        """Record the scene set-up in the bag's ``metadata.yaml`` (``custom_data``).
+
+        A graph replaying the bag needs the camera placement and posture (model scaling), and
+        whoever regenerates the bag needs the command.
+        """
+        command = ' '.join(['mocap_synth', *(sys.argv[1:] if argv is None else argv)])
+        values = {
+            'mocap_synth.command': command,
+            'mocap_synth.motion': str(args.bvh)
+            if args.bvh is not None
+            else (args.gesture or 'slow_wave'),
+            'mocap_synth.seed': str(args.seed),
+            'mocap_synth.person_height_m': repr(placement.person_height),
+            'mocap_synth.posture': placement.posture,
+            'mocap_synth.seat_height_m': repr(placement.seat_height),
+            'mocap_synth.camera_height_m': repr(placement.camera_height),
+            'mocap_synth.camera_pitch_rad': repr(placement.camera_pitch),
+            'mocap_synth.distance_m': repr(placement.distance),
+        }
+        for key, value in values.items():
+            self.writer.set_custom_data(key, value)
+
     def _header(self, stamp_ns: int, frame_id: str) -> Any:
         time_type = self.types['builtin_interfaces/msg/Time']
         stamp = time_type(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
@@ -205,9 +230,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the clip's real frame rate (default: its Frame Time)",
     )
-    parser.add_argument('--keep-collisions', action='store_true',
-                        help='with --bvh: keep retargeted frames where the model intersects '
-                        'itself (default: raise the arm sideways until it is free)')
+    parser.add_argument(
+        '--keep-collisions',
+        action='store_true',
+        help='with --bvh: keep retargeted frames where the model intersects '
+        'itself (default: raise the arm sideways until it is free)',
+    )
     length = parser.add_mutually_exclusive_group()
     length.add_argument('--frames', type=int, help='number of frames')
     length.add_argument(
@@ -230,8 +258,18 @@ def build_parser() -> argparse.ArgumentParser:
         help='camera-to-hips distance in metres (default 2.0)',
     )
     parser.add_argument('--posture', choices=('seated', 'standing'), default='seated')
-    parser.add_argument('--camera-pitch', type=float, default=0.0,
-                        help='downward tilt of the camera in radians (default 0)')
+    parser.add_argument(
+        '--camera-height',
+        type=float,
+        default=1.0,
+        help='camera above the floor in metres (default 1.0)',
+    )
+    parser.add_argument(
+        '--camera-pitch',
+        type=float,
+        default=0.0,
+        help='downward tilt of the camera in radians (default 0)',
+    )
     parser.add_argument(
         '--start-time',
         type=float,
@@ -244,18 +282,28 @@ def build_parser() -> argparse.ArgumentParser:
         default='zstd',
         help='MCAP chunk compression (default zstd)',
     )
-    parser.add_argument('--compact', action='store_true',
-                        help='no sensor noise or lighting drift: about 10x smaller bags '
-                        '(for committed regression bags)')
-    parser.add_argument('--noise', type=float, default=None,
-                        help='sensor noise sigma in grey levels (default 2.0; 0 with --compact)')
+    parser.add_argument(
+        '--compact',
+        action='store_true',
+        help='no sensor noise or lighting drift: about 10x smaller bags '
+        '(for committed regression bags)',
+    )
+    parser.add_argument(
+        '--noise',
+        type=float,
+        default=None,
+        help='sensor noise sigma in grey levels (default 2.0; 0 with --compact)',
+    )
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     parser.add_argument(
         '-o', '--output', type=Path, help='bag directory to create (must not exist)'
     )
-    parser.add_argument('--benchmark', action='store_true',
-                        help='render the frames without writing a bag and print the render '
-                        'time per stereo frame (median, p95) and the fps it allows')
+    parser.add_argument(
+        '--benchmark',
+        action='store_true',
+        help='render the frames without writing a bag and print the render '
+        'time per stereo frame (median, p95) and the fps it allows',
+    )
     return parser
 
 
@@ -352,6 +400,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             person_height=args.person_height,
             distance=args.distance,
             posture=args.posture,
+            camera_height=args.camera_height,
             camera_pitch=args.camera_pitch,
         )
         if not math.isfinite(args.start_time) or args.start_time < 0:
@@ -375,6 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _benchmark(source, frames, args)
             return 0
         writer = BagWriter(args.output, source.intrinsics, args.compression == 'zstd')
+        writer.describe_scene(placement, args, argv)
         progress = _Progress(frames, args.quiet)
         for k in range(frames):
             left, right, stamp = source.next_frame()

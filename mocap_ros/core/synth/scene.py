@@ -43,8 +43,9 @@ class ScenePlacement:
         distance: horizontal distance from the left camera to the hips, metres.
         posture: ``'seated'`` or ``'standing'``.
         seat_height: seat above the floor for a seated person, metres.
-        camera_height: left camera above the floor; None puts it at chest height
-            (hips + 0.45 m, scaled), which frames the arms raised and lowered.
+        camera_height: left camera above the floor, metres; None puts it 0.45 m (scaled)
+            above the hips. The default 1.0 m is that for the seated 1.70 m model: the view
+            then spans from the hands hanging down to the hands raised over the head.
         camera_pitch: downward tilt of the camera, radians.
         lateral_offset: the person's hips along the camera's x axis, metres. The default
             0.2 m centres the person in the part of the left image where block matching gives
@@ -59,7 +60,7 @@ class ScenePlacement:
     distance: float = 2.0
     posture: Posture = 'seated'
     seat_height: float = 0.45
-    camera_height: float | None = None
+    camera_height: float | None = 1.0
     camera_pitch: float = 0.0
     lateral_offset: float = 0.2
     yaw: float = 0.0
