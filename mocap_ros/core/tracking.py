@@ -19,6 +19,10 @@ Here a region is a blob of an evidence mask (skin inside the silhouette), tracke
 
 The pyramid depth follows the region size (:func:`choose_levels`), so a region keeps a few
 coarse pixels across at any resolution.
+
+The head between cascade detections is followed the paper's way, as a template
+(:func:`match_template`): normalised cross-correlation over the search window at a pyramid
+level where the face is about 16 pixels wide, then refined at full resolution.
 """
 
 from __future__ import annotations
