@@ -137,6 +137,8 @@ def test_bvh_clip_is_rendered(shared_mocap_dir: Path, tmp_path: Path) -> None:
     assert synth.main(['--bvh', str(clip), '--bvh-fps', '60', '--frames', '3', '--quiet', '-o',
                        str(out)]) == 0
     assert len(_read_all(out)['/ground_truth/right_hand']) == 3
+    metadata = (out / 'metadata.yaml').read_text()
+    assert 'mocap.cs.cmu.edu' in metadata and 'cmu_141_16_wave_hello.bvh' in metadata
 
 
 @pytest.mark.parametrize(

@@ -48,6 +48,11 @@ POINT_TOPICS = {
     'left_elbow': '/ground_truth/left_elbow',
     'right_elbow': '/ground_truth/right_elbow',
 }
+#: Required wherever data derived from the CMU database is shipped (../shared/data/README.md).
+CMU_ATTRIBUTION = (
+    'The data used in this project was obtained from mocap.cs.cmu.edu. '
+    'The database was created with funding from NSF EIA-0196217.'
+)
 JOINT_TOPIC = '/ground_truth/joint_states'
 SCALE_TOPIC = '/ground_truth/model_scale'
 
@@ -116,6 +121,8 @@ class BagWriter:
             'mocap_synth.camera_pitch_rad': repr(placement.camera_pitch),
             'mocap_synth.distance_m': repr(placement.distance),
         }
+        if args.bvh is not None and 'cmu' in args.bvh.name.lower():
+            values['mocap_synth.attribution'] = CMU_ATTRIBUTION
         for key, value in values.items():
             self.writer.set_custom_data(key, value)
 
