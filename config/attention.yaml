@@ -25,7 +25,8 @@ attention:
     min_disparity: 0.5              # smaller (or non-finite) disparities are invalid, px
     min_confidence: 0.3             # less confident pixels give no disparity (0..1)
     face_depth_core: 0.6            # central fraction of the face box giving its disparity
-    silhouette_downsample_levels: 1 # connected components at 1/2^N resolution
+    silhouette_downsample_levels: 2 # connected components at 1/2^N resolution, N at most this
+    silhouette_coarse_face_px: 12.0 # ...and the face at least this wide there
     silhouette_close_px: 3          # closing kernel at that resolution (<= 1: none)
     # Skin colour model (CrCb Gaussian learned from the face)
     skin_learning_rate: 0.1

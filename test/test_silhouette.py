@@ -83,7 +83,7 @@ def test_component_search_resolution_does_not_change_the_answer(levels: int) -> 
     scene = make_scene()
     silhouette = extract_silhouette(
         scene.disparity, band_for(scene), scene.face_box,
-        SilhouetteParams(downsample_levels=levels),
+        SilhouetteParams(downsample_levels=levels, coarse_face_px=4.0),
     )
     assert silhouette is not None
     assert iou(silhouette.mask > 0, scene.silhouette & np.isfinite(scene.disparity)) > 0.95

@@ -3,7 +3,9 @@
 Only disparities within the band that ``reach_m`` (a stretched arm) in front of and behind the
 face correspond to can belong to the person; the silhouette is the connected component of that
 band mask that holds the face. Connected components run on a mask downsampled by
-``2 ** downsample_levels`` and closed morphologically, which both speeds them up and bridges
+``2 ** levels`` (as deep as keeps the face ``coarse_face_px`` wide, at most
+``downsample_levels``, so the cost does not grow with the resolution) and closed
+morphologically, which both speeds them up and bridges
 the small holes that invalid disparities leave inside the body.
 """
 
@@ -27,14 +29,17 @@ class SilhouetteParams:
     Attributes:
         reach_m: depth either side of the face that the person can occupy (arm reach).
         min_depth_m: the band's near limit never comes closer to the camera than this.
-        downsample_levels: the component search runs at ``1 / 2 ** levels`` resolution.
+        downsample_levels: the component search runs at ``1 / 2 ** levels`` resolution, with
+            ``levels`` at most this...
+        coarse_face_px: ...and the face at least this wide there.
         close_px: side of the closing kernel at that resolution (0 or 1: no closing).
 
     """
 
     reach_m: float = 1.0
     min_depth_m: float = 0.3
-    downsample_levels: int = 1
+    downsample_levels: int = 2
+    coarse_face_px: float = 12.0
     close_px: int = 3
 
 
@@ -86,7 +91,9 @@ def extract_silhouette(
     """
     full = band_mask(disparity, band)
     height, width = full.shape
-    levels = max(0, params.downsample_levels)
+    levels = 0
+    if params.downsample_levels > 0 and face.w > params.coarse_face_px:
+        levels = int(min(params.downsample_levels, np.log2(face.w / params.coarse_face_px)))
     scale = 2**levels
     small = full
     for _ in range(levels):

@@ -93,8 +93,10 @@ PARAMS: tuple[ParamSpec, ...] = (
           0.0, 1.0),
     _spec('face_depth_core', 'central fraction of the face box whose disparity is the '
           "face's", 0.1, 1.0),
-    _spec('silhouette_downsample_levels', 'silhouette components found at 1/2^N resolution',
-          0, 3),
+    _spec('silhouette_downsample_levels', 'silhouette components found at 1/2^N resolution, '
+          'N at most this', 0, 3),
+    _spec('silhouette_coarse_face_px', 'and N small enough that the face stays this wide',
+          2.0, 100.0),
     _spec('silhouette_close_px', 'closing kernel side at that resolution (<= 1: none)', 0, 15),
     _spec('skin_learning_rate', 'weight of each detected face in the skin model', 0.0, 1.0),
     _spec('skin_max_sigma', 'Mahalanobis distance in CrCb up to which a pixel is skin',
@@ -162,6 +164,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
             reach_m=float(p['reach_m']),
             min_depth_m=float(p['min_depth_m']),
             downsample_levels=int(p['silhouette_downsample_levels']),
+            coarse_face_px=float(p['silhouette_coarse_face_px']),
             close_px=int(p['silhouette_close_px']),
         ),
         hands=HandParams(
