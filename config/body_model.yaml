@@ -16,6 +16,9 @@ forearm_radius_m: 0.035
 # The upper-arm mesh starts this far from the shoulder joint, so that the arm and the torso
 # it hangs from are not reported as colliding at the joint itself.
 upper_arm_mesh_start_m: 0.07
+# The forearm mesh stops this far short of the hand centre (about the wrist): a hand resting
+# on the belly or touching the face is a natural pose, not a collision of the forearm.
+forearm_mesh_end_m: 0.06
 # Boxes in `body`: [x_min, x_max, y_min, y_max, z_min, z_max]
 hips_box_m: [-0.10, 0.10, -0.13, 0.13, -0.10, 0.08]
 torso_box_m: [-0.10, 0.09, -0.125, 0.125, 0.08, 0.55]

@@ -4,6 +4,11 @@ pose_generator:
   ros__parameters:
     alternatives: 20               # N of paper equation (1)
     prefer_lower_elbow: true
+    # The paper jumps to the nearest valid alternative however far round the elbow circle it
+    # is; a robot that imitates must not see its elbow swing 100 degrees in one frame. Faster
+    # swings (over the time between stamps) are only taken to re-acquire an arm held this long.
+    max_elbow_swing_rate_rad_s: 15.0
+    reacquire_after_s: 0.25
     camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
     root_smoothing: 0.5            # exponential smoothing of the head for the root pose
     root_reset_distance_m: 0.5     # head jump that restarts the smoothing

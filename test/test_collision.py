@@ -60,7 +60,9 @@ def limb_cylinders(
         direction = (pose.elbow - pose.shoulder) / dims.upper_arm_length
         start = pose.shoulder + dims.upper_arm_mesh_start * direction
         out[f'{prefix}_upper_arm'] = (start, pose.elbow, dims.upper_arm_radius)
-        out[f'{prefix}_forearm'] = (pose.elbow, pose.hand, dims.forearm_radius)
+        forearm = (pose.hand - pose.elbow) / dims.forearm_length
+        end = pose.hand - dims.forearm_mesh_end * forearm  # the hand itself may touch the body
+        out[f'{prefix}_forearm'] = (pose.elbow, end, dims.forearm_radius)
     return out
 
 
@@ -135,7 +137,8 @@ def test_meshes_are_closed_outward_and_small() -> None:
     assert _signed_volume(meshes['torso']) == pytest.approx(float(np.prod(box.size)))
     forearm = meshes['l_forearm']
     hexagon_area = 2 * math.sqrt(3) * DIMS.forearm_radius**2  # apothem = radius
-    assert _signed_volume(forearm) == pytest.approx(hexagon_area * DIMS.forearm_length)
+    forearm_mesh_length = DIMS.forearm_length - DIMS.forearm_mesh_end
+    assert _signed_volume(forearm) == pytest.approx(hexagon_area * forearm_mesh_length)
     upper = meshes['l_upper_arm'].vertices
     assert upper[:, 2].min() == pytest.approx(DIMS.upper_arm_mesh_start)
     assert upper[:, 2].max() == pytest.approx(DIMS.upper_arm_length)

@@ -371,3 +371,26 @@ def test_max_elbow_swing_limits_the_alternatives_tried() -> None:
     only_direct = UpperBodySolver(MODEL, max_elbow_swing=0.01)  # below pi/100: no alternatives
     result = only_direct.solve(np.array([0.35, 0.3, 0.3]), None).left
     assert result.status in ('direct', 'held')
+
+
+def test_swing_rate_bounds_alternatives_and_a_held_arm_reacquires() -> None:
+    _, hands = valid_pose_targets(200, seed=15)
+    full = UpperBodySolver(MODEL, prefer_lower_elbow=False)
+    for left, right in hands:
+        full.reset()
+        result = full.solve(left, right)
+        index = result.left.alternative_index
+        if result.left.status == 'alternative' and index is not None and index >= 2:
+            break
+    else:
+        pytest.fail('no target needing a wide alternative among 200')
+    swing = float(np.abs(alternative_angles(20)[index]))
+    dt = 1.0 / 30.0
+    bounded = UpperBodySolver(
+        MODEL, prefer_lower_elbow=False, max_elbow_swing_rate=0.5 * swing / dt,
+        reacquire_after_s=2.5 * dt,
+    )
+    statuses = [bounded.solve(left, right, dt).left.status for _ in range(5)]
+    # Too wide a swing for one frame: held until 2.5 frames of hold have passed, then taken.
+    assert statuses == ['held', 'held', 'held', 'alternative', 'direct']
+    np.testing.assert_allclose(bounded.solve(left, right, dt).left.pose.hand, left, atol=MM)

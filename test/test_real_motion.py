@@ -25,7 +25,9 @@ Elbow flips: a flip is the elbow swinging around the shoulder-hand axis while th
 moves. Per frame, the elbow's displacement relative to the shoulder must stay below
 ``FLIP_FLOOR_M + FLIP_GAIN * (hand displacement relative to the shoulder)``, and the shoulder
 rotation's geodesic change below ``FLIP_ROTATION_FLOOR_RAD + FLIP_ROTATION_GAIN * (hand
-displacement / reach)``.
+displacement / reach)``. A frame that follows a held frame is a re-acquisition (the arm
+stood still while its target moved on; the pose generator's ``reacquire_after_s``): its
+jump is counted apart, as ``reacquisitions``, and is not a flip of a tracking arm.
 
 Run ``.venv/bin/python test/test_real_motion.py`` to print the figures.
 """
@@ -86,6 +88,7 @@ class ClipReport:
     limit_violations: int
     collisions: int
     flip_frames: dict[str, list[int]]
+    reacquisition_frames: dict[str, list[int]]
     max_elbow_step: dict[str, float]
     max_rotation_step: dict[str, float]
 
@@ -197,6 +200,8 @@ def run_clip(path: str) -> ClipReport:
         root_smoothing=params['root_smoothing'],
         root_reset_distance_m=params['root_reset_distance_m'],
         max_point_distance_m=params['max_point_distance_m'],
+        max_elbow_swing_rate_rad_s=params['max_elbow_swing_rate_rad_s'],
+        reacquire_after_s=params['reacquire_after_s'],
     )
     dims = pipeline.dimensions
     limits = reach_limits(dims.upper_arm_length, dims.forearm_length,
@@ -211,13 +216,15 @@ def run_clip(path: str) -> ClipReport:
         elbow_floor={s: np.full(frames, np.nan) for s in SIDES},
         shoulder_offset={s: np.zeros(frames) for s in SIDES},
         statuses={s: [] for s in SIDES}, limit_violations=0, collisions=0,
-        flip_frames={s: [] for s in SIDES}, max_elbow_step=dict.fromkeys(SIDES, 0.0),
+        flip_frames={s: [] for s in SIDES}, reacquisition_frames={s: [] for s in SIDES},
+        max_elbow_step=dict.fromkeys(SIDES, 0.0),
         max_rotation_step=dict.fromkeys(SIDES, 0.0),
     )
     previous: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     for f in range(frames):
+        stamp_ns = round(f * clip.frame_time * 1e9)
         result = pipeline.solve_camera_points(
-            f, head_c[f], hands_c['left'][f], hands_c['right'][f], 'camera'
+            stamp_ns, head_c[f], hands_c['left'][f], hands_c['right'][f], 'camera'
         )
         arms = {'left': result.solution.left, 'right': result.solution.right}
         for side in SIDES:
@@ -255,7 +262,9 @@ def run_clip(path: str) -> ClipReport:
                 if (elbow_step > FLIP_FLOOR_M + FLIP_GAIN * hand_step
                         or rotation_step > FLIP_ROTATION_FLOOR_RAD
                         + FLIP_ROTATION_GAIN * hand_step / dims.reach):
-                    report.flip_frames[side].append(f)
+                    after_hold = report.statuses[side][f - 1] == 'held'
+                    jumps = report.reacquisition_frames if after_hold else report.flip_frames
+                    jumps[side].append(f)
             previous[side] = (elbow_rel, hand_rel, upper)
         if collider.collides(arms['left'].pose.angles, arms['right'].pose.angles):
             report.collisions += 1
@@ -285,7 +294,9 @@ def summary(report: ClipReport) -> str:
             f'{np.degrees(report.max_rotation_step[side]):.2f} deg; statuses {statuses}'
         )
     lines.append(f'  limit violations {report.limit_violations}, self-collisions '
-                 f'{report.collisions}, flips {sum(len(v) for v in report.flip_frames.values())}')
+                 f'{report.collisions}, flips {sum(len(v) for v in report.flip_frames.values())}, '
+                 f're-acquisitions after a hold '
+                 f'{sum(len(v) for v in report.reacquisition_frames.values())}')
     return '\n'.join(lines)
 
 

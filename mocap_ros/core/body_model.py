@@ -144,6 +144,7 @@ class BodyDimensions:
     upper_arm_radius: float
     forearm_radius: float
     upper_arm_mesh_start: float
+    forearm_mesh_end: float
     hips_box: Box
     torso_box: Box
     head_box: Box
@@ -164,6 +165,7 @@ class BodyDimensions:
             upper_arm_radius=self.upper_arm_radius * ratio,
             forearm_radius=self.forearm_radius * ratio,
             upper_arm_mesh_start=self.upper_arm_mesh_start * ratio,
+            forearm_mesh_end=self.forearm_mesh_end * ratio,
             hips_box=Box(self.hips_box.bounds * ratio),
             torso_box=Box(self.torso_box.bounds * ratio),
             head_box=Box(self.head_box.bounds * ratio),
@@ -213,6 +215,7 @@ def arm_forward_kinematics(
 
     Returns:
         The arm pose with shoulder, elbow and hand in ``body``.
+
     """
     theta1, theta2, theta3, theta4 = (float(a) for a in angles)
     upper = R_BODY_SHOULDER @ shoulder_rotation(theta1, theta2, theta3)
@@ -238,7 +241,9 @@ def angles_to_joint_positions(left: FloatArray, right: FloatArray) -> list[float
     return out
 
 
-def joint_positions_to_angles(positions: list[float] | FloatArray) -> tuple[FloatArray, FloatArray]:
+def joint_positions_to_angles(
+    positions: list[float] | FloatArray,
+) -> tuple[FloatArray, FloatArray]:
     """Inverse of :func:`angles_to_joint_positions`: canonical angles of (left, right)."""
     values = np.asarray(positions, dtype=np.float64)
     if values.shape != (8,):
@@ -274,6 +279,7 @@ def body_model_from_dict(data: dict[str, object]) -> BodyModel:
 
     Raises:
         ValueError: a key is missing or a value is malformed (the message names it).
+
     """
     try:
         limits_data = data['joint_limits_rad']
@@ -295,6 +301,7 @@ def body_model_from_dict(data: dict[str, object]) -> BodyModel:
             upper_arm_radius=_positive(data, 'upper_arm_radius_m'),
             forearm_radius=_positive(data, 'forearm_radius_m'),
             upper_arm_mesh_start=_positive(data, 'upper_arm_mesh_start_m'),
+            forearm_mesh_end=_positive(data, 'forearm_mesh_end_m'),
             hips_box=Box(_vector(data, 'hips_box_m', 6)),
             torso_box=Box(_vector(data, 'torso_box_m', 6)),
             head_box=Box(_vector(data, 'head_box_m', 6)),
@@ -311,6 +318,7 @@ def load_body_model(path: Path | None = None) -> BodyModel:
 
     Raises:
         ValueError: the file is missing, not YAML, or malformed.
+
     """
     if path is None:
         from mocap_ros.config_paths import config_path

@@ -193,6 +193,7 @@ class CollisionChecker:
         self.upper_arm_start_fraction = (
             dimensions.upper_arm_mesh_start / dimensions.upper_arm_length
         )
+        self.forearm_end_fraction = 1.0 - dimensions.forearm_mesh_end / dimensions.forearm_length
         #: Vertex radii of the upper-arm and forearm prisms (they bound the meshes).
         self.link_radii = np.array(
             [
@@ -242,7 +243,7 @@ class CollisionChecker:
 
         Returns:
             ``(starts, directions)``, each ``(3, 2, K)``: link 0 the upper arm (from the mesh
-            start to the elbow), link 1 the forearm (elbow to hand).
+            start to the elbow), link 1 the forearm (elbow to its mesh end, short of the hand).
 
         """
         count = elbows.shape[1]
@@ -253,7 +254,7 @@ class CollisionChecker:
         starts[:, 0] = shoulder_c + self.upper_arm_start_fraction * upper
         starts[:, 1] = elbows
         directions[:, 0] = (1.0 - self.upper_arm_start_fraction) * upper
-        directions[:, 1] = hand.reshape(3, 1) - elbows
+        directions[:, 1] = self.forearm_end_fraction * (hand.reshape(3, 1) - elbows)
         return starts, directions
 
     def screen_body(
@@ -404,7 +405,8 @@ class CollisionChecker:
             length = self.dimensions.upper_arm_length - start
             return translation + start * axis, length * axis
         if name.endswith('forearm'):
-            return translation, self.dimensions.forearm_length * axis
+            length = self.dimensions.forearm_length - self.dimensions.forearm_mesh_end
+            return translation, length * axis
         return translation, np.zeros(3)  # boxes: unused
 
     def _pair_code(

@@ -125,7 +125,9 @@ def link_meshes(dimensions: BodyDimensions) -> dict[str, TriangleMesh]:
     upper = prism_mesh(
         dimensions.upper_arm_radius, dimensions.upper_arm_mesh_start, dimensions.upper_arm_length
     )
-    forearm = prism_mesh(dimensions.forearm_radius, 0.0, dimensions.forearm_length)
+    forearm = prism_mesh(
+        dimensions.forearm_radius, 0.0, dimensions.forearm_length - dimensions.forearm_mesh_end
+    )
     for prefix in ('l', 'r'):
         meshes[f'{prefix}_upper_arm'] = upper
         meshes[f'{prefix}_forearm'] = forearm

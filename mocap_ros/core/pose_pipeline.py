@@ -11,6 +11,7 @@ The node keeps no math of its own.
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Literal
@@ -208,6 +209,12 @@ def rotation_to_quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, flo
     return float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])
 
 
+#: Time step assumed for a first frame or a stamp that does not advance.
+NOMINAL_FRAME_S = 1.0 / 30.0
+#: Longest gap between frames that still widens the elbow-swing bound.
+MAX_FRAME_GAP_S = 0.5
+
+
 class PosePipeline:
     """Root estimation plus the upper-body solver, on camera-frame points.
 
@@ -221,6 +228,11 @@ class PosePipeline:
         max_point_distance_m: points farther from the camera are rejected as absurd.
         scale_change_threshold: relative scale change below which a new scale is ignored (so
             the published URDF and the solver always use the same dimensions).
+        max_elbow_swing_rate_rad_s: alternatives that swing the elbow round its circle faster
+            than this (over the time between the frames' stamps) are not taken and the arm
+            holds instead; inf = the paper's search of the whole circle.
+        reacquire_after_s: an arm held this long searches the whole circle again (inf =
+            never).
 
     """
 
@@ -234,11 +246,18 @@ class PosePipeline:
         root_reset_distance_m: float = 0.5,
         max_point_distance_m: float = 8.0,
         scale_change_threshold: float = 0.005,
+        max_elbow_swing_rate_rad_s: float = math.inf,
+        reacquire_after_s: float = math.inf,
     ) -> None:
         self._model = model
         self._solver = UpperBodySolver(
-            model, alternatives=alternatives, prefer_lower_elbow=prefer_lower_elbow
+            model,
+            alternatives=alternatives,
+            prefer_lower_elbow=prefer_lower_elbow,
+            max_elbow_swing_rate=max_elbow_swing_rate_rad_s,
+            reacquire_after_s=reacquire_after_s,
         )
+        self._last_stamp_ns: int | None = None
         self._root = RootEstimator(
             camera_pitch_rad=camera_pitch_rad,
             smoothing=root_smoothing,
@@ -322,7 +341,7 @@ class PosePipeline:
                 warnings.append(f'{side} hand: {reason}; arm held')
                 continue
             targets[side] = root.to_body(hand)
-        solution = self._solver.solve(targets['left'], targets['right'])
+        solution = self._solver.solve(targets['left'], targets['right'], self._frame_dt(frame))
         arms = {'left': solution.left, 'right': solution.right}
         return PipelineResult(
             stamp_ns=frame.stamp_ns,
@@ -333,6 +352,13 @@ class PosePipeline:
             elbows_camera={s: root.to_camera(arms[s].pose.elbow) for s in SIDES},
             warnings=tuple(warnings),
         )
+
+    def _frame_dt(self, frame: PointFrame) -> float:
+        """Seconds since the previous frame's stamp (nominal 1/30 s for the first frame)."""
+        last, self._last_stamp_ns = self._last_stamp_ns, frame.stamp_ns
+        if last is None or frame.stamp_ns <= last:
+            return NOMINAL_FRAME_S
+        return min((frame.stamp_ns - last) * 1e-9, MAX_FRAME_GAP_S)
 
     def solve_camera_points(
         self,

@@ -135,10 +135,15 @@ class UpperBodySolver:
         max_elbow_swing: only alternatives rotating the elbow by at most this (radians) are
             tried; beyond it the arm holds instead of swinging its elbow around in one frame.
             The default (pi) tries all of equation (1), as the paper does.
+        max_elbow_swing_rate: the same bound per second of the time between frames (the
+            paper assumes bounded human motion); the tighter of the two applies.
+        reacquire_after_s: once an arm has been held this long, it searches all of equation
+            (1) again (inf = never): a held arm re-acquires its target instead of staying
+            frozen while the nearest valid elbow lies beyond the swing bound.
 
     Raises:
-        ValueError: bad ``alternatives`` or ``max_elbow_swing``, or the rest pose is not valid
-            for ``model``.
+        ValueError: bad ``alternatives``, swing bounds or ``reacquire_after_s``, or the rest
+            pose is not valid for ``model``.
 
     """
 
@@ -148,16 +153,30 @@ class UpperBodySolver:
         alternatives: int = DEFAULT_ALTERNATIVES,
         prefer_lower_elbow: bool = True,
         max_elbow_swing: float = math.pi,
+        max_elbow_swing_rate: float = math.inf,
+        reacquire_after_s: float = math.inf,
     ) -> None:
         swing = float(max_elbow_swing)
         if not swing > 0.0:  # also rejects NaN
             raise ValueError(f'max_elbow_swing must be positive, got {max_elbow_swing!r}')
+        if not float(max_elbow_swing_rate) > 0.0:
+            raise ValueError(
+                f'max_elbow_swing_rate must be positive, got {max_elbow_swing_rate!r}'
+            )
+        if not float(reacquire_after_s) >= 0.0:
+            raise ValueError(f'reacquire_after_s must be >= 0, got {reacquire_after_s!r}')
+        self._max_swing = swing
+        self._swing_rate = float(max_elbow_swing_rate)
+        self._reacquire_after = float(reacquire_after_s)
+        self._held_time: dict[Side, float] = dict.fromkeys(SIDES, 0.0)
+        self._dt = 1.0 / 30.0
         self._model = model
         self._limits = model.limits
         self._prefer_lower = bool(prefer_lower_elbow)
-        # Equation (1) is ordered by |angle|, so dropping the wide ones keeps the indices.
-        every = alternative_angles(alternatives)
-        self._alternatives = every[np.abs(every) <= swing + 1e-12]
+        # Equation (1) is ordered by |angle|, so a swing bound keeps a prefix of it.
+        self._alternatives = alternative_angles(alternatives)
+        self._abs_alternatives = np.abs(self._alternatives)
+        self._within_swing = self._count_within(swing)
         phis = np.concatenate(([0.0], self._alternatives))
         self._cos = np.cos(phis)
         self._sin = np.sin(phis)
@@ -216,6 +235,7 @@ class UpperBodySolver:
         rest = rest_angles()
         self._states = {side: self._state_from_angles(side, rest) for side in SIDES}
         self._fcl_dirty = {side: True for side in SIDES}
+        self._held_time = dict.fromkeys(SIDES, 0.0)
 
     def _set_dimensions(self, dimensions: BodyDimensions) -> None:
         checker = CollisionChecker(dimensions)
@@ -254,22 +274,34 @@ class UpperBodySolver:
     # -- solving ---------------------------------------------------------------------------
 
     def solve(
-        self, left_hand: FloatArray | None, right_hand: FloatArray | None
+        self,
+        left_hand: FloatArray | None,
+        right_hand: FloatArray | None,
+        dt: float = 1.0 / 30.0,
     ) -> UpperBodyResult:
         """Solve both arms for hand-centre targets in ``body``.
 
         Args:
             left_hand: ``(3,)`` left hand target, or ``None`` (the arm holds its pose).
             right_hand: ``(3,)`` right hand target, or ``None``.
+            dt: seconds since the previous frame (bounds the elbow swing per frame with
+                ``max_elbow_swing_rate``; a non-finite or negative value counts as 0).
 
         Returns:
             Both arms' results; never raises for bad targets, never returns an invalid pose.
 
         """
+        dt = float(dt) if math.isfinite(dt) and dt > 0.0 else 0.0
+        self._dt = dt
+        self._within_swing = self._count_within(min(self._max_swing, self._swing_rate * dt))
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             left = self._solve_arm('left', left_hand)
             right = self._solve_arm('right', right_hand)
         return UpperBodyResult(left=left, right=right)
+
+    def _count_within(self, swing: float) -> int:
+        """How many alternatives of equation (1) swing the elbow by at most ``swing``."""
+        return int(np.count_nonzero(self._abs_alternatives <= swing + 1e-12))
 
     def _hold(self, side: Side, status: str, clamped: bool) -> ArmResult:
         return ArmResult(
@@ -318,13 +350,17 @@ class UpperBodySolver:
                         chosen, status = candidate, 'lowered'
                         break
         else:
-            for k in range(1, len(self._alternatives) + 1):
+            reacquire = self._held_time[side] >= self._reacquire_after
+            searched = len(self._alternatives) if reacquire else self._within_swing
+            for k in range(1, searched + 1):
                 candidate = search.candidate(k)
                 if candidate.valid:
                     chosen, status = candidate, 'alternative'
                     break
         if chosen is None:
+            self._held_time[side] += self._dt
             return self._hold(side, 'held', clamped)
+        self._held_time[side] = 0.0
         pose = _frozen_pose(
             ArmPose(
                 angles=chosen.angles,
@@ -432,7 +468,7 @@ class _CandidateSearch:
         # body z = shoulder z - (elbow in w).z: lower elbow <=> larger w z.
         base = b * self._u[2] + r * e0z
         gains = []
-        for k in range(1, min(2, len(solver._alternatives)) + 1):
+        for k in range(1, min(2, solver._within_swing) + 1):
             c, s = solver._cos_list[k], solver._sin_list[k]
             gain = b * self._u[2] + r * (c * e0z + s * x0z) - base
             if gain > 1e-12:
@@ -480,9 +516,10 @@ class _CandidateSearch:
         ax, ay, az = elbow[0] - sx, elbow[1] - sy, elbow[2] - sz
         g = 1.0 - f
         hx, hy, hz = self._hand
+        e = solver._checker.forearm_end_fraction
         segments = (
             ((sx + f * ax, sy + f * ay, sz + f * az), (g * ax, g * ay, g * az)),
-            (elbow, (hx - elbow[0], hy - elbow[1], hz - elbow[2])),
+            (elbow, (e * (hx - elbow[0]), e * (hy - elbow[1]), e * (hz - elbow[2]))),
         )
         checker = solver._checker
         unknown_body: list[tuple[int, int]] = []

@@ -42,6 +42,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               '(paper equation 1)', 2, 200, read_only=True),
     ParamSpec('prefer_lower_elbow', 'in a valid pose, move to a nearest alternative with a '
               'lower elbow', read_only=True),
+    ParamSpec('max_elbow_swing_rate_rad_s', 'fastest swing of the elbow round its circle '
+              'taken to avoid an invalid pose (1000 = the paper\'s full search)', 0.1, 1000.0,
+              read_only=True),
+    ParamSpec('reacquire_after_s', 'an arm held this long searches the whole elbow circle '
+              'again', 0.0, 60.0, read_only=True),
     ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
               -1.2, 1.2, read_only=True),
     ParamSpec('root_smoothing', 'weight of the previous head position in the root pose '
@@ -90,6 +95,8 @@ class PoseGeneratorNode(Node):
             root_reset_distance_m=float(params['root_reset_distance_m']),
             max_point_distance_m=float(params['max_point_distance_m']),
             scale_change_threshold=float(params['scale_change_threshold']),
+            max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
+            reacquire_after_s=float(params['reacquire_after_s']),
         )
         self._pipeline.set_scale(float(params['initial_scale']))
         timeout = float(params['pairing_timeout_s'])
