@@ -7,7 +7,12 @@ each hand's constant-velocity prediction is matched to the coarse candidate blob
 search window (:mod:`mocap_ros.core.tracking`), jointly for both hands at minimum total
 distance. When the hands touch or cross they form one blob; both hands may then share it, each
 held at its prediction clamped into the blob with its velocity kept, so each continues on its
-own path and takes the right blob again when they part.
+own path and takes the right blob again when they part. (Hands that meet and go back the way
+they came are therefore swapped: the constant-velocity model cannot tell that from crossing.)
+
+"Apart from the face" excludes a box around it that also covers skin-coloured hair above and
+the neck below (:func:`head_exclusion_box`); a hand inside that box is not seen until it
+leaves it.
 """
 
 from __future__ import annotations
