@@ -114,21 +114,28 @@ def rasterize(
         empty = np.zeros(0, dtype=np.int64)
         return Fragments(empty, np.zeros(0), np.zeros((0, attributes.shape[1])), empty)
 
+    # Barycentric weights are affine in the pixel position: w_k = a_k u + b_k v + c_k, with
+    # coefficients per triangle (the sign of the area absorbs the winding).
+    inv_area = 1.0 / np.where(area != 0.0, area, 1.0)
+    coefficients = np.empty((tris.shape[0], 6))
+    for k, (i, j) in enumerate(((1, 2), (2, 0))):  # w0 from edge 1->2, w1 from edge 2->0
+        dx, dy = x[:, j] - x[:, i], y[:, j] - y[:, i]
+        coefficients[:, 3 * k] = -dy * inv_area
+        coefficients[:, 3 * k + 1] = dx * inv_area
+        coefficients[:, 3 * k + 2] = (dy * x[:, i] - dx * y[:, i]) * inv_area
+
     # Enumerate every triangle's bounding box as candidate pixel centres.
     owner = np.repeat(np.arange(tris.shape[0]), counts)
     starts = np.cumsum(counts) - counts
     local = np.arange(total) - starts[owner]
     bw = box_w[owner]
-    px = x_min[owner] + local % bw
-    py = y_min[owner] + local // bw
+    row_in_box = local // bw
+    px = x_min[owner] + (local - row_in_box * bw)
+    py = y_min[owner] + row_in_box
 
-    xs, ys = x[owner], y[owner]
-    inv_area = 1.0 / area[owner]
-    # Barycentric weights from edge functions; the sign of the area absorbs the winding.
-    w0 = (xs[:, 2] - xs[:, 1]) * (py - ys[:, 1]) - (ys[:, 2] - ys[:, 1]) * (px - xs[:, 1])
-    w1 = (xs[:, 0] - xs[:, 2]) * (py - ys[:, 2]) - (ys[:, 0] - ys[:, 2]) * (px - xs[:, 2])
-    w0 *= inv_area
-    w1 *= inv_area
+    c = coefficients[owner]
+    w0 = c[:, 0] * px + c[:, 1] * py + c[:, 2]
+    w1 = c[:, 3] * px + c[:, 4] * py + c[:, 5]
     w2 = 1.0 - w0 - w1
     eps = -1e-9
     inside = (w0 >= eps) & (w1 >= eps) & (w2 >= eps)
