@@ -22,11 +22,6 @@ DEPTH_METHODS: tuple[DepthMethod, ...] = ('most_confident', 'robust')
 Array = npt.NDArray[np.generic]
 
 
-def confidence_threshold(confidence: Array, min_confidence: float) -> float:
-    """Return ``min_confidence`` (0..1) in the confidence image's units (uint8 is 0..255)."""
-    return min_confidence * 255.0 if confidence.dtype == np.uint8 else min_confidence
-
-
 def region_samples(
     disparity: Array,
     confidence: Array,
