@@ -444,8 +444,13 @@ def test_graph_record_keeps_the_last_frames_when_stopped(graph_factory, tmp_path
 
     out = tmp_path / 'run'
     graph = graph_factory('--record', str(out))
-    # A few seconds of frames: DDS takes a moment to match the recorder with a new publisher.
-    graph.wait_for(r'\[graph\] joint_states \d+\.\d fps', count=3)
+    # DDS takes a moment (sometimes seconds) to match the recorder with a new publisher.
+    match = graph.wait_for(r'\[recorder\] .*recording /stereo/left/camera_info')
+    start = graph.lines.index(match.string)
+    deadline = time.monotonic() + 30.0
+    while sum('[graph] joint_states' in line for line in graph.lines[start:]) < 2:
+        assert time.monotonic() < deadline, graph.text
+        time.sleep(0.1)
     graph.proc.send_signal(sig)
     assert graph.wait() == 0, graph.text
     stamps, total = _stamps_by_topic(out)

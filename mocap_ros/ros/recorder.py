@@ -208,6 +208,11 @@ class BagRecorder:
             self._writer.write(self._connections[topic], stamp_ns, data)
             self.counts[topic] += 1
             self.last_receive = time.monotonic()
+            first = self.counts[topic] == 1
+        if first:
+            # Tells the user (and tests) from when on a topic is in the bag: DDS matches a
+            # new publisher only after discovery, so a source's first frames can precede this.
+            self._node.get_logger().info(f'recording {topic}')
 
     def close(self) -> None:
         """Close the bag (idempotent); later messages are ignored."""
