@@ -6,6 +6,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -13,7 +14,8 @@ from rclpy.node import Node
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node with ``factory`` and spin it until Ctrl-C or an external shutdown.
 
-    A node that cannot start (bad configuration) prints one line and returns 1.
+    A node that cannot start (bad configuration, or a parameter given on the command line that
+    is out of range or of the wrong type) prints one line and returns 1.
     """
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
@@ -22,8 +24,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:
-        print(f'error: {exc}', file=sys.stderr)
+    except (ValueError, ParameterException) as exc:
+        message = ' '.join(str(exc).split())
+        print(f'error: {message}', file=sys.stderr)
         return 1
     finally:
         if node is not None:
