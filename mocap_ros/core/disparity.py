@@ -266,6 +266,7 @@ class DisparityProcessor:
         self._right_matcher = _make_matcher(self._matching)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix='disparity')
         self._grid: tuple[FloatImage, FloatImage] | None = None
+        self._buffers: dict[str, FloatImage] = {}
         texture_energy = (8.0 * params.confidence_texture) ** 2  # 3x3 Sobel gain is 8
         self._texture_energy = np.float32(texture_energy)
         self._disparity_variance = np.float32(params.confidence_disparity_std ** 2)
@@ -454,23 +455,46 @@ class DisparityProcessor:
         agreement[disagreement > p.lr_max_diff] = 0.0
         return agreement
 
+    def _scratch(self, name: str, shape: tuple[int, ...]) -> FloatImage:
+        """A float32 work buffer kept between frames (fresh large allocations page-fault)."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.shape != shape:
+            buffer = np.empty(shape, np.float32)
+            self._buffers[name] = buffer
+        return buffer
+
     def _texture(self, gray: Image) -> FloatImage:
-        gradient = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
+        """Texture term (a new array: it becomes the confidence)."""
+        shape = gray.shape
+        gradient = cv2.Sobel(gray, cv2.CV_32F, 1, 0, dst=self._scratch('gradient', shape),
+                             ksize=3)
         window = (self.params.block_size, self.params.block_size)
-        energy = cv2.sqrBoxFilter(gradient, cv2.CV_32F, window, normalize=True)
-        return cv2.divide(energy, energy + self._texture_energy)
+        energy = cv2.sqrBoxFilter(gradient, cv2.CV_32F, window, dst=self._scratch('energy', shape),
+                                  normalize=True)
+        denominator = np.add(energy, self._texture_energy,
+                             out=self._scratch('denominator', shape))
+        return cv2.divide(energy, denominator)
 
     def _smoothness(self, matched: FloatImage, valid_u8: Image) -> FloatImage:
         """``s^2 / (s^2 + var)`` of the valid disparities in the window around each pixel."""
+        shape = matched.shape
         window = (_SMOOTHNESS_WINDOW, _SMOOTHNESS_WINDOW)
-        values = cv2.multiply(matched, valid_u8, dtype=cv2.CV_32F)
-        count = cv2.boxFilter(valid_u8, cv2.CV_32F, window, normalize=False)
-        total = cv2.boxFilter(values, cv2.CV_32F, window, normalize=False)
-        squares = cv2.sqrBoxFilter(values, cv2.CV_32F, window, normalize=False)
+        values = cv2.multiply(matched, valid_u8, dst=self._scratch('values', shape),
+                              dtype=cv2.CV_32F)
+        count = cv2.boxFilter(valid_u8, cv2.CV_32F, window, dst=self._scratch('count', shape),
+                              normalize=False)
+        total = cv2.boxFilter(values, cv2.CV_32F, window, dst=self._scratch('total', shape),
+                              normalize=False)
+        squares = cv2.sqrBoxFilter(values, cv2.CV_32F, window,
+                                   dst=self._scratch('squares', shape), normalize=False)
         # With n values, n^2 var = n sum(d^2) - sum(d)^2, so the ratio needs no division by n.
-        scaled = cv2.multiply(count, count, scale=float(self._disparity_variance))
-        spread = cv2.subtract(cv2.multiply(squares, count), cv2.multiply(total, total))
+        scaled = cv2.multiply(count, count, dst=self._scratch('scaled', shape),
+                              scale=float(self._disparity_variance))
+        cv2.multiply(squares, count, dst=squares)
+        cv2.multiply(total, total, dst=total)
+        spread = cv2.subtract(squares, total, dst=squares)
         # Rounding can make the spread slightly negative; the floor also keeps 0 / 0 (no valid
         # neighbour) from giving NaN.
         np.maximum(spread, 1e-6, out=spread)
-        return cv2.divide(scaled, cv2.add(scaled, spread))
+        cv2.add(spread, scaled, dst=spread)
+        return cv2.divide(scaled, spread, dst=self._scratch('smoothness', shape))
