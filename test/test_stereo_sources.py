@@ -63,9 +63,14 @@ def test_image_folder_flat_and_subfolders(tmp_path: Path) -> None:
 
 def test_image_folder_loop_and_errors(tmp_path: Path) -> None:
     write_folder(tmp_path, 2)
-    looping = ImageFolderSource(tmp_path, 'left*', 'right*', rate_hz=10.0, loop=True)
-    assert not looping.finite
-    assert all(looping.read() is not None for _ in range(5))
+    for cache_bytes in (256 << 20, 0):  # decoded once and kept, or decoded every time
+        looping = ImageFolderSource(tmp_path, 'left*', 'right*', rate_hz=10.0, loop=True,
+                                    cache_bytes=cache_bytes)
+        assert not looping.finite
+        for i in range(5):
+            frame = looping.read()
+            assert frame is not None
+            np.testing.assert_array_equal(frame.left, pair_images(i % 2)[0])
     with pytest.raises(SourceError, match='not found'):
         ImageFolderSource(tmp_path / 'missing', 'left*', 'right*', 10.0)
     with pytest.raises(SourceError, match='no images match'):

@@ -244,10 +244,12 @@ class ImageFolderSource(StereoSource):
 
     Patterns are globs relative to the folder, e.g. ``left*.png`` / ``right*.png`` or
     ``left/*.png`` / ``right/*.png``. Images are read as they are stored (grey or BGR).
+    Decoded pairs are kept in memory up to ``cache_bytes`` so that a looping folder is decoded
+    once (decoding two PNGs takes milliseconds, more than the rest of the pipeline).
     """
 
     def __init__(self, folder: str | Path, left_pattern: str, right_pattern: str,
-                 rate_hz: float, loop: bool = False) -> None:
+                 rate_hz: float, loop: bool = False, cache_bytes: int = 256 << 20) -> None:
         """List the pairs.
 
         Raises:
@@ -271,6 +273,8 @@ class ImageFolderSource(StereoSource):
         self.loop = loop
         self.finite = not loop
         self._index = 0
+        self._cache: dict[int, tuple[Image, Image]] = {}
+        self._cache_room = cache_bytes
 
     @property
     def pair_names(self) -> list[str]:
@@ -283,14 +287,22 @@ class ImageFolderSource(StereoSource):
             if not self.loop:
                 return None
             self._index = 0
-        left_path, right_path = self.left_files[self._index], self.right_files[self._index]
+        index = self._index
         self._index += 1
+        cached = self._cache.get(index)
+        if cached is not None:
+            return StereoFrame(cached[0], cached[1], time.time_ns())
+        left_path, right_path = self.left_files[index], self.right_files[index]
         left = cv2.imread(left_path, cv2.IMREAD_UNCHANGED)
         right = cv2.imread(right_path, cv2.IMREAD_UNCHANGED)
         if left is None or right is None:
             raise FrameError(f'cannot decode {left_path if left is None else right_path}')
         left, right = _to_mono_or_bgr(left), _to_mono_or_bgr(right)
         check_pair(left, right)
+        if self.loop and left.nbytes + right.nbytes <= self._cache_room:
+            # Consumers only read frames, so sharing the arrays between loops is safe.
+            self._cache[index] = (left, right)
+            self._cache_room -= left.nbytes + right.nbytes
         return StereoFrame(left, right, time.time_ns())
 
 
