@@ -152,7 +152,9 @@ def format_report(path: Path, report: Report, scale_note: str | None) -> str:
     return '\n'.join(lines)
 
 
-def _scale_note(outputs: dict[str, Stream], truth: dict[str, Stream]) -> tuple[str | None, dict]:
+def _scale_note(
+    outputs: dict[str, Stream], truth: dict[str, Stream]
+) -> tuple[str | None, dict[str, float]]:
     est, true = outputs.get('model_scale'), truth.get('model_scale')
     if est is None or true is None or not len(est) or not len(true):
         return None, {}

@@ -316,7 +316,7 @@ class JointStateProbe:
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._window: list[tuple[float, float]] = []  # (arrival monotonic, latency s)
+        self._window: list[float] = []  # latencies (s) since the last window() call
         self.latencies: deque[float] = deque(maxlen=100_000)
         self.count = 0
         self.first: float | None = None
@@ -327,7 +327,7 @@ class JointStateProbe:
         now = time.monotonic()
         latency = (received_ns - stamp_ns) / 1e9
         with self._lock:
-            self._window.append((now, latency))
+            self._window.append(latency)
             self.latencies.append(latency)
             self.count += 1
             self.first = self.first if self.first is not None else now
@@ -336,7 +336,7 @@ class JointStateProbe:
     def window(self) -> list[float]:
         """Latencies that arrived since the last call."""
         with self._lock:
-            out, self._window = [lat for _, lat in self._window], []
+            out, self._window = self._window, []
         return out
 
 
