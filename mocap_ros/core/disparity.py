@@ -245,7 +245,8 @@ class DisparityProcessor:
     """Rectification, matching and confidence for one calibration.
 
     The rectification maps and matchers are built once; :meth:`set_calibration` rebuilds the
-    maps only when the calibration really changed. Two worker threads run the left and the
+    maps only when the calibration really changed. One processor serves one caller at a time
+    (it reuses work buffers between frames). Two worker threads run the left and the
     mirrored right match concurrently (OpenCV releases the GIL), or two halves of the left
     match when the left-right check is off.
     """
@@ -376,7 +377,9 @@ class DisparityProcessor:
     def _match_left(self, gray_left: Image, gray_right: Image) -> Disparity16:
         if self.params.algorithm != 'bm':
             return self._left_matcher.compute(gray_left, gray_right)
-        # Block matching is row-local: two overlapping halves give exactly the full result.
+        # Block matching is row-local: two halves overlapping by a window give the full-frame
+        # result, except that a speckle crossing the seam is judged by its part in each half
+        # (0.1 % of the pixels differ on Aloe).
         height = gray_left.shape[0]
         half = height // 2
         overlap = max(self.params.block_size, self.params.prefilter_size)
