@@ -26,7 +26,9 @@ product of three terms in [0, 1], and 0 where the matcher found no disparity:
 
 Disparity convention (that of stereo_msgs/DisparityImage): float32 pixels, ``d = x_left -
 x_right - (cx_left - cx_right)``, depth ``Z = f * T / d``; a pixel is invalid when its value
-is below ``DisparityResult.min_disparity`` (invalid pixels hold ``min_disparity - 1``).
+is below ``DisparityResult.min_disparity`` (invalid pixels hold ``min_disparity - 1``, or
+``min_disparity - factor`` when ``max_match_width`` makes the matching downsample by factor).
+The processor is not meant for concurrent calls (it reuses work buffers between frames).
 """
 
 from __future__ import annotations
@@ -375,14 +377,14 @@ class DisparityProcessor:
         return self._finish(rect_left, gray_left, disp16, right_disp16)
 
     def _match_left(self, gray_left: Image, gray_right: Image) -> Disparity16:
-        if self.params.algorithm != 'bm':
+        overlap = max(self.params.block_size, self.params.prefilter_size)
+        height = gray_left.shape[0]
+        if self.params.algorithm != 'bm' or height < 4 * overlap:
             return self._left_matcher.compute(gray_left, gray_right)
         # Block matching is row-local: two halves overlapping by a window give the full-frame
         # result, except that a speckle crossing the seam is judged by its part in each half
         # (0.1 % of the pixels differ on Aloe).
-        height = gray_left.shape[0]
         half = height // 2
-        overlap = max(self.params.block_size, self.params.prefilter_size)
         top = self._pool.submit(self._left_matcher.compute, gray_left[: half + overlap],
                                 gray_right[: half + overlap])
         bottom = self._right_matcher.compute(gray_left[half - overlap:],
