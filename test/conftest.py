@@ -14,6 +14,10 @@ SHARED_DATA = REPO.parent / 'shared' / 'data'
 # Tests talk over DDS on this machine only, on a domain no other graph uses.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+# The nodes' own transport profile, for the publishers and probes living in test processes.
+from mocap_ros.ros.dds_profile import apply_default_profile  # noqa: E402
+
+apply_default_profile()
 
 
 @pytest.fixture(scope='session')

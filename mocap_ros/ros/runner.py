@@ -10,6 +10,8 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from mocap_ros.ros.dds_profile import apply_default_profile
+
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node with ``factory`` and spin it until Ctrl-C or an external shutdown.
@@ -17,6 +19,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     A node that cannot start (bad configuration, or a parameter given on the command line that
     is out of range or of the wrong type) prints one line and returns 1.
     """
+    apply_default_profile()
     rclpy.init(args=list(args) if args is not None else None)
     node: Node | None = None
     try:

@@ -26,6 +26,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Literal
 
+from mocap_ros.ros.dds_profile import apply_default_profile
+
 FailurePolicy = Literal['stop', 'restart']
 StopReason = Literal['signal', 'duration', 'input_finished', 'node_died', 'startup_failed']
 
@@ -415,7 +417,8 @@ def child_env(
     """Return the environment of the graph's children.
 
     Localhost-only discovery unless ``network`` is set; then the caller's
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept if it has one, else ``SUBNET``.
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept if it has one, else ``SUBNET``. The Fast DDS
+    profile follows the range (:mod:`mocap_ros.ros.dds_profile`).
     """
     env = dict(os.environ if base is None else base)
     if domain_id is not None:
@@ -425,4 +428,5 @@ def child_env(
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
     else:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    apply_default_profile(env)  # transports that match the discovery range
     return env
