@@ -28,7 +28,6 @@ from typing import Any
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from stereo_msgs.msg import DisparityImage
@@ -100,10 +99,7 @@ class DisparityNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        try:
-            p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
-        except InvalidParameterTypeException as exc:  # e.g. fps:=30 for a float parameter
-            raise ValueError(str(exc)) from exc
+        p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
         self._params = DisparityParams.from_mapping(p)
         self._params.validate()
         self._processor: DisparityProcessor | None = None

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -123,10 +122,7 @@ class StereoDriverNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        try:
-            p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
-        except InvalidParameterTypeException as exc:  # e.g. fps:=30 for a float parameter
-            raise ValueError(str(exc)) from exc
+        p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
         self._source = open_source(p)
