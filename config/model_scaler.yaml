@@ -2,9 +2,11 @@
 # Descriptions and ranges: mocap_ros/nodes/model_scaler.py (PARAMS).
 model_scaler:
   ros__parameters:
-    camera_height_m: 1.2           # optical centre above the floor
+    # The pose generator models a seated person (paper section 3.1); so does the built-in
+    # synthetic scene, whose camera is 1.0 m above the floor. Set these to your rig.
+    camera_height_m: 1.0           # optical centre above the floor
     camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
-    posture: standing              # standing | seated
+    posture: seated                # standing | seated
     seat_height_m: 0.45            # seated posture only
     window: 60                     # head samples in the robust estimate
     min_samples: 15                # samples before the first estimate
