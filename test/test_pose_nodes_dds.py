@@ -66,7 +66,7 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
                             ['-p', 'pairing_timeout_s:=0.05', '-p', 'markers_rate_hz:=5.0'])
     scaler = NodeProcess('mocap_ros.nodes.model_scaler',
                          ['-p', f'camera_height_m:={CAMERA_HEIGHT_M}', '-p', 'min_samples:=5',
-                          '-p', 'window:=20'])
+                          '-p', 'window:=20', '-p', 'posture:=standing'])
     with generator, scaler:
         node = ros.create_node('pose_nodes_probe')
         try:
