@@ -106,3 +106,36 @@ def test_tool_user_mistakes_exit_1_with_one_line(tmp_path: Path, capsys, args, m
     assert err.startswith('error: ') and message in err
     assert err.count('\n') == 1 and 'Traceback' not in err
     assert not (tmp_path / 'stereo_left.yaml').exists()
+
+
+def test_tool_live_source_collects_pairs_with_the_board(tmp_path: Path, monkeypatch,  # type: ignore[no-untyped-def]
+                                                        capsys, pairs) -> None:
+    """A live source (faked with the sample pairs, plus frames without a board)."""
+    from mocap_ros.core.stereo_sources import StereoFrame
+    from mocap_ros.tools import calibrate
+
+    blank = np.full((480, 640), 90, np.uint8)
+    frames = [StereoFrame(blank, blank, 0)] + [StereoFrame(left, right, 0)
+                                              for _, left, right in pairs]
+    opened = []
+
+    class FakeCamera:
+        def __init__(self, left: str, right: str, width: int, height: int, fps: float) -> None:
+            opened.append((left, right, width, height))
+            self.frames = iter(frames)
+
+        def read(self) -> StereoFrame | None:
+            return next(self.frames, None)
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(calibrate, 'CameraSource', FakeCamera)
+    rc = calibrate.main(['--camera', '0', '--right-camera', '1', '--pairs', '8', '--interval',
+                         '0', '--out', str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert opened == [('0', '1', 640, 480)]
+    assert 'kept pair 8/8' in out and 'pairs used: 8/8' in out
+    stereo = load_stereo_calibration(tmp_path / 'stereo_left.yaml', tmp_path / 'stereo_right.yaml')
+    assert 0.07 < stereo.baseline_m < 0.1

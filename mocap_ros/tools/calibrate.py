@@ -30,7 +30,12 @@ from mocap_ros.core.stereo_calibration import (
     calibrate_stereo,
     find_corners,
 )
-from mocap_ros.core.stereo_sources import CameraSource, ImageFolderSource, SourceError
+from mocap_ros.core.stereo_sources import (
+    CameraSource,
+    FrameError,
+    ImageFolderSource,
+    SourceError,
+)
 
 
 def parse_board(text: str) -> tuple[int, int]:
@@ -96,8 +101,13 @@ def live_pairs(args: argparse.Namespace, board: Board) -> list[tuple[str, Image,
     last_kept = -np.inf
     try:
         while len(pairs) < args.pairs and time.monotonic() < deadline:
-            frame = source.read()
-            if frame is None or time.monotonic() - last_kept < args.interval:
+            try:
+                frame = source.read()
+            except FrameError:
+                continue
+            if frame is None:
+                break
+            if time.monotonic() - last_kept < args.interval:
                 continue
             if find_corners(frame.left, board) is None or find_corners(frame.right, board) is None:
                 continue
