@@ -354,3 +354,18 @@ def test_node_pairs_out_of_order_messages_in_process() -> None:
 def test_node_config_loads() -> None:
     assert config_path('disparity.yaml').is_file()
     assert set(load_defaults('disparity')) >= {f.name for f in fields(DisparityParams)}
+
+
+@pytest.mark.parametrize('module', ['disparity', 'stereo_driver'])
+def test_node_config_defaults_fit_their_param_specs(module: str) -> None:
+    import importlib
+
+    from mocap_ros.ros.params import check_value
+
+    specs = importlib.import_module(f'mocap_ros.nodes.{module}').PARAMS
+    defaults = load_defaults(module)
+    assert {spec.name for spec in specs} == set(defaults)
+    for spec in specs:
+        check_value(spec, defaults[spec.name])
+        if spec.min_value is not None and not isinstance(defaults[spec.name], bool):
+            assert isinstance(defaults[spec.name], (int, float)), spec.name
