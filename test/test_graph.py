@@ -171,6 +171,27 @@ def test_record_target_must_not_exist(tmp_path: Path, capsys) -> None:
     assert 'exists already' in capsys.readouterr().err
 
 
+def test_plan_of_a_default_run_with_recording(tmp_path: Path) -> None:
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    sys.path.insert(0, str(REPO / 'test'))
+    try:
+        plan = plan_run(build_parser().parse_args(
+            [*FAKE, '--record', str(tmp_path / 'run.mcap'), '--domain-id', '7']))
+    finally:
+        sys.path.remove(str(REPO / 'test'))
+    names = [p.name for p in plan.processes]
+    assert names == ['recorder', *gs.NODE_NAMES]
+    recorder, driver = plan.processes[0], plan.processes[1]
+    assert recorder.argv[3] == str(tmp_path / 'run')  # the bag directory
+    assert (recorder.stage, recorder.restartable) == (0, False)
+    assert (driver.stage, driver.finite) == (2, False)
+    assert '-r' in driver.argv and '__node:=stereo_driver' in driver.argv
+    assert 'source:=synthetic' in driver.argv
+    assert plan.env['ROS_DOMAIN_ID'] == '7'
+    assert plan.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+
+
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
     code = 'import sys, time; time.sleep(0.3); sys.exit(3)'
     spec = ProcessSpec('crasher', (sys.executable, '-c', code))

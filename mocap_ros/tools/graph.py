@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rec = parser.add_argument_group('recording')
     rec.add_argument('--record', type=Path, metavar='OUT',
-                     help='record the graph topics into the rosbag2 (MCAP) directory OUT')
+                     help='record the graph topics into the rosbag2 directory OUT (holding '
+                          'OUT/<name>.mcap; OUT.mcap means the same bag)')
     rec.add_argument('--record-images', action='store_true',
                      help='also record the image topics (large)')
 
@@ -260,6 +261,11 @@ def plan_run(args: argparse.Namespace) -> Plan:
         if present:
             processes.append(_player_process(args, present, names))
     if args.record is not None:
+        if args.record.suffix == '.mcap':
+            # A rosbag2 is a directory; `OUT.mcap` means the bag whose MCAP file that is.
+            args.record = args.record.with_suffix('')
+            notes.append(f'recording into the bag directory {args.record} '
+                         f'(MCAP file {args.record / (args.record.name + ".mcap")})')
         processes.insert(0, _recorder_process(args))
     missing = gs.missing_inputs(names)
     if bag is not None:
