@@ -509,7 +509,13 @@ class SyntheticSource(StereoSource):
         self.rate_hz = rate_hz
 
     def read(self) -> StereoFrame | None:
-        """Render the next pair."""
-        left, right, stamp_ns = self._scene.next_frame()
+        """Render the next pair, stamped like a camera: the wall clock at capture.
+
+        The motion follows the scene's own clock (frame ``k`` at ``k / rate_hz``), so it is
+        the same whatever the load; the stamp is when the pair was taken, so latency measured
+        downstream is real and does not drift when the timer runs late.
+        """
+        capture_ns = time.time_ns()
+        left, right, _ = self._scene.next_frame()
         check_pair(left, right)
-        return StereoFrame(left, right, int(stamp_ns))
+        return StereoFrame(left, right, capture_ns)
