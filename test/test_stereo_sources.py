@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import time
 from pathlib import Path
 
 import cv2
@@ -279,9 +280,13 @@ def test_synthetic_source() -> None:
     from mocap_ros.core.stereo_sources import SyntheticSource
 
     source = SyntheticSource(160, 120, 'slow_wave', 1, 30.0)
+    before = time.time_ns()
     first, second = source.read(), source.read()
+    after = time.time_ns()
     assert first is not None and second is not None
     assert first.left.shape == (120, 160, 3) and first.left.dtype == np.uint8
-    assert second.stamp_ns - first.stamp_ns == pytest.approx(1e9 / 30, abs=1)
+    # Stamped like a camera: the wall clock when each pair was taken.
+    assert before <= first.stamp_ns < second.stamp_ns <= after
+    assert not np.array_equal(first.left, second.left)  # the scene moved on by one frame
     assert source.calibration is not None and source.calibration.size == (160, 120)
     assert source.calibration.baseline_m == pytest.approx(0.12)
