@@ -1,0 +1,35 @@
+# ROS parameters of a regression / demo replay (mocap_graph --params-file, every node).
+# Image subscriptions are best effort by default (a live camera drops rather than queues);
+# a replay makes them reliable so that no frame is lost to the transport on a loaded
+# machine and the figures measure accuracy. Used by mocap_ros/tools/demo.py (replay).
+/**:
+  ros__parameters:
+    qos_overrides:
+      /stereo/left/image_raw:
+        subscription:
+          reliability: reliable
+          depth: 10
+      /stereo/right/image_raw:
+        subscription:
+          reliability: reliable
+          depth: 10
+      /stereo/left/camera_info:
+        subscription:
+          reliability: reliable
+          depth: 10
+      /stereo/right/camera_info:
+        subscription:
+          reliability: reliable
+          depth: 10
+      /stereo/left/image_rect:
+        subscription:
+          reliability: reliable
+          depth: 10
+      /stereo/disparity:
+        subscription:
+          reliability: reliable
+          depth: 10
+      /stereo/confidence:
+        subscription:
+          reliability: reliable
+          depth: 10
