@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
@@ -42,7 +41,7 @@ from mocap_ros.core.tracking import TrackParams
 from mocap_ros.core.triangulation import Point3, StereoCamera
 from mocap_ros.ros import qos
 from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
-from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
 
@@ -50,8 +49,8 @@ NODE_NAME = 'attention'
 
 
 def _spec(name: str, text: str, low: float | None = None, high: float | None = None,
-          choices: tuple[str, ...] | None = None) -> ParamSpec:
-    return ParamSpec(name, text, low, high, choices=choices, read_only=True)
+          choices: tuple[str, ...] | None = None, read_only: bool = False) -> ParamSpec:
+    return ParamSpec(name, text, low, high, choices=choices, read_only=read_only)
 
 
 PARAMS: tuple[ParamSpec, ...] = (
@@ -119,14 +118,19 @@ PARAMS: tuple[ParamSpec, ...] = (
           1, 10000),
     _spec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
           0.0, 100.0),
-    _spec('sync_queue_size', 'stamps kept while waiting for all four inputs', 1, 100),
+    _spec('sync_queue_size', 'stamps kept while waiting for all four inputs', 1, 100,
+          read_only=True),
     _spec('attention_image_max_rate_hz', 'maximum rate of /mocap/attention/image, published '
           'only with subscribers (0: off)', 0.0, 1000.0),
     _spec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
     _spec('opencv_threads', 'OpenCV worker threads of this process (0: OpenCV default); one '
-          'costs the least CPU per frame at these image sizes', 0, 16),
+          'costs the least CPU per frame at these image sizes', 0, 16, read_only=True),
 )
 
+#: Node parameters that are not the processor's: the others rebuild the processor when they
+#: change at run time (the head and hands are searched afresh, the skin model relearned).
+NODE_PARAMS = ('sync_queue_size', 'attention_image_max_rate_hz', 'diagnostics_period_s',
+               'opencv_threads')
 _WARN_PERIOD_S = 2.0
 _STREAMS = ('image', 'disparity', 'confidence', 'camera_info')
 
@@ -201,12 +205,12 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoC
         raise InputError(f'unusable calibration: {exc}') from exc
 
 
-class AttentionNode(Node):
+class AttentionNode(ValidatedNode):
     """Thin ROS wrapper around :class:`AttentionProcessor`."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         if int(params['opencv_threads']) > 0:
             set_opencv_threads(int(params['opencv_threads']))
         self._processor = AttentionProcessor(attention_params(params))
@@ -241,10 +245,23 @@ class AttentionNode(Node):
                 msg_type, topic, self._callback(index), qos.IMAGE_QOS,
                 qos_overriding_options=qos.overridable(),
             )
-        self.create_timer(float(params['diagnostics_period_s']), self._publish_diagnostics)
+        self._diagnostics_timer = self.create_timer(float(params['diagnostics_period_s']),
+                                                    self._publish_diagnostics)
         self.get_logger().info(
             f'attention ready: reach {params["reach_m"]} m, depth {params["depth_method"]}'
         )
+
+    def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
+        """Make run-time parameter changes take effect (ValueError refuses them)."""
+        if any(name not in NODE_PARAMS for name in changed):
+            self._processor = AttentionProcessor(attention_params(params))
+        if 'attention_image_max_rate_hz' in changed:
+            rate = float(params['attention_image_max_rate_hz'])
+            self._image_period = 1.0 / rate if rate > 0.0 else None
+        if 'diagnostics_period_s' in changed:
+            self._diagnostics_timer.timer_period_ns = int(
+                float(params['diagnostics_period_s']) * 1e9)
+            self._diagnostics_timer.reset()
 
     def _callback(self, index: int):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:

@@ -28,7 +28,6 @@ from typing import Any
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from stereo_msgs.msg import DisparityImage
 
@@ -44,7 +43,7 @@ from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
 from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
-from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
 
@@ -53,38 +52,36 @@ INPUT_ENCODINGS = ('mono8', 'bgr8', 'rgb8')
 STREAMS = ('left image', 'right image', 'left camera_info', 'right camera_info')
 
 PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('algorithm', 'bm: block matching (as SVS); sgbm: semi-global', choices=ALGORITHMS,
-              read_only=True),
-    ParamSpec('min_disparity', 'smallest disparity searched, px', -256, 256, read_only=True),
-    ParamSpec('num_disparities', 'disparity range searched, px (multiple of 16)', 16, 512,
-              read_only=True),
+    ParamSpec('algorithm', 'bm: block matching (as SVS); sgbm: semi-global', choices=ALGORITHMS),
+    ParamSpec('min_disparity', 'smallest disparity searched, px', -256, 256),
+    ParamSpec('num_disparities', 'disparity range searched, px (multiple of 16)', 16, 512),
     ParamSpec('min_depth_m', 'nearest depth matched, m: sets the disparity range from the '
-              'calibration (0 = use num_disparities)', 0.0, 100.0, read_only=True),
-    ParamSpec('block_size', 'matching window, px (odd; bm 5..255, sgbm 1..11)', 1, 255,
-              read_only=True),
-    ParamSpec('texture_threshold', 'bm: minimum window texture (0 = off)', 0, 10000,
-              read_only=True),
+              'calibration (0 = use num_disparities)', 0.0, 100.0),
+    ParamSpec('block_size', 'matching window, px (odd; bm 5..255, sgbm 1..11)', 1, 255),
+    ParamSpec('texture_threshold', 'bm: minimum window texture (0 = off)', 0, 10000),
     ParamSpec('uniqueness_ratio', 'best match must beat the second by this % (0 = off)', 0,
-              100, read_only=True),
+              100),
     ParamSpec('speckle_window_size', 'largest speckle removed, px (0 = no speckle filter)', 0,
-              10000, read_only=True),
-    ParamSpec('speckle_range', 'disparity step that separates speckles, px', 0, 64,
-              read_only=True),
-    ParamSpec('prefilter_type', 'bm prefilter', choices=PREFILTERS, read_only=True),
-    ParamSpec('prefilter_size', 'bm normalized-response window (odd)', 5, 255, read_only=True),
-    ParamSpec('prefilter_cap', 'prefilter clip', 1, 63, read_only=True),
+              10000),
+    ParamSpec('speckle_range', 'disparity step that separates speckles, px', 0, 64),
+    ParamSpec('prefilter_type', 'bm prefilter', choices=PREFILTERS),
+    ParamSpec('prefilter_size', 'bm normalized-response window (odd)', 5, 255),
+    ParamSpec('prefilter_cap', 'prefilter clip', 1, 63),
     ParamSpec('lr_check', 'left-right check: off, internal (matcher, cheap) or mirrored '
-              '(second match, graded confidence)', choices=LR_CHECKS, read_only=True),
-    ParamSpec('lr_max_diff', 'largest left-right disagreement kept, px', 0, 64, read_only=True),
+              '(second match, graded confidence)', choices=LR_CHECKS),
+    ParamSpec('lr_max_diff', 'largest left-right disagreement kept, px', 0, 64),
     ParamSpec('confidence_texture', 'RMS gradient (grey levels/px) giving texture confidence '
-              '0.5', 0.01, 100.0, read_only=True),
+              '0.5', 0.01, 100.0),
     ParamSpec('confidence_disparity_std', 'local disparity std (px) giving smoothness '
-              'confidence 0.5', 0.01, 100.0, read_only=True),
+              'confidence 0.5', 0.01, 100.0),
     ParamSpec('max_match_width', 'wider images are matched at 1/2 or 1/4 size, for speed '
-              '(0 = always full size)', 0, 8192, read_only=True),
+              '(0 = always full size)', 0, 8192),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
-    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
 )
+#: Node parameters that are not the matcher's: the others, changed at run time, rebuild the
+#: matcher for the next pair.
+NODE_PARAMS = ('queue_size', 'diagnostics_period_s')
 
 _WARN_PERIOD_S = 2.0
 
@@ -94,12 +91,12 @@ def _info_key(msg: CameraInfo) -> tuple[Any, ...]:
             tuple(msg.r), tuple(msg.p))
 
 
-class DisparityNode(Node):
+class DisparityNode(ValidatedNode):
     """Thin ROS wrapper around :class:`DisparityProcessor`."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        p = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         self._params = DisparityParams.from_mapping(p)
         self._params.validate()
         self._processor: DisparityProcessor | None = None
@@ -123,7 +120,8 @@ class DisparityNode(Node):
         self.processed = 0
         self.skipped = 0
         self._last_ms = 0.0
-        self.create_timer(float(p['diagnostics_period_s']), self._publish_diagnostics)
+        self._diagnostics_timer = self.create_timer(float(p['diagnostics_period_s']),
+                                                    self._publish_diagnostics)
         range_text = (f'disparities for depths from {self._params.min_depth_m} m'
                       if self._params.min_depth_m > 0
                       else f'{self._params.num_disparities} disparities')
@@ -131,6 +129,21 @@ class DisparityNode(Node):
             f'disparity ready: {self._params.algorithm}, {range_text}, from '
             f'{self._params.min_disparity}, block {self._params.block_size}, left-right check '
             f'{self._params.lr_check}')
+
+    def _apply_params(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
+        """Make run-time parameter changes take effect (ValueError refuses them)."""
+        if any(name not in NODE_PARAMS for name in changed):
+            params = DisparityParams.from_mapping(values)
+            params.validate()
+            self._params = params
+            if self._processor is not None:
+                self._processor.close()
+            self._processor = None  # rebuilt with the next pair's calibration
+            self._info_keys = None
+        if 'diagnostics_period_s' in changed:
+            self._diagnostics_timer.timer_period_ns = int(
+                float(values['diagnostics_period_s']) * 1e9)
+            self._diagnostics_timer.reset()
 
     def _on_message(self, stream: int, msg: Any) -> None:
         group = self._sync.add(stream, stamp_to_ns(msg.header.stamp), msg)

@@ -10,52 +10,51 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
-from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from mocap_ros.core.body_model import load_body_model
 from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
-from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 
 NODE_NAME = 'model_scaler'
 
 PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('camera_height_m', 'camera optical centre height above the floor', 0.1, 5.0,
-              read_only=True),
+    ParamSpec('camera_height_m', 'camera optical centre height above the floor', 0.1, 5.0),
     ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
-              -1.2, 1.2, read_only=True),
-    ParamSpec('posture', 'posture of the person', choices=('standing', 'seated'),
-              read_only=True),
-    ParamSpec('seat_height_m', 'seat height above the floor (seated posture)', 0.0, 1.5,
-              read_only=True),
-    ParamSpec('window', 'head samples in the robust estimate', 1, 10000, read_only=True),
-    ParamSpec('min_samples', 'samples needed before the first estimate', 1, 10000,
-              read_only=True),
+              -1.2, 1.2),
+    ParamSpec('posture', 'posture of the person', choices=('standing', 'seated')),
+    ParamSpec('seat_height_m', 'seat height above the floor (seated posture)', 0.0, 1.5),
+    ParamSpec('window', 'head samples in the robust estimate', 1, 10000),
+    ParamSpec('min_samples', 'samples needed before the first estimate', 1, 10000),
     ParamSpec('outlier_mads', 'samples beyond this many scaled MADs from the median are '
-              'ignored', 1.0, 20.0, read_only=True),
-    ParamSpec('min_height_m', 'lower clamp of the height estimate', 0.5, 2.0, read_only=True),
-    ParamSpec('max_height_m', 'upper clamp of the height estimate', 1.0, 3.0, read_only=True),
+              'ignored', 1.0, 20.0),
+    ParamSpec('min_height_m', 'lower clamp of the height estimate', 0.5, 2.0),
+    ParamSpec('max_height_m', 'upper clamp of the height estimate', 1.0, 3.0),
     ParamSpec('change_threshold', 'relative ratio change that triggers a publication', 0.0,
-              0.5, read_only=True),
+              0.5),
     ParamSpec('republish_period_s', 'republish the unchanged ratio this often (0 = never)',
-              0.0, 3600.0, read_only=True),
+              0.0, 3600.0),
 )
 
+#: Parameters of the estimator: changing one at run time restarts the estimate from new
+#: samples (the last published scale stays until then).
+ESTIMATOR_PARAMS = (
+    'camera_height_m', 'camera_pitch_rad', 'posture', 'seat_height_m', 'window', 'min_samples',
+    'outlier_mads', 'min_height_m', 'max_height_m',
+)
 _WARN_PERIOD_S = 2.0
 
 
-class ModelScalerNode(Node):
-    """Thin ROS wrapper around :class:`HeightEstimator`."""
-
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
-        self._estimator = HeightEstimator(
+def build_estimator(params: dict[str, Any]) -> HeightEstimator:
+    """The estimator the parameters describe (ValueError naming them if inconsistent)."""
+    try:
+        return HeightEstimator(
             load_body_model().dimensions,
             camera_height_m=float(params['camera_height_m']),
             camera_pitch_rad=float(params['camera_pitch_rad']),
@@ -67,6 +66,18 @@ class ModelScalerNode(Node):
             min_height_m=float(params['min_height_m']),
             max_height_m=float(params['max_height_m']),
         )
+    except ValueError as exc:
+        raise ValueError(f'parameters window/min_samples/min_height_m/max_height_m: {exc}') \
+            from exc
+
+
+class ModelScalerNode(ValidatedNode):
+    """Thin ROS wrapper around :class:`HeightEstimator`."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
+        self._estimator = build_estimator(params)
         self._threshold = float(params['change_threshold'])
         self._period = float(params['republish_period_s'])
         self._published: float | None = None
@@ -77,6 +88,13 @@ class ModelScalerNode(Node):
             f'model_scaler ready: camera {params["camera_height_m"]} m high, pitch '
             f'{params["camera_pitch_rad"]} rad, {params["posture"]}'
         )
+
+    def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
+        """Make run-time parameter changes take effect (ValueError refuses them)."""
+        if any(name in changed for name in ESTIMATOR_PARAMS):
+            self._estimator = build_estimator(params)
+        self._threshold = float(params['change_threshold'])
+        self._period = float(params['republish_period_s'])
 
     def _on_head(self, msg: PointStamped) -> None:
         point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)

@@ -13,11 +13,11 @@ import statistics
 import time
 from collections import Counter
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -31,7 +31,7 @@ from mocap_ros.core.pose_pipeline import (
     Stream,
 )
 from mocap_ros.ros import qos
-from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
@@ -39,31 +39,36 @@ NODE_NAME = 'pose_generator'
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('alternatives', 'N (even): alternative elbow poses checked when a pose is invalid '
-              '(paper equation 1)', 2, 200, read_only=True),
+              '(paper equation 1)', 2, 200),
     ParamSpec('prefer_lower_elbow', 'in a valid pose, move to a nearest alternative with a '
-              'lower elbow', read_only=True),
+              'lower elbow'),
     ParamSpec('max_elbow_swing_rate_rad_s', 'fastest swing of the elbow round its circle '
-              'taken to avoid an invalid pose (1000 = the paper\'s full search)', 0.1, 1000.0,
-              read_only=True),
+              'taken to avoid an invalid pose (1000 = the paper\'s full search)', 0.1, 1000.0),
     ParamSpec('reacquire_after_s', 'an arm held this long searches the whole elbow circle '
-              'again', 0.0, 60.0, read_only=True),
+              'again', 0.0, 60.0),
     ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
-              -1.2, 1.2, read_only=True),
+              -1.2, 1.2),
     ParamSpec('root_smoothing', 'weight of the previous head position in the root pose '
-              'smoothing (0 = none)', 0.0, 0.99, read_only=True),
+              'smoothing (0 = none)', 0.0, 0.99),
     ParamSpec('root_reset_distance_m', 'a head jump larger than this restarts the root '
-              'smoothing (another person)', 0.05, 5.0, read_only=True),
+              'smoothing (another person)', 0.05, 5.0),
     ParamSpec('pairing_timeout_s', 'how long a head point waits for its hands before the '
               'missing arm is held', 0.0, 1.0, read_only=True),
-    ParamSpec('markers_rate_hz', 'maximum rate of /upper_body/markers (0 = off)', 0.0, 60.0,
-              read_only=True),
-    ParamSpec('diagnostics_rate_hz', 'rate of /diagnostics', 0.1, 10.0, read_only=True),
+    ParamSpec('markers_rate_hz', 'maximum rate of /upper_body/markers (0 = off)', 0.0, 60.0),
+    ParamSpec('diagnostics_rate_hz', 'rate of /diagnostics', 0.1, 10.0),
     ParamSpec('max_point_distance_m', 'points farther than this from the camera are rejected',
-              0.5, 50.0, read_only=True),
+              0.5, 50.0),
     ParamSpec('scale_change_threshold', 'relative model-scale change below which a new scale '
-              'is ignored (URDF republished above it)', 0.0, 0.2, read_only=True),
+              'is ignored (URDF republished above it)', 0.0, 0.2),
     ParamSpec('initial_scale', 'model scale (height / 1.70 m) used until /mocap/model_scale '
               'arrives', 0.5, 1.4, read_only=True),
+)
+#: Parameters of the pose pipeline: changing one at run time rebuilds it (the arms restart
+#: from rest, the root smoothing from the next head).
+PIPELINE_PARAMS = (
+    'alternatives', 'prefer_lower_elbow', 'max_elbow_swing_rate_rad_s', 'reacquire_after_s',
+    'camera_pitch_rad', 'root_smoothing', 'root_reset_distance_m', 'max_point_distance_m',
+    'scale_change_threshold',
 )
 
 _TOPICS: dict[Stream, str] = {
@@ -80,29 +85,21 @@ _ARM_COLOUR = (0.3, 0.5, 0.9)
 _WARN_PERIOD_S = 2.0
 
 
-class PoseGeneratorNode(Node):
+def _marker_period(rate_hz: float) -> float | None:
+    return 1.0 / rate_hz if rate_hz > 0.0 else None
+
+
+class PoseGeneratorNode(ValidatedNode):
     """Thin ROS wrapper around :class:`PosePipeline` and :class:`PointFramePairer`."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        params = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
-        self._pipeline = PosePipeline(
-            load_body_model(),
-            alternatives=int(params['alternatives']),
-            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
-            camera_pitch_rad=float(params['camera_pitch_rad']),
-            root_smoothing=float(params['root_smoothing']),
-            root_reset_distance_m=float(params['root_reset_distance_m']),
-            max_point_distance_m=float(params['max_point_distance_m']),
-            scale_change_threshold=float(params['scale_change_threshold']),
-            max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
-            reacquire_after_s=float(params['reacquire_after_s']),
-        )
+        params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
+        self._pipeline = self._build_pipeline(params)
         self._pipeline.set_scale(float(params['initial_scale']))
         timeout = float(params['pairing_timeout_s'])
         self._pairer = PointFramePairer(timeout)
-        markers_rate = float(params['markers_rate_hz'])
-        self._marker_period = 1.0 / markers_rate if markers_rate > 0.0 else None
+        self._marker_period = _marker_period(float(params['markers_rate_hz']))
         self._diagnostics_period = 1.0 / float(params['diagnostics_rate_hz'])
         self._last_marker = -np.inf
         self._statuses: dict[str, Counter[str]] = {side: Counter() for side in SIDES}
@@ -128,12 +125,48 @@ class PoseGeneratorNode(Node):
             )
         self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
         self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
-        self.create_timer(self._diagnostics_period, self._publish_diagnostics)
+        self._diagnostics_timer = self.create_timer(self._diagnostics_period,
+                                                    self._publish_diagnostics)
         self._publish_urdf()
         self.get_logger().info(
             f'pose_generator ready: N={params["alternatives"]}, scale '
             f'{self._pipeline.scale:.3f}, pairing timeout {timeout} s'
         )
+
+    @staticmethod
+    def _build_pipeline(params: dict[str, Any]) -> PosePipeline:
+        return PosePipeline(
+            load_body_model(),
+            alternatives=int(params['alternatives']),
+            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
+            camera_pitch_rad=float(params['camera_pitch_rad']),
+            root_smoothing=float(params['root_smoothing']),
+            root_reset_distance_m=float(params['root_reset_distance_m']),
+            max_point_distance_m=float(params['max_point_distance_m']),
+            scale_change_threshold=float(params['scale_change_threshold']),
+            max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
+            reacquire_after_s=float(params['reacquire_after_s']),
+        )
+
+    def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
+        """Make run-time parameter changes take effect (ValueError refuses them)."""
+        if any(name in changed for name in PIPELINE_PARAMS):
+            if int(params['alternatives']) % 2:
+                raise ValueError(f'parameter \'alternatives\': {params["alternatives"]} is '
+                                 'not even')
+            pipeline = self._build_pipeline(params)
+            pipeline.set_scale(self._pipeline.scale)
+            rescaled = pipeline.scale != self._pipeline.scale
+            self._pipeline = pipeline
+            if rescaled:
+                self._publish_urdf()
+        if 'markers_rate_hz' in changed:
+            self._marker_period = _marker_period(float(params['markers_rate_hz']))
+            self._last_marker = -np.inf
+        if 'diagnostics_rate_hz' in changed:
+            self._diagnostics_period = 1.0 / float(params['diagnostics_rate_hz'])
+            self._diagnostics_timer.timer_period_ns = int(self._diagnostics_period * 1e9)
+            self._diagnostics_timer.reset()
 
     def _point_callback(self, stream: Stream):  # type: ignore[no-untyped-def]
         def callback(msg: PointStamped) -> None:

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.config_paths import config_path
@@ -42,7 +41,7 @@ from mocap_ros.core.stereo_sources import (
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import calibration_to_msg
 from mocap_ros.ros.image_conversion import array_to_image
-from mocap_ros.ros.params import ParamSpec, declare_parameters, load_defaults
+from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp
 
@@ -117,12 +116,12 @@ def open_source(p: dict[str, Any]) -> StereoSource:
                            int(p['synthetic_seed']), float(p['fps']))
 
 
-class StereoDriverNode(Node):
+class StereoDriverNode(ValidatedNode):
     """Publishes the pairs of a :class:`StereoSource` with their camera_info."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        p = declare_parameters(self, PARAMS, load_defaults(NODE_NAME))
+        p = self.declare_validated(PARAMS, load_defaults(NODE_NAME))
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
         self._source = open_source(p)

@@ -4,18 +4,29 @@ The YAML file is the single place a default lives; each node lists a :class:`Par
 parameter with its description and range. rclpy then rejects an out-of-range or wrong-typed
 value at ``set_parameters`` time with a message naming the parameter and the accepted range,
 and the node keeps its last good value.
+
+A node built on :class:`ValidatedNode` (``declare_validated``) also rejects, with such a
+message, a wrongly typed value (rclpy's own message names neither), a string outside its
+``choices`` and a value its processor refuses (``apply`` raising ValueError); the parameters
+that are not read-only then take effect at run time.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from mocap_ros.config_paths import config_path
 
@@ -45,6 +56,8 @@ class ParamSpec:
         text = self.description
         if self.choices:
             text += f" (one of: {', '.join(self.choices)})"
+        if self.read_only:
+            text += ' [read-only: restart the node to change it]'
         descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
         if self.min_value is not None and self.max_value is not None:
             if isinstance(default, bool):
@@ -121,3 +134,111 @@ def check_value(spec: ParamSpec, value: Any) -> None:
         raise ValueError(
             f'parameter {spec.name!r}: {value!r} is outside [{spec.min_value}, {spec.max_value}]'
         )
+
+
+_TYPE_NAMES = {bool: 'a bool', int: 'an integer', float: 'a double', str: 'a string'}
+
+
+def accepted_values(spec: ParamSpec, current: Any) -> str:
+    """What ``spec`` accepts, e.g. ``a double in [0.0, 60.0]`` (``current`` gives the type)."""
+    text = _TYPE_NAMES.get(type(current), type(current).__name__)
+    if spec.choices:
+        text += f' (one of: {", ".join(spec.choices)})'
+    elif spec.min_value is not None and spec.max_value is not None and not isinstance(
+            current, bool) and isinstance(current, (int, float)):
+        low, high = (spec.min_value, spec.max_value)
+        if isinstance(current, int):
+            low, high = int(low), int(high)
+        text += f' in [{low}, {high}]'
+    return text
+
+
+ApplyCallback = Callable[[dict[str, Any], dict[str, Any]], None]
+
+
+class ValidatedNode(Node):
+    """A node whose run-time parameter changes are checked against their specs, then applied.
+
+    Call :meth:`declare_validated` once in ``__init__``. A change (through the
+    ``set_parameters`` services or :meth:`set_parameters`) is refused with a reason naming the
+    parameter and what it accepts when it is wrongly typed (an integer for a double is
+    converted), out of range, not one of the choices, read-only, or when ``apply`` raises
+    ValueError; the node then keeps its last good values.
+    """
+
+    _validated_specs: dict[str, ParamSpec]
+    _validated_values: dict[str, Any]
+    _validated_apply: ApplyCallback | None
+
+    def declare_validated(
+        self, specs: Iterable[ParamSpec], defaults: Mapping[str, Any],
+        apply: ApplyCallback | None = None,
+    ) -> dict[str, Any]:
+        """Declare ``specs`` like :func:`declare_parameters` and watch their changes.
+
+        Args:
+            specs: the node's parameters.
+            defaults: their YAML defaults.
+            apply: called as ``apply(values, changed)`` with every parameter's value after the
+                change and the changed ones; it makes them take effect, or raises ValueError
+                (its message is the reason given to the caller) to refuse them.
+
+        Returns:
+            The current values.
+        """
+        specs = list(specs)
+        values = declare_parameters(self, specs, defaults)
+        self._validated_specs = {spec.name: spec for spec in specs}
+        self._validated_values = dict(values)
+        self._validated_apply = apply
+        self.add_on_set_parameters_callback(self._on_set_validated)
+        return dict(values)
+
+    def _typed(self, parameter: Parameter) -> tuple[Parameter, str | None]:
+        """The parameter with an integer for a double converted, or why its type is wrong."""
+        specs = getattr(self, '_validated_specs', {})
+        spec = specs.get(parameter.name)
+        if spec is None:
+            return parameter, None
+        current = self._validated_values[parameter.name]
+        value = parameter.value
+        if type(current) is float and type(value) is int:
+            return Parameter(parameter.name, Parameter.Type.DOUBLE, float(value)), None
+        if type(value) is not type(current):
+            got = _TYPE_NAMES.get(type(value), type(value).__name__)
+            return parameter, (f'parameter {parameter.name!r}: expected '
+                               f'{accepted_values(spec, current)}, got {got} {value!r}')
+        return parameter, None
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> SetParametersResult:
+        """Set parameters all at once; wrongly typed values are refused naming the parameter."""
+        typed = []
+        for parameter in parameter_list:
+            parameter, reason = self._typed(parameter)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            typed.append(parameter)
+        return super().set_parameters_atomically(typed)
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
+        """Set parameters one by one; wrongly typed values are refused naming the parameter."""
+        return [self.set_parameters_atomically([parameter]) for parameter in parameter_list]
+
+    def _on_set_validated(self, parameters: list[Parameter]) -> SetParametersResult:
+        changed = {p.name: p.value for p in parameters if p.name in self._validated_specs}
+        if not changed:
+            return SetParametersResult(successful=True)
+        try:
+            for name, value in changed.items():
+                check_value(self._validated_specs[name], value)
+            values = {**self._validated_values, **changed}
+            if self._validated_apply is not None:
+                self._validated_apply(values, changed)
+        except ValueError as exc:
+            reason = ' '.join(str(exc).split())
+            self.get_logger().warning(f'parameter change refused: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
+        self._validated_values = values
+        self.get_logger().info(
+            'parameters changed: ' + ', '.join(f'{k}={v!r}' for k, v in changed.items()))
+        return SetParametersResult(successful=True)

@@ -1,0 +1,319 @@
+"""Run-time parameter changes over the parameter services, each node in its own process.
+
+A bad value (out of range, wrongly typed, not one of a string's choices, refused by the
+processor, or read-only) is refused with a reason naming the parameter and what it accepts, and
+``get_parameters`` still returns the last good value; a good value is accepted, and where it is
+cheap to see, takes effect (markers stop, the model scale follows the camera height, the
+disparity range follows ``min_depth_m``).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+from ros_harness import NodeProcess, spin_until
+
+pytestmark = pytest.mark.dds
+
+FRAME = 'stereo_left_optical'
+START_NS = 1_700_000_000_000_000_000
+PERIOD_NS = 33_333_333
+
+#: node -> (name, bad value, fragments the refusal reason must contain)
+BAD_VALUES: dict[str, list[tuple[str, Any, list[str]]]] = {
+    'pose_generator': [
+        ('markers_rate_hz', 100.0, ['markers_rate_hz', 'Min: 0.0', 'Max: 60.0']),
+        ('markers_rate_hz', float('nan'), ['markers_rate_hz', 'Min: 0.0', 'Max: 60.0']),
+        ('markers_rate_hz', 'fast', ["'markers_rate_hz'", 'a double in [0.0, 60.0]']),
+        ('alternatives', 1000, ['alternatives', 'Min: 2', 'Max: 200']),
+        ('alternatives', 7, ["'alternatives'", 'not even']),
+        ('alternatives', 2.5, ["'alternatives'", 'an integer in [2, 200]']),
+        ('prefer_lower_elbow', 'yes', ["'prefer_lower_elbow'", 'a bool']),
+        ('pairing_timeout_s', 0.2, ['pairing_timeout_s', 'read-only']),
+    ],
+    'model_scaler': [
+        ('camera_height_m', 9.0, ['camera_height_m', 'Min: 0.1', 'Max: 5.0']),
+        ('camera_height_m', 'high', ["'camera_height_m'", 'a double in [0.1, 5.0]']),
+        ('window', 2.5, ["'window'", 'an integer in [1, 10000]']),
+        ('posture', 'lying', ["'posture'", 'standing, seated']),
+        ('posture', 3, ["'posture'", 'a string (one of: standing, seated)']),
+        ('max_height_m', 1.0, ['min_height_m', 'max_height_m', 'bad height range']),
+    ],
+    'attention': [
+        ('min_confidence', 1.5, ['min_confidence', 'Min: 0.0', 'Max: 1.0']),
+        ('face_min_neighbors', 'many', ["'face_min_neighbors'", 'an integer in [1, 20]']),
+        ('depth_method', 'median', ["'depth_method'", 'most_confident, robust']),
+        ('opencv_threads', 2, ['opencv_threads', 'read-only']),
+    ],
+    'disparity': [
+        ('block_size', 300, ['block_size', 'Min: 1', 'Max: 255']),
+        ('block_size', 8, ['block_size', 'must be odd']),
+        ('algorithm', 3, ["'algorithm'", 'a string (one of: bm, sgbm)']),
+        ('lr_check', 'both', ["'lr_check'", 'off, internal, mirrored']),
+        ('min_depth_m', -1.0, ['min_depth_m', 'Min: 0.0', 'Max: 100.0']),
+        ('queue_size', 20, ['queue_size', 'read-only']),
+    ],
+    'stereo_driver': [  # a source is opened at start: every parameter is read-only
+        ('fps', 5000.0, ['fps', 'read-only']),
+        ('fps', 'fast', ["'fps'", 'a double in [0.1, 1000.0]']),
+        ('source', 'webcam', ['source', 'read-only']),
+    ],
+}
+
+
+@pytest.fixture(scope='module')
+def ros():  # type: ignore[no-untyped-def]
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+class Remote:
+    """Get and set one remote node's parameters through its parameter services."""
+
+    def __init__(self, ros, node_name: str) -> None:  # type: ignore[no-untyped-def]
+        from rclpy.parameter_client import AsyncParameterClient
+
+        self.ros = ros
+        self.node = ros.create_node(f'param_probe_{node_name}_{time.monotonic_ns()}')
+        self.client = AsyncParameterClient(self.node, node_name)
+
+    def ready(self, timeout: float = 30.0) -> bool:
+        return bool(self.client.wait_for_services(timeout_sec=timeout))
+
+    def _wait(self, future):  # type: ignore[no-untyped-def]
+        self.ros.spin_until_future_complete(self.node, future, timeout_sec=10.0)
+        assert future.done(), 'parameter service did not answer'
+        return future.result()
+
+    def set(self, name: str, value: Any):  # type: ignore[no-untyped-def]
+        from rclpy.parameter import Parameter
+
+        return self._wait(self.client.set_parameters([Parameter(name, value=value)])).results[0]
+
+    def get(self, name: str) -> Any:
+        from rclpy.parameter import parameter_value_to_python
+
+        values = self._wait(self.client.get_parameters([name])).values
+        return parameter_value_to_python(values[0])
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+def check_bad_values(remote: Remote, node_name: str) -> None:
+    for name, value, fragments in BAD_VALUES[node_name]:
+        before = remote.get(name)
+        result = remote.set(name, value)
+        assert not result.successful, f'{node_name}: {name}={value!r} was accepted'
+        for fragment in fragments:
+            assert fragment in result.reason, (name, value, result.reason)
+        assert remote.get(name) == before, f'{name} changed by a refused value'
+
+
+def test_pose_generator_parameters(ros) -> None:  # type: ignore[no-untyped-def]
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import MarkerArray
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+    remote = Remote(ros, 'pose_generator')
+    joints: list[int] = []
+    markers: list[int] = []
+    try:
+        with NodeProcess('mocap_ros.nodes.pose_generator',
+                         ['-p', 'pairing_timeout_s:=0.02']) as node:
+            assert remote.ready(), node.output
+            check_bad_values(remote, 'pose_generator')
+            pub = remote.node.create_publisher(PointStamped, '/mocap/head', qos.RESULT_QOS)
+            remote.node.create_subscription(
+                JointState, '/upper_body/joint_states',
+                lambda m: joints.append(stamp_to_ns(m.header.stamp)), qos.RESULT_QOS)
+            remote.node.create_subscription(
+                MarkerArray, '/upper_body/markers',
+                lambda m: markers.append(stamp_to_ns(m.markers[0].header.stamp)), qos.RESULT_QOS)
+            assert spin_until(remote.node, lambda: pub.get_subscription_count() > 0, 20.0)
+
+            def send(stamp_ns: int) -> None:
+                msg = PointStamped()
+                msg.header.stamp = ns_to_stamp(stamp_ns)
+                msg.header.frame_id = FRAME
+                msg.point.x, msg.point.y, msg.point.z = 0.1, 0.1, 2.0
+                pub.publish(msg)
+                spin_until(remote.node, lambda: stamp_ns in joints, 3.0)
+
+            send(START_NS)
+            assert spin_until(remote.node, lambda: START_NS in markers, 3.0), node.output
+            # A good value takes effect: markers off, joint states still published.
+            for name, value in (('markers_rate_hz', 0.0), ('alternatives', 40),
+                                ('prefer_lower_elbow', False), ('root_smoothing', 0.2)):
+                result = remote.set(name, value)
+                assert result.successful, result.reason
+                assert remote.get(name) == value
+            assert remote.set('max_point_distance_m', 5).successful  # an integer for a double
+            assert remote.get('max_point_distance_m') == 5.0
+            later = [START_NS + k * 10 * PERIOD_NS for k in range(1, 6)]
+            for stamp in later:
+                send(stamp)
+            spin_until(remote.node, lambda: False, 0.3)
+            assert set(later) <= set(joints), node.output
+            assert not set(later) & set(markers)
+            assert node.alive()
+        assert 'Traceback' not in node.output
+        assert 'parameters changed: markers_rate_hz=0.0' in node.output
+    finally:
+        remote.close()
+
+
+def test_model_scaler_parameters(ros) -> None:  # type: ignore[no-untyped-def]
+    from geometry_msgs.msg import PointStamped
+    from std_msgs.msg import Float64
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    remote = Remote(ros, 'model_scaler')
+    scales: list[float] = []
+    try:
+        with NodeProcess('mocap_ros.nodes.model_scaler', ['-p', 'min_samples:=3']) as node:
+            assert remote.ready(), node.output
+            check_bad_values(remote, 'model_scaler')
+            pub = remote.node.create_publisher(PointStamped, '/mocap/head', qos.RESULT_QOS)
+            remote.node.create_subscription(Float64, '/mocap/model_scale',
+                                            lambda m: scales.append(m.data), qos.LATCHED_QOS)
+            assert spin_until(remote.node, lambda: pub.get_subscription_count() > 0, 20.0)
+
+            def feed(count: int) -> None:
+                for k in range(count):
+                    msg = PointStamped()
+                    msg.header.stamp = ns_to_stamp(START_NS + k * PERIOD_NS)
+                    msg.header.frame_id = FRAME
+                    msg.point.x, msg.point.y, msg.point.z = 0.0, 0.05, 2.0
+                    pub.publish(msg)
+                    spin_until(remote.node, lambda: False, 0.02)
+
+            feed(5)
+            assert spin_until(remote.node, lambda: len(scales) >= 1, 5.0), node.output
+            first = scales[-1]
+            result = remote.set('camera_height_m', 1.2)
+            assert result.successful, result.reason
+            assert remote.set('posture', 'standing').successful
+            assert remote.set('posture', 'seated').successful
+            assert remote.get('camera_height_m') == 1.2
+            count = len(scales)
+            feed(5)
+            assert spin_until(remote.node, lambda: len(scales) > count, 5.0), node.output
+            # The camera is higher, so is the head above the seat: a taller person.
+            assert scales[-1] > first * 1.05, (first, scales)
+            assert node.alive()
+        assert 'Traceback' not in node.output
+    finally:
+        remote.close()
+
+
+def test_attention_parameters(ros) -> None:  # type: ignore[no-untyped-def]
+    remote = Remote(ros, 'attention')
+    try:
+        with NodeProcess('mocap_ros.nodes.attention') as node:
+            assert remote.ready(), node.output
+            check_bad_values(remote, 'attention')
+            for name, value in (('min_confidence', 0.4), ('depth_method', 'most_confident'),
+                                ('attention_image_max_rate_hz', 2.0),
+                                ('diagnostics_period_s', 0.5)):
+                result = remote.set(name, value)
+                assert result.successful, result.reason
+                assert remote.get(name) == value
+            assert node.alive()
+        assert 'Traceback' not in node.output
+    finally:
+        remote.close()
+
+
+def test_disparity_parameters(ros) -> None:  # type: ignore[no-untyped-def]
+    from sensor_msgs.msg import CameraInfo, Image
+    from stereo_msgs.msg import DisparityImage
+    from test_disparity import textured_pair
+    from test_stereo_sources import TOPICS
+
+    from mocap_ros.core.camera_info import ideal_stereo
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+    remote = Remote(ros, 'disparity')
+    outputs: dict[int, float] = {}
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity') as node:
+            assert remote.ready(), node.output
+            check_bad_values(remote, 'disparity')
+            probe = remote.node
+            pubs = [probe.create_publisher(kind, topic, qos.IMAGE_PUB_QOS) for kind, topic in (
+                (Image, TOPICS[0]), (Image, TOPICS[1]), (CameraInfo, TOPICS[2]),
+                (CameraInfo, TOPICS[3]))]
+            probe.create_subscription(
+                DisparityImage, '/stereo/disparity',
+                lambda m: outputs.__setitem__(stamp_to_ns(m.header.stamp), m.max_disparity),
+                qos.IMAGE_QOS)
+            assert spin_until(probe, lambda: all(p.get_subscription_count() for p in pubs), 20.0)
+            spin_until(probe, lambda: False, 0.5)
+
+            def pair(stamp_ns: int) -> float | None:
+                stamp = ns_to_stamp(stamp_ns)
+                for _ in range(4):  # best effort: resend until the output comes
+                    for pub, msg in zip(pubs, (
+                            array_to_image(left, 'mono8', stamp, FRAME),
+                            array_to_image(right, 'mono8', stamp, FRAME),
+                            calibration_to_msg(rig.left, stamp, FRAME),
+                            calibration_to_msg(rig.right, stamp, FRAME)), strict=True):
+                        pub.publish(msg)
+                        spin_until(probe, lambda: False, 0.02)
+                    if spin_until(probe, lambda: stamp_ns in outputs, 1.5):
+                        return outputs[stamp_ns]
+                return None
+
+            before = pair(START_NS)
+            assert before is not None, node.output
+            result = remote.set('min_depth_m', 0.5)
+            assert result.successful, result.reason
+            assert remote.set('lr_check', 'mirrored').successful
+            after = pair(START_NS + PERIOD_NS)
+            assert after is not None, node.output
+            # Half the nearest depth: twice the disparity range (f T / z = 36 -> 72 px).
+            assert after > before + 16.0, (before, after)
+            assert node.alive()
+        assert 'Traceback' not in node.output
+    finally:
+        remote.close()
+
+
+def test_stereo_driver_parameters(ros) -> None:  # type: ignore[no-untyped-def]
+    remote = Remote(ros, 'stereo_driver')
+    try:
+        with NodeProcess('mocap_ros.nodes.stereo_driver', ['-p', 'fps:=5.0']) as node:
+            assert remote.ready(), node.output
+            check_bad_values(remote, 'stereo_driver')
+            assert node.alive()
+        assert 'Traceback' not in node.output
+    finally:
+        remote.close()
+
+
+def test_read_only_parameters_say_so() -> None:
+    from mocap_ros.nodes import attention, disparity, model_scaler, pose_generator, stereo_driver
+    from mocap_ros.ros.params import ParamSpec
+
+    for module in (attention, disparity, model_scaler, pose_generator, stereo_driver):
+        specs: tuple[ParamSpec, ...] = module.PARAMS
+        for spec in specs:
+            text = spec.descriptor(np.float64(0.0).item()).description
+            assert ('read-only' in text) == spec.read_only, (module.NODE_NAME, spec.name)
