@@ -215,6 +215,21 @@ def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
     assert 'gave up' in outcome.message
 
 
+def test_supervisor_stops_when_every_finite_source_has_ended() -> None:
+    def sleeper(seconds: float) -> tuple[str, ...]:
+        return (sys.executable, '-c', f'import time; time.sleep({seconds})')
+
+    specs = [ProcessSpec('node', sleeper(60)),
+             ProcessSpec('short', sleeper(0.5), finite=True),
+             ProcessSpec('long', sleeper(2.0), finite=True)]
+    supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True)
+    start = time.monotonic()
+    outcome = supervisor.run(duration=60.0)
+    assert (outcome.reason, outcome.exit_code) == ('input_finished', 0)
+    assert outcome.message == 'end of input (short, long finished)'
+    assert time.monotonic() - start >= 2.0  # not at the end of the first one
+
+
 def test_supervisor_stop_policy_reports_the_dead_child() -> None:
     specs = [
         ProcessSpec('sleeper', (sys.executable, '-c', 'import time; time.sleep(60)')),
@@ -390,7 +405,7 @@ def test_graph_stops_cleanly_at_the_end_of_a_finite_source(graph_factory, tmp_pa
     video.write_bytes(b'')
     graph = graph_factory('--source', 'video', '--video', str(video), '--params-file', str(params))
     assert graph.wait() == 0, graph.text
-    assert 'stereo_driver reached the end of its input' in graph.text
+    assert 'end of input (stereo_driver finished)' in graph.text
 
 
 def _points_bag(path: Path, frames: int) -> None:
@@ -427,7 +442,7 @@ def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp
     assert graph.wait() == 0, graph.text
     started = re.findall(r'\[graph\] started (\w+) ', graph.text)
     assert started == ['recorder', 'model_scaler', 'pose_generator', 'bag_player']
-    assert 'bag_player reached the end of its input' in graph.text
+    assert 'end of input (bag_player finished)' in graph.text
     with AnyReader([out]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         stamps = sorted(

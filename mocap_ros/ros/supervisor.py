@@ -52,7 +52,8 @@ class ProcessSpec:
             (first up, last down), processing nodes 1, sources 2 (stopped first so the last
             frames can drain through the graph).
         finite: the child ends by itself when its input ends (a bag without looping); its
-            exit with status 0 then stops the graph cleanly instead of counting as a failure.
+            exit with status 0 is not a failure, and once every finite child has ended so,
+            the graph stops cleanly.
         restartable: whether ``restart`` applies to it (a recorder is not restarted).
         stop_timeout: seconds it may take to exit after SIGINT, if longer than the
             supervisor's (a recorder draining its queues).
@@ -268,8 +269,12 @@ class Supervisor:
                                          f'{self._startup_timeout:g} s after a restart')
             return None
         if self._finished(child):
-            return Outcome('input_finished', None, f'{child.spec.name} reached the end of its '
-                           'input', {}, ())
+            # Sources replaying one bag (images and ground truth) end together: wait for all.
+            sources = [c.spec.name for c in self._children if c.spec.finite]
+            if not all(self._finished(self._child(name)) for name in sources):
+                return None
+            return Outcome('input_finished', None,
+                           f'end of input ({", ".join(sources)} finished)', {}, ())
         return self._died(child, self._death_text(child))
 
     def _died(self, child: _Child, text: str) -> Outcome | None:
