@@ -171,6 +171,28 @@ def test_record_target_must_not_exist(tmp_path: Path, capsys) -> None:
     assert 'exists already' in capsys.readouterr().err
 
 
+def test_live_latency_from_capture_stamp_or_camera_info_arrival() -> None:
+    from mocap_ros.tools.graph import JointStateProbe, describe_latency
+
+    probe = JointStateProbe()
+    now = time.time_ns()
+    for k in range(100):
+        probe.add(now + k, now + k + (k + 1) * 10**5)  # live: 0.1 .. 10 ms
+    count, samples = probe.window()
+    assert count == 100
+    assert describe_latency(samples) == 'latency p50 5.1 ms p95 9.6 ms'
+    old = 1_700_000_000_000_000_000  # a replayed bag's stamps
+    probe.add_input(old, now)
+    probe.add(old, now + 3 * 10**6)
+    probe.add(old + 1, now)  # its camera_info was not seen: no latency
+    count, samples = probe.window()
+    assert count == 2
+    assert describe_latency(samples) == ('latency from camera_info arrival p50 3.0 ms '
+                                         'p95 3.0 ms')
+    assert describe_latency([]).startswith('latency n/a')
+    assert probe.count == 102
+
+
 def test_plan_of_a_default_run_with_recording(tmp_path: Path) -> None:
     from mocap_ros.tools.graph import build_parser, plan_run
 

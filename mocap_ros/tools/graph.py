@@ -32,11 +32,10 @@ import importlib.util
 import os
 import shutil
 import signal
-import statistics
 import sys
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -317,45 +316,75 @@ def _recorder_process(args: argparse.Namespace) -> ProcessSpec:
 # -- live statistics ----------------------------------------------------------------------
 
 
+#: A latency sample: how it was measured (``capture`` stamp or ``input`` arrival), seconds.
+Sample = tuple[str, float]
+
+
 class JointStateProbe:
-    """Counts ``/upper_body/joint_states`` arrivals and their latency from the capture stamp."""
+    """Counts ``/upper_body/joint_states`` arrivals and measures their latency.
+
+    With live stamps the latency runs from the capture stamp. A replayed bag keeps its old
+    stamps; then it runs from the arrival of the frame's ``/stereo/left/camera_info`` (the
+    driver's output) when that was seen, i.e. the latency of the processing nodes.
+    """
+
+    INPUT_MEMORY = 1000
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._window: list[float] = []  # latencies (s) since the last window() call
-        self.latencies: deque[float] = deque(maxlen=100_000)
+        self._window: list[Sample] = []  # since the last window() call
+        self._window_messages = 0
+        self._inputs: OrderedDict[int, int] = OrderedDict()  # stamp -> arrival, ns
+        self.samples: deque[Sample] = deque(maxlen=100_000)
         self.count = 0
         self.first: float | None = None
         self.last: float | None = None
 
-    def add(self, stamp_ns: int, received_ns: int) -> None:
-        """Record one message."""
-        now = time.monotonic()
-        latency = (received_ns - stamp_ns) / 1e9
+    def add_input(self, stamp_ns: int, received_ns: int) -> None:
+        """Record the arrival of a frame's camera_info."""
         with self._lock:
-            self._window.append(latency)
-            self.latencies.append(latency)
+            self._inputs[stamp_ns] = received_ns
+            while len(self._inputs) > self.INPUT_MEMORY:
+                self._inputs.popitem(last=False)
+
+    def add(self, stamp_ns: int, received_ns: int) -> None:
+        """Record one joint state."""
+        now = time.monotonic()
+        with self._lock:
+            if abs(received_ns - stamp_ns) < LIVE_LATENCY_LIMIT_S * 1e9:
+                sample: Sample | None = ('capture', (received_ns - stamp_ns) / 1e9)
+            elif stamp_ns in self._inputs:
+                sample = ('input', (received_ns - self._inputs[stamp_ns]) / 1e9)
+            else:
+                sample = None
+            if sample is not None:
+                self._window.append(sample)
+                self.samples.append(sample)
             self.count += 1
+            self._window_messages += 1
             self.first = self.first if self.first is not None else now
             self.last = now
 
-    def window(self) -> list[float]:
-        """Latencies that arrived since the last call."""
+    def window(self) -> tuple[int, list[Sample]]:
+        """Messages and latency samples since the last call."""
         with self._lock:
             out, self._window = self._window, []
-        return out
+            count, self._window_messages = self._window_messages, 0
+        return count, out
 
 
-def describe_latency(latencies: Sequence[float]) -> str:
-    """``p50 4.1 ms p95 7.9 ms``, or why there is no meaningful latency."""
-    if not latencies:
-        return 'no latency'
-    ordered = sorted(latencies)
-    p50 = ordered[len(ordered) // 2]
-    p95 = ordered[min(len(ordered) - 1, int(0.95 * len(ordered)))]
-    if abs(p50) > LIVE_LATENCY_LIMIT_S:
-        return 'latency n/a (stamps are not live, e.g. a replayed bag)'
-    return f'latency p50 {p50 * 1e3:.1f} ms p95 {p95 * 1e3:.1f} ms'
+def describe_latency(samples: Sequence[Sample], p99: bool = False) -> str:
+    """``latency p50 4.1 ms p95 7.9 ms``, saying what it is measured from."""
+    for kind, label in (('capture', 'latency'),
+                        ('input', 'latency from camera_info arrival')):
+        ordered = sorted(lat for k, lat in samples if k == kind)
+        if ordered:
+            def pct(q: float, values: list[float] = ordered) -> float:
+                return values[min(len(values) - 1, int(q * len(values)))] * 1e3
+
+            text = f'{label} p50 {pct(0.5):.1f} ms p95 {pct(0.95):.1f} ms'
+            return text + (f' p99 {pct(0.99):.1f} ms' if p99 else '')
+    return 'latency n/a (stamps are not live and no camera_info seen)'
 
 
 class GraphProbe:
@@ -365,9 +394,9 @@ class GraphProbe:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
-        from sensor_msgs.msg import JointState
+        from sensor_msgs.msg import CameraInfo, JointState
 
-        from mocap_ros.ros.qos import RESULT_QOS
+        from mocap_ros.ros.qos import IMAGE_QOS, RESULT_QOS
         from mocap_ros.ros.stamps import stamp_to_ns
 
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -379,8 +408,14 @@ class GraphProbe:
             received = int(info.get('received_timestamp') or time.time_ns())
             self.stats.add(stamp_to_ns(msg.header.stamp), received)
 
+        def on_camera_info(msg: CameraInfo, info: dict[str, Any]) -> None:
+            received = int(info.get('received_timestamp') or time.time_ns())
+            self.stats.add_input(stamp_to_ns(msg.header.stamp), received)
+
         self.node.create_subscription(JointState, '/upper_body/joint_states', on_joint_state,
                                       RESULT_QOS)
+        self.node.create_subscription(CameraInfo, '/stereo/left/camera_info', on_camera_info,
+                                      IMAGE_QOS)
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name='probe', daemon=True)
@@ -408,11 +443,11 @@ class GraphProbe:
 def _report_loop(supervisor: Supervisor, probe: GraphProbe, done: threading.Event) -> None:
     seen = False
     while not done.wait(STATS_PERIOD_S):
-        latencies = probe.stats.window()
-        if latencies:
+        count, samples = probe.stats.window()
+        if count:
             seen = True
-            supervisor.say(f'joint_states {len(latencies) / STATS_PERIOD_S:.1f} fps, '
-                           f'{describe_latency(latencies)}')
+            supervisor.say(f'joint_states {count / STATS_PERIOD_S:.1f} fps, '
+                           f'{describe_latency(samples)}')
         elif seen:
             supervisor.say('joint_states: none in the last second')
 
@@ -425,10 +460,7 @@ def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome:
         span = (stats.last or 0.0) - (stats.first or 0.0)
         rate = (stats.count - 1) / span if span > 0 else 0.0
         parts.append(f'joint_states: {stats.count} messages, {rate:.1f} fps, '
-                     f'{describe_latency(list(stats.latencies))}')
-        lat = sorted(stats.latencies)
-        if abs(statistics.median(lat)) < LIVE_LATENCY_LIMIT_S:
-            parts[-1] += f' p99 {lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3:.1f} ms'
+                     f'{describe_latency(list(stats.samples), p99=True)}')
     else:
         parts.append('joint_states: none received')
     restarted = {k: v for k, v in outcome.restarts.items() if v}
