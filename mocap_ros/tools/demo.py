@@ -197,7 +197,7 @@ class GoldenTolerance:
     point_p95_cm: float = 3.0
     joint_median_deg: float = 2.0
     joint_p95_deg: float = 20.0
-    missing_frames: float = 0.05
+    missing_frames: float = 0.05  # net fraction of the golden outputs
     region_median_cm: float = 0.5
     region_p95_cm: float = 1.5
     elbow_median_cm: float = 1.5
@@ -214,10 +214,13 @@ def compare_golden(golden: Mapping[str, Any], current: Mapping[str, Any],
     for key, unit in (('head', 'cm'), ('left_hand', 'cm'), ('right_hand', 'cm'),
                       ('joints', 'deg')):
         had = [s for s, f in old.items() if key in f]
+        has = [s for s, f in new.items() if key in f]
         both = [s for s in had if key in new.get(s, {})]
-        if had and len(had) - len(both) > tol.missing_frames * len(had):
-            problems.append(f'{key}: {len(had) - len(both)} of the {len(had)} golden frames '
-                            'have no output now')
+        # Net loss: a frame lost at start-up shifts which frames a periodic miss hits, so the
+        # sets may differ both ways without any output being lost.
+        if had and len(had) - len(has) > tol.missing_frames * len(had):
+            problems.append(f'{key}: {len(has)} frames with output now, {len(had)} in the '
+                            'golden run')
         if not both:
             continue
         a = np.array([old[s][key] for s in both])
