@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from mocap_ros.core import figures as fig
-from mocap_ros.tools.demo import bag_frame_rate, run_demo
+from mocap_ros.tools.demo import bag_frame_rate, run_demo, strip_demo_option
 
 FRAMES = 24
 
@@ -114,3 +114,8 @@ def test_bag_frame_rate_from_metadata(tmp_path: Path) -> None:
 
 def test_demo_refuses_a_path_that_is_not_a_bag(tmp_path: Path) -> None:
     assert run_demo(tmp_path / 'out', tmp_path / 'nothing') == 2
+
+
+def test_demo_option_is_stripped_from_the_graph_arguments() -> None:
+    assert strip_demo_option(['--demo', 'out', '--duration', '5']) == ['--duration', '5']
+    assert strip_demo_option(['--quiet', '--demo=out/demo']) == ['--quiet']

@@ -355,6 +355,9 @@ def write_figures(source: Path, recorded: Path, outdir: Path, every: int = 1,
         shutil.rmtree(frames_dir)
     frames_dir.mkdir(parents=True)
     t0 = int(truth['joint_states'].stamps[0]) if 'joint_states' in truth else stamps[0]
+    played = outputs.get('camera_info')
+    frame_of = ({int(s): k for k, s in enumerate(np.unique(played.stamps))}
+                if played is not None else {})
     written: list[Path] = []
     gif: list[np.ndarray] = []
     for index, stamp in enumerate(stamps):
@@ -386,10 +389,12 @@ def write_figures(source: Path, recorded: Path, outdir: Path, every: int = 1,
         model = fig.render_model(
             dims.scaled(scale), est[0], est[1], (left.shape[1], left.shape[0]),
             truth=joint_positions_to_angles(true_joints) if true_joints is not None else None)
-        footer = f't {(stamp - t0) / 1e9:5.2f} s   frame {index * every}   ' + '   '.join(
-            f'{name} {100 * float(np.linalg.norm(estimates[name] - true_points[name])):.1f} cm'
-            for name in ('head', 'left_hand', 'right_hand')
-            if estimates[name] is not None and true_points[name] is not None)
+        errors = '   '.join(
+            f'{name} {100 * float(np.linalg.norm(np.subtract(e, t))):.1f} cm'
+            for name, e, t in ((n, estimates[n], true_points[n])
+                               for n in ('head', 'left_hand', 'right_hand'))
+            if e is not None and t is not None)
+        footer = f't {(stamp - t0) / 1e9:5.2f} s   frame {frame_of.get(stamp, "?")}   {errors}'
         panel = fig.compose_panel(
             [left, disparity, model],
             ['left: head yellow, hands green, truth +', 'disparity (near red)',
@@ -436,8 +441,23 @@ def _fresh_bag(outdir: Path) -> Path:
     return bag
 
 
+def strip_demo_option(argv: Sequence[str]) -> list[str]:
+    """``mocap_graph`` arguments without ``--demo OUTDIR`` (the rest go to the replay)."""
+    out: list[str] = []
+    skip = False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == '--demo':
+            skip = True
+        elif not arg.startswith('--demo='):
+            out.append(arg)
+    return out
+
+
 def run_demo(outdir: Path, bag: Path | None = None, fps: float = REPLAY_FPS,
-             every: int = 1, golden: Path | None = None, figures: bool = True) -> int:
+             every: int = 1, golden: Path | None = None, figures: bool = True,
+             graph_args: Sequence[str] = ()) -> int:
     """Replay ``bag`` (default: the committed ``bags/slow_wave``) and write the pictures.
 
     Args:
@@ -447,6 +467,8 @@ def run_demo(outdir: Path, bag: Path | None = None, fps: float = REPLAY_FPS,
         every: a PNG for every this many frames.
         golden: also write the golden reference of this run there (JSON).
         figures: write the PNGs, GIF and plot (False: only the run and metrics.json).
+        graph_args: further ``mocap_graph`` options for the replay (e.g. ``--duration 5``,
+            ``--domain-id 7``); the source, recording and rate are the demo's.
 
     Returns:
         Exit status: 0 done, 1 the graph failed or produced nothing, 2 a usage mistake.
@@ -466,7 +488,8 @@ def run_demo(outdir: Path, bag: Path | None = None, fps: float = REPLAY_FPS,
     if run.exists():
         shutil.rmtree(run)  # a previous demo's recording: the demo always starts fresh
     print(f'mocap demo: replaying {bag} at {fps:g} fps through the graph', flush=True)
-    result = replay(Path(bag), run, fps, record_images=figures, quiet=False)
+    result = replay(Path(bag), run, fps, record_images=figures, quiet='--quiet' in graph_args,
+                    extra=[a for a in graph_args if a != '--quiet'])
     if result.returncode != 0 or not (run / 'metadata.yaml').is_file():
         print(f'mocap demo: error: the graph exited with {result.returncode}', file=sys.stderr)
         return 1
