@@ -190,14 +190,16 @@ class GoldenTolerance:
     Per-frame comparisons are over the frames both runs produced; metric comparisons allow
     a run to be worse than the golden one by at most the given margin (better is fine).
     A replay is deterministic up to which frames the model scale reaches first and the
-    occasional frame a loaded machine drops, hence the non-zero margins.
+    frames the driver publishes before its subscribers are matched (measured: up to 3 of 90
+    at start-up, which also shifts the frame-counted head re-detection windows by as much),
+    hence the non-zero margins.
     """
 
     point_median_cm: float = 1.0
     point_p95_cm: float = 3.0
     joint_median_deg: float = 2.0
     joint_p95_deg: float = 20.0
-    missing_frames: float = 0.05  # net fraction of the golden outputs
+    missing_frames: float = 0.08  # net fraction of the golden outputs
     region_median_cm: float = 0.5
     region_p95_cm: float = 1.5
     elbow_median_cm: float = 1.5
