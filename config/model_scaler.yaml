@@ -13,5 +13,6 @@ model_scaler:
     outlier_mads: 3.0              # MAD rejection threshold
     min_height_m: 1.0
     max_height_m: 2.2
+    max_point_distance_m: 8.0      # farther head points are rejected (as pose_generator's)
     change_threshold: 0.01         # relative ratio change that triggers a publication
     republish_period_s: 5.0        # otherwise publish at most this often (0 = only on change)

@@ -11,6 +11,7 @@ height range.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Literal
 
@@ -41,6 +42,7 @@ class HeightEstimator:
         outlier_mads: samples farther than this many (scaled) MADs from the median are ignored.
         min_height_m: lower clamp of the height estimate.
         max_height_m: upper clamp of the height estimate.
+        max_distance_m: head points farther than this from the camera are rejected as absurd.
 
     """
 
@@ -56,6 +58,7 @@ class HeightEstimator:
         outlier_mads: float = 3.0,
         min_height_m: float = 1.0,
         max_height_m: float = 2.2,
+        max_distance_m: float = math.inf,
     ) -> None:
         if posture not in ('standing', 'seated'):
             raise ValueError(f"posture must be 'standing' or 'seated', got {posture!r}")
@@ -80,6 +83,7 @@ class HeightEstimator:
         else:
             self._model_head_height = model.hip_above_seat + head_above_hips
             self._base = seat_height_m
+        self._max_distance = float(max_distance_m)
         self._samples: deque[float] = deque(maxlen=window)
         self._ratio: float | None = None
         self.rejected = 0
@@ -95,11 +99,13 @@ class HeightEstimator:
     def add(self, head_camera: FloatArray) -> float | None:
         """Fold in one head point; return the current ratio (None before enough samples).
 
-        Points that are not finite, behind the camera, or imply a height far outside the
-        plausible range are rejected outright (counted in :attr:`rejected`).
+        Points that are not finite, behind the camera, farther than ``max_distance_m``, or
+        imply a height far outside the plausible range are rejected outright (counted in
+        :attr:`rejected`).
         """
         head = np.asarray(head_camera, dtype=np.float64)
-        if head.shape != (3,) or not np.all(np.isfinite(head)) or head[2] <= 0.0:
+        if (head.shape != (3,) or not np.all(np.isfinite(head)) or head[2] <= 0.0
+                or float(np.linalg.norm(head)) > self._max_distance):
             self.rejected += 1
             return self._ratio
         ratio = self.sample_ratio(head)

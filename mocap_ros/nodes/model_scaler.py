@@ -36,6 +36,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               'ignored', 1.0, 20.0),
     ParamSpec('min_height_m', 'lower clamp of the height estimate', 0.5, 2.0),
     ParamSpec('max_height_m', 'upper clamp of the height estimate', 1.0, 3.0),
+    ParamSpec('max_point_distance_m', 'head points farther than this from the camera are '
+              'rejected', 0.5, 50.0),
     ParamSpec('change_threshold', 'relative ratio change that triggers a publication', 0.0,
               0.5),
     ParamSpec('republish_period_s', 'republish the unchanged ratio this often (0 = never)',
@@ -46,7 +48,7 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: samples (the last published scale stays until then).
 ESTIMATOR_PARAMS = (
     'camera_height_m', 'camera_pitch_rad', 'posture', 'seat_height_m', 'window', 'min_samples',
-    'outlier_mads', 'min_height_m', 'max_height_m',
+    'outlier_mads', 'min_height_m', 'max_height_m', 'max_point_distance_m',
 )
 _WARN_PERIOD_S = 2.0
 
@@ -65,6 +67,7 @@ def build_estimator(params: dict[str, Any]) -> HeightEstimator:
             outlier_mads=float(params['outlier_mads']),
             min_height_m=float(params['min_height_m']),
             max_height_m=float(params['max_height_m']),
+            max_distance_m=float(params['max_point_distance_m']),
         )
     except ValueError as exc:
         raise ValueError(f'parameters window/min_samples/min_height_m/max_height_m: {exc}') \
@@ -102,8 +105,8 @@ class ModelScalerNode(ValidatedNode):
         ratio = self._estimator.add(point)
         if self._estimator.rejected > rejected:
             self.get_logger().warning(
-                f'head point {point.tolist()} rejected (not finite, behind the camera or an '
-                'implausible height)', throttle_duration_sec=_WARN_PERIOD_S,
+                f'head point {point.tolist()} rejected (not finite, behind the camera, too far '
+                'or an implausible height)', throttle_duration_sec=_WARN_PERIOD_S,
             )
         if ratio is None:
             return

@@ -234,6 +234,20 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object])
                        finite=finite)
 
 
+def _check_params_file(path: Path) -> None:
+    """Raise UsageError unless ``path`` is a YAML mapping (rcl would fail in every node)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        reason = ' '.join(str(exc).split())
+        raise UsageError(f'parameter file {path} is not valid YAML: {reason}') from exc
+    if not isinstance(data, dict):
+        raise UsageError(f'parameter file {path} is not a mapping of node names to '
+                         '"ros__parameters:"')
+
+
 def plan_run(args: argparse.Namespace) -> Plan:
     """Turn the options into the processes to run.
 
@@ -246,6 +260,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
     for path in args.params_file:
         if not path.is_file():
             raise UsageError(f'parameter file {path} not found')
+        _check_params_file(path)
     bag = _check_source(args)
     names = _select_nodes(args, bag)
     notes: list[str] = []
