@@ -30,6 +30,10 @@ Stream = Literal['head', 'left', 'right']
 STREAMS: tuple[Stream, Stream, Stream] = ('head', 'left', 'right')
 
 
+#: Model scales accepted (a person 0.4 to 4.3 m tall); the height estimate clamps far inside.
+SCALE_RANGE = (0.25, 2.5)
+
+
 @dataclass
 class PointFrame:
     """The points of one capture stamp; a missing hand is None.
@@ -285,11 +289,16 @@ class PosePipeline:
             Whether the scale changed (then the URDF and meshes change too).
 
         Raises:
-            ValueError: ``ratio`` is not a positive finite number.
+            ValueError: ``ratio`` is not a positive finite number within
+                :data:`SCALE_RANGE`.
 
         """
         if not np.isfinite(ratio) or ratio <= 0.0:
             raise ValueError(f'model scale must be a positive finite number, got {ratio!r}')
+        if not SCALE_RANGE[0] <= ratio <= SCALE_RANGE[1]:
+            # A body scaled this far breaks the solver's geometry (overflow, underflow).
+            raise ValueError(f'model scale {ratio!r} is outside the plausible range '
+                             f'[{SCALE_RANGE[0]}, {SCALE_RANGE[1]}]')
         if abs(ratio - self._scale) <= self._scale_threshold * self._scale:
             return False
         self._solver.set_scale(ratio)

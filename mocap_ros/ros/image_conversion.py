@@ -80,7 +80,8 @@ def array_to_image(
     msg.height, msg.width = int(contiguous.shape[0]), int(contiguous.shape[1])
     msg.encoding = encoding
     msg.is_bigendian = False
-    msg.step = int(contiguous.strides[0])
+    # Not strides[0]: numpy calls a one-row array contiguous whatever its row stride.
+    msg.step = int(contiguous.shape[1]) * channels * contiguous.itemsize
     # rclpy stores array.array('B') as is; bytes would be converted element by element.
     data = byte_array('B')
     data.frombytes(contiguous.tobytes())
