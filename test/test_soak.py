@@ -1,0 +1,52 @@
+"""A short soak (about 40 s of the whole synthetic graph at 30 fps): the run completes, the
+report has every figure, no node's RSS grows by 5 % or more after the warm-up, and no head
+found by the attention node is lost without being counted.
+
+Latency creep is printed but not asserted here (no timing assertions in tests: the machine is
+shared); the 10-minute run is ``mocap_soak --duration 600``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mocap_ros.tools.soak import NODE_NAMES
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_short_soak(tmp_path: Path) -> None:
+    report_path = tmp_path / 'soak.json'
+    result = subprocess.run(
+        [sys.executable, '-m', 'mocap_ros.tools.soak', '--duration', '40', '--warmup', '12',
+         '--interval', '2', '--json', str(report_path), '--log', str(tmp_path / 'graph.log')],
+        cwd=REPO, capture_output=True, text=True, timeout=240)
+    text = f'{result.stdout}\n{result.stderr}\n' + (tmp_path / 'graph.log').read_text(
+        errors='replace')[-4000:]
+    assert result.returncode in (0, 1), text  # 1: a bound broken (checked below), 2: no run
+    assert 'Traceback' not in result.stdout + result.stderr, text
+    report = json.loads(report_path.read_text(encoding='utf-8'))
+    for key in ('duration_s', 'warmup_s', 'load_average', 'rss', 'latency', 'frames',
+                'graph_exit', 'failures'):
+        assert key in report, key
+    assert set(report['rss']) == set(NODE_NAMES), text
+    for name, rss in report['rss'].items():
+        assert len(rss['pids']) == 1, f'{name} restarted'
+        assert rss['samples'] >= 10
+        assert rss['growth_pct'] < 5.0, (name, rss)
+    latency = report['latency']
+    for key in ('first_p50_ms', 'first_p95_ms', 'last_p50_ms', 'last_p95_ms', 'creep_ms'):
+        assert latency[key] >= 0.0 or key == 'creep_ms'
+    frames = report['frames']
+    assert frames['frames_out'] > 100 and frames['frames_in'] >= frames['frames_out'], frames
+    assert frames['unexplained'] == 0, frames
+    assert report['graph_exit'] == 0, text
+    assert 'result: ' in result.stdout and 'RSS after warm-up' in result.stdout
+    # Only latency creep may have failed (the machine is shared).
+    assert all(f.startswith('latency creep') for f in report['failures']), report['failures']
