@@ -4,11 +4,24 @@ Subcommands:
     solver: time per frame of :class:`~mocap_ros.core.pose_solver.UpperBodySolver` for both
         arms (median and p99) on random reachable valid targets, a smooth path, and the worst
         case where every alternative is checked.
+    stages: each vision and pose stage in-process, ms per frame at 320x240 and 640x480
+        (:mod:`mocap_ros.tools.bench_stages`).
+    graph: the whole graph over DDS fed from a rendered bag: highest drop-free input rate,
+        capture-to-JointState latency, CPU and peak RSS per node
+        (:mod:`mocap_ros.tools.bench_graph`).
+    peer: the pose generator against ikpy, the numerical IK of ROS4HRI's hri_body_detect, on
+        the same targets (:mod:`mocap_ros.tools.bench_peer`).
 
-Further subcommands (``stages``, ``graph``, ``peer``) register themselves in
-:data:`SUBCOMMANDS` with an ``add_<name>_parser(subparsers)`` function that sets
-``run=<function(args) -> exit status>`` as the parser default; :data:`DEFAULT_RUN` lists what a
-bare ``mocap_bench`` runs.
+A bare ``mocap_bench`` runs :data:`DEFAULT_RUN` in one go, prints each detailed table and then
+one summary table of every figure with its target, and writes everything (with the machine's
+description) to ``--json PATH``.
+
+Registration contract: a subcommand registers itself in :data:`SUBCOMMANDS` with an
+``add_<name>_parser(subparsers)`` function whose parser sets, as defaults, ``run=<function(args)
+-> exit status>`` and, to take part in the bare run, ``collect=<function(args) -> dict>``
+(JSON-able results), ``report=<function(dict) -> None>`` (prints the detailed table) and
+``figures=<function(dict) -> list[dict]>`` (summary rows: ``group``, ``name``, ``value``,
+``unit``, optional ``target``, ``ok``, ``detail``).
 """
 
 from __future__ import annotations
@@ -49,20 +62,41 @@ def machine_info() -> dict[str, Any]:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
         usable = os.cpu_count() or 1
+    try:
+        import cv2
+
+        opencv = cv2.__version__
+    except ImportError:  # pragma: no cover - a dependency of the package
+        opencv = 'not installed'
     return {
         'cpu': cpu,
         'cores': os.cpu_count(),
         'usable_cores': usable,
         'python': platform.python_version(),
         'numpy': np.__version__,
+        'opencv': opencv,
+        'load_average': [round(v, 2) for v in os.getloadavg()],
+        'time_utc': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
     }
 
 
 def _print_machine(info: dict[str, Any]) -> None:
+    load = ', '.join(f'{v:.2f}' for v in info['load_average'])
     print(
         f'machine: {info["cpu"]}, {info["cores"]} cores ({info["usable_cores"]} usable), '
-        f'python {info["python"]}, numpy {info["numpy"]}'
+        f'python {info["python"]}, numpy {info["numpy"]}, OpenCV {info["opencv"]}, '
+        f'load average {load} (1/5/15 min)'
     )
+
+
+def finish_run(args: argparse.Namespace, results: dict[str, Any]) -> int:
+    """Write ``results`` with the machine's description to ``args.json`` if given; return 0."""
+    path = getattr(args, 'json', None)
+    if path is not None:
+        payload = {'machine': machine_info(), **results}
+        Path(path).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
+        print(f'wrote {path}')
+    return 0
 
 
 # -- solver ------------------------------------------------------------------------------
@@ -152,8 +186,8 @@ def _disable_pretest(solver: Any) -> None:
     checker.arms_apart = apart
 
 
-def run_solver(args: argparse.Namespace) -> int:
-    """Benchmark the pose solver; print a table, optionally write JSON."""
+def collect_solver(args: argparse.Namespace) -> dict[str, Any]:
+    """Time the pose solver on every case; return the rows."""
     from mocap_ros.core.pose_solver import UpperBodySolver
 
     model = load_body_model()
@@ -168,18 +202,6 @@ def run_solver(args: argparse.Namespace) -> int:
         ('worst: targets in torso (all N checked)', inside, None),
         ('worst, pre-test off (all N through FCL)', inside, _disable_pretest),
     ]
-    info = machine_info()
-    _print_machine(info)
-    print(
-        f'alternatives N = {args.alternatives}; {args.repeat} passes; time per frame, both arms '
-        "(wall clock; cpu = this thread's CPU time, robust to other load on the machine)"
-    )
-    header = (
-        f'{"case":42s} {"frames":>6s} {"median ms":>9s} {"p99 ms":>7s} {"max ms":>7s} '
-        f'{"cpu median":>10s} {"cpu p99":>7s}  statuses'
-    )
-    print(header)
-    print('-' * len(header))
     rows = []
     for name, targets, patch in cases:
         solver = UpperBodySolver(model, alternatives=args.alternatives)
@@ -187,7 +209,7 @@ def run_solver(args: argparse.Namespace) -> int:
             patch(solver)
         _time_frames(solver, targets[: min(50, len(targets))], 1)  # warm-up
         times, cpu, statuses = _time_frames(solver, targets, args.repeat)
-        row = {
+        rows.append({
             'case': name,
             'frames': int(times.size),
             'median_ms': float(np.median(times)),
@@ -196,19 +218,47 @@ def run_solver(args: argparse.Namespace) -> int:
             'cpu_median_ms': float(np.median(cpu)),
             'cpu_p99_ms': float(np.percentile(cpu, 99)),
             'statuses': dict(statuses),
-        }
-        rows.append(row)
-        status_text = ' '.join(f'{k}={v}' for k, v in sorted(statuses.items()))
+        })
+    return {'alternatives': args.alternatives, 'repeat': args.repeat, 'cases': rows}
+
+
+def print_solver(result: dict[str, Any]) -> None:
+    """Print the solver table."""
+    print(
+        f'alternatives N = {result["alternatives"]}; {result["repeat"]} passes; time per frame, '
+        "both arms (wall clock; cpu = this thread's CPU time, robust to other load on the "
+        'machine)'
+    )
+    header = (
+        f'{"case":42s} {"frames":>6s} {"median ms":>9s} {"p99 ms":>7s} {"max ms":>7s} '
+        f'{"cpu median":>10s} {"cpu p99":>7s}  statuses'
+    )
+    print(header)
+    print('-' * len(header))
+    for row in result['cases']:
+        status_text = ' '.join(f'{k}={v}' for k, v in sorted(row['statuses'].items()))
         print(
-            f'{name:42s} {row["frames"]:6d} {row["median_ms"]:9.3f} {row["p99_ms"]:7.3f} '
+            f'{row["case"]:42s} {row["frames"]:6d} {row["median_ms"]:9.3f} {row["p99_ms"]:7.3f} '
             f'{row["max_ms"]:7.3f} {row["cpu_median_ms"]:10.3f} {row["cpu_p99_ms"]:7.3f}  '
             f'{status_text}'
         )
-    if args.json is not None:
-        payload = {'machine': info, 'alternatives': args.alternatives, 'cases': rows}
-        Path(args.json).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
-        print(f'wrote {args.json}')
-    return 0
+
+
+def solver_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """Summary rows: median ms per frame (both arms) of each case."""
+    return [
+        {'group': 'solver', 'name': row['case'], 'value': row['median_ms'],
+         'unit': 'ms median', 'detail': f'p99 {row["p99_ms"]:.3f} ms'}
+        for row in result['cases']
+    ]
+
+
+def run_solver(args: argparse.Namespace) -> int:
+    """Benchmark the pose solver; print a table, optionally write JSON."""
+    _print_machine(machine_info())
+    result = collect_solver(args)
+    print_solver(result)
+    return finish_run(args, {'solver': result})
 
 
 def add_solver_parser(subparsers: Any) -> None:
@@ -219,13 +269,99 @@ def add_solver_parser(subparsers: Any) -> None:
     parser.add_argument('--alternatives', type=int, default=20, help='N of equation (1)')
     parser.add_argument('--seed', type=int, default=0, help='random seed')
     parser.add_argument('--json', type=Path, default=None, metavar='PATH', help='write JSON')
-    parser.set_defaults(run=run_solver)
+    parser.set_defaults(run=run_solver, collect=collect_solver, report=print_solver,
+                        figures=solver_figures)
 
 
-#: Subcommand registrars; add ``stages``, ``graph``, ``peer`` here.
-SUBCOMMANDS: list[Callable[[Any], None]] = [add_solver_parser]
+def _register_stages(subparsers: Any) -> None:
+    from mocap_ros.tools.bench_stages import add_stages_parser
+
+    add_stages_parser(subparsers)
+
+
+def _register_graph(subparsers: Any) -> None:
+    from mocap_ros.tools.bench_graph import add_graph_parser
+
+    add_graph_parser(subparsers)
+
+
+def _register_peer(subparsers: Any) -> None:
+    from mocap_ros.tools.bench_peer import add_peer_parser
+
+    add_peer_parser(subparsers)
+
+
+#: Subcommand registrars (see the module docstring for the contract).
+SUBCOMMANDS: list[Callable[[Any], None]] = [
+    add_solver_parser, _register_stages, _register_graph, _register_peer,
+]
 #: What a bare ``mocap_bench`` (``make bench``) runs, each with its default options.
-DEFAULT_RUN: tuple[str, ...] = ('solver',)
+DEFAULT_RUN: tuple[str, ...] = ('solver', 'stages', 'peer', 'graph')
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:.3g}' if abs(value) < 100 else f'{value:.0f}'
+    return str(value)
+
+
+def print_summary(figures: Sequence[dict[str, Any]]) -> None:
+    """Print the one table of every figure of a run, with its target where there is one."""
+    header = (f'{"group":7s} {"figure":46s} {"value":>9s} {"unit":18s} {"target":>9s} '
+              f'{"ok":3s} detail')
+    print(header)
+    print('-' * len(header))
+    for f in figures:
+        ok = '' if 'ok' not in f else ('yes' if f['ok'] else 'NO')
+        print(f'{f["group"]:7s} {f["name"]:46s} {_format_value(f["value"]):>9s} '
+              f'{f["unit"]:18s} {f.get("target", ""):>9s} {ok:3s} {f.get("detail", "")}')
+
+
+def run_all(parser: argparse.ArgumentParser, names: Sequence[str], extra: Sequence[str],
+            json_path: str | None) -> int:
+    """Run the named subcommands with their defaults (plus ``extra`` options they accept)."""
+    info = machine_info()
+    _print_machine(info)
+    results: dict[str, Any] = {}
+    figures: list[dict[str, Any]] = []
+    status = 0
+    for name in names:
+        print(f'\n== mocap_bench {name}')
+        args = parser.parse_args([name, *_options_for(parser, name, extra)])
+        try:
+            result = args.collect(args)
+        except Exception as exc:  # one failing benchmark must not hide the others' figures
+            print(f'mocap_bench {name}: failed: {type(exc).__name__}: {exc}')
+            results[name] = {'error': f'{type(exc).__name__}: {exc}'}
+            status = 1
+            continue
+        args.report(result)
+        results[name] = result
+        figures += args.figures(result)
+    print('\n== summary')
+    _print_machine(info)
+    print_summary(figures)
+    info_after = machine_info()
+    print(f'load average at the end: {", ".join(f"{v:.2f}" for v in info_after["load_average"])}')
+    if json_path is not None:
+        payload = {'machine': info, 'machine_at_end': info_after, 'figures': figures, **results}
+        Path(json_path).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
+        print(f'wrote {json_path}')
+    return status
+
+
+def _options_for(parser: argparse.ArgumentParser, name: str, extra: Sequence[str]) -> list[str]:
+    """The options of ``extra`` (``--quick``, ``--sizes ...``) that subcommand ``name`` has."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    known = {opt for action in sub.choices[name]._actions for opt in action.option_strings}
+    out: list[str] = []
+    keep = False
+    for token in extra:
+        if token.startswith('--'):
+            keep = token.split('=', 1)[0] in known
+        if keep:
+            out.append(token)
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -233,7 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='mocap_bench',
         description=__doc__.splitlines()[0],
-        epilog=f'without a command, runs: {", ".join(DEFAULT_RUN)}',
+        epilog=f'without a command, runs: {", ".join(DEFAULT_RUN)} and prints one summary '
+               'table; --json PATH writes all results; --only NAME[,NAME] runs a subset; '
+               'other options (e.g. --quick) go to every subcommand that has them',
     )
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
     for register in SUBCOMMANDS:
@@ -244,16 +382,36 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``mocap_bench``."""
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, 'run', None) is not None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in _subcommand_names(parser):
+        args = parser.parse_args(argv)
         result: int = args.run(args)
         return result
-    status = 0
-    for name in DEFAULT_RUN:
-        print(f'== mocap_bench {name}')
-        default_args = parser.parse_args([name])
-        status = max(status, int(default_args.run(default_args)))
-    return status
+    if any(a in ('-h', '--help') for a in argv):
+        parser.parse_args(['--help'])
+    json_path, only, extra = None, list(DEFAULT_RUN), []
+    tokens = iter(argv)
+    for token in tokens:
+        key, _, value = token.partition('=')
+        if key in ('--json', '--only'):
+            value = value or next(tokens, '')
+            if not value:
+                parser.error(f'{key} needs a value')
+            if key == '--json':
+                json_path = value
+            else:
+                only = [n for n in value.split(',') if n]
+                unknown = [n for n in only if n not in _subcommand_names(parser)]
+                if unknown:
+                    parser.error(f'unknown benchmark {", ".join(unknown)}')
+        else:
+            extra.append(token)
+    return run_all(parser, only, extra, json_path)
+
+
+def _subcommand_names(parser: argparse.ArgumentParser) -> list[str]:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return list(sub.choices)
 
 
 if __name__ == '__main__':

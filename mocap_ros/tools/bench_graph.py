@@ -1,0 +1,395 @@
+"""``mocap_bench graph``: the whole graph over DDS, one process per node, fed from a bag.
+
+A stereo bag of the synthetic scene is rendered once per image size (``mocap_synth``, 30 fps,
+uncompressed, into a temporary folder). For each input rate the five nodes are started as in
+``mocap_graph --source bag --bag BAG --rate R/30 --loop`` (the same
+:func:`mocap_ros.tools.graph.plan_run` and :class:`~mocap_ros.ros.supervisor.Supervisor`; the
+ground-truth player is left out, it is not part of the graph), the replay runs ``--warmup``
+seconds (discovery, face acquisition), then a measurement window of ``--seconds``, then the
+graph is stopped. This process subscribes to ``/stereo/left/camera_info`` (one per input pair),
+``/mocap/head`` and ``/upper_body/joint_states``.
+
+Definitions:
+
+* input frames: the pairs whose camera_info was published inside the window (the actual input
+  rate is their count over the window);
+* dropped: input frames whose stamp never reached ``/upper_body/joint_states`` (a frame whose
+  head was not found counts too; ``no head`` tells them apart from frames lost to queues);
+  the drop-free rate is the highest input rate with no dropped frame;
+* capture time: a replayed bag keeps its original header stamps (``stereo_driver``'s bag source
+  replays them unchanged, as a recording must), so they cannot give a latency. The honest
+  capture time of a replayed pair is when the driver published it: the DDS source timestamp of
+  its ``/stereo/left/camera_info``, which the driver publishes right after the two images
+  (so the figure leaves out only the driver's own image serialisation, well under 1 ms);
+* latency: the joint state's DDS reception timestamp in this process minus that capture time,
+  for the pair with the same header stamp (both clocks are this machine's system clock);
+* CPU: each node process's user + system CPU time over the window (all its threads), in % of
+  one core; peak RSS: the kernel's high-water mark of each node's resident memory (VmHWM,
+  start-up included), summed for the graph (an upper bound of the simultaneous peak).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Issue 5 targets.
+TARGET_RATE_FPS = {320: 100.0, 640: 30.0}
+TARGET_P95_MS = 25.0
+TARGET_CPU_PERCENT = 50.0
+TARGET_RSS_MB = 600.0
+BAG_FPS = 30.0
+DEFAULT_RATES = {320: (30.0, 60.0, 100.0, 150.0), 640: (30.0, 45.0, 60.0)}
+
+
+@dataclass
+class _Arrivals:
+    """What this process received, by header stamp."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    captured: dict[int, int] = field(default_factory=dict)  # stamp -> source timestamp ns
+    heads: set[int] = field(default_factory=set)
+    joints: dict[int, int] = field(default_factory=dict)  # stamp -> received timestamp ns
+
+    def clear(self) -> None:
+        with self.lock:
+            self.captured.clear()
+            self.heads.clear()
+            self.joints.clear()
+
+
+class GraphListener:
+    """This process's node: what the graph publishes, with DDS timestamps."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from geometry_msgs.msg import PointStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import CameraInfo, JointState
+
+        from mocap_ros.ros.stamps import stamp_to_ns
+
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f'mocap_bench_{os.getpid()}', context=self._context)
+        self.arrivals = _Arrivals()
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                          reliability=ReliabilityPolicy.RELIABLE)
+        arrivals = self.arrivals
+
+        def on_info(msg: CameraInfo, info: dict[str, Any]) -> None:
+            source = int(info.get('source_timestamp') or time.time_ns())
+            with arrivals.lock:
+                arrivals.captured.setdefault(stamp_to_ns(msg.header.stamp), source)
+
+        def on_head(msg: PointStamped) -> None:
+            with arrivals.lock:
+                arrivals.heads.add(stamp_to_ns(msg.header.stamp))
+
+        def on_joints(msg: JointState, info: dict[str, Any]) -> None:
+            received = int(info.get('received_timestamp') or time.time_ns())
+            with arrivals.lock:
+                arrivals.joints.setdefault(stamp_to_ns(msg.header.stamp), received)
+
+        self.node.create_subscription(CameraInfo, '/stereo/left/camera_info', on_info, deep)
+        self.node.create_subscription(PointStamped, '/mocap/head', on_head, deep)
+        self.node.create_subscription(JointState, '/upper_body/joint_states', on_joints, deep)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name='bench-listener', daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        with contextlib.suppress(Exception):  # the context was shut down under us
+            self._executor.spin()
+
+    def is_up(self, node_name: str) -> bool:
+        """Whether a node of that name is visible in the graph."""
+        try:
+            return node_name in self.node.get_node_names()
+        except Exception:  # graph queries fail only while shutting down
+            return False
+
+    def close(self) -> None:
+        """Stop spinning and shut this context down."""
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._context.try_shutdown()
+        self._thread.join(timeout=1.0)
+
+
+def render_bag(folder: Path, width: int, height: int, frames: int, gesture: str) -> Path:
+    """Render a 30 fps synthetic stereo bag (uncompressed) into ``folder``; return its path."""
+    from mocap_ros.tools import synth
+
+    path = folder / f'{gesture}_{width}x{height}'
+    if not (path / 'metadata.yaml').is_file():
+        status = synth.main(['--gesture', gesture, '--frames', str(frames), '--width',
+                             str(width), '--height', str(height), '--fps', str(BAG_FPS),
+                             '--compression', 'none', '--quiet', '-o', str(path)])
+        if status != 0:
+            raise RuntimeError(f'mocap_synth failed with status {status}')
+    return path
+
+
+def _peak_rss_mb(pid: int) -> float:
+    """The kernel's high-water mark of the process's resident set (VmHWM), MB."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text(encoding='utf-8').splitlines():
+            if line.startswith('VmHWM:'):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float('nan')
+
+
+def _cpu_seconds(processes: dict[str, Any]) -> dict[str, float]:
+    out = {}
+    for name, proc in processes.items():
+        try:
+            times = proc.cpu_times()
+            out[name] = times.user + times.system
+        except Exception:  # psutil.Error: the process died
+            out[name] = float('nan')
+    return out
+
+
+def _percentiles(values: Sequence[float]) -> dict[str, float]:
+    if not values:
+        return {'p50_ms': float('nan'), 'p95_ms': float('nan'), 'p99_ms': float('nan'),
+                'max_ms': float('nan')}
+    array = np.asarray(values)
+    return {'p50_ms': float(np.percentile(array, 50)), 'p95_ms': float(np.percentile(array, 95)),
+            'p99_ms': float(np.percentile(array, 99)), 'max_ms': float(array.max())}
+
+
+def run_rate(listener: GraphListener, bag: Path, rate_fps: float, warmup_s: float,
+             seconds: float, log_path: Path, startup_timeout: float = 60.0,
+             graph_options: Sequence[str] = ()) -> dict[str, Any]:
+    """Run the graph on ``bag`` replayed at ``rate_fps``; measure one window."""
+    import psutil
+
+    from mocap_ros.ros.supervisor import Supervisor
+    from mocap_ros.tools import graph
+    from mocap_ros.tools import graph_spec as gs
+
+    args = graph.build_parser().parse_args(
+        ['--source', 'bag', '--bag', str(bag), '--rate', f'{rate_fps / BAG_FPS:.6g}', '--loop',
+         '--quiet', '--startup-timeout', str(startup_timeout), *graph_options])
+    plan = graph.plan_run(args)
+    specs = [p for p in plan.processes if p.name in gs.NODE_NAMES]
+    listener.arrivals.clear()
+    with open(log_path, 'a', encoding='utf-8') as log:
+        log.write(f'\n==== {bag.name} at {rate_fps:g} fps\n')
+        log.flush()
+        supervisor = Supervisor(specs, env=plan.env, is_up=listener.is_up,
+                                startup_timeout=startup_timeout, out=log, err=log)
+        outcome: list[Any] = []
+        runner = threading.Thread(target=lambda: outcome.append(supervisor.run()),
+                                  name='bench-graph', daemon=True)
+        runner.start()
+        try:
+            deadline = time.monotonic() + startup_timeout
+            while not _all_up(supervisor, specs, listener):
+                if outcome or time.monotonic() > deadline:
+                    raise RuntimeError(f'the graph did not come up (see {log_path})')
+                time.sleep(0.1)
+            processes = {s.name: psutil.Process(supervisor.pid(s.name)) for s in specs}
+            time.sleep(warmup_s)
+            cpu0, wall0 = _cpu_seconds(processes), time.time_ns()
+            time.sleep(seconds)
+            cpu1, wall1 = _cpu_seconds(processes), time.time_ns()
+            rss = {name: _peak_rss_mb(proc.pid) for name, proc in processes.items()}
+            time.sleep(0.5)  # frames still in flight at the end of the window
+            if outcome:
+                raise RuntimeError(f'the graph stopped during the run: {outcome[0].message}')
+        finally:
+            supervisor.request_stop('end of the measurement')
+            runner.join(timeout=60.0)
+    span_s = (wall1 - wall0) / 1e9
+    with listener.arrivals.lock:
+        window = {s: t for s, t in listener.arrivals.captured.items() if wall0 <= t <= wall1}
+        joints = dict(listener.arrivals.joints)
+        heads = set(listener.arrivals.heads)
+    delivered = [s for s in window if s in joints]
+    latencies = [(joints[s] - window[s]) / 1e6 for s in delivered]
+    cpu = {name: 100.0 * (cpu1[name] - cpu0[name]) / span_s for name in processes}
+    return {
+        'rate_fps': rate_fps,
+        'input_fps': len(window) / span_s,
+        'window_s': span_s,
+        'frames': len(window),
+        'joint_states': len(delivered),
+        'dropped': len(window) - len(delivered),
+        'no_head': sum(1 for s in window if s not in heads),
+        'latency': _percentiles(latencies),
+        'cpu_percent': cpu,
+        'cpu_percent_total': float(sum(cpu.values())),
+        'peak_rss_mb': rss,
+        'peak_rss_mb_total': float(sum(rss.values())),
+    }
+
+
+def _all_up(supervisor: Any, specs: Sequence[Any], listener: GraphListener) -> bool:
+    """Every node runs and is visible, and the source publishes."""
+    if any(supervisor.pid(s.name) is None or not listener.is_up(s.node_name) for s in specs):
+        return False
+    with listener.arrivals.lock:
+        return bool(listener.arrivals.captured)
+
+
+def collect_graph(args: argparse.Namespace) -> dict[str, Any]:
+    """Render the bags, ramp the input rate per size, and summarise."""
+    import psutil  # noqa: F401  (fail early: the bench extra is needed)
+
+    from mocap_ros.tools.bench_stages import parse_size  # noqa: F401  (same size syntax)
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    sizes = []
+    keep = args.keep_dir is not None
+    folder_context = (contextlib.nullcontext(str(args.keep_dir)) if keep
+                      else tempfile.TemporaryDirectory(prefix='mocap_bench_'))
+    listener = GraphListener()
+    try:
+        with folder_context as folder_name:
+            folder = Path(folder_name)
+            folder.mkdir(parents=True, exist_ok=True)
+            log_path = folder / 'graph.log'
+            for width, height in args.sizes:
+                rates = args.rates or DEFAULT_RATES.get(width, (30.0,))
+                bag = render_bag(folder, width, height, args.bag_frames, args.gesture)
+                runs = []
+                for rate in rates:
+                    runs.append(run_rate(listener, bag, rate, args.warmup, args.seconds,
+                                         log_path, graph_options=args.graph_option))
+                    if args.stop_at_drop and runs[-1]['dropped'] > 0 and rate > BAG_FPS:
+                        break
+                sizes.append({'size': f'{width}x{height}', 'width': width, 'runs': runs,
+                              **_size_summary(width, runs)})
+            log_text = log_path.read_text(encoding='utf-8') if log_path.is_file() else ''
+    finally:
+        listener.close()
+    return {'warmup_s': args.warmup, 'seconds': args.seconds, 'bag_frames': args.bag_frames,
+            'gesture': args.gesture, 'sizes': sizes,
+            'log_tail': log_text.splitlines()[-20:]}
+
+
+def _size_summary(width: int, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    clean = [r['input_fps'] for r in runs if r['dropped'] == 0 and r['frames'] > 0]
+    base = min(runs, key=lambda r: abs(r['rate_fps'] - BAG_FPS))
+    return {'drop_free_fps': max(clean) if clean else 0.0, 'at_30fps': base}
+
+
+def print_graph(result: dict[str, Any]) -> None:
+    """Print one row per size and rate, then the per-node CPU and RSS at 30 fps."""
+    print(f'graph over DDS, one process per node, bag replay (30 fps bag, {result["gesture"]}); '
+          f'{result["warmup"] if "warmup" in result else result["warmup_s"]:g} s warm-up, '
+          f'{result["seconds"]:g} s window per rate; latency = JointState received - '
+          'driver publish time of the pair')
+    header = (f'{"size":>8s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} {"joints":>6s} '
+              f'{"dropped":>7s} {"no head":>7s} {"p50 ms":>7s} {"p95 ms":>7s} {"p99 ms":>7s} '
+              f'{"cpu %":>6s} {"rss MB":>7s}')
+    print(header)
+    print('-' * len(header))
+    for size in result['sizes']:
+        for run in size['runs']:
+            lat = run['latency']
+            print(f'{size["size"]:>8s} {run["rate_fps"]:5.0f} {run["input_fps"]:9.1f} '
+                  f'{run["frames"]:6d} {run["joint_states"]:6d} {run["dropped"]:7d} '
+                  f'{run["no_head"]:7d} {lat["p50_ms"]:7.1f} {lat["p95_ms"]:7.1f} '
+                  f'{lat["p99_ms"]:7.1f} {run["cpu_percent_total"]:6.1f} '
+                  f'{run["peak_rss_mb_total"]:7.0f}')
+    for size in result['sizes']:
+        base = size['at_30fps']
+        print(f'per node at {base["rate_fps"]:g} fps input, {size["size"]}: ' + ', '.join(
+            f'{name} {base["cpu_percent"][name]:.1f} % cpu / {base["peak_rss_mb"][name]:.0f} MB'
+            for name in base['cpu_percent']))
+
+
+def graph_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """Summary rows: drop-free rate, latency, CPU and RSS with their targets."""
+    figures = []
+    for size in result['sizes']:
+        name, width, base = size['size'], size['width'], size['at_30fps']
+        tested = max(r['rate_fps'] for r in size['runs'])
+        if width in TARGET_RATE_FPS:
+            target = TARGET_RATE_FPS[width]
+            figures.append({'group': 'graph', 'name': f'drop-free input rate {name}',
+                            'value': size['drop_free_fps'], 'unit': 'fps',
+                            'target': f'>= {target:g}',
+                            'ok': size['drop_free_fps'] >= 0.97 * target,
+                            'detail': f'rates tried up to {tested:g} fps'})
+        lat = base['latency']
+        row: dict[str, Any] = {
+            'group': 'graph', 'name': f'latency p95 at {base["rate_fps"]:g} fps {name}',
+            'value': lat['p95_ms'], 'unit': 'ms',
+            'detail': f'p50 {lat["p50_ms"]:.1f}, p99 {lat["p99_ms"]:.1f} ms',
+        }
+        cpu: dict[str, Any] = {
+            'group': 'graph', 'name': f'cpu of the graph at {base["rate_fps"]:g} fps {name}',
+            'value': base['cpu_percent_total'], 'unit': '% of one core',
+            'detail': ', '.join(f'{k} {v:.0f}' for k, v in base['cpu_percent'].items()),
+        }
+        if width == 320:
+            row.update(target=f'<= {TARGET_P95_MS:g}', ok=lat['p95_ms'] <= TARGET_P95_MS)
+            cpu.update(target=f'<= {TARGET_CPU_PERCENT:g}',
+                       ok=base['cpu_percent_total'] <= TARGET_CPU_PERCENT)
+        rss = max(r['peak_rss_mb_total'] for r in size['runs'])
+        figures += [row, cpu, {
+            'group': 'graph', 'name': f'peak RSS of the graph {name}', 'value': rss,
+            'unit': 'MB (sum of nodes)', 'target': f'<= {TARGET_RSS_MB:g}',
+            'ok': rss <= TARGET_RSS_MB,
+            'detail': ', '.join(f'{k} {v:.0f}' for k, v in base['peak_rss_mb'].items()),
+        }]
+    return figures
+
+
+def run_graph(args: argparse.Namespace) -> int:
+    """``mocap_bench graph``."""
+    from mocap_ros.tools.bench import finish_run
+
+    result = collect_graph(args)
+    print_graph(result)
+    return finish_run(args, {'graph': result})
+
+
+def add_graph_parser(subparsers: Any) -> None:
+    """Register ``mocap_bench graph``."""
+    from mocap_ros.tools.bench_stages import parse_size
+
+    parser = subparsers.add_parser('graph', help='whole graph over DDS from a bag: rate, '
+                                   'latency, CPU, memory')
+    parser.add_argument('--sizes', type=parse_size, nargs='+',
+                        default=[(320, 240), (640, 480)], metavar='WxH',
+                        help='image sizes (default 320x240 640x480)')
+    parser.add_argument('--rates', type=float, nargs='+', default=None, metavar='FPS',
+                        help='input rates to try (default 30 60 100 150 at 320 wide, '
+                             '30 45 60 at 640)')
+    parser.add_argument('--seconds', type=float, default=6.0, help='measurement window per rate')
+    parser.add_argument('--warmup', type=float, default=3.0,
+                        help='seconds of replay before the window (discovery, face found)')
+    parser.add_argument('--bag-frames', type=int, default=150,
+                        help='frames of the rendered bag (it loops)')
+    parser.add_argument('--gesture', default='slow_wave', help='synthetic gesture of the bag')
+    parser.add_argument('--stop-at-drop', action='store_true',
+                        help='stop the ramp at the first rate above 30 fps that drops')
+    parser.add_argument('--keep-dir', type=Path, default=None,
+                        help='render the bags and write graph.log here (kept; bags reused)')
+    parser.add_argument('--graph-option', action='append', default=[], metavar='OPT',
+                        help='extra mocap_graph option, e.g. --graph-option=--params-file=F '
+                             '(repeatable)')
+    parser.add_argument('--json', default=None, metavar='PATH', help='write JSON')
+    parser.set_defaults(run=run_graph, collect=collect_graph, report=print_graph,
+                        figures=graph_figures)

@@ -1,0 +1,112 @@
+"""mocap_bench runs in tiny configurations and reports the fields it promises (no timings)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mocap_ros.tools import bench
+
+MACHINE_FIELDS = {'cpu', 'cores', 'usable_cores', 'python', 'numpy', 'opencv', 'load_average'}
+
+
+def test_machine_info_describes_the_machine() -> None:
+    info = bench.machine_info()
+    assert set(info) >= MACHINE_FIELDS
+    assert info['cores'] >= 1
+    assert len(info['load_average']) == 3
+
+
+def test_every_benchmark_is_registered_and_in_the_bare_run() -> None:
+    parser = bench.build_parser()
+    for name in ('solver', 'stages', 'graph', 'peer'):
+        args = parser.parse_args([name])
+        assert callable(args.run) and callable(args.collect)
+        assert callable(args.report) and callable(args.figures)
+    assert set(bench.DEFAULT_RUN) == {'solver', 'stages', 'graph', 'peer'}
+
+
+def test_stages_prints_every_stage_and_writes_json(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'stages.json'
+    status = bench.main(['stages', '--sizes', '160x120', '--frames', '3', '--repeat', '1',
+                         '--json', str(out)])
+    assert status == 0
+    text = capsys.readouterr().out
+    for stage in ('disparity', 'face', 'silhouette', 'skin', 'tracking', '3d', 'attention',
+                  'messages', 'vision'):
+        assert f' {stage} ' in text, stage
+    data = json.loads(out.read_text(encoding='utf-8'))
+    assert set(data['machine']) >= MACHINE_FIELDS
+    rows = data['stages']['rows']
+    assert {row['stage'] for row in rows} >= {'disparity', 'attention', 'vision'}
+    for row in rows:
+        assert row['size'] == '160x120'
+        assert row['samples'] == 4  # ping-pong over 3 frames: 0 1 2 1
+        assert 0.0 < row['median_ms'] <= row['p99_ms']
+
+
+def test_peer_compares_with_ikpy_on_the_same_targets(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip('ikpy', reason='ikpy is the optional peer of the benchmark')
+    out = tmp_path / 'peer.json'
+    assert bench.main(['peer', '--frames', '3', '--cases', 'gesture', '--json',
+                       str(out)]) == 0
+    assert 'ikpy' in capsys.readouterr().out
+    data = json.loads(out.read_text(encoding='utf-8'))['peer']
+    assert data['fk_agreement_m'] < 1e-9  # same kinematics on both sides
+    solvers = {row['solver']: row for row in data['rows']}
+    assert set(solvers) == {'ours', 'ikpy zeros', 'ikpy warm'}
+    for name in ('ikpy zeros', 'ikpy warm'):
+        row = solvers[name]
+        assert row['frames'] == 3
+        assert row['speed_ratio'] > 0.0
+        assert {'hand_error_median_mm', 'elbow_error_median_mm', 'p95_ms'} <= set(row)
+    # Targets are reachable valid poses: our analytic solver lands on them.
+    assert solvers['ours']['hand_error_median_mm'] < 1.0
+
+
+def test_bare_run_prints_one_summary_and_writes_all(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'all.json'
+    status = bench.main(['--only', 'solver,stages', '--json', str(out), '--frames', '3',
+                         '--sizes', '160x120', '--repeat', '1'])
+    assert status == 0
+    text = capsys.readouterr().out
+    assert text.count('== summary') == 1
+    assert 'load average' in text
+    data = json.loads(out.read_text(encoding='utf-8'))
+    assert {'machine', 'figures', 'solver', 'stages'} <= set(data)
+    groups = {figure['group'] for figure in data['figures']}
+    assert groups == {'solver', 'stages'}
+    for figure in data['figures']:
+        assert {'name', 'value', 'unit'} <= set(figure)
+
+
+def test_a_bad_option_is_a_usage_error() -> None:
+    with pytest.raises(SystemExit) as exc:
+        bench.main(['stages', '--sizes', '12'])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit):
+        bench.main(['--only', 'nonsense'])
+
+
+@pytest.mark.dds
+def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip('psutil', reason='psutil measures the node processes')
+    out = tmp_path / 'graph.json'
+    status = bench.main(['graph', '--sizes', '320x240', '--rates', '30', '--seconds', '1',
+                         '--warmup', '1', '--bag-frames', '30', '--keep-dir',
+                         str(tmp_path / 'work'), '--json', str(out)])
+    assert status == 0
+    assert 'latency' in capsys.readouterr().out
+    size = json.loads(out.read_text(encoding='utf-8'))['graph']['sizes'][0]
+    run = size['runs'][0]
+    assert run['frames'] > 0
+    assert run['joint_states'] + run['dropped'] == run['frames']
+    assert set(run['cpu_percent']) == {'stereo_driver', 'disparity', 'attention',
+                                       'model_scaler', 'pose_generator'}
+    assert all(v > 0 for v in run['peak_rss_mb'].values())
+    assert {'p50_ms', 'p95_ms', 'p99_ms'} <= set(run['latency'])
