@@ -82,8 +82,9 @@ def array_to_image(
     msg.is_bigendian = False
     # Not strides[0]: numpy calls a one-row array contiguous whatever its row stride.
     msg.step = int(contiguous.shape[1]) * channels * contiguous.itemsize
-    # rclpy stores array.array('B') as is; bytes would be converted element by element.
+    # rclpy stores array.array('B') as is; bytes would be converted element by element. The
+    # array reads the pixels through the buffer protocol: one copy (tobytes() made two).
     data = byte_array('B')
-    data.frombytes(contiguous.tobytes())
+    data.frombytes(contiguous.reshape(-1).data.cast('B'))
     msg.data = data
     return msg
