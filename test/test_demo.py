@@ -119,3 +119,19 @@ def test_demo_refuses_a_path_that_is_not_a_bag(tmp_path: Path) -> None:
 def test_demo_option_is_stripped_from_the_graph_arguments() -> None:
     assert strip_demo_option(['--demo', 'out', '--duration', '5']) == ['--duration', '5']
     assert strip_demo_option(['--quiet', '--demo=out/demo']) == ['--quiet']
+
+
+def test_mocap_graph_demo_option_runs_the_demo(monkeypatch: pytest.MonkeyPatch,
+                                               tmp_path: Path) -> None:
+    from mocap_ros.tools import demo as demo_module
+    from mocap_ros.tools import graph
+
+    calls: list[tuple[Path, list[str]]] = []
+
+    def fake_run_demo(outdir: Path, graph_args: list[str]) -> int:
+        calls.append((outdir, list(graph_args)))
+        return 7
+
+    monkeypatch.setattr(demo_module, 'run_demo', fake_run_demo)
+    assert graph.main(['--demo', str(tmp_path / 'd'), '--duration', '5']) == 7
+    assert calls == [(tmp_path / 'd', ['--duration', '5'])]

@@ -124,7 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='also record the image topics (large)')
 
     parser.add_argument('--demo', type=Path, metavar='OUTDIR',
-                        help='the main job: run the synthetic graph, record into OUTDIR/run')
+                        help='the main job: replay bags/slow_wave through the graph, write '
+                             'Fig. 6 frames, demo.gif, joint_angles.png, metrics.json to OUTDIR')
     return parser
 
 
@@ -505,9 +506,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the graph; return the exit status (see the module docstring)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.demo is not None:  # the main job: replay, pictures, metrics (tools/demo.py)
+        from mocap_ros.tools.demo import run_demo, strip_demo_option
+
+        return run_demo(args.demo, graph_args=strip_demo_option(
+            sys.argv[1:] if argv is None else argv))
     try:
-        if args.demo is not None:
-            _apply_demo(args)
         plan = plan_run(args)
     except (UsageError, OSError) as exc:
         print(f'mocap_graph: error: {exc}', file=sys.stderr)
