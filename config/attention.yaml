@@ -12,7 +12,7 @@ attention:
     face_candidate_tolerance: 1.6   # size tolerance of a search around a skin blob
     face_roi_margin: 2.0            # tracked search window = predicted face x this
     face_roi_face_px: 36.0          # tracked window resized so the face is about this wide
-    face_size_tolerance: 1.3        # tracked face may shrink/grow by this factor per search
+    face_size_tolerance: 1.5        # tracked face may shrink/grow by this factor per search
     face_redetect_every: 3          # while tracked, cascade every N frames, template between
     head_max_unconfirmed: 10        # frames followed by template only before the head is lost
     head_depth_offset_m: 0.08       # head centre behind the face surface (body model head_center)

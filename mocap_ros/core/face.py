@@ -99,7 +99,9 @@ class FaceParams:
     candidate_tolerance: float = 1.6
     roi_margin: float = 2.0
     roi_face_px: float = 36.0
-    size_tolerance: float = 1.3
+    # 1.3 lost the head of a steady, noise-free face every 20 frames: successive detections
+    # drifted out of the narrower size band.
+    size_tolerance: float = 1.5
 
 
 def load_cascade() -> cv2.CascadeClassifier:
