@@ -11,6 +11,7 @@ pose_generator:
     reacquire_after_s: 0.25
     camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
     root_smoothing: 0.5            # exponential smoothing of the head for the root pose
+    root_facing: optical_axis      # optical_axis: square to the camera | camera: turned to it
     root_reset_distance_m: 0.5     # head jump that restarts the smoothing
     pairing_timeout_s: 0.05        # a head waits this long for its hands
     markers_rate_hz: 10.0

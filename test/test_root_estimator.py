@@ -23,7 +23,9 @@ def test_level_camera_straight_ahead_is_the_facing_rotation() -> None:
 @pytest.mark.parametrize('head', [[0.5, -0.1, 2.0], [-1.0, 0.4, 3.0], [0.0, 0.0, 1.2]])
 def test_upright_and_facing_the_camera(pitch: float, head: list[float]) -> None:
     head_arr = np.array(head)
-    pose = RootEstimator(camera_pitch_rad=pitch).update(head_arr, DIMS.scaled(1.1))
+    pose = RootEstimator(camera_pitch_rad=pitch, facing='camera').update(
+        head_arr, DIMS.scaled(1.1)
+    )
     r = pose.rotation
     np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
     assert np.linalg.det(r) == pytest.approx(1.0)
@@ -73,7 +75,7 @@ def test_jump_resets_instead_of_gliding() -> None:
 
 
 def test_bad_points_raise_and_degenerate_direction_keeps_yaw() -> None:
-    estimator = RootEstimator()
+    estimator = RootEstimator(facing='camera')
     with pytest.raises(ValueError):
         estimator.update(np.array([np.nan, 0.0, 1.0]), DIMS)
     with pytest.raises(ValueError):
@@ -81,9 +83,21 @@ def test_bad_points_raise_and_degenerate_direction_keeps_yaw() -> None:
     assert facing_rotation(np.array([0.0, -2.0, 0.0]), camera_up(0.0)) is None
     first = estimator.update(np.array([0.3, -0.2, 2.0]), DIMS)
     estimator.reset()
-    estimator = RootEstimator(reset_distance_m=10.0)
+    estimator = RootEstimator(reset_distance_m=10.0, facing='camera')
     estimator.update(np.array([0.3, -0.2, 2.0]), DIMS)
     above = estimator.update(np.array([0.0, -2.0, 0.0]), DIMS)  # straight above the camera
     np.testing.assert_allclose(above.rotation, first.rotation)
     with pytest.raises(ValueError):
         RootEstimator(smoothing=1.0)
+
+
+@pytest.mark.parametrize('head', [[0.5, -0.1, 2.0], [-1.0, 0.4, 3.0], [0.2, 0.1, 2.0]])
+def test_by_default_the_person_sits_square_to_the_camera(head: list[float]) -> None:
+    pose = RootEstimator().update(np.array(head), DIMS)
+    # Wherever in the image: body x is the optical axis reversed, as for a centred person.
+    np.testing.assert_allclose(pose.rotation, R_CAMERA_BODY_FACING, atol=1e-12)
+    np.testing.assert_allclose(pose.to_camera(DIMS.head_center), head, atol=1e-12)
+    turned = RootEstimator(facing='camera').update(np.array(head), DIMS)
+    assert not np.allclose(turned.rotation, R_CAMERA_BODY_FACING, atol=1e-3)
+    with pytest.raises(ValueError):
+        RootEstimator(facing='sideways')

@@ -228,6 +228,8 @@ class PosePipeline:
         prefer_lower_elbow: check the two nearest alternatives of a valid pose for a lower elbow.
         camera_pitch_rad: downward pitch of the camera (0 = level).
         root_smoothing: weight of the previous head in the root's exponential smoothing.
+        root_facing: the person sits square to the camera (``'optical_axis'``) or turned
+            toward it (``'camera'``); see :class:`RootEstimator`.
         root_reset_distance_m: a head jump this large restarts the root smoothing.
         max_point_distance_m: points farther from the camera are rejected as absurd.
         scale_change_threshold: relative scale change below which a new scale is ignored (so
@@ -252,6 +254,7 @@ class PosePipeline:
         scale_change_threshold: float = 0.005,
         max_elbow_swing_rate_rad_s: float = math.inf,
         reacquire_after_s: float = math.inf,
+        root_facing: str = 'optical_axis',
     ) -> None:
         self._model = model
         self._solver = UpperBodySolver(
@@ -266,6 +269,7 @@ class PosePipeline:
             camera_pitch_rad=camera_pitch_rad,
             smoothing=root_smoothing,
             reset_distance_m=root_reset_distance_m,
+            facing=root_facing,
         )
         self._max_distance = max_point_distance_m
         self._scale_threshold = scale_change_threshold

@@ -1,8 +1,11 @@
 """Body root pose from the head point (paper section 3.1: a seated person facing the camera).
 
 The tracker measures only the head and hands, so the root (``body`` at the hips) is inferred:
-the person sits upright (``z_body`` = world up) and faces the camera (``x_body`` points from
-the head horizontally toward the camera), and the head centre sits at the model's
+the person sits upright (``z_body`` = world up) and faces the camera: by default square to it
+(``x_body`` is the camera's optical axis reversed, made horizontal: the person sits parallel to
+the image plane, wherever in the image), or, with ``facing='camera'``, turned toward it
+(``x_body`` points from the head horizontally toward the camera). The head centre sits at the
+model's
 ``head_center`` above the hips. The head position is smoothed exponentially before the root is
 derived from it, so the root moves smoothly; a large jump (another person, a tracking switch)
 restarts the smoothing instead of gliding across the room.
@@ -63,6 +66,10 @@ def facing_rotation(head_camera: FloatArray, up: FloatArray) -> FloatArray | Non
     return np.column_stack([x_body, y_body, up])
 
 
+#: How the person's body is turned relative to the camera.
+FACINGS = ('optical_axis', 'camera')
+
+
 class RootEstimator:
     """Smoothed root pose of the person from successive head points.
 
@@ -70,6 +77,7 @@ class RootEstimator:
         camera_pitch_rad: downward pitch of the camera's optical axis (0 = level).
         smoothing: weight of the previous head estimate in ``[0, 1)`` (0 = no smoothing).
         reset_distance_m: a head point this far from the smoothed one restarts the smoothing.
+        facing: ``'optical_axis'`` (square to the camera) or ``'camera'`` (turned toward it).
 
     """
 
@@ -78,7 +86,11 @@ class RootEstimator:
         camera_pitch_rad: float = 0.0,
         smoothing: float = 0.0,
         reset_distance_m: float = 0.5,
+        facing: str = 'optical_axis',
     ) -> None:
+        if facing not in FACINGS:
+            raise ValueError(f'facing must be one of {FACINGS}, got {facing!r}')
+        self._toward_camera = facing == 'camera'
         if not 0.0 <= smoothing < 1.0:
             raise ValueError(f'smoothing must lie in [0, 1), got {smoothing!r}')
         if not reset_distance_m > 0.0:
@@ -120,7 +132,11 @@ class RootEstimator:
             self._head = head.copy()
         else:
             self._head = self._smoothing * self._head + (1.0 - self._smoothing) * head
-        rotation = facing_rotation(self._head, self._up)
+        rotation = (
+            facing_rotation(self._head, self._up)
+            if self._toward_camera
+            else _default_rotation(self._up)
+        )
         if rotation is None:
             # Straight above or below the camera: keep the last yaw, or face the camera axis.
             rotation = self._rotation if self._rotation is not None else _default_rotation(

@@ -50,6 +50,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               -1.2, 1.2),
     ParamSpec('root_smoothing', 'weight of the previous head position in the root pose '
               'smoothing (0 = none)', 0.0, 0.99),
+    ParamSpec('root_facing', 'the person sits square to the camera (optical_axis) or turned '
+              'toward it (camera)', choices=('optical_axis', 'camera')),
     ParamSpec('root_reset_distance_m', 'a head jump larger than this restarts the root '
               'smoothing (another person)', 0.05, 5.0),
     ParamSpec('pairing_timeout_s', 'how long a head point waits for its hands before the '
@@ -67,7 +69,8 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: from rest, the root smoothing from the next head).
 PIPELINE_PARAMS = (
     'alternatives', 'prefer_lower_elbow', 'max_elbow_swing_rate_rad_s', 'reacquire_after_s',
-    'camera_pitch_rad', 'root_smoothing', 'root_reset_distance_m', 'max_point_distance_m',
+    'camera_pitch_rad', 'root_smoothing', 'root_facing', 'root_reset_distance_m',
+    'max_point_distance_m',
     'scale_change_threshold',
 )
 
@@ -141,6 +144,7 @@ class PoseGeneratorNode(ValidatedNode):
             prefer_lower_elbow=bool(params['prefer_lower_elbow']),
             camera_pitch_rad=float(params['camera_pitch_rad']),
             root_smoothing=float(params['root_smoothing']),
+            root_facing=str(params['root_facing']),
             root_reset_distance_m=float(params['root_reset_distance_m']),
             max_point_distance_m=float(params['max_point_distance_m']),
             scale_change_threshold=float(params['scale_change_threshold']),
