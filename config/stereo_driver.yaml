@@ -6,6 +6,8 @@ stereo_driver:
     rate: 0.0                      # Hz; 0 = the source's own (fps, video file rate, bag timing)
     loop: false                    # restart video / images / bag at their end
     exit_at_end: false             # false: stay alive, idle, when a finite source ends
+    wait_for_subscribers: 0        # hold the first pair until camera_info has this many
+    wait_timeout_s: 30.0
     # camera and synthetic
     width: 320
     height: 240

@@ -269,6 +269,14 @@ def plan_run(args: argparse.Namespace) -> Plan:
     bag_images = bag is not None and 'stereo_driver' in names
     for name in names:
         extra = _source_params(args, bag_images) if name == 'stereo_driver' else {}
+        if name == 'stereo_driver' and _finite_source(args):
+            # A replay must not start before its consumers have matched (discovery takes a
+            # few hundred ms per pair), or its first frames are lost to them.
+            info = '/stereo/left/camera_info'
+            count = sum(info in gs.node_spec(n).subscribes for n in names)
+            if args.record is not None and matches(info, _record_topics(args)):
+                count += 1
+            extra['wait_for_subscribers'] = count
         processes.append(_node_process(args, name, extra))
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
