@@ -21,7 +21,9 @@ class NodeProcess:
     Its combined output is kept in :attr:`output` after exit.
     """
 
-    def __init__(self, module: str, ros_args: Sequence[str] = (), env: dict[str, str] | None = None):
+    def __init__(
+        self, module: str, ros_args: Sequence[str] = (), env: dict[str, str] | None = None
+    ) -> None:
         self.module = module
         self.ros_args = list(ros_args)
         self.env = {**os.environ, **(env or {}), 'PYTHONUNBUFFERED': '1'}
