@@ -36,6 +36,7 @@ setup(
         'python-fcl>=0.7,<0.8',
         'rosbags>=0.10,<0.12',
         'PyYAML>=6,<7',
+        'Pillow>=9',  # the demo's animated GIF
         'setuptools',
     ],
     extras_require={

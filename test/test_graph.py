@@ -522,12 +522,6 @@ def test_graph_record_keeps_the_last_frames_when_stopped(graph_factory, tmp_path
 
 
 @pytest.mark.dds
-def test_demo_hook_records_a_run(graph_factory, tmp_path) -> None:
-    graph = graph_factory('--demo', str(tmp_path / 'demo'), '--duration', '2')
-    assert graph.wait() == 0, graph.text
-    assert (tmp_path / 'demo' / 'run' / 'metadata.yaml').is_file()
-
-
 # -- over DDS, the real nodes ----------------------------------------------------------------
 
 @pytest.mark.dds

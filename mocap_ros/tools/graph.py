@@ -30,7 +30,6 @@ import argparse
 import contextlib
 import importlib.util
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -49,7 +48,6 @@ from mocap_ros.ros.recorder import matches
 from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
 
-DEFAULT_DEMO_DURATION_S = 20.0
 STATS_PERIOD_S = 1.0
 #: A latency above this means the stamps are not live (a bag replayed with its stamps).
 LIVE_LATENCY_LIMIT_S = 10.0
@@ -496,18 +494,6 @@ def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome:
 
 
 # -- main ---------------------------------------------------------------------------------
-
-
-def _apply_demo(args: argparse.Namespace) -> None:
-    """For now the demo is the synthetic graph recorded into OUTDIR/run (a later step renders)."""
-    outdir: Path = args.demo
-    outdir.mkdir(parents=True, exist_ok=True)
-    run = outdir / 'run'
-    if (run / 'metadata.yaml').is_file():
-        shutil.rmtree(run)  # a previous demo's recording: the demo always starts fresh
-    args.record = args.record or run
-    if args.duration is None:
-        args.duration = DEFAULT_DEMO_DURATION_S
 
 
 def main(argv: Sequence[str] | None = None) -> int:
