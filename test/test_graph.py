@@ -123,8 +123,9 @@ def test_node_table_is_consistent() -> None:
     assert set(gs.SPLITS['camera']) | set(gs.SPLITS['body']) == set(gs.NODE_NAMES)
     assert not set(gs.SPLITS['camera']) & set(gs.SPLITS['body'])
     assert gs.missing_inputs(gs.NODE_NAMES) == []
-    assert gs.missing_inputs(gs.SPLITS['body']) == ['/stereo/confidence', '/stereo/disparity',
-                                                     '/stereo/left/image_rect']
+    assert gs.missing_inputs(gs.SPLITS['body']) == [
+        '/stereo/confidence', '/stereo/disparity', '/stereo/left/camera_info',
+        '/stereo/left/image_rect']
     assert gs.parse_node_list('pose_generator, stereo_driver,pose_generator') == (
         'stereo_driver', 'pose_generator')
     with pytest.raises(ValueError, match='unknown node'):
@@ -404,7 +405,8 @@ def test_graph_fails_when_a_node_cannot_start(graph_factory, tmp_path: Path) -> 
          '/mocap/head, /mocap/left_hand, /mocap/right_hand'),
         (['--split', 'camera'], ['stereo_driver', 'disparity'], None),
         (['--split', 'body'], ['attention', 'model_scaler', 'pose_generator'],
-         '/stereo/confidence, /stereo/disparity, /stereo/left/image_rect'),
+         '/stereo/confidence, /stereo/disparity, /stereo/left/camera_info, '
+         '/stereo/left/image_rect'),
     ],
 )
 def test_graph_runs_a_subset_of_nodes(graph_factory, selection, expected, from_elsewhere) -> None:

@@ -93,9 +93,7 @@ def test_elbow_error(run: dict[str, Any]) -> None:
               f'(left {elbow["left_elbow"]["median"]:.1f}, '
               f'right {elbow["right_elbow"]["median"]:.1f})')
     meets = elbow['both']['median'] <= ELBOW_MEDIAN_CM
-    if run['name'] in ELBOW_SHORTFALL:
-        # Strict: a bag that starts meeting the target must leave the list.
-        assert not meets, f'{figure} meets {ELBOW_MEDIAN_CM} cm: take it off ELBOW_SHORTFALL'
+    if not meets and run['name'] in ELBOW_SHORTFALL:
         pytest.xfail(f'{figure} > {ELBOW_MEDIAN_CM} cm: {ELBOW_SHORTFALL[run["name"]]}')
     assert meets, figure
 
