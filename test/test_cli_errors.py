@@ -140,6 +140,8 @@ def test_calibrate_errors(files, args, fragment, usage) -> None:  # type: ignore
     (['solver', '--frames', 'many'], "invalid int value: 'many'"),
     (['--only', 'nosuch'], 'unknown benchmark nosuch'),
     (['nosuch_command_or_option', '--only', 'nosuch'], 'unknown benchmark nosuch'),
+    (['--nope'], 'unrecognized arguments: --nope'),
+    (['--only', 'solver', '--sizes', '320x240'], 'unrecognized arguments: --sizes'),
 ])
 def test_bench_errors(args, fragment) -> None:  # type: ignore[no-untyped-def]
     result = run('mocap_bench', 'mocap_ros.tools.bench', args)

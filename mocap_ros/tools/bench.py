@@ -406,7 +406,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                     parser.error(f'unknown benchmark {", ".join(unknown)}')
         else:
             extra.append(token)
+    _reject_unknown_options(parser, only, extra)
     return run_all(parser, only, extra, json_path)
+
+
+def _reject_unknown_options(
+    parser: argparse.ArgumentParser, names: Sequence[str], extra: Sequence[str]
+) -> None:
+    """Exit with a usage error for an option none of the benchmarks to run accepts."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    known = {opt for name in names for action in sub.choices[name]._actions
+             for opt in action.option_strings}
+    unknown = [t for t in extra if t.startswith('-') and t.split('=', 1)[0] not in known]
+    if unknown:
+        parser.error(f'unrecognized arguments: {" ".join(unknown)}')
 
 
 def _subcommand_names(parser: argparse.ArgumentParser) -> list[str]:
