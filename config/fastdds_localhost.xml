@@ -2,7 +2,8 @@
 <!--
   Fast DDS profile of mocap_ros nodes when ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (what
   mocap_graph sets by default): shared memory with a segment large enough for a burst of
-  stereo images (the default 512 KiB segment drops best-effort images of 230-300 KB each), and
+  stereo images (the default 512 KiB segment drops best-effort images of 230-300 KB each; 12 MiB
+  holds two 640x480 frames of every image topic, and each process pays its size in memory), and
   UDP on the loopback interface only.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -10,7 +11,7 @@
     <transport_descriptor>
       <transport_id>mocap_shm</transport_id>
       <type>SHM</type>
-      <segment_size>33554432</segment_size>
+      <segment_size>12582912</segment_size>
     </transport_descriptor>
     <transport_descriptor>
       <transport_id>mocap_udp_loopback</transport_id>

@@ -9,7 +9,7 @@
     <transport_descriptor>
       <transport_id>mocap_shm</transport_id>
       <type>SHM</type>
-      <segment_size>33554432</segment_size>
+      <segment_size>12582912</segment_size>
     </transport_descriptor>
     <transport_descriptor>
       <transport_id>mocap_udp</transport_id>
