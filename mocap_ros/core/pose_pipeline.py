@@ -122,6 +122,11 @@ class PointFramePairer:
             ready.append(self._pop(stamp_ns))
         return ready + self.poll(now_s), reason
 
+    @property
+    def waiting(self) -> bool:
+        """Whether a frame waits for its hands (:meth:`poll` has work to do)."""
+        return bool(self._pending)
+
     def poll(self, now_s: float) -> list[PointFrame]:
         """Emit frames whose head waited ``timeout_s``; drop stale head-less stamps."""
         ready: list[PointFrame] = []

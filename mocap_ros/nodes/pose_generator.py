@@ -127,7 +127,9 @@ class PoseGeneratorNode(ValidatedNode):
                 PointStamped, topic, self._point_callback(stream), qos.RESULT_QOS
             )
         self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
-        self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
+        # Runs only while a frame waits for its hands: an idle 40 Hz timer costs a wake-up each.
+        self._poll_timer = self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
+        self._poll_timer.cancel()
         self._diagnostics_timer = self.create_timer(self._diagnostics_period,
                                                     self._publish_diagnostics)
         self._publish_urdf()
@@ -182,11 +184,19 @@ class PoseGeneratorNode(ValidatedNode):
             if reason is not None:
                 self.get_logger().warning(reason, throttle_duration_sec=_WARN_PERIOD_S)
             self._handle(frames)
+            self._arm_poll_timer()
 
         return callback
 
     def _on_timer(self) -> None:
         self._handle(self._pairer.poll(time.monotonic()))
+        self._arm_poll_timer()
+
+    def _arm_poll_timer(self) -> None:
+        if not self._pairer.waiting:
+            self._poll_timer.cancel()
+        elif self._poll_timer.is_canceled():
+            self._poll_timer.reset()
 
     def _on_scale(self, msg: Float64) -> None:
         try:
