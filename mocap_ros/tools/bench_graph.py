@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from mocap_ros.ros.probe import BackgroundNode
+
 #: Issue 5 targets.
 TARGET_RATE_FPS = {320: 100.0, 640: 30.0}
 TARGET_P95_MS = 25.0
@@ -68,22 +70,17 @@ class _Arrivals:
             self.joints.clear()
 
 
-class GraphListener:
+class GraphListener(BackgroundNode):
     """This process's node: what the graph publishes, with DDS timestamps."""
 
     def __init__(self) -> None:
-        import rclpy
         from geometry_msgs.msg import PointStamped
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import CameraInfo, JointState
 
         from mocap_ros.ros.stamps import stamp_to_ns
 
-        self._context = rclpy.Context()
-        rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f'mocap_bench_{os.getpid()}', context=self._context)
+        super().__init__(f'mocap_bench_{os.getpid()}')
         self.arrivals = _Arrivals()
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                           reliability=ReliabilityPolicy.RELIABLE)
@@ -106,28 +103,8 @@ class GraphListener:
         self.node.create_subscription(CameraInfo, '/stereo/left/camera_info', on_info, deep)
         self.node.create_subscription(PointStamped, '/mocap/head', on_head, deep)
         self.node.create_subscription(JointState, '/upper_body/joint_states', on_joints, deep)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name='bench-listener', daemon=True)
-        self._thread.start()
+        self.start()
 
-    def _spin(self) -> None:
-        with contextlib.suppress(Exception):  # the context was shut down under us
-            self._executor.spin()
-
-    def is_up(self, node_name: str) -> bool:
-        """Whether a node of that name is visible in the graph."""
-        try:
-            return node_name in self.node.get_node_names()
-        except Exception:  # graph queries fail only while shutting down
-            return False
-
-    def close(self) -> None:
-        """Stop spinning and shut this context down."""
-        self._executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self._context.try_shutdown()
-        self._thread.join(timeout=1.0)
 
 
 def render_bag(folder: Path, width: int, height: int, frames: int, gesture: str) -> Path:

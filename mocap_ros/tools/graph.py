@@ -27,7 +27,6 @@ Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib.util
 import os
 import signal
@@ -44,6 +43,7 @@ from typing import Any
 import yaml
 
 from mocap_ros.config_paths import config_path
+from mocap_ros.ros.probe import BackgroundNode
 from mocap_ros.ros.recorder import matches
 from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
@@ -409,21 +409,16 @@ def describe_latency(samples: Sequence[Sample], p99: bool = False) -> str:
     return 'latency n/a (stamps are not live and no camera_info seen)'
 
 
-class GraphProbe:
+class GraphProbe(BackgroundNode):
     """The graph process's own node: node visibility and the joint-state statistics."""
 
     def __init__(self, name: str) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import CameraInfo, JointState
 
         from mocap_ros.ros.qos import IMAGE_QOS, RESULT_QOS
         from mocap_ros.ros.stamps import stamp_to_ns
 
-        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-        self._rclpy = rclpy
-        self.node = rclpy.create_node(name)
+        super().__init__(name)
         self.stats = JointStateProbe()
 
         def on_joint_state(msg: JointState, info: dict[str, Any]) -> None:
@@ -438,28 +433,7 @@ class GraphProbe:
                                       RESULT_QOS)
         self.node.create_subscription(CameraInfo, '/stereo/left/camera_info', on_camera_info,
                                       IMAGE_QOS)
-        self._executor = SingleThreadedExecutor()
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name='probe', daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        with contextlib.suppress(Exception):  # the context was shut down under us
-            self._executor.spin()
-
-    def is_up(self, node_name: str) -> bool:
-        """Whether a node of that name is visible in the graph."""
-        try:
-            return node_name in self.node.get_node_names()
-        except Exception:  # graph queries fail only while shutting down
-            return False
-
-    def close(self) -> None:
-        """Stop spinning and shut rclpy down."""
-        self._executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown()
-        self._thread.join(timeout=1.0)
+        self.start()
 
 
 def _report_loop(supervisor: Supervisor, probe: GraphProbe, done: threading.Event) -> None:
