@@ -266,6 +266,21 @@ def test_supervisor_stop_policy_reports_the_dead_child() -> None:
     assert supervisor.pid('sleeper') is None  # stopped with the rest
 
 
+def test_supervisor_escalates_sigint_to_sigterm_then_sigkill() -> None:
+    ignores_sigint = ('import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); '
+                      'print("ready", flush=True); time.sleep(60)')
+    ignores_both = ('import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); '
+                    'signal.signal(signal.SIGTERM, signal.SIG_IGN); print("ready", flush=True); '
+                    'time.sleep(60)')
+    specs = [ProcessSpec('polite', (sys.executable, '-c', ignores_sigint)),
+             ProcessSpec('stubborn', (sys.executable, '-c', ignores_both))]
+    supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
+                            stop_timeout=0.5)
+    outcome = supervisor.run(duration=1.5)
+    assert outcome.killed == ('stubborn',)  # SIGTERM stopped the other one
+    assert supervisor.pid('polite') is None and supervisor.pid('stubborn') is None
+
+
 # -- over DDS, stand-in nodes ----------------------------------------------------------------
 
 

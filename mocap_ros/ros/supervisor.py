@@ -136,7 +136,8 @@ class Supervisor:
         is_up: ``is_up(node_name)`` tells whether a node is visible in the ROS graph.
         on_failure: ``stop`` or ``restart`` (see the module docstring).
         startup_timeout: seconds a child may take to come up.
-        stop_timeout: seconds a child may take to exit after SIGINT before SIGKILL.
+        stop_timeout: seconds a child may take to exit after SIGINT before it gets SIGTERM,
+            and after SIGTERM before SIGKILL.
         drain_s: pause between stopping one stage and the next, for in-flight messages.
         out: where child stdout lines and the supervisor's own lines go.
         err: where child stderr lines go.
@@ -383,6 +384,15 @@ class Supervisor:
             child.proc.kill()
             child.proc.wait()
 
+    def _wait_for_exit(self, children: Sequence[_Child], timeout: float) -> bool:
+        """Wait until ``children`` have exited; False on timeout or a forced stop."""
+        deadline = time.monotonic() + timeout
+        while any(c.alive() for c in children):
+            if self._force.is_set() or time.monotonic() > deadline:
+                return False
+            time.sleep(POLL_S)
+        return True
+
     def _stop_all(self) -> tuple[str, ...]:
         killed: list[str] = []
         stages = sorted({c.spec.stage for c in self._children}, reverse=True)
@@ -393,20 +403,20 @@ class Supervisor:
             running = [c for c in group if c.alive()]
             if index > 0 and running and not self._force.is_set():
                 time.sleep(self._drain_s)
-            for child in running:
-                assert child.proc is not None
-                child.proc.send_signal(signal.SIGINT)
             timeout = max([self._stop_timeout, *(c.spec.stop_timeout for c in running)])
-            deadline = time.monotonic() + timeout
-            while any(c.alive() for c in running):
-                if self._force.is_set() or time.monotonic() > deadline:
-                    for child in running:
-                        if child.alive():
-                            killed.append(child.spec.name)
-                            self.say(f'{child.spec.name} did not stop, killing it')
-                            self._kill(child)
+            # As ros2 launch does: SIGINT, then SIGTERM, then SIGKILL, each after a timeout.
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                for child in running:
+                    if child.alive():
+                        assert child.proc is not None
+                        child.proc.send_signal(sig)
+                if self._wait_for_exit(running, timeout):
                     break
-                time.sleep(POLL_S)
+            for child in running:
+                if child.alive():
+                    killed.append(child.spec.name)
+                    self.say(f'{child.spec.name} did not stop, killing it')
+                    self._kill(child)
         for child in self._children:
             for reader in child.readers:
                 reader.join(timeout=1.0)

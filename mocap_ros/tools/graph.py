@@ -105,7 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument('--startup-timeout', type=float, default=30.0,
                      help='seconds each node may take to come up (default %(default)s)')
     run.add_argument('--stop-timeout', type=float, default=5.0,
-                     help='seconds a node may take to exit after SIGINT before SIGKILL')
+                     help='seconds a node may take to exit after SIGINT before SIGTERM, '
+                          'and after SIGTERM before SIGKILL')
     run.add_argument('--quiet', action='store_true', help='no live fps/latency lines')
 
     net = parser.add_argument_group('network')
