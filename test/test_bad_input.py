@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bvh_samples import MINIMAL_BVH
 from ros_harness import NodeProcess, spin_until
 
 FRAME = 'stereo_left_optical'
@@ -483,24 +484,3 @@ def test_bvh_file_malformed(tmp_path: Path) -> None:
         load_bvh(tmp_path / 'binary.bvh')
 
 
-MINIMAL_BVH = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0.0 0.0 0.0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Chest
-  {
-    OFFSET 0.0 10.0 0.0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0.0 5.0 0.0
-    }
-  }
-}
-MOTION
-Frames: 2
-Frame Time: 0.0333333
-0 0 0 0 0 0 0 0 0
-1 2 3 4 5 6 7 8 9
-"""

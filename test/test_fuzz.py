@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from bvh_samples import MINIMAL_BVH
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -340,27 +341,6 @@ def test_point_pairer_emits_each_stamp_once_in_order(events: list[tuple[Any, ...
 
 # -- BVH -------------------------------------------------------------------------------------
 
-MINIMAL_BVH = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0.0 0.0 0.0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Chest
-  {
-    OFFSET 0.0 10.0 0.0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0.0 5.0 0.0
-    }
-  }
-}
-MOTION
-Frames: 2
-Frame Time: 0.0333333
-0 0 0 0 0 0 0 0 0
-1 2 3 4 5 6 7 8 9
-"""
 BVH_WORDS = ['HIERARCHY', 'ROOT', 'JOINT', 'End', 'Site', 'OFFSET', 'CHANNELS', 'MOTION',
              'Frames:', 'Frame', 'Time:', '{', '}', 'nan', 'inf', '-1', '0', '1e400', '3',
              'Xrotation', 'Zposition', '\n', ' ']

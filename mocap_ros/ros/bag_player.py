@@ -12,14 +12,12 @@ Run by ``mocap_graph --source bag``; also ``python -m mocap_ros.ros.bag_player B
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import rclpy
@@ -32,6 +30,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability
 
 from mocap_ros.ros.recorder import matches, message_class
+from mocap_ros.ros.runner import stop_on_signals
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
 #: Longest the player waits for the subscribers it was told to wait for.
@@ -215,13 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='before playing, wait until TOPIC has N subscribers (default 1)')
     parser.add_argument('--node-name', default='mocap_bag_player')
     args = parser.parse_args(argv)
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node(args.node_name)
     player: BagPlayer | None = None

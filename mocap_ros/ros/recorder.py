@@ -21,14 +21,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import signal
 import sys
 import threading
 import time
 from collections.abc import Iterable, Sequence
 from fnmatch import fnmatchcase
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import rclpy
@@ -49,6 +47,8 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.errors import WriterError
 from rosbags.typesys import Stores, get_typestore
+
+from mocap_ros.ros.runner import stop_on_signals
 
 #: Recording subscriptions keep all samples: with KEEP_LAST a burst that outruns the writer
 #: would overwrite samples already received. (A KEEP_LAST publisher is never blocked by this.)
@@ -257,14 +257,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'error: --type expects TOPIC=TYPE, got {item!r}', file=sys.stderr)
             return 2
         types[topic] = type_name
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
     # Our own handlers: rclpy's would shut the context down before the queues are drained.
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node(args.node_name)
     executor = SingleThreadedExecutor()
