@@ -50,3 +50,7 @@ attention:
     attention_image_max_rate_hz: 10.0 # /mocap/attention/image, only with subscribers (0: off)
     diagnostics_period_s: 1.0
     opencv_threads: 1               # OpenCV threads of this process (0: OpenCV default)
+    # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
+    # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.
+    wait_for_subscribers: ''
+    wait_timeout_s: 30.0

@@ -24,3 +24,7 @@ disparity:
                                    # about 4x faster); 0 = always full size
     queue_size: 10                 # incomplete stamps kept while pairing
     diagnostics_period_s: 1.0
+    # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
+    # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.
+    wait_for_subscribers: ''
+    wait_timeout_s: 30.0

@@ -16,3 +16,7 @@ model_scaler:
     max_point_distance_m: 8.0      # farther head points are rejected (as pose_generator's)
     change_threshold: 0.01         # relative ratio change that triggers a publication
     republish_period_s: 5.0        # otherwise publish at most this often (0 = only on change)
+    # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
+    # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.
+    wait_for_subscribers: ''
+    wait_timeout_s: 30.0

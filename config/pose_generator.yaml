@@ -19,3 +19,7 @@ pose_generator:
     max_point_distance_m: 8.0
     scale_change_threshold: 0.005  # relative; the URDF is republished above it
     initial_scale: 1.0             # until /mocap/model_scale arrives
+    # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
+    # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.
+    wait_for_subscribers: ''
+    wait_timeout_s: 30.0

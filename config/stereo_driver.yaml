@@ -6,7 +6,9 @@ stereo_driver:
     rate: 0.0                      # Hz; 0 = the source's own (fps, video file rate, bag timing)
     loop: false                    # restart video / images / bag at their end
     exit_at_end: false             # false: stay alive, idle, when a finite source ends
-    wait_for_subscribers: 0        # hold the first pair until camera_info has this many
+    # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
+    # before the first pair goes out (empty: at once); see mocap_ros/ros/subscriber_gate.py.
+    wait_for_subscribers: ''
     wait_timeout_s: 30.0
     # camera and synthetic
     width: 320

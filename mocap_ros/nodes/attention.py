@@ -44,6 +44,7 @@ from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image,
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
+from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'attention'
 
@@ -125,6 +126,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
     _spec('opencv_threads', 'OpenCV worker threads of this process (0: OpenCV default); one '
           'costs the least CPU per frame at these image sizes', 0, 16, read_only=True),
+    *GATE_PARAMS,
 )
 
 #: Node parameters that are not the processor's: the others rebuild the processor when they
@@ -234,6 +236,17 @@ class AttentionNode(ValidatedNode):
         self._image_pub = self.create_publisher(Image, '/mocap/attention/image',
                                                 qos.IMAGE_PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
+        outputs = (*self._pubs.values(), self._image_pub)
+        self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
+                                    parse_wanted(params['wait_for_subscribers']),
+                                    float(params['wait_timeout_s']), self._subscribe_inputs)
+        self._diagnostics_timer = self.create_timer(float(params['diagnostics_period_s']),
+                                                    self._publish_diagnostics)
+        self.get_logger().info(
+            f'attention ready: reach {params["reach_m"]} m, depth {params["depth_method"]}'
+        )
+
+    def _subscribe_inputs(self) -> None:
         topics = (
             (Image, '/stereo/left/image_rect'),
             (DisparityImage, '/stereo/disparity'),
@@ -245,11 +258,6 @@ class AttentionNode(ValidatedNode):
                 msg_type, topic, self._callback(index), qos.IMAGE_QOS,
                 qos_overriding_options=qos.overridable(),
             )
-        self._diagnostics_timer = self.create_timer(float(params['diagnostics_period_s']),
-                                                    self._publish_diagnostics)
-        self.get_logger().info(
-            f'attention ready: reach {params["reach_m"]} m, depth {params["depth_method"]}'
-        )
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""

@@ -46,6 +46,7 @@ from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image,
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
+from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'disparity'
 INPUT_ENCODINGS = ('mono8', 'bgr8', 'rgb8')
@@ -78,6 +79,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               '(0 = always full size)', 0, 8192),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
+    *GATE_PARAMS,
 )
 #: Node parameters that are not the matcher's: the others, changed at run time, rebuild the
 #: matcher for the next pair.
@@ -110,16 +112,13 @@ class DisparityNode(ValidatedNode):
         self._confidence_pub = self.create_publisher(Image, '/stereo/confidence',
                                                      qos.IMAGE_PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
-        for index, (kind, topic) in enumerate((
-            (Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
-            (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
-        )):
-            self.create_subscription(
-                kind, topic, lambda msg, i=index: self._on_message(i, msg), qos.IMAGE_QOS,
-                qos_overriding_options=qos.overridable())
         self.processed = 0
         self.skipped = 0
         self._last_ms = 0.0
+        outputs = (self._disparity_pub, self._rect_pub, self._confidence_pub)
+        self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
+                                    parse_wanted(p['wait_for_subscribers']),
+                                    float(p['wait_timeout_s']), self._subscribe_inputs)
         self._diagnostics_timer = self.create_timer(float(p['diagnostics_period_s']),
                                                     self._publish_diagnostics)
         range_text = (f'disparities for depths from {self._params.min_depth_m} m'
@@ -129,6 +128,15 @@ class DisparityNode(ValidatedNode):
             f'disparity ready: {self._params.algorithm}, {range_text}, from '
             f'{self._params.min_disparity}, block {self._params.block_size}, left-right check '
             f'{self._params.lr_check}')
+
+    def _subscribe_inputs(self) -> None:
+        for index, (kind, topic) in enumerate((
+            (Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
+            (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
+        )):
+            self.create_subscription(
+                kind, topic, lambda msg, i=index: self._on_message(i, msg), qos.IMAGE_QOS,
+                qos_overriding_options=qos.overridable())
 
     def _apply_params(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""

@@ -21,6 +21,7 @@ from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'model_scaler'
 
@@ -42,6 +43,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               0.5),
     ParamSpec('republish_period_s', 'republish the unchanged ratio this often (0 = never)',
               0.0, 3600.0),
+    *GATE_PARAMS,
 )
 
 #: Parameters of the estimator: changing one at run time restarts the estimate from new
@@ -86,11 +88,16 @@ class ModelScalerNode(ValidatedNode):
         self._published: float | None = None
         self._published_at = -np.inf
         self._pub = self.create_publisher(Float64, '/mocap/model_scale', qos.LATCHED_QOS)
-        self.create_subscription(PointStamped, '/mocap/head', self._on_head, qos.RESULT_QOS)
+        self._gate = SubscriberGate(self, {self._pub.topic_name: self._pub},
+                                    parse_wanted(params['wait_for_subscribers']),
+                                    float(params['wait_timeout_s']), self._subscribe_inputs)
         self.get_logger().info(
             f'model_scaler ready: camera {params["camera_height_m"]} m high, pitch '
             f'{params["camera_pitch_rad"]} rad, {params["posture"]}'
         )
+
+    def _subscribe_inputs(self) -> None:
+        self.create_subscription(PointStamped, '/mocap/head', self._on_head, qos.RESULT_QOS)
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""

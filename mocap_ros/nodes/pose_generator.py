@@ -34,6 +34,7 @@ from mocap_ros.ros import qos
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'pose_generator'
 
@@ -64,6 +65,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               'is ignored (URDF republished above it)', 0.0, 0.2),
     ParamSpec('initial_scale', 'model scale (height / 1.70 m) used until /mocap/model_scale '
               'arrives', 0.5, 1.4, read_only=True),
+    *GATE_PARAMS,
 )
 #: Parameters of the pose pipeline: changing one at run time rebuilds it (the arms restart
 #: from rest, the root smoothing from the next head).
@@ -122,11 +124,10 @@ class PoseGeneratorNode(ValidatedNode):
         self._marker_pub = self.create_publisher(MarkerArray, '/upper_body/markers',
                                                  qos.RESULT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
-        for stream, topic in _TOPICS.items():
-            self.create_subscription(
-                PointStamped, topic, self._point_callback(stream), qos.RESULT_QOS
-            )
-        self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
+        outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub)
+        self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
+                                    parse_wanted(params['wait_for_subscribers']),
+                                    float(params['wait_timeout_s']), self._subscribe_inputs)
         # Runs only while a frame waits for its hands: an idle 40 Hz timer costs a wake-up each.
         self._poll_timer = self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
         self._poll_timer.cancel()
@@ -137,6 +138,13 @@ class PoseGeneratorNode(ValidatedNode):
             f'pose_generator ready: N={params["alternatives"]}, scale '
             f'{self._pipeline.scale:.3f}, pairing timeout {timeout} s'
         )
+
+    def _subscribe_inputs(self) -> None:
+        for stream, topic in _TOPICS.items():
+            self.create_subscription(
+                PointStamped, topic, self._point_callback(stream), qos.RESULT_QOS
+            )
+        self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
 
     @staticmethod
     def _build_pipeline(params: dict[str, Any]) -> PosePipeline:

@@ -44,6 +44,7 @@ from mocap_ros.ros.image_conversion import array_to_image
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp
+from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'stereo_driver'
 SOURCES = ('camera', 'video', 'images', 'bag', 'synthetic')
@@ -54,11 +55,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               'the bag timing)', 0.0, 1000.0, read_only=True),
     ParamSpec('loop', 'restart video, folder and bag sources at their end', read_only=True),
     ParamSpec('exit_at_end', 'shut the node down when a finite source ends', read_only=True),
-    ParamSpec('wait_for_subscribers', 'hold the first pair until /stereo/left/camera_info has '
-              'this many subscribers (0 = start at once), so a replay loses no frame to '
-              'discovery', 0, 64, read_only=True),
-    ParamSpec('wait_timeout_s', 'start anyway after waiting this long for subscribers', 0.0,
-              600.0, read_only=True),
+    *GATE_PARAMS,
     ParamSpec('width', 'camera/synthetic image width, px (per camera)', 16, 4096,
               read_only=True),
     ParamSpec('height', 'camera/synthetic image height, px', 16, 4096, read_only=True),
@@ -129,8 +126,7 @@ class StereoDriverNode(ValidatedNode):
         p = self.declare_validated(PARAMS, load_defaults(NODE_NAME))
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
-        self._wait_for = int(p['wait_for_subscribers'])
-        self._wait_until = time.monotonic() + float(p['wait_timeout_s'])
+        wanted = parse_wanted(p['wait_for_subscribers'])
         self._source = open_source(p)
         try:
             calibration = self._source.calibration or load_stereo_calibration(
@@ -147,6 +143,12 @@ class StereoDriverNode(ValidatedNode):
             (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
         )]
         self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
+        try:
+            self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in pubs}, wanted,
+                                        float(p['wait_timeout_s']), lambda: None)
+        except ValueError:
+            self._source.close()
+            raise
         rate = float(p['rate'])
         self._replay = p['source'] == 'bag' and rate <= 0.0
         period = 1.0 / (rate if rate > 0.0 else self._source.rate_hz)
@@ -178,23 +180,8 @@ class StereoDriverNode(ValidatedNode):
         self.get_logger().error(f'{_MAX_SKIPPED_IN_A_ROW} bad frames in a row')
         return None
 
-    def _subscribers_ready(self) -> bool:
-        """Whether the first pair may go out: enough subscribers, or waited long enough."""
-        if self._wait_for == 0 or self.published > 0:
-            return True
-        count = self._left_info_pub.get_subscription_count()
-        if count >= self._wait_for:
-            self._wait_for = 0
-            return True
-        if time.monotonic() >= self._wait_until:
-            self.get_logger().warning(f'starting with {count} of {self._wait_for} subscribers '
-                                      'of /stereo/left/camera_info')
-            self._wait_for = 0
-            return True
-        return False
-
     def _on_timer(self) -> None:
-        if not self._subscribers_ready():
+        if not self._gate.is_open:  # hold the first pair until the graph has matched
             return
         if self._replay:
             frame = self._pending if self._pending is not None else self._read_good()

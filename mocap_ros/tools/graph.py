@@ -45,6 +45,7 @@ import yaml
 from mocap_ros.config_paths import config_path
 from mocap_ros.ros.probe import BackgroundNode
 from mocap_ros.ros.recorder import matches
+from mocap_ros.ros.subscriber_gate import format_wanted
 from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
 
@@ -268,14 +269,14 @@ def plan_run(args: argparse.Namespace) -> Plan:
     bag_images = bag is not None and 'stereo_driver' in names
     for name in names:
         extra = _source_params(args, bag_images) if name == 'stereo_driver' else {}
-        if name == 'stereo_driver' and _finite_source(args):
-            # A replay must not start before its consumers have matched (discovery takes a
-            # few hundred ms per pair), or its first frames are lost to them.
-            info = '/stereo/left/camera_info'
-            count = sum(info in gs.node_spec(n).subscribes for n in names)
-            if args.record is not None and matches(info, _record_topics(args)):
-                count += 1
-            extra['wait_for_subscribers'] = count
+        if _finite_source(args) or bag is not None:
+            # A replay must not start before the whole graph has matched (discovery takes a
+            # few hundred ms per pair), or its first frames are lost at the last hop to match:
+            # each node takes input only once its outputs' subscribers are there.
+            wanted = gs.expected_subscribers(name, names, lambda topic: args.record is not None
+                                             and matches(topic, _record_topics(args)))
+            if wanted:
+                extra['wait_for_subscribers'] = format_wanted(wanted)
         processes.append(_node_process(args, name, extra))
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)

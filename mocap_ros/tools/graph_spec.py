@@ -6,7 +6,7 @@ before touching DDS, and tests can check the table without starting anything.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -166,6 +166,28 @@ def bag_holds_images(topics: Iterable[str]) -> bool:
     """Whether a bag's topics include both raw stereo image streams."""
     have = set(topics)
     return {'/stereo/left/image_raw', '/stereo/right/image_raw'} <= have
+
+
+def expected_subscribers(name: str, names: Sequence[str],
+                         recorded: Callable[[str], bool] = lambda topic: False) -> dict[str, int]:
+    """How many subscribers each output of node ``name`` has in a graph of ``names``.
+
+    Args:
+        name: the publishing node.
+        names: the nodes of the graph.
+        recorded: whether a recorder of the graph subscribes to a topic (one more subscriber).
+
+    Returns:
+        topic -> subscriber count, for the outputs that have at least one subscriber.
+
+    """
+    counts: dict[str, int] = {}
+    for topic in node_spec(name).publishes:
+        count = sum(topic in node_spec(other).subscribes for other in names)
+        count += int(recorded(topic))
+        if count:
+            counts[topic] = count
+    return counts
 
 
 def missing_inputs(names: Sequence[str]) -> list[str]:

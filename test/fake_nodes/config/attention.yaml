@@ -1,3 +1,4 @@
 attention:
   ros__parameters:
     fail_at_start: false
+    wait_for_subscribers: ''

@@ -6,7 +6,7 @@ stereo_driver:
     rate: 0.0
     loop: false
     exit_at_end: false
-    wait_for_subscribers: 0
+    wait_for_subscribers: ''
     fps: 30.0
     left_video: ''
     right_video: ''

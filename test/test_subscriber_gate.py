@@ -1,0 +1,87 @@
+"""A node takes input only once its outputs' subscribers have matched (loss-free replays).
+
+The parsing and the graph table's counts are checked without DDS; over DDS, a model_scaler told
+to wait for two subscribers of /mocap/model_scale must not subscribe to /mocap/head while it has
+one, must subscribe once it has two, and must say so; a wrong topic is refused at start.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from ros_harness import NodeProcess, spin_until
+
+from mocap_ros.ros.subscriber_gate import format_wanted, parse_wanted
+from mocap_ros.tools import graph_spec as gs
+
+
+def test_parse_wanted_reads_counts_and_defaults_to_one() -> None:
+    assert parse_wanted('') == {}
+    assert parse_wanted(' /a=2, /b ,/c=0') == {'/a': 2, '/b': 1, '/c': 0}
+    assert parse_wanted(format_wanted({'/x/y': 3, '/z': 1})) == {'/x/y': 3, '/z': 1}
+
+
+@pytest.mark.parametrize('text', ['a=1', '/a=x', '/a=-1', '=2'])
+def test_parse_wanted_refuses_malformed_items(text: str) -> None:
+    with pytest.raises(ValueError, match='wait_for_subscribers'):
+        parse_wanted(text)
+
+
+def test_expected_subscribers_counts_the_graph_and_the_recorder() -> None:
+    names = gs.NODE_NAMES
+    assert gs.expected_subscribers('disparity', names) == {
+        '/stereo/left/image_rect': 1, '/stereo/disparity': 1, '/stereo/confidence': 1}
+    assert gs.expected_subscribers('stereo_driver', names)['/stereo/left/camera_info'] == 2
+    recorded = gs.expected_subscribers('attention', names, lambda t: t.startswith('/mocap/'))
+    assert recorded == {'/mocap/head': 3, '/mocap/left_hand': 2, '/mocap/right_hand': 2,
+                        '/mocap/attention/image': 1}
+    # In a half graph only the nodes that run count; a leaf without a recorder waits for none.
+    assert gs.expected_subscribers('attention', ('attention', 'pose_generator')) == {
+        '/mocap/head': 1, '/mocap/left_hand': 1, '/mocap/right_hand': 1}
+    assert gs.expected_subscribers('pose_generator', names) == {}
+
+
+@pytest.fixture(scope='module')
+def ros():  # type: ignore[no-untyped-def]
+    import rclpy
+
+    rclpy.init()
+    yield rclpy
+    rclpy.try_shutdown()
+
+
+@pytest.mark.dds
+def test_node_subscribes_only_once_its_outputs_have_matched(ros) -> None:  # type: ignore[no-untyped-def]
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    probe = ros.create_node('gate_probe')
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    args = ['-p', 'wait_for_subscribers:=/mocap/model_scale=2', '-p', 'wait_timeout_s:=120.0']
+    with NodeProcess('mocap_ros.nodes.model_scaler', args) as node:
+        first = probe.create_subscription(Float64, '/mocap/model_scale', lambda _: None, latched)
+        assert spin_until(probe, lambda: probe.count_publishers('/mocap/model_scale') == 1, 30.0)
+        # One of the two subscribers is there: the node must keep its input closed.
+        time.sleep(2.0)
+        assert probe.count_subscribers('/mocap/head') == 0
+        second = probe.create_subscription(Float64, '/mocap/model_scale', lambda _: None,
+                                           latched)
+        assert spin_until(probe, lambda: probe.count_subscribers('/mocap/head') == 1, 30.0), \
+            'the node did not subscribe to /mocap/head once both subscribers had matched'
+        assert node.alive()
+    assert 'waiting for subscribers: /mocap/model_scale ' in node.output, node.output
+    probe.destroy_subscription(first)
+    probe.destroy_subscription(second)
+    probe.destroy_node()
+
+
+@pytest.mark.dds
+def test_a_topic_the_node_does_not_publish_is_refused() -> None:
+    args = ['-p', 'wait_for_subscribers:=/mocap/head=1']
+    with NodeProcess('mocap_ros.nodes.model_scaler', args) as node:
+        assert node.proc is not None
+        node.proc.wait(timeout=60)
+    assert node.proc.returncode != 0
+    assert '/mocap/head, which this node does not publish' in node.output, node.output
