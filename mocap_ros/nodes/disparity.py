@@ -105,12 +105,11 @@ class DisparityNode(ValidatedNode):
         self._info_keys: tuple[Any, ...] | None = None
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
             len(STREAMS), int(p['queue_size']))
+        image_pub = {'qos_profile': qos.IMAGE_PUB_QOS, 'qos_overriding_options': qos.overridable()}
         self._disparity_pub = self.create_publisher(DisparityImage, '/stereo/disparity',
-                                                    qos.IMAGE_PUB_QOS)
-        self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect',
-                                               qos.IMAGE_PUB_QOS)
-        self._confidence_pub = self.create_publisher(Image, '/stereo/confidence',
-                                                     qos.IMAGE_PUB_QOS)
+                                                    **image_pub)
+        self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect', **image_pub)
+        self._confidence_pub = self.create_publisher(Image, '/stereo/confidence', **image_pub)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         self.processed = 0
         self.skipped = 0
