@@ -3,7 +3,14 @@
 pose_generator:
   ros__parameters:
     alternatives: 20               # N of paper equation (1)
-    prefer_lower_elbow: true
+    prefer_lower_elbow: true       # the paper's preference; applies with elbow_prior none only
+    # Where the elbow settles on its circle. none: the paper (continuity, lower-elbow
+    # preference). head: each frame the elbow turns towards the swivel whose flexion brings the
+    # hand to the head (Kim et al. 2012, mocap_ros/core/swivel.py), combined with the elbow's
+    # height at equal weight; the paper's validity search still applies.
+    elbow_prior: head
+    swivel_time_constant_s: 0.2
+    swivel_gravity_weight: 1.0
     # The paper jumps to the nearest valid alternative however far round the elbow circle it
     # is; a robot that imitates must not see its elbow swing 100 degrees in one frame. Faster
     # swings (over the time between stamps) are only taken to re-acquire an arm held this long.

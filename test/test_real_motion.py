@@ -202,6 +202,9 @@ def run_clip(path: str) -> ClipReport:
         max_point_distance_m=params['max_point_distance_m'],
         max_elbow_swing_rate_rad_s=params['max_elbow_swing_rate_rad_s'],
         reacquire_after_s=params['reacquire_after_s'],
+        elbow_prior=params['elbow_prior'],
+        swivel_time_constant_s=params['swivel_time_constant_s'],
+        swivel_gravity_weight=params['swivel_gravity_weight'],
     )
     dims = pipeline.dimensions
     limits = reach_limits(dims.upper_arm_length, dims.forearm_length,

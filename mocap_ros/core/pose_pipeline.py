@@ -244,6 +244,11 @@ class PosePipeline:
             holds instead; inf = the paper's search of the whole circle.
         reacquire_after_s: an arm held this long searches the whole circle again (inf =
             never).
+        elbow_prior: ``'none'`` (the paper's continuity) or ``'head'`` (the elbow turns
+            towards the swivel that points the flexing hand at the head; see
+            :class:`UpperBodySolver`).
+        swivel_time_constant_s: how fast the elbow settles on the prior's swivel.
+        swivel_gravity_weight: weight of the elbow's height in the prior.
 
     """
 
@@ -260,6 +265,9 @@ class PosePipeline:
         max_elbow_swing_rate_rad_s: float = math.inf,
         reacquire_after_s: float = math.inf,
         root_facing: str = 'optical_axis',
+        elbow_prior: str = 'none',
+        swivel_time_constant_s: float = 0.2,
+        swivel_gravity_weight: float = 0.0,
     ) -> None:
         self._model = model
         self._solver = UpperBodySolver(
@@ -268,6 +276,9 @@ class PosePipeline:
             prefer_lower_elbow=prefer_lower_elbow,
             max_elbow_swing_rate=max_elbow_swing_rate_rad_s,
             reacquire_after_s=reacquire_after_s,
+            elbow_prior=elbow_prior,
+            swivel_time_constant=swivel_time_constant_s,
+            swivel_gravity_weight=swivel_gravity_weight,
         )
         self._last_stamp_ns: int | None = None
         self._root = RootEstimator(

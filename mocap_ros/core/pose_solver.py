@@ -2,13 +2,18 @@
 
 Per arm, in the left arm's canonical space and its shoulder frame ``w``:
 
-1. analytic IK (:mod:`arm_ik`) with the elbow axis closest to the previous frame's;
+1. analytic IK (:mod:`arm_ik`) with the elbow axis closest to the previous frame's; with an
+   elbow prior (``elbow_prior='head'``, :mod:`swivel`) that elbow is then turned on its circle
+   towards the natural swivel, by a first-order step within the swing bound;
 2. the pose is valid when its angles lie within the joint limits (:mod:`shoulder_angles`) and
    no link collides (:mod:`collision`) with the body or the other arm;
-3. a valid pose is replaced by one of its two nearest alternatives (``+-pi/100`` about the
-   shoulder-hand axis) when that one is valid and puts the elbow lower (``'lowered'``);
+3. without an elbow prior, a valid pose is replaced by one of its two nearest alternatives
+   (``+-pi/100`` about the shoulder-hand axis) when that one is valid and puts the elbow lower
+   (``'lowered'``, the paper's preference; the prior supersedes it);
 4. an invalid pose is replaced by the nearest valid alternative of equation (1)
-   (``'alternative'``), or else the arm keeps its last valid pose (``'held'``).
+   (``'alternative'``), or else the arm keeps its last valid pose (``'held'``). Every
+   alternative taken stays within the swing bound of the previous elbow, the prior's step
+   included.
 
 Speed: the IK pose and its two nearest alternatives are evaluated one at a time in plain
 floats (numpy's per-call overhead would dominate for three 3-vectors); when the IK pose is
@@ -60,8 +65,14 @@ from mocap_ros.core.shoulder_angles import (
     batch_angles_within_limits,
     shoulder_angles_from_columns,
 )
+from mocap_ros.core.swivel import natural_elbow_direction, swivel_offset, swivel_step
 
 STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target')
+#: Elbow placement priors: ``'none'`` (the paper: continuity only) or ``'head'`` (the swivel
+#: that points the flexing hand at the head, :mod:`swivel`).
+ELBOW_PRIORS = ('none', 'head')
+#: Up in the shoulder frame ``w`` (``z_w`` points down).
+_UP_W = np.array([0.0, 0.0, -1.0])
 _LINKS = ('upper_arm', 'forearm')
 _PREFIX = {'left': 'l', 'right': 'r'}
 _OTHER: dict[Side, Side] = {'left': 'right', 'right': 'left'}
@@ -140,10 +151,19 @@ class UpperBodySolver:
         reacquire_after_s: once an arm has been held this long, it searches all of equation
             (1) again (inf = never): a held arm re-acquires its target instead of staying
             frozen while the nearest valid elbow lies beyond the swing bound.
+        elbow_prior: ``'none'`` (the paper) or ``'head'``: each frame the elbow turns on its
+            circle towards the swivel that points the flexing hand at the head
+            (:func:`swivel.natural_elbow_direction`); ``prefer_lower_elbow`` then does not
+            apply (the prior's ``swivel_gravity_weight`` is its counterpart).
+        swivel_time_constant: seconds; the prior closes this fraction ``1 - exp(-dt / tau)``
+            of the gap per frame (scaled by its confidence, within the swing bound); 0 jumps
+            to the natural swivel at once (still within the swing bound).
+        swivel_gravity_weight: weight of the elbow's height in the prior (0 = the head
+            criterion alone).
 
     Raises:
-        ValueError: bad ``alternatives``, swing bounds or ``reacquire_after_s``, or the rest
-            pose is not valid for ``model``.
+        ValueError: bad ``alternatives``, swing bounds, ``reacquire_after_s`` or prior
+            settings, or the rest pose is not valid for ``model``.
 
     """
 
@@ -155,7 +175,23 @@ class UpperBodySolver:
         max_elbow_swing: float = math.pi,
         max_elbow_swing_rate: float = math.inf,
         reacquire_after_s: float = math.inf,
+        elbow_prior: str = 'none',
+        swivel_time_constant: float = 0.2,
+        swivel_gravity_weight: float = 0.0,
     ) -> None:
+        if elbow_prior not in ELBOW_PRIORS:
+            raise ValueError(f'elbow_prior must be one of {ELBOW_PRIORS}, got {elbow_prior!r}')
+        if not float(swivel_time_constant) >= 0.0 or math.isinf(swivel_time_constant):
+            raise ValueError(
+                f'swivel_time_constant must be finite and >= 0, got {swivel_time_constant!r}'
+            )
+        if not float(swivel_gravity_weight) >= 0.0 or math.isinf(swivel_gravity_weight):
+            raise ValueError(
+                f'swivel_gravity_weight must be finite and >= 0, got {swivel_gravity_weight!r}'
+            )
+        self._head_prior = elbow_prior == 'head'
+        self._swivel_tau = float(swivel_time_constant)
+        self._swivel_gravity = float(swivel_gravity_weight)
         swing = float(max_elbow_swing)
         if not swing > 0.0:  # also rejects NaN
             raise ValueError(f'max_elbow_swing must be positive, got {max_elbow_swing!r}')
@@ -170,12 +206,14 @@ class UpperBodySolver:
         self._reacquire_after = float(reacquire_after_s)
         self._held_time: dict[Side, float] = dict.fromkeys(SIDES, 0.0)
         self._dt = 1.0 / 30.0
+        self._swing_bound = swing
         self._model = model
         self._limits = model.limits
         self._prefer_lower = bool(prefer_lower_elbow)
         # Equation (1) is ordered by |angle|, so a swing bound keeps a prefix of it.
         self._alternatives = alternative_angles(alternatives)
         self._abs_alternatives = np.abs(self._alternatives)
+        self._alternative_list: list[float] = self._alternatives.tolist()
         self._within_swing = self._count_within(swing)
         phis = np.concatenate(([0.0], self._alternatives))
         self._cos = np.cos(phis)
@@ -253,6 +291,12 @@ class UpperBodySolver:
             'left': self._shoulder.copy(),
             'right': self._shoulder * np.array([1.0, -1.0, 1.0]),
         }
+        # The head centre in w (on the midline, so the same for both arms' canonical frames).
+        head, shoulder = dimensions.head_center, dimensions.shoulder
+        self._head_w = np.array(
+            [head[1] - shoulder[1], head[0] - shoulder[0], shoulder[2] - head[2]],
+            dtype=np.float64,
+        )
 
     def _state_from_angles(self, side: Side, angles: FloatArray) -> _ArmState:
         pose = _frozen_pose(arm_forward_kinematics(self._dimensions, side, angles))
@@ -293,7 +337,8 @@ class UpperBodySolver:
         """
         dt = float(dt) if math.isfinite(dt) and dt > 0.0 else 0.0
         self._dt = dt
-        self._within_swing = self._count_within(min(self._max_swing, self._swing_rate * dt))
+        self._swing_bound = min(self._max_swing, self._swing_rate * dt)
+        self._within_swing = self._count_within(self._swing_bound)
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             left = self._solve_arm('left', left_hand)
             right = self._solve_arm('right', right_hand)
@@ -337,13 +382,16 @@ class UpperBodySolver:
         p, clamped = reached
         circle = elbow_circle(p, self._l1, self._l2)
         axis = choose_elbow_axis(circle.axis, state.elbow_axis, state.upper_arm)
+        turned = 0.0
+        if self._head_prior:
+            axis, turned = self._toward_natural_swivel(p, circle, axis)
         search = _CandidateSearch(self, side, p, circle, axis)
         chosen: _Candidate | None = None
         status = 'held'
         first = search.candidate(0)
         if first.valid:
             chosen, status = first, 'direct'
-            if self._prefer_lower:
+            if self._prefer_lower and not self._head_prior:
                 for k in search.lower_nearest():
                     candidate = search.candidate(k)
                     if candidate.valid:
@@ -351,8 +399,7 @@ class UpperBodySolver:
                         break
         else:
             reacquire = self._held_time[side] >= self._reacquire_after
-            searched = len(self._alternatives) if reacquire else self._within_swing
-            for k in range(1, searched + 1):
+            for k in self._alternatives_to_search(reacquire, turned):
                 candidate = search.candidate(k)
                 if candidate.valid:
                     chosen, status = candidate, 'alternative'
@@ -384,6 +431,44 @@ class UpperBodySolver:
             alternative_index=None if chosen.index == 0 else chosen.index - 1,
             target_clamped=clamped,
         )
+
+    def _toward_natural_swivel(
+        self, target_w: FloatArray, circle: ElbowCircle, axis: FloatArray
+    ) -> tuple[FloatArray, float]:
+        """Turn the elbow axis ``axis`` towards the prior's swivel; return it and the turn."""
+        prior = natural_elbow_direction(
+            target_w,
+            self._head_w,
+            _UP_W,
+            circle.center_offset,
+            circle.radius,
+            self._swivel_gravity,
+        )
+        if prior.confidence <= 0.0:
+            return axis, 0.0
+        elbow_direction = np.cross(axis, circle.axis)  # e0 = x0 x u, as in circle_frames
+        offset = swivel_offset(prior.direction, elbow_direction, axis)
+        turn = swivel_step(offset, prior.confidence, self._dt, self._swivel_tau,
+                           self._swing_bound)
+        if turn == 0.0:
+            return axis, 0.0
+        turned_axis = math.cos(turn) * axis - math.sin(turn) * elbow_direction
+        return turned_axis / float(np.linalg.norm(turned_axis)), turn
+
+    def _alternatives_to_search(self, reacquire: bool, turned: float) -> list[int]:
+        """Candidate indices of equation (1) to try, nearest first.
+
+        All of them to re-acquire; else those whose elbow, counting the prior's ``turned``
+        already taken this frame, stays within the swing bound of the previous elbow.
+        """
+        count = len(self._alternatives)
+        if reacquire:
+            return list(range(1, count + 1))
+        if turned == 0.0:
+            return list(range(1, self._within_swing + 1))
+        bound = self._swing_bound + 1e-12
+        return [k for k in range(1, count + 1)
+                if abs(turned + self._alternative_list[k - 1]) <= bound]
 
     def _sync_fcl(self, side: Side) -> None:
         """Move the FCL objects of ``side`` to its current (accepted) pose."""

@@ -41,7 +41,14 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('alternatives', 'N (even): alternative elbow poses checked when a pose is invalid '
               '(paper equation 1)', 2, 200),
     ParamSpec('prefer_lower_elbow', 'in a valid pose, move to a nearest alternative with a '
-              'lower elbow'),
+              'lower elbow (the paper; only with elbow_prior none)'),
+    ParamSpec('elbow_prior', 'where the elbow settles on its circle: none (the paper: '
+              'continuity) or head (the swivel whose elbow flexion brings the hand to the head, '
+              'Kim et al. 2012)', choices=('none', 'head')),
+    ParamSpec('swivel_time_constant_s', 'time constant of the elbow settling on the prior\'s '
+              'swivel (within max_elbow_swing_rate_rad_s)', 0.0, 10.0),
+    ParamSpec('swivel_gravity_weight', 'weight of the elbow\'s height against the flexion '
+              'towards the head in the elbow prior (0 = head only)', 0.0, 100.0),
     ParamSpec('max_elbow_swing_rate_rad_s', 'fastest swing of the elbow round its circle '
               'taken to avoid an invalid pose (1000 = the paper\'s full search)', 0.1, 1000.0),
     ParamSpec('reacquire_after_s', 'an arm held this long searches the whole elbow circle '
@@ -69,7 +76,8 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: from rest, the root smoothing from the next head).
 PIPELINE_PARAMS = (
     'alternatives', 'prefer_lower_elbow', 'max_elbow_swing_rate_rad_s', 'reacquire_after_s',
-    'camera_pitch_rad', 'root_smoothing', 'root_facing', 'root_reset_distance_m',
+    'elbow_prior', 'swivel_time_constant_s', 'swivel_gravity_weight', 'camera_pitch_rad',
+    'root_smoothing', 'root_facing', 'root_reset_distance_m',
     'max_point_distance_m',
     'scale_change_threshold',
 )
@@ -152,6 +160,9 @@ class PoseGeneratorNode(ValidatedNode):
             scale_change_threshold=float(params['scale_change_threshold']),
             max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
             reacquire_after_s=float(params['reacquire_after_s']),
+            elbow_prior=str(params['elbow_prior']),
+            swivel_time_constant_s=float(params['swivel_time_constant_s']),
+            swivel_gravity_weight=float(params['swivel_gravity_weight']),
         )
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
