@@ -446,14 +446,19 @@ class UpperBodySolver:
         )
         if prior.confidence <= 0.0:
             return axis, 0.0
-        elbow_direction = np.cross(axis, circle.axis)  # e0 = x0 x u, as in circle_frames
-        offset = swivel_offset(prior.direction, elbow_direction, axis)
+        # Plain floats: numpy's per-call overhead would dominate for 3-vectors.
+        xx, xy, xz = axis.tolist()
+        ux, uy, uz = circle.axis.tolist()
+        e0 = (xy * uz - xz * uy, xz * ux - xx * uz, xx * uy - xy * ux)  # x0 x u, circle_frames
+        offset = swivel_offset(prior.direction, e0, (xx, xy, xz))
         turn = swivel_step(offset, prior.confidence, self._dt, self._swivel_tau,
                            self._swing_bound)
         if turn == 0.0:
             return axis, 0.0
-        turned_axis = math.cos(turn) * axis - math.sin(turn) * elbow_direction
-        return turned_axis / float(np.linalg.norm(turned_axis)), turn
+        c, s = math.cos(turn), math.sin(turn)
+        tx, ty, tz = c * xx - s * e0[0], c * xy - s * e0[1], c * xz - s * e0[2]
+        norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+        return np.array([tx / norm, ty / norm, tz / norm]), turn
 
     def _alternatives_to_search(self, reacquire: bool, turned: float) -> list[int]:
         """Candidate indices of equation (1) to try, nearest first.

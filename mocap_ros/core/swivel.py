@@ -30,6 +30,7 @@ Frame-agnostic: every vector is relative to the shoulder in one orthonormal fram
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,19 +80,19 @@ def natural_elbow_direction(
         The direction and its confidence.
 
     """
-    hx, hy, hz = (float(v) for v in np.asarray(hand, dtype=np.float64).reshape(3))
+    hx, hy, hz = np.asarray(hand, dtype=np.float64).reshape(3).tolist()
     d = math.sqrt(hx * hx + hy * hy + hz * hz)
     zero = SwivelPrior(direction=np.zeros(3), confidence=0.0)
     if not d > _TINY:
         return zero
     ux, uy, uz = hx / d, hy / d, hz / d
-    headx, heady, headz = (float(v) for v in np.asarray(head, dtype=np.float64).reshape(3))
+    headx, heady, headz = np.asarray(head, dtype=np.float64).reshape(3).tolist()
     vx, vy, vz = headx - hx, heady - hy, headz - hz
     norm_v = math.sqrt(vx * vx + vy * vy + vz * vz)
     if not norm_v > _TINY:
         return zero
     lever = d - center_offset  # hand's distance from the circle's plane: the flexion lever
-    upx, upy, upz = (float(a) for a in np.asarray(up, dtype=np.float64).reshape(3))
+    upx, upy, upz = np.asarray(up, dtype=np.float64).reshape(3).tolist()
     g = gravity_weight * radius
     cx = lever * vx / norm_v + g * upx
     cy = lever * vy / norm_v + g * upy
@@ -111,7 +112,9 @@ def natural_elbow_direction(
 
 
 def swivel_offset(
-    direction: FloatArray, elbow_direction: FloatArray, elbow_axis: FloatArray
+    direction: Sequence[float] | FloatArray,
+    elbow_direction: Sequence[float] | FloatArray,
+    elbow_axis: Sequence[float] | FloatArray,
 ) -> float:
     """Signed rotation about the hand axis that takes the current elbow to ``direction``.
 
