@@ -86,3 +86,21 @@ def test_scaled_models_stay_valid(
 @given(junk=st.one_of(st.text(max_size=3), st.lists(st.floats(), max_size=5), st.integers()))
 def test_junk_targets_do_not_raise(junk: object) -> None:
     _assert_valid(SOLVER, junk, junk)
+
+
+#: The pose_generator's configuration: the natural-swivel elbow prior, bounded swings.
+PRIOR_SOLVER = UpperBodySolver(MODEL, elbow_prior='head', swivel_gravity_weight=1.0,
+                               max_elbow_swing_rate=15.0, reacquire_after_s=0.25)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(frames=st.lists(st.tuples(body_point, body_point), min_size=1, max_size=8),
+       dt=st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                    st.floats(min_value=0.0, max_value=0.2)))
+def test_the_elbow_prior_keeps_every_pose_valid(
+    frames: list[tuple[np.ndarray | None, np.ndarray | None]], dt: float
+) -> None:
+    for left, right in frames:
+        result = PRIOR_SOLVER.solve(left, right, dt)  # type: ignore[arg-type]
+        assert 'lowered' not in (result.left.status, result.right.status)
+        _assert_valid(PRIOR_SOLVER, left, right)
