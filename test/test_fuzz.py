@@ -273,9 +273,9 @@ camera_point = st.one_of(
 
 def _pipeline() -> Any:
     from mocap_ros.core.pose_pipeline import PosePipeline
+    from mocap_ros.ros.params import load_defaults
 
-    return PosePipeline(_model(), root_smoothing=0.5, max_elbow_swing_rate_rad_s=15.0,
-                        reacquire_after_s=0.25)
+    return PosePipeline.from_params(_model(), load_defaults('pose_generator'))
 
 
 @lru_cache(maxsize=1)

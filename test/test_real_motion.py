@@ -192,20 +192,7 @@ def run_clip(path: str) -> ClipReport:
 
     defaults = yaml.safe_load(config_path('pose_generator.yaml').read_text())
     params = defaults['pose_generator']['ros__parameters']
-    pipeline = PosePipeline(
-        MODEL,
-        alternatives=params['alternatives'],
-        prefer_lower_elbow=params['prefer_lower_elbow'],
-        camera_pitch_rad=0.0,
-        root_smoothing=params['root_smoothing'],
-        root_reset_distance_m=params['root_reset_distance_m'],
-        max_point_distance_m=params['max_point_distance_m'],
-        max_elbow_swing_rate_rad_s=params['max_elbow_swing_rate_rad_s'],
-        reacquire_after_s=params['reacquire_after_s'],
-        elbow_prior=params['elbow_prior'],
-        swivel_time_constant_s=params['swivel_time_constant_s'],
-        swivel_gravity_weight=params['swivel_gravity_weight'],
-    )
+    pipeline = PosePipeline.from_params(MODEL, {**params, 'camera_pitch_rad': 0.0})
     dims = pipeline.dimensions
     limits = reach_limits(dims.upper_arm_length, dims.forearm_length,
                           float(MODEL.limits.lower[3]), float(MODEL.limits.upper[3]))

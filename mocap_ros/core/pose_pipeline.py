@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -291,6 +292,32 @@ class PosePipeline:
         self._scale_threshold = scale_change_threshold
         self._scale = 1.0
         self._meshes: dict[str, tuple[FloatArray, npt.NDArray[np.int_]]] | None = None
+
+    @classmethod
+    def from_params(cls, model: BodyModel, params: Mapping[str, Any]) -> PosePipeline:
+        """Build the pipeline from pose_generator parameters (``config/pose_generator.yaml``).
+
+        Raises:
+            KeyError: a parameter is missing.
+            ValueError: a value is out of range.
+
+        """
+        return cls(
+            model,
+            alternatives=int(params['alternatives']),
+            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
+            camera_pitch_rad=float(params['camera_pitch_rad']),
+            root_smoothing=float(params['root_smoothing']),
+            root_facing=str(params['root_facing']),
+            root_reset_distance_m=float(params['root_reset_distance_m']),
+            max_point_distance_m=float(params['max_point_distance_m']),
+            scale_change_threshold=float(params['scale_change_threshold']),
+            max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
+            reacquire_after_s=float(params['reacquire_after_s']),
+            elbow_prior=str(params['elbow_prior']),
+            swivel_time_constant_s=float(params['swivel_time_constant_s']),
+            swivel_gravity_weight=float(params['swivel_gravity_weight']),
+        )
 
     @property
     def scale(self) -> float:

@@ -108,7 +108,7 @@ class PoseGeneratorNode(ValidatedNode):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
-        self._pipeline = self._build_pipeline(params)
+        self._pipeline = PosePipeline.from_params(load_body_model(), params)
         self._pipeline.set_scale(float(params['initial_scale']))
         timeout = float(params['pairing_timeout_s'])
         self._pairer = PointFramePairer(timeout)
@@ -154,32 +154,13 @@ class PoseGeneratorNode(ValidatedNode):
             )
         self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
 
-    @staticmethod
-    def _build_pipeline(params: dict[str, Any]) -> PosePipeline:
-        return PosePipeline(
-            load_body_model(),
-            alternatives=int(params['alternatives']),
-            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
-            camera_pitch_rad=float(params['camera_pitch_rad']),
-            root_smoothing=float(params['root_smoothing']),
-            root_facing=str(params['root_facing']),
-            root_reset_distance_m=float(params['root_reset_distance_m']),
-            max_point_distance_m=float(params['max_point_distance_m']),
-            scale_change_threshold=float(params['scale_change_threshold']),
-            max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
-            reacquire_after_s=float(params['reacquire_after_s']),
-            elbow_prior=str(params['elbow_prior']),
-            swivel_time_constant_s=float(params['swivel_time_constant_s']),
-            swivel_gravity_weight=float(params['swivel_gravity_weight']),
-        )
-
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
         if any(name in changed for name in PIPELINE_PARAMS):
             if int(params['alternatives']) % 2:
                 raise ValueError(f'parameter \'alternatives\': {params["alternatives"]} is '
                                  'not even')
-            pipeline = self._build_pipeline(params)
+            pipeline = PosePipeline.from_params(load_body_model(), params)
             pipeline.set_scale(self._pipeline.scale)
             rescaled = pipeline.scale != self._pipeline.scale
             self._pipeline = pipeline

@@ -161,18 +161,7 @@ def time_stages(frames: RenderedFrames, repeat: int) -> _Timer:
     disparity = DisparityProcessor(frames.calibration,
                                    DisparityParams.from_mapping(load_defaults('disparity')))
     attention = AttentionProcessor(attention_params(attention_config))
-    pose = PosePipeline(
-        load_body_model(),
-        alternatives=int(pose_config['alternatives']),
-        prefer_lower_elbow=bool(pose_config['prefer_lower_elbow']),
-        camera_pitch_rad=float(pose_config['camera_pitch_rad']),
-        root_smoothing=float(pose_config['root_smoothing']),
-        root_reset_distance_m=float(pose_config['root_reset_distance_m']),
-        max_point_distance_m=float(pose_config['max_point_distance_m']),
-        scale_change_threshold=float(pose_config['scale_change_threshold']),
-        max_elbow_swing_rate_rad_s=float(pose_config['max_elbow_swing_rate_rad_s']),
-        reacquire_after_s=float(pose_config['reacquire_after_s']),
-    )
+    pose = PosePipeline.from_params(load_body_model(), pose_config)
     hops = _MessageHops()
     # Each node is its own process with its own OpenCV thread setting.
     attention_threads = int(attention_config.get('opencv_threads', 0))
