@@ -35,14 +35,6 @@ HEAD_HAND_MEDIAN_CM = 3.0
 HEAD_HAND_P95_CM = 6.0
 ELBOW_MEDIAN_CM = 8.0
 MIN_OUT_RATIO = 0.95
-#: Bags whose elbow error misses the issue's 8 cm, and why (issue 4 stays open for them). With
-#: the true head and hands as input the pose stage alone gives the same figures (8.4 and
-#: 15.1 cm), so the cause is the elbow's place on its circle, not the vision front end.
-ELBOW_SHORTFALL = {
-    'slow_wave': 'the lower-elbow preference pulls the waving elbow below the true one',
-    'fast_large': 'fast sideways sweeps: the true elbow is raised out to the side (up to 75 deg '
-                  'roll), the elbow-circle continuity and lower-elbow preference keep it low',
-}
 #: A replay of 150 frames at 10 fps takes ~25 s; this only stops a hung graph.
 REPLAY_TIMEOUT_S = 240.0
 
@@ -92,10 +84,7 @@ def test_elbow_error(run: dict[str, Any]) -> None:
     figure = (f'{run["name"]}: elbow median {elbow["both"]["median"]:.1f} cm '
               f'(left {elbow["left_elbow"]["median"]:.1f}, '
               f'right {elbow["right_elbow"]["median"]:.1f})')
-    meets = elbow['both']['median'] <= ELBOW_MEDIAN_CM
-    if not meets and run['name'] in ELBOW_SHORTFALL:
-        pytest.xfail(f'{figure} > {ELBOW_MEDIAN_CM} cm: {ELBOW_SHORTFALL[run["name"]]}')
-    assert meets, figure
+    assert elbow['both']['median'] <= ELBOW_MEDIAN_CM, figure
 
 
 @pytest.mark.dds
