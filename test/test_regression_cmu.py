@@ -10,10 +10,9 @@ at 10 fps and evaluated against the rendered ground truth.
 Bounds, and why:
 * head and hands: median <= 3 cm, p95 <= 6 cm, as for the built-in gestures: the attention
   stage sees the same rendered scene, only the arm trajectories are real;
-* elbow median <= 10 cm (the built-in bags ask 8 cm): a real wave holds the forearm raised
-  while the upper arm swings, where the elbow circle of the inverse kinematics is widest
-  and the model's choice of elbow is least constrained by the hand alone; 10 cm is a third
-  of the upper arm (0.30 m), still enough to tell a wrong elbow branch (~2x the upper arm);
+* elbow median <= 8 cm, as for the built-in gestures (measured 5.0 cm with the elbow prior;
+  the waving right elbow alone 7.6 cm: a real wave swings the upper arm while the forearm
+  stays raised, where the hand alone constrains the elbow least);
 * a JointState for >= 95 % of the frames, no joint-limit violation, no self-collision
   (``mocap_synth`` frees retargeted frames of self-collisions by default).
 """
@@ -34,7 +33,7 @@ CLIP = 'cmu_141_16_wave_hello.bvh'
 FRAMES = 90
 HEAD_HAND_MEDIAN_CM = 3.0
 HEAD_HAND_P95_CM = 6.0
-ELBOW_MEDIAN_CM = 10.0
+ELBOW_MEDIAN_CM = 8.0
 MIN_OUT_RATIO = 0.95
 
 
