@@ -277,8 +277,28 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
                         unexplained=max(0, without - pose.get('skipped', 0)))
 
 
-def _graph_command(extra: Sequence[str], fps: float) -> list[str]:
-    command = [sys.executable, '-m', 'mocap_ros.tools.graph', '--quiet']
+#: The driver keeps this many camera_info messages for its reliable readers (2 by default):
+#: the soak counts frames in on that topic, and a reader that fell behind a 2-deep writer by
+#: a few frames under load would count fewer frames in than out. The graph's own readers of
+#: camera_info are best effort (nothing is resent to them), so they are not affected.
+COUNTED_INPUT_DEPTH = 100
+
+
+def _counting_params() -> Path:
+    """A parameter file deepening the driver's history of the topic frames are counted on."""
+    handle, name = tempfile.mkstemp(prefix='mocap_soak_', suffix='.yaml')
+    os.close(handle)
+    path = Path(name)
+    path.write_text(
+        'stereo_driver:\n  ros__parameters:\n    qos_overrides:\n'
+        f'      /stereo/left/camera_info:\n        publisher:\n'
+        f'          depth: {COUNTED_INPUT_DEPTH}\n', encoding='utf-8')
+    return path
+
+
+def _graph_command(extra: Sequence[str], fps: float, params: Path) -> list[str]:
+    command = [sys.executable, '-m', 'mocap_ros.tools.graph', '--quiet',
+               '--params-file', str(params)]
     if '--source' not in extra:
         command += ['--fps', str(fps)]
     return command + list(extra)
@@ -303,7 +323,8 @@ def run_soak(args: argparse.Namespace, extra: Sequence[str]) -> SoakReport:
                         load_average=tuple(round(v, 2) for v in os.getloadavg()))  # type: ignore[arg-type]
     log = open(args.log, 'wb')  # noqa: SIM115 - kept open for the graph's whole life
     probe = SoakProbe()
-    graph = subprocess.Popen(_graph_command(extra, args.fps), stdout=log,
+    params = _counting_params()
+    graph = subprocess.Popen(_graph_command(extra, args.fps, params), stdout=log,
                              stderr=subprocess.STDOUT, env=os.environ.copy())
     samples: dict[str, list[tuple[float, int, int]]] = {}
     try:
@@ -348,6 +369,7 @@ def run_soak(args: argparse.Namespace, extra: Sequence[str]) -> SoakReport:
             report.graph_exit = _stop(graph, args.stop_timeout)
         probe.close()
         log.close()
+        params.unlink(missing_ok=True)
     report.load_average = tuple(round(v, 2) for v in os.getloadavg())  # type: ignore[assignment]
     for name, node_samples in sorted(samples.items()):
         report.rss[name] = rss_figures(node_samples, warmup)
