@@ -255,8 +255,7 @@ class AttentionNode(ValidatedNode):
         )
         for index, (msg_type, topic) in enumerate(topics):
             self.create_subscription(
-                msg_type, topic, self._callback(index), qos.IMAGE_QOS,
-                qos_overriding_options=qos.overridable(),
+                msg_type, topic, self._callback(index), **qos.overridable(qos.IMAGE_QOS)
             )
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:

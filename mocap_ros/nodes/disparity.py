@@ -105,11 +105,12 @@ class DisparityNode(ValidatedNode):
         self._info_keys: tuple[Any, ...] | None = None
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
             len(STREAMS), int(p['queue_size']))
-        image_pub = {'qos_profile': qos.IMAGE_PUB_QOS, 'qos_overriding_options': qos.overridable()}
         self._disparity_pub = self.create_publisher(DisparityImage, '/stereo/disparity',
-                                                    **image_pub)
-        self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect', **image_pub)
-        self._confidence_pub = self.create_publisher(Image, '/stereo/confidence', **image_pub)
+                                                    **qos.overridable(qos.IMAGE_PUB_QOS))
+        self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect',
+                                               **qos.overridable(qos.IMAGE_PUB_QOS))
+        self._confidence_pub = self.create_publisher(Image, '/stereo/confidence',
+                                                     **qos.overridable(qos.IMAGE_PUB_QOS))
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         self.processed = 0
         self.skipped = 0
@@ -134,8 +135,8 @@ class DisparityNode(ValidatedNode):
             (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
         )):
             self.create_subscription(
-                kind, topic, lambda msg, i=index: self._on_message(i, msg), qos.IMAGE_QOS,
-                qos_overriding_options=qos.overridable())
+                kind, topic, lambda msg, i=index: self._on_message(i, msg),
+                **qos.overridable(qos.IMAGE_QOS))
 
     def _apply_params(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""

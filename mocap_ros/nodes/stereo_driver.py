@@ -141,8 +141,7 @@ class StereoDriverNode(ValidatedNode):
         topics = ((Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
                   (CameraInfo, '/stereo/left/camera_info'),
                   (CameraInfo, '/stereo/right/camera_info'))
-        pubs = [self.create_publisher(kind, topic, qos.IMAGE_PUB_QOS,
-                                      qos_overriding_options=qos.overridable())
+        pubs = [self.create_publisher(kind, topic, **qos.overridable(qos.IMAGE_PUB_QOS))
                 for kind, topic in topics]
         self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
         try:

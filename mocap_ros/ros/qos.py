@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+from typing import Any
+
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -43,6 +46,13 @@ LATCHED_QOS = QoSProfile(
 )
 
 
-def overridable() -> QoSOverridingOptions:
-    """Allow ``qos_overrides./topic.subscription.reliability`` etc. as parameters."""
-    return QoSOverridingOptions.with_default_policies()
+def overridable(profile: QoSProfile) -> dict[str, Any]:
+    """Endpoint keyword arguments for ``profile``, overridable by ``qos_overrides`` parameters.
+
+    For ``create_publisher``/``create_subscription``: ``qos_overrides./topic.publisher.depth``
+    and the like then take effect. rclpy writes the overrides into the profile object it is
+    given, so each endpoint gets its own copy: an override of one topic must not change the
+    shared constant, and with it every endpoint created after it.
+    """
+    return {'qos_profile': copy.copy(profile),
+            'qos_overriding_options': QoSOverridingOptions.with_default_policies()}
