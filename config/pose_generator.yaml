@@ -20,7 +20,9 @@ pose_generator:
     root_smoothing: 0.5            # exponential smoothing of the head for the root pose
     root_facing: optical_axis      # optical_axis: square to the camera | camera: turned to it
     root_reset_distance_m: 0.5     # head jump that restarts the smoothing
-    pairing_timeout_s: 0.05        # a head waits this long for its hands
+    # A head waits this long for its hands. attention publishes them before the head, so
+    # they are normally there already; the wait covers reordering between topics (network).
+    pairing_timeout_s: 0.01
     markers_rate_hz: 10.0
     diagnostics_rate_hz: 2.0
     max_point_distance_m: 8.0

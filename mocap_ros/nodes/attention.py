@@ -311,8 +311,11 @@ class AttentionNode(ValidatedNode):
         self._publish_image(image, left, result)
 
     def _publish(self, image: Image, result: AttentionResult) -> None:
+        # The head closes the frame: published last, it tells the pose generator that the
+        # frame's hands, if found, are already there (one DDS port delivers in publish order),
+        # so a frame without a hand need not wait long for it.
         points: dict[str, Point3 | None] = {
-            'head': result.head, 'left_hand': result.left_hand, 'right_hand': result.right_hand,
+            'left_hand': result.left_hand, 'right_hand': result.right_hand, 'head': result.head,
         }
         for name, point in points.items():
             if point is None:
