@@ -10,6 +10,9 @@ stereo_driver:
     # before the first pair goes out (empty: at once); see mocap_ros/ros/subscriber_gate.py.
     wait_for_subscribers: ''
     wait_timeout_s: 30.0
+    # The subscribers' side of a match can follow the driver's by a few hundred ms (a regression
+    # replay lost its first 7 frames at 10 fps so, the driver having seen every match).
+    wait_settle_s: 1.5
     # camera and synthetic
     width: 320
     height: 240

@@ -85,3 +85,25 @@ def test_a_topic_the_node_does_not_publish_is_refused() -> None:
         node.proc.wait(timeout=60)
     assert node.proc.returncode != 0
     assert '/mocap/head, which this node does not publish' in node.output, node.output
+
+
+@pytest.mark.dds
+def test_gate_settles_after_the_counts_are_met(ros) -> None:  # type: ignore[no-untyped-def]
+    from std_msgs.msg import Float64
+
+    from mocap_ros.ros.subscriber_gate import SubscriberGate
+
+    node = ros.create_node('gate_settle')
+    publisher = node.create_publisher(Float64, '/gate_settle/topic', 10)
+    opened: list[float] = []
+    gate = SubscriberGate(node, {'/gate_settle/topic': publisher}, {'/gate_settle/topic': 1},
+                          60.0, lambda: opened.append(time.monotonic()), settle_s=1.0)
+    assert not gate.is_open
+    subscription = node.create_subscription(Float64, '/gate_settle/topic', lambda _: None, 10)
+    assert spin_until(node, lambda: publisher.get_subscription_count() == 1, 30.0)
+    matched = time.monotonic()
+    assert spin_until(node, lambda: gate.is_open, 30.0)
+    assert len(opened) == 1
+    assert opened[0] - matched >= 0.9, 'opened before the settle time had passed'
+    node.destroy_subscription(subscription)
+    node.destroy_node()

@@ -56,6 +56,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('loop', 'restart video, folder and bag sources at their end', read_only=True),
     ParamSpec('exit_at_end', 'shut the node down when a finite source ends', read_only=True),
     *GATE_PARAMS,
+    ParamSpec('wait_settle_s', 'after the subscribers of wait_for_subscribers matched, hold '
+              'the first pair this much longer: their own side of the match can lag', 0.0,
+              60.0, read_only=True),
     ParamSpec('width', 'camera/synthetic image width, px (per camera)', 16, 4096,
               read_only=True),
     ParamSpec('height', 'camera/synthetic image height, px', 16, 4096, read_only=True),
@@ -146,7 +149,8 @@ class StereoDriverNode(ValidatedNode):
         self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
         try:
             self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in pubs}, wanted,
-                                        float(p['wait_timeout_s']), lambda: None)
+                                        float(p['wait_timeout_s']), lambda: None,
+                                        settle_s=float(p['wait_settle_s']))
         except ValueError:
             self._source.close()
             raise

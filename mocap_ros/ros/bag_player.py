@@ -35,8 +35,9 @@ from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
 #: Longest the player waits for the subscribers it was told to wait for.
 WAIT_SUBSCRIBERS_S = 10.0
-#: Pause after the subscribers matched (reliable handshakes) and after the last message.
-SETTLE_S = 0.3
+#: Pause after the subscribers matched (their side of a match can lag ours by a few hundred
+#: ms on a loaded machine, see ``subscriber_gate``) and after the last message.
+SETTLE_S = 1.5
 
 
 class BagError(ValueError):

@@ -76,6 +76,10 @@ class SubscriberGate:
         timeout_s: open anyway after this long, with a warning naming what was missing.
         on_open: called once, from the constructor when nothing is wanted, else from a timer
             callback of ``node``.
+        settle_s: once the counts are there, wait this much longer (only when something was
+            wanted). A publisher sees its side of a match; the subscriber's side, which it
+            cannot see, can follow a few hundred ms later on a loaded machine, and a volatile
+            subscriber loses what was published before it.
 
     Raises:
         ValueError: ``wanted`` names a topic the node does not publish.
@@ -84,7 +88,7 @@ class SubscriberGate:
 
     def __init__(self, node: Node, publishers: Mapping[str, Publisher],
                  wanted: Mapping[str, int], timeout_s: float,
-                 on_open: Callable[[], None]) -> None:
+                 on_open: Callable[[], None], settle_s: float = 0.0) -> None:
         unknown = sorted(set(wanted) - set(publishers))
         if unknown:
             raise ValueError(f'wait_for_subscribers names {", ".join(unknown)}, which this node '
@@ -93,6 +97,8 @@ class SubscriberGate:
         self._waiting = {topic: (publishers[topic], count) for topic, count in wanted.items()
                          if count > 0}
         self._deadline = time.monotonic() + timeout_s
+        self._settle = float(settle_s)
+        self._matched_at: float | None = None
         self._on_open = on_open
         self.is_open = False
         self._timer = None
@@ -110,8 +116,15 @@ class SubscriberGate:
         if self.is_open:
             return True
         missing = self._shortfall()
-        if missing and time.monotonic() < self._deadline:
+        now = time.monotonic()
+        if missing and now < self._deadline:
+            self._matched_at = None
             return False
+        if not missing and self._waiting and self._settle > 0.0 and now < self._deadline:
+            if self._matched_at is None:
+                self._matched_at = now
+            if now - self._matched_at < self._settle:
+                return False
         if missing:
             self._node.get_logger().warning(f'going ahead without all subscribers: {missing}')
         if self._timer is not None:

@@ -7,6 +7,7 @@ stereo_driver:
     loop: false
     exit_at_end: false
     wait_for_subscribers: ''
+    wait_settle_s: 0.0
     fps: 30.0
     left_video: ''
     right_video: ''
