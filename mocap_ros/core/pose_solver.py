@@ -32,7 +32,9 @@ scaling and the angles are kept).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -296,6 +298,26 @@ class UpperBodySolver:
         self._head_w = np.array(
             [head[1] - shoulder[1], head[0] - shoulder[0], shoulder[2] - head[2]],
             dtype=np.float64,
+        )
+
+    @classmethod
+    def from_params(cls, model: BodyModel, params: Mapping[str, Any]) -> UpperBodySolver:
+        """Build the solver from pose_generator parameters (``config/pose_generator.yaml``).
+
+        Raises:
+            KeyError: a parameter is missing.
+            ValueError: a value is out of range.
+
+        """
+        return cls(
+            model,
+            alternatives=int(params['alternatives']),
+            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
+            max_elbow_swing_rate=float(params['max_elbow_swing_rate_rad_s']),
+            reacquire_after_s=float(params['reacquire_after_s']),
+            elbow_prior=str(params['elbow_prior']),
+            swivel_time_constant=float(params['swivel_time_constant_s']),
+            swivel_gravity_weight=float(params['swivel_gravity_weight']),
         )
 
     def _state_from_angles(self, side: Side, angles: FloatArray) -> _ArmState:

@@ -189,6 +189,7 @@ def _disable_pretest(solver: Any) -> None:
 def collect_solver(args: argparse.Namespace) -> dict[str, Any]:
     """Time the pose solver on every case; return the rows."""
     from mocap_ros.core.pose_solver import UpperBodySolver
+    from mocap_ros.ros.params import load_defaults
 
     model = load_body_model()
     rng = np.random.default_rng(args.seed)
@@ -204,7 +205,8 @@ def collect_solver(args: argparse.Namespace) -> dict[str, Any]:
     ]
     rows = []
     for name, targets, patch in cases:
-        solver = UpperBodySolver(model, alternatives=args.alternatives)
+        solver = UpperBodySolver.from_params(model, {**load_defaults('pose_generator'),
+                                                     'alternatives': args.alternatives})
         if patch is not None:
             patch(solver)
         _time_frames(solver, targets[: min(50, len(targets))], 1)  # warm-up

@@ -6,8 +6,11 @@ calls it: one :class:`ikpy.chain.Chain` per arm, read from the URDF of our own m
 the joint limits), and ``chain.inverse_kinematics(target, optimizer='scalar')`` (SciPy's
 bounded L-BFGS-B on the position error) from all-zero angles; also warm-started from the
 previous frame's solution. Ours is :class:`~mocap_ros.core.pose_solver.UpperBodySolver` (the
-pose generator's solver: analytic IK, limits, collision checks, the alternatives of equation
-(1)) solving both arms per frame.
+pose generator's solver with its ``config/pose_generator.yaml`` settings: analytic IK, limits,
+collision checks, the alternatives of equation (1), the elbow prior) solving both arms per
+frame. On ``random`` targets its swing-rate bound is lifted (the paper's search of the whole
+elbow circle): frames that are unrelated to each other are not a motion to keep smooth, and
+with the bound a held arm would be scored against a target no person could reach in 33 ms.
 
 Targets are known valid poses, so the errors have a ground truth:
 
@@ -144,11 +147,19 @@ def _summary(times_ms: list[float], hand_mm: list[float], elbow_mm: list[float])
     }
 
 
-def run_ours(model: BodyModel, truth: FloatArray, alternatives: int) -> dict[str, Any]:
-    """Our solver on the hand targets of ``truth``, one frame (both arms) at a time."""
-    from mocap_ros.core.pose_solver import UpperBodySolver
+def run_ours(model: BodyModel, truth: FloatArray, alternatives: int,
+             unrelated_frames: bool = False) -> dict[str, Any]:
+    """Our solver on the hand targets of ``truth``, one frame (both arms) at a time.
 
-    solver = UpperBodySolver(model, alternatives=alternatives)
+    ``unrelated_frames`` lifts the elbow swing-rate bound (see the module docstring).
+    """
+    from mocap_ros.core.pose_solver import UpperBodySolver
+    from mocap_ros.ros.params import load_defaults
+
+    params = {**load_defaults('pose_generator'), 'alternatives': alternatives}
+    if unrelated_frames:
+        params['max_elbow_swing_rate_rad_s'] = float('inf')
+    solver = UpperBodySolver.from_params(model, params)
     for frame in truth[: min(20, len(truth))]:  # warm-up
         solver.solve(frame[0, 1], frame[1, 1])
     solver.reset()
@@ -210,7 +221,7 @@ def collect_peer(args: argparse.Namespace) -> dict[str, Any]:
     rows = []
     for case in args.cases:
         _, truth = _targets(model, case, args.frames, rng)
-        ours = run_ours(model, truth, args.alternatives)
+        ours = run_ours(model, truth, args.alternatives, unrelated_frames=case == 'random')
         rows.append({'case': case, 'solver': 'ours', **ours})
         for warm in (False, True):
             peer = run_ikpy(chains, truth, warm)
