@@ -250,6 +250,8 @@ class PosePipeline:
             :class:`UpperBodySolver`).
         swivel_time_constant_s: how fast the elbow settles on the prior's swivel.
         swivel_gravity_weight: weight of the elbow's height in the prior.
+        solver: a solver built for ``model`` (e.g. :meth:`UpperBodySolver.from_params`) to use
+            instead of one from the solver arguments above, which are then ignored.
 
     """
 
@@ -269,9 +271,10 @@ class PosePipeline:
         elbow_prior: str = 'none',
         swivel_time_constant_s: float = 0.2,
         swivel_gravity_weight: float = 0.0,
+        solver: UpperBodySolver | None = None,
     ) -> None:
         self._model = model
-        self._solver = UpperBodySolver(
+        self._solver = solver if solver is not None else UpperBodySolver(
             model,
             alternatives=alternatives,
             prefer_lower_elbow=prefer_lower_elbow,
@@ -304,19 +307,13 @@ class PosePipeline:
         """
         return cls(
             model,
-            alternatives=int(params['alternatives']),
-            prefer_lower_elbow=bool(params['prefer_lower_elbow']),
             camera_pitch_rad=float(params['camera_pitch_rad']),
             root_smoothing=float(params['root_smoothing']),
             root_facing=str(params['root_facing']),
             root_reset_distance_m=float(params['root_reset_distance_m']),
             max_point_distance_m=float(params['max_point_distance_m']),
             scale_change_threshold=float(params['scale_change_threshold']),
-            max_elbow_swing_rate_rad_s=float(params['max_elbow_swing_rate_rad_s']),
-            reacquire_after_s=float(params['reacquire_after_s']),
-            elbow_prior=str(params['elbow_prior']),
-            swivel_time_constant_s=float(params['swivel_time_constant_s']),
-            swivel_gravity_weight=float(params['swivel_gravity_weight']),
+            solver=UpperBodySolver.from_params(model, params),
         )
 
     @property
