@@ -110,3 +110,19 @@ def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixtur
                                        'model_scaler', 'pose_generator'}
     assert all(v > 0 for v in run['peak_rss_mb'].values())
     assert {'p50_ms', 'p95_ms', 'p99_ms'} <= set(run['latency'])
+
+
+@pytest.mark.dds
+def test_transport_counts_what_it_received(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'transport.json'
+    assert bench.main(['transport', '--rates', '100', '--seconds', '1', '--json',
+                       str(out)]) == 0
+    assert 'ms cpu / message' in capsys.readouterr().out
+    result = json.loads(out.read_text(encoding='utf-8'))['transport']
+    (row,) = result['rows']
+    # About 100 messages in the 1 s window; the publisher's sleep only lowers the rate.
+    assert 30 <= row['messages'] <= 110
+    assert row['ms_per_message'] is not None and row['ms_per_message'] >= 0.0
+    with pytest.raises(SystemExit):
+        bench.main(['transport', '--rates', '0'])

@@ -11,6 +11,8 @@ Subcommands:
         (:mod:`mocap_ros.tools.bench_graph`).
     peer: the pose generator against ikpy, the numerical IK of ROS4HRI's hri_body_detect, on
         the same targets (:mod:`mocap_ros.tools.bench_peer`).
+    transport: CPU per received message of a bare rclpy subscriber, the floor under every
+        node's cost per frame (:mod:`mocap_ros.tools.bench_transport`; not in the bare run).
 
 A bare ``mocap_bench`` runs :data:`DEFAULT_RUN` in one go, prints each detailed table and then
 one summary table of every figure with its target, and writes everything (with the machine's
@@ -293,9 +295,15 @@ def _register_peer(subparsers: Any) -> None:
     add_peer_parser(subparsers)
 
 
+def _register_transport(subparsers: Any) -> None:
+    from mocap_ros.tools.bench_transport import add_transport_parser
+
+    add_transport_parser(subparsers)
+
+
 #: Subcommand registrars (see the module docstring for the contract).
 SUBCOMMANDS: list[Callable[[Any], None]] = [
-    add_solver_parser, _register_stages, _register_graph, _register_peer,
+    add_solver_parser, _register_stages, _register_graph, _register_peer, _register_transport,
 ]
 #: What a bare ``mocap_bench`` (``make bench``) runs, each with its default options.
 DEFAULT_RUN: tuple[str, ...] = ('solver', 'stages', 'peer', 'graph')
