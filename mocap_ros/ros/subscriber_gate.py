@@ -8,8 +8,10 @@ nodes would so lose its first frames at whichever hop matched last.
 Each node of such a graph is therefore given, in ``wait_for_subscribers``, how many
 subscribers each of its output topics will have; it subscribes to its own inputs only once
 they have all matched (the driver, which has no inputs, holds its first pair instead). A node
-is then visible to its upstream publisher only when everything downstream of it is connected,
-so the driver's first pair goes out into a fully matched graph. ``mocap_graph`` fills the
+is then visible to its upstream publisher only when everything downstream of it is connected
+as far as each publisher can see. A publisher cannot see the subscriber's own side of a match,
+which can follow by a few hundred ms on a loaded machine, so the driver also waits
+``settle_s`` after its counts are met before the first pair goes out. ``mocap_graph`` fills the
 parameter in from its node table for bag, video and image-folder sources; a live camera does
 not wait. After ``wait_timeout_s`` the node goes ahead anyway and says which topics lacked
 subscribers.
