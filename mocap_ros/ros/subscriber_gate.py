@@ -106,13 +106,16 @@ class SubscriberGate:
         self._timer = None
         if self._poll():
             return
-        node.get_logger().info('waiting for subscribers: ' + self._shortfall())
+        missing = self._shortfall()
+        node.get_logger().info(f'waiting for subscribers: {missing}' if missing else
+                               f'subscribers matched; settling for {self._settle} s')
         self._timer = node.create_timer(POLL_PERIOD_S, self._poll)
 
     def _shortfall(self) -> str:
-        return ', '.join(f'{topic} {publisher.get_subscription_count()}/{count}'
-                         for topic, (publisher, count) in self._waiting.items()
-                         if publisher.get_subscription_count() < count)
+        counts = {topic: (publisher.get_subscription_count(), wanted)
+                  for topic, (publisher, wanted) in self._waiting.items()}
+        return ', '.join(f'{topic} {have}/{wanted}' for topic, (have, wanted) in counts.items()
+                         if have < wanted)
 
     def _poll(self) -> bool:
         if self.is_open:
