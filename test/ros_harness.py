@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -54,6 +55,13 @@ class NodeProcess:
             out, _ = self.proc.communicate()
         self.output = out or ''
         return int(self.proc.returncode)
+
+    def wait_for_exit(self, timeout: float) -> int:
+        """Let the node end by itself within ``timeout`` s (else stop it); its exit code."""
+        assert self.proc is not None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=timeout)
+        return self.stop()
 
     def __exit__(self, *exc: Any) -> None:
         self.stop()

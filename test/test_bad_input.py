@@ -376,10 +376,7 @@ def test_driver_skips_a_truncated_frame_of_a_bag(tmp_path: Path) -> None:
     args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
             '-p', 'rate_factor:=4.0', '-p', 'exit_at_end:=true']
     with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
-        deadline = time.monotonic() + 20.0
-        while driver.alive() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        code = driver.stop()
+        code = driver.wait_for_exit(20.0)
     assert code == 0, driver.output
     assert lines_with(driver.output, 'frame skipped') == 1, driver.output
     assert 'truncated' in driver.output

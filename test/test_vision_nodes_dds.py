@@ -211,10 +211,7 @@ def test_driver_exits_cleanly_at_the_end_when_asked(tmp_path: Path) -> None:
     args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
             '-p', 'rate_factor:=4.0', '-p', 'exit_at_end:=true']
     with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
-        deadline = time.monotonic() + 20.0
-        while driver.alive() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        code = driver.stop()
+        code = driver.wait_for_exit(20.0)
     assert code == 0, driver.output
     assert 'source ended after 6 pairs; shutting down' in driver.output
 
@@ -231,10 +228,7 @@ def test_driver_exits_cleanly_at_the_end_when_asked(tmp_path: Path) -> None:
 ])
 def test_driver_start_errors_are_one_line(args, message) -> None:  # type: ignore[no-untyped-def]
     with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
-        deadline = time.monotonic() + 20.0
-        while driver.alive() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        code = driver.stop()
+        code = driver.wait_for_exit(20.0)
     assert code == 1, driver.output
     errors = [line for line in driver.output.splitlines() if line.startswith('error: ')]
     assert len(errors) == 1 and message in errors[0], driver.output
