@@ -15,6 +15,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from mocap_ros.ros.dds_profile import apply_default_profile
+from mocap_ros.ros.lean_executor import executor_choice, make_executor
 
 RCLError = _rclpy.RCLError
 
@@ -23,9 +24,15 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     """Create the node with ``factory`` and spin it until Ctrl-C or an external shutdown.
 
     A node that cannot start (bad configuration, or a parameter given on the command line that
-    is out of range or of the wrong type) prints one line and returns 1.
+    is out of range or of the wrong type) prints one line and returns 1. The executor is
+    :class:`~mocap_ros.ros.lean_executor.LeanExecutor` unless ``MOCAP_EXECUTOR=standard``.
     """
     apply_default_profile()
+    try:
+        choice = executor_choice()
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except RCLError as exc:  # malformed --ros-args, e.g. an unreadable --params-file
@@ -35,7 +42,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     node: Node | None = None
     try:
         node = factory()
-        rclpy.spin(node)
+        rclpy.spin(node, executor=make_executor(choice))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:

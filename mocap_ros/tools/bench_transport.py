@@ -4,8 +4,9 @@ The graph's CPU is mostly not its own work (see the README's profile): per frame
 receive about a dozen messages, and each costs its process a wake-up of the DDS and executor
 threads. This measures that cost apart from the package: a publisher process sends small
 ``geometry_msgs/PointStamped`` messages at each ``--rates`` value; this process receives them
-with a ``SingleThreadedExecutor`` and reports its CPU time per message, beyond its idle CPU
-(measured first, with nothing published), over ``--seconds``. Same DDS profile as the nodes.
+with the nodes' executor (``--executor``: ``lean``, the default, or rclpy's ``standard``
+``SingleThreadedExecutor``) and reports its CPU time per message, beyond its idle CPU (measured
+first, with nothing published), over ``--seconds``. Same DDS profile as the nodes.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import sys
 import threading
 import time
 from typing import Any
+
+from mocap_ros.ros.lean_executor import EXECUTORS
 
 #: Publisher process: ``python -c PUBLISHER RATE SECONDS``.
 PUBLISHER = """
@@ -42,13 +45,13 @@ rclpy.try_shutdown()
 SETTLE_S = 3.0
 
 
-def _receive(seconds: float, publisher_rate: float | None) -> dict[str, float]:
+def _receive(seconds: float, publisher_rate: float | None, executor_name: str) -> dict[str, float]:
     """CPU seconds and messages of this process over ``seconds`` while one publisher runs."""
     import rclpy
     from geometry_msgs.msg import PointStamped
-    from rclpy.executors import SingleThreadedExecutor
 
     from mocap_ros.ros import qos
+    from mocap_ros.ros.lean_executor import make_executor
 
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -56,7 +59,7 @@ def _receive(seconds: float, publisher_rate: float | None) -> dict[str, float]:
     count = [0]
     node.create_subscription(PointStamped, '/mocap_bench/transport',
                              lambda _: count.__setitem__(0, count[0] + 1), qos.RESULT_QOS)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(executor_name, context)
     executor.add_node(node)
     publisher = None
     if publisher_rate is not None:
@@ -90,23 +93,25 @@ def collect_transport(args: argparse.Namespace) -> dict[str, Any]:
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     apply_default_profile()
-    idle = _receive(args.seconds, None)
+    idle = _receive(args.seconds, None, args.executor)
     idle_share = idle['cpu_s'] / args.seconds
     rows = []
     for rate in args.rates:
-        busy = _receive(args.seconds, rate)
+        busy = _receive(args.seconds, rate, args.executor)
         extra_s = max(busy['cpu_s'] - idle_share * args.seconds, 0.0)
         rows.append({'rate_hz': rate, 'messages': int(busy['messages']),
                      'cpu_percent': 100.0 * busy['cpu_s'] / args.seconds,
                      'ms_per_message': (1e3 * extra_s / busy['messages']
                                         if busy['messages'] else None)})
-    return {'seconds': args.seconds, 'idle_cpu_percent': 100.0 * idle_share, 'rows': rows}
+    return {'seconds': args.seconds, 'executor': args.executor,
+            'idle_cpu_percent': 100.0 * idle_share, 'rows': rows}
 
 
 def print_transport(result: dict[str, Any]) -> None:
     """Print the table."""
-    print(f'one rclpy subscriber, small messages from another process; {result["seconds"]:g} s '
-          f'per rate; idle CPU {result["idle_cpu_percent"]:.1f} % of a core')
+    print(f'one rclpy subscriber ({result["executor"]} executor), small messages from another '
+          f'process; {result["seconds"]:g} s per rate; idle CPU '
+          f'{result["idle_cpu_percent"]:.1f} % of a core')
     header = f'{"rate Hz":>8s} {"messages":>9s} {"cpu %":>7s} {"ms cpu / message":>17s}'
     print(header)
     print('-' * len(header))
@@ -148,6 +153,8 @@ def add_transport_parser(subparsers: Any) -> None:
     parser.add_argument('--rates', type=_positive, nargs='+', default=[30.0, 300.0],
                         metavar='HZ', help='publishing rates')
     parser.add_argument('--seconds', type=_positive, default=8.0, help='measurement per rate')
+    parser.add_argument('--executor', choices=EXECUTORS, default='lean',
+                        help="the subscriber's executor (lean: the nodes')")
     parser.add_argument('--json', default=None, metavar='PATH', help='write JSON')
     parser.set_defaults(run=run_transport, collect=collect_transport, report=print_transport,
                         figures=transport_figures)
