@@ -3,7 +3,7 @@
 Subscribes ``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped, camera
 optical frame) and ``/mocap/model_scale`` (Float64, latched); publishes
 ``/upper_body/joint_states``, ``/upper_body/root_pose``, ``/upper_body/robot_description``
-(latched), ``/upper_body/markers`` and ``/diagnostics``. All the work is done by
+(latched), ``/upper_body/markers`` (while subscribed) and ``/diagnostics``. All the work is done by
 :class:`mocap_ros.core.pose_pipeline.PosePipeline`.
 """
 
@@ -64,7 +64,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               'smoothing (another person)', 0.05, 5.0),
     ParamSpec('pairing_timeout_s', 'how long a head point waits for its hands before the '
               'missing arm is held', 0.0, 1.0, read_only=True),
-    ParamSpec('markers_rate_hz', 'maximum rate of /upper_body/markers (0 = off)', 0.0, 60.0),
+    ParamSpec('markers_rate_hz', 'maximum rate of /upper_body/markers, published only while '
+              'subscribed (0 = off)', 0.0, 60.0),
     ParamSpec('diagnostics_rate_hz', 'rate of /diagnostics', 0.1, 10.0),
     ParamSpec('max_point_distance_m', 'points farther than this from the camera are rejected',
               0.5, 50.0),
@@ -260,8 +261,10 @@ class PoseGeneratorNode(ValidatedNode):
             self._statuses[side][arms[side].status] += 1
             self._last_status[side] = arms[side].status
 
+        if self._marker_period is None or self._marker_pub.get_subscription_count() == 0:
+            return  # building the meshes' message costs ~3 ms: only for a viewer
         now = time.monotonic()
-        if self._marker_period is not None and now - self._last_marker >= self._marker_period:
+        if now - self._last_marker >= self._marker_period:
             self._last_marker = now
             self._publish_markers(result)
 
