@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import threading
@@ -42,6 +43,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     node: Node | None = None
     try:
         node = factory()
+        # What exists now (modules, the node) lives as long as the process. Kept out of the
+        # cyclic collector, a full collection no longer stalls a frame (attention: 7-10 ms).
+        gc.freeze()
         rclpy.spin(node, executor=make_executor(choice))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
