@@ -36,6 +36,24 @@ def context() -> Iterator[Any]:
     rclpy.try_shutdown(context=ctx)
 
 
+@pytest.fixture()
+def lean(context: Any) -> Iterator[Callable[..., tuple[Any, LeanExecutor]]]:
+    """Factory of (node, LeanExecutor spinning it); both are shut down after the test."""
+    made: list[tuple[Any, LeanExecutor]] = []
+
+    def make(name: str) -> tuple[Any, LeanExecutor]:
+        node = rclpy.create_node(name, context=context)
+        executor = LeanExecutor(context=context)
+        executor.add_node(node)
+        made.append((node, executor))
+        return node, executor
+
+    yield make
+    for node, executor in made:
+        executor.shutdown()
+        node.destroy_node()
+
+
 def _spin_until(executor: LeanExecutor, predicate: Callable[[], bool],
                 timeout: float = 5.0) -> bool:
     deadline = time.monotonic() + timeout
@@ -56,10 +74,8 @@ def _publish_until(executor: LeanExecutor, publisher: Any, received: list[Any],
     return len(received) >= count
 
 
-def test_subscriptions_with_and_without_message_info(context: Any) -> None:
-    node = rclpy.create_node('lean_sub', context=context)
-    executor = LeanExecutor(context=context)
-    executor.add_node(node)
+def test_subscriptions_with_and_without_message_info(lean: Callable[..., Any]) -> None:
+    node, executor = lean('lean_sub')
     plain: list[int] = []
     with_info: list[tuple[int, int]] = []
     node.create_subscription(Int32, '/lean/a', lambda m: plain.append(m.data), qos.RESULT_QOS)
@@ -73,14 +89,10 @@ def test_subscriptions_with_and_without_message_info(context: Any) -> None:
     assert _spin_until(executor, lambda: len(with_info) >= 5)
     assert plain == sorted(plain)  # in publish order, none twice
     assert all(stamp > 0 for _, stamp in with_info)
-    executor.shutdown()
-    node.destroy_node()
 
 
-def test_timers_cancel_and_entities_made_in_callbacks(context: Any) -> None:
-    node = rclpy.create_node('lean_timer', context=context)
-    executor = LeanExecutor(context=context)
-    executor.add_node(node)
+def test_timers_cancel_and_entities_made_in_callbacks(lean: Callable[..., Any]) -> None:
+    node, executor = lean('lean_timer')
     ticks: list[str] = []
     late: list[int] = []
 
@@ -98,14 +110,10 @@ def test_timers_cancel_and_entities_made_in_callbacks(context: Any) -> None:
     assert ticks.count('first') == 3  # cancelled: never again
     pub = node.create_publisher(Int32, '/lean/late', qos.RESULT_QOS)
     assert _publish_until(executor, pub, late, 1)
-    executor.shutdown()
-    node.destroy_node()
 
 
-def test_a_subscription_destroyed_by_another_callback_is_skipped(context: Any) -> None:
-    node = rclpy.create_node('lean_destroy', context=context)
-    executor = LeanExecutor(context=context)
-    executor.add_node(node)
+def test_a_subscription_destroyed_by_another_callback_is_skipped(lean: Callable[..., Any]) -> None:
+    node, executor = lean('lean_destroy')
     seen: list[str] = []
     victim = None
 
@@ -124,8 +132,6 @@ def test_a_subscription_destroyed_by_another_callback_is_skipped(context: Any) -
         executor.spin_once(timeout_sec=0.02)
     assert seen.count('killer') >= 3
     assert 'victim' not in seen[seen.index('killer') + 1:]
-    executor.shutdown()
-    node.destroy_node()
 
 
 def test_parameter_services_and_clients(context: Any) -> None:
@@ -149,10 +155,8 @@ def test_parameter_services_and_clients(context: Any) -> None:
     server.destroy_node()
 
 
-def test_coroutine_callbacks_and_tasks(context: Any) -> None:
-    node = rclpy.create_node('lean_async', context=context)
-    executor = LeanExecutor(context=context)
-    executor.add_node(node)
+def test_coroutine_callbacks_and_tasks(lean: Callable[..., Any]) -> None:
+    node, executor = lean('lean_async')
     done: list[str] = []
 
     async def on_message(msg: Int32) -> None:
@@ -169,14 +173,10 @@ def test_coroutine_callbacks_and_tasks(context: Any) -> None:
     assert _publish_until(executor, pub, done, 2)
     assert task.done() and task.result() == 'result'
     assert any(item.startswith('message') for item in done)
-    executor.shutdown()
-    node.destroy_node()
 
 
-def test_a_callback_exception_leaves_spin_once(context: Any) -> None:
-    node = rclpy.create_node('lean_raise', context=context)
-    executor = LeanExecutor(context=context)
-    executor.add_node(node)
+def test_a_callback_exception_leaves_spin_once(lean: Callable[..., Any]) -> None:
+    node, executor = lean('lean_raise')
 
     def fail() -> None:
         raise RuntimeError('from the timer')
@@ -184,8 +184,6 @@ def test_a_callback_exception_leaves_spin_once(context: Any) -> None:
     node.create_timer(0.01, fail)
     with pytest.raises(RuntimeError, match='from the timer'):
         _spin_until(executor, lambda: False, timeout=2.0)
-    executor.shutdown()
-    node.destroy_node()
 
 
 def test_shutdown_from_a_callback_ends_spin(context: Any) -> None:
@@ -217,14 +215,12 @@ def test_a_bad_choice_stops_a_node_with_one_line(monkeypatch: pytest.MonkeyPatch
     assert err == [f"error: {EXECUTOR_VARIABLE}='fast': expected one of lean, standard"]
 
 
-def test_shutdown_from_another_thread_ends_spin(context: Any) -> None:
+def test_shutdown_from_another_thread_ends_spin(lean: Callable[..., Any]) -> None:
     # shutdown() destroys the guard condition the executor waits on: found when the transport
     # benchmark's executor never woke up.
     import threading
 
-    node = rclpy.create_node('lean_thread_stop', context=context)
-    executor = LeanExecutor(context=context)
-    executor.add_node(node)
+    _node, executor = lean('lean_thread_stop')
     stopper = threading.Timer(0.3, executor.shutdown, kwargs={'timeout_sec': 0})
     stopper.start()
     finished = threading.Event()
@@ -232,4 +228,3 @@ def test_shutdown_from_another_thread_ends_spin(context: Any) -> None:
     spinner.start()
     assert finished.wait(5.0), 'spin() did not return after shutdown()'
     stopper.join()
-    node.destroy_node()

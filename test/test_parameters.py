@@ -84,7 +84,22 @@ class Remote:
         self.client = AsyncParameterClient(self.node, node_name)
 
     def ready(self, timeout: float = 30.0) -> bool:
-        return bool(self.client.wait_for_services(timeout_sec=timeout))
+        """Whether a request gets answered: services discovered *and* the answer's way back.
+
+        A service is seen once its request reader matches, but Fast DDS drops an answer whose
+        reader has not matched yet ("client will not receive response", after 100 ms); on a
+        loaded machine the first request can come that early, so one is repeated until
+        answered.
+        """
+        deadline = time.monotonic() + timeout
+        if not self.client.wait_for_services(timeout_sec=timeout):
+            return False
+        while time.monotonic() < deadline:
+            future = self.client.list_parameters([], 1)
+            self.ros.spin_until_future_complete(self.node, future, timeout_sec=2.0)
+            if future.done():
+                return True
+        return False
 
     def _wait(self, future):  # type: ignore[no-untyped-def]
         self.ros.spin_until_future_complete(self.node, future, timeout_sec=10.0)
