@@ -228,3 +228,25 @@ def test_shutdown_from_another_thread_ends_spin(lean: Callable[..., Any]) -> Non
     spinner.start()
     assert finished.wait(5.0), 'spin() did not return after shutdown()'
     stopper.join()
+
+
+def test_a_task_awaiting_a_service_call_completes(lean: Callable[..., Any]) -> None:
+    # The task is pending until the answer arrives: the executor must keep waiting for it
+    # rather than resume the task in a loop.
+    from std_srvs.srv import Trigger
+
+    node, executor = lean('lean_await')
+    node.create_service(Trigger, '/lean/trigger',
+                        lambda request, response: Trigger.Response(success=True, message='ok'))
+    client = node.create_client(Trigger, '/lean/trigger')
+    assert client.wait_for_service(timeout_sec=5.0)
+
+    async def call() -> str:
+        answer = await client.call_async(Trigger.Request())
+        return answer.message
+
+    task = executor.create_task(call)
+    started = time.process_time()
+    executor.spin_until_future_complete(task, timeout_sec=5.0)
+    assert task.done() and task.result() == 'ok'
+    assert time.process_time() - started < 2.0

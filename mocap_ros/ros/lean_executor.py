@@ -79,7 +79,9 @@ class LeanExecutor(SingleThreadedExecutor):
     ) -> None:
         if self._is_shutdown or wait_condition():
             return
-        if self._run_tasks():
+        # Tasks go first, as with rclpy; one that still awaits a future is resumed next round.
+        self._run_tasks()
+        if self._is_shutdown or wait_condition():
             return
         if isinstance(timeout_sec, TimeoutObject):
             timeout_sec = timeout_sec.timeout
@@ -166,19 +168,16 @@ class LeanExecutor(SingleThreadedExecutor):
             if srv.handle.pointer in services_ready:
                 self._run_service(srv)
 
-    def _run_tasks(self) -> bool:
-        """Run or resume pending tasks; return whether there were any."""
+    def _run_tasks(self) -> None:
+        """Run or resume each pending task once."""
         with self._tasks_lock:
             self._tasks = [entry for entry in self._tasks if not entry[0].done()]
             tasks = list(self._tasks)
-        ran = False
         for task, _entity, _node in reversed(tasks):
             if not task.executing() and not task.done():
-                ran = True
                 task()
                 if task.exception() is not None:
                     raise task.exception()  # type: ignore[misc]
-        return ran
 
     def _run_as_task(self, entity: Any, take: Callable[[Any], Any]) -> None:
         handler = self._make_handler(entity, None, take)  # type: ignore[arg-type]
