@@ -50,3 +50,25 @@ def test_short_soak(tmp_path: Path) -> None:
     assert 'result: ' in result.stdout and 'RSS after warm-up' in result.stdout
     # Only latency creep may have failed (the machine is shared).
     assert all(f.startswith('latency creep') for f in report['failures']), report['failures']
+
+
+def test_frames_from_before_the_probe_saw_an_input_are_not_counted() -> None:
+    # A live driver publishes from its start; the probe's camera_info reader can match later
+    # than its joint-state reader (seen in CI: 1208 frames out for 1195 in).
+    import threading
+    from types import SimpleNamespace
+
+    from mocap_ros.tools.soak import frame_figures
+
+    stamps = list(range(0, 100))
+    probe = SimpleNamespace(
+        lock=threading.Lock(),
+        inputs={s: s for s in stamps[13:]},
+        heads={s: s for s in stamps},
+        outputs={s: s for s in stamps if s != 50},
+        counters={'disparity': {'processed': 87, 'skipped': 0},
+                  'attention': {'frames': 87, 'skipped': 0, 'heads_found': 87},
+                  'pose_generator': {'skipped': 1}})
+    frames = frame_figures(probe, cutoff_ns=1000)  # type: ignore[arg-type]
+    assert (frames.frames_in, frames.heads, frames.frames_out) == (87, 87, 86)
+    assert frames.heads_without_output == 1 and frames.unexplained == 0

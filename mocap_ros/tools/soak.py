@@ -258,6 +258,13 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
         disparity = dict(probe.counters['disparity'])
         attention = dict(probe.counters['attention'])
         pose = dict(probe.counters['pose_generator'])
+    # A live source publishes from its start, and the probe's reader of the inputs may match
+    # the driver later than its readers of heads and outputs match theirs: frames from before
+    # the first input it saw are not counted at all.
+    if inputs:
+        first = min(inputs)
+        heads = {s: t for s, t in heads.items() if s >= first}
+        outputs = {s: t for s, t in outputs.items() if s >= first}
     processed = disparity.get('processed', 0)
     skipped = disparity.get('skipped', 0)
     drops = {
