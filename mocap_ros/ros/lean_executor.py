@@ -185,12 +185,10 @@ class LeanExecutor(SingleThreadedExecutor):
         if handler.exception() is not None:
             raise handler.exception()  # type: ignore[misc]
 
-    def _run_callback(self, callback: Callable[..., Any], *args: Any) -> Any:
+    def _run_callback(self, callback: Callable[..., Any], *args: Any) -> None:
         result = callback(*args)
-        if inspect.iscoroutine(result):
+        if inspect.iscoroutine(result):  # an async callback runs on as a task
             self.create_task(result)
-            return None
-        return result
 
     def _run_timer(self, tmr: Any) -> None:
         try:
