@@ -7,8 +7,9 @@ this machine that bookkeeping costs about as much CPU as the callbacks themselve
 (``mocap_bench transport --executor standard`` against ``--executor lean``).
 
 :class:`LeanExecutor` keeps one wait set while the entity counts stay the same and calls
-subscription, timer, service and guard-condition callbacks directly, in the order rclpy does
-(per node: timers, subscriptions, guard conditions, services). The rest keeps rclpy's own
+subscription, timer, service and guard-condition callbacks directly, in rclpy's order of kinds
+(waitables, timers, subscriptions, guard conditions, clients, services; rclpy goes through
+that order node by node, this executor once for all its nodes). The rest keeps rclpy's own
 path: waitables (QoS event handlers), service clients, coroutine callbacks and tasks from
 :meth:`create_task` run as rclpy tasks, so futures and ``spin_until_future_complete`` behave as
 with the standard executor. Like it, a callback's exception leaves :meth:`spin_once`.
