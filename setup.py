@@ -64,6 +64,8 @@ setup(
             'model_scaler = mocap_ros.nodes.model_scaler:main',
             'graph = mocap_ros.tools.graph:main',
             'mocap_graph = mocap_ros.tools.graph:main',
+            'container = mocap_ros.ros.container:main',
+            'mocap_container = mocap_ros.ros.container:main',
             'mocap_synth = mocap_ros.tools.synth:main',
             'mocap_eval = mocap_ros.tools.eval:main',
             'mocap_bench = mocap_ros.tools.bench:main',

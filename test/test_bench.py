@@ -102,14 +102,19 @@ def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixtur
                          str(tmp_path / 'work'), '--json', str(out)])
     assert status == 0
     assert 'latency' in capsys.readouterr().out
-    size = json.loads(out.read_text(encoding='utf-8'))['graph']['sizes'][0]
-    run = size['runs'][0]
-    assert run['frames'] > 0
-    assert run['joint_states'] + run['dropped'] == run['frames']
-    assert set(run['cpu_percent']) == {'stereo_driver', 'disparity', 'attention',
-                                       'model_scaler', 'pose_generator'}
-    assert all(v > 0 for v in run['peak_rss_mb'].values())
-    assert {'p50_ms', 'p95_ms', 'p99_ms'} <= set(run['latency'])
+    sizes = json.loads(out.read_text(encoding='utf-8'))['graph']['sizes']
+    # Both layouts by default: a process per node, then all of them in one container.
+    processes = {'processes': {'stereo_driver', 'disparity', 'attention', 'model_scaler',
+                               'pose_generator'},
+                 'container': {'container'}}
+    assert [size['layout'] for size in sizes] == list(processes)
+    for size in sizes:
+        run = size['runs'][0]
+        assert run['frames'] > 0
+        assert run['joint_states'] + run['dropped'] == run['frames']
+        assert set(run['cpu_percent']) == processes[size['layout']]
+        assert all(v > 0 for v in run['peak_rss_mb'].values())
+        assert {'p50_ms', 'p95_ms', 'p99_ms'} <= set(run['latency'])
 
 
 @pytest.mark.dds

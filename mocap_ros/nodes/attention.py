@@ -210,8 +210,8 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoC
 class AttentionNode(ValidatedNode):
     """Thin ROS wrapper around :class:`AttentionProcessor`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, cli_args: Sequence[str] | None = None) -> None:
+        super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
         params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         if int(params['opencv_threads']) > 0:
             set_opencv_threads(int(params['opencv_threads']))
@@ -376,6 +376,10 @@ class AttentionNode(ValidatedNode):
         self._frames = self._skipped = 0
         self._found = dict.fromkeys(self._found, 0)
         self._times = {stage: [] for stage in STAGES}
+
+
+#: The node class, for :mod:`mocap_ros.ros.container`.
+NODE_CLASS = AttentionNode
 
 
 def main(args: Sequence[str] | None = None) -> int:

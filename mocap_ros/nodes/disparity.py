@@ -96,8 +96,8 @@ def _info_key(msg: CameraInfo) -> tuple[Any, ...]:
 class DisparityNode(ValidatedNode):
     """Thin ROS wrapper around :class:`DisparityProcessor`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, cli_args: Sequence[str] | None = None) -> None:
+        super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
         p = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         self._params = DisparityParams.from_mapping(p)
         self._params.validate()
@@ -254,6 +254,10 @@ class DisparityNode(ValidatedNode):
         if self._processor is not None:
             self._processor.close()
         super().destroy_node()
+
+
+#: The node class, for :mod:`mocap_ros.ros.container`.
+NODE_CLASS = DisparityNode
 
 
 def main(args: Sequence[str] | None = None) -> int:

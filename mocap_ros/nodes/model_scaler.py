@@ -79,8 +79,8 @@ def build_estimator(params: dict[str, Any]) -> HeightEstimator:
 class ModelScalerNode(ValidatedNode):
     """Thin ROS wrapper around :class:`HeightEstimator`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, cli_args: Sequence[str] | None = None) -> None:
+        super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
         params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         self._estimator = build_estimator(params)
         self._threshold = float(params['change_threshold'])
@@ -130,6 +130,10 @@ class ModelScalerNode(ValidatedNode):
             self._pub.publish(Float64(data=float(ratio)))
             self._published = ratio
             self._published_at = now
+
+
+#: The node class, for :mod:`mocap_ros.ros.container`.
+NODE_CLASS = ModelScalerNode
 
 
 def main(args: Sequence[str] | None = None) -> int:

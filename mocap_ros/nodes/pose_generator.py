@@ -106,8 +106,8 @@ def _marker_period(rate_hz: float) -> float | None:
 class PoseGeneratorNode(ValidatedNode):
     """Thin ROS wrapper around :class:`PosePipeline` and :class:`PointFramePairer`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, cli_args: Sequence[str] | None = None) -> None:
+        super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
         params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         self._pipeline = PosePipeline.from_params(load_body_model(), params)
         self._pipeline.set_scale(float(params['initial_scale']))
@@ -320,6 +320,10 @@ class PoseGeneratorNode(ValidatedNode):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self._diag_pub.publish(array)
+
+
+#: The node class, for :mod:`mocap_ros.ros.container`.
+NODE_CLASS = PoseGeneratorNode
 
 
 def main(args: Sequence[str] | None = None) -> int:

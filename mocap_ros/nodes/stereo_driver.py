@@ -13,7 +13,9 @@ A timer publishes at the source rate (``rate`` > 0 overrides it); a bag plays wi
 recorded timing divided by ``rate_factor``. When a finite source (video, folder, bag without
 ``loop``) ends, the node logs it and stops publishing; it stays alive (as a camera driver that
 lost its camera would) unless ``exit_at_end`` is true, in which case it shuts down cleanly
-(exit code 0). A source that cannot be opened stops the node at start with one error line.
+(exit code 0; in a container, once the other nodes have had
+:data:`~mocap_ros.ros.runner.DRAIN_S` to pass the last frames on). A source that cannot be
+opened stops the node at start with one error line.
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.config_paths import config_path
@@ -42,7 +43,7 @@ from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import calibration_to_msg
 from mocap_ros.ros.image_conversion import array_to_image
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
-from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.runner import request_exit, run_node
 from mocap_ros.ros.stamps import ns_to_stamp
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
@@ -124,8 +125,8 @@ def open_source(p: dict[str, Any]) -> StereoSource:
 class StereoDriverNode(ValidatedNode):
     """Publishes the pairs of a :class:`StereoSource` with their camera_info."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, cli_args: Sequence[str] | None = None) -> None:
+        super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
         p = self.declare_validated(PARAMS, load_defaults(NODE_NAME))
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
@@ -256,12 +257,16 @@ class StereoDriverNode(ValidatedNode):
                                + ('shutting down' if self._exit_at_end
                                   else 'no more frames will be published'))
         if self._exit_at_end:
-            rclpy.try_shutdown()
+            request_exit(self)
 
     def destroy_node(self) -> None:
         """Release the source with the node."""
         self._source.close()
         super().destroy_node()
+
+
+#: The node class, for :mod:`mocap_ros.ros.container`.
+NODE_CLASS = StereoDriverNode
 
 
 def main(args: Sequence[str] | None = None) -> int:

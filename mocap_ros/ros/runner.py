@@ -1,4 +1,4 @@
-"""Running a node process: init, spin, clean shutdown."""
+"""Running node processes: init, spin, clean shutdown; one node or several in one process."""
 
 from __future__ import annotations
 
@@ -20,6 +20,12 @@ from mocap_ros.ros.lean_executor import executor_choice, make_executor
 
 RCLError = _rclpy.RCLError
 
+#: After a node asks the process to end, a process hosting other nodes keeps spinning this
+#: long so that the frames already published pass through them (a few tens of ms each).
+DRAIN_S = 1.0
+
+_hosted_nodes = 0
+
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node with ``factory`` and spin it until Ctrl-C or an external shutdown.
@@ -28,6 +34,23 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     is out of range or of the wrong type) prints one line and returns 1. The executor is
     :class:`~mocap_ros.ros.lean_executor.LeanExecutor` unless ``MOCAP_EXECUTOR=standard``.
     """
+    return run_nodes([factory], args)
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+              names: Sequence[str] | None = None) -> int:
+    """Create the nodes in order, spin them on one executor, and shut down cleanly.
+
+    Args:
+        factories: each makes one node; they run in this process and this thread.
+        args: the process's command line for ``rclpy.init`` (None: ``sys.argv``).
+        names: what to call each node in an error line (default: none for a single node).
+
+    Returns:
+        0 after Ctrl-C, SIGTERM or an external shutdown; 1 when a node cannot start (one line
+        on stderr names it and why) or ``MOCAP_EXECUTOR`` is wrong.
+    """
+    global _hosted_nodes
     apply_default_profile()
     try:
         choice = executor_choice()
@@ -37,27 +60,60 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except RCLError as exc:  # malformed --ros-args, e.g. an unreadable --params-file
-        message = ' '.join(str(exc).split())
-        print(f'error: {message}', file=sys.stderr)
+        print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
-    node: Node | None = None
+    nodes: list[Node] = []
+    _hosted_nodes = len(factories)
     try:
-        node = factory()
-        # What exists now (modules, the node) lives as long as the process. Kept out of the
+        for index, factory in enumerate(factories):
+            try:
+                nodes.append(factory())
+            except (ValueError, ParameterException) as exc:
+                prefix = f'{names[index]}: ' if names is not None else ''
+                print(f'error: {prefix}{_one_line(exc)}', file=sys.stderr)
+                return 1
+        # What exists now (modules, the nodes) lives as long as the process. Kept out of the
         # cyclic collector, a full collection no longer stalls a frame (attention: 7-10 ms).
         gc.freeze()
-        rclpy.spin(node, executor=make_executor(choice))
+        executor = make_executor(choice)
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as exc:
-        message = ' '.join(str(exc).split())
-        print(f'error: {message}', file=sys.stderr)
+    except (ValueError, ParameterException) as exc:  # raised by a callback while spinning
+        print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
+        _hosted_nodes = 0
     return 0
+
+
+def request_exit(node: Node) -> None:
+    """End this process cleanly because ``node`` is done (a finite source ended).
+
+    Alone in its process the node shuts rclpy down at once. Hosted with other nodes (a
+    container), the process first keeps spinning for :data:`DRAIN_S`, so the frames the node
+    published last still reach the end of the graph.
+    """
+    if _hosted_nodes <= 1:
+        rclpy.try_shutdown()
+        return
+    timer = None
+
+    def shut_down() -> None:
+        if timer is not None:
+            timer.cancel()
+        rclpy.try_shutdown()
+
+    timer = node.create_timer(DRAIN_S, shut_down)
+
+
+def _one_line(exc: BaseException) -> str:
+    return ' '.join(str(exc).split())
 
 
 def stop_on_signals() -> threading.Event:

@@ -1,13 +1,17 @@
-"""``mocap_bench graph``: the whole graph over DDS, one process per node, fed from a bag.
+"""``mocap_bench graph``: the whole graph over DDS, fed from a bag, in each process layout.
 
 A stereo bag of the synthetic scene is rendered once per image size (``mocap_synth``, 30 fps,
-uncompressed, into a temporary folder). For each input rate the five nodes are started as in
-``mocap_graph --source bag --bag BAG --rate R/30 --loop`` (the same
+uncompressed, into a temporary folder). For each layout and input rate the five nodes are
+started as in ``mocap_graph --source bag --bag BAG --rate R/30 --loop`` (the same
 :func:`mocap_ros.tools.graph.plan_run` and :class:`~mocap_ros.ros.supervisor.Supervisor`; the
 ground-truth player is left out, it is not part of the graph), the replay runs ``--warmup``
 seconds (discovery, face acquisition), then a measurement window of ``--seconds``, then the
 graph is stopped. This process subscribes to ``/stereo/left/camera_info`` (one per input pair),
 ``/mocap/head`` and ``/upper_body/joint_states``.
+
+Layouts (``--layouts``): ``processes``, one process per node (``mocap_graph``'s default, the
+layout issue 5 defines), and ``container``, the five nodes in one ``mocap_container`` process
+(``mocap_graph --container``).
 
 Definitions:
 
@@ -25,7 +29,8 @@ Definitions:
   for the pair with the same header stamp (both clocks are this machine's system clock);
 * CPU: each node process's user + system CPU time over the window (all its threads), in % of
   one core; peak RSS: the kernel's high-water mark of each node's resident memory (VmHWM,
-  start-up included), summed for the graph (an upper bound of the simultaneous peak).
+  start-up included), summed for the graph (an upper bound of the simultaneous peak). In the
+  container layout the one process is all of it.
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ TARGET_CPU_PERCENT = 50.0
 TARGET_RSS_MB = 600.0
 BAG_FPS = 30.0
 DEFAULT_RATES = {320: (30.0, 60.0, 100.0, 150.0), 640: (30.0, 45.0, 60.0)}
+#: Process layouts: the mocap_graph options that give them.
+LAYOUTS: dict[str, tuple[str, ...]] = {'processes': (), 'container': ('--container',)}
 
 
 @dataclass
@@ -166,7 +173,7 @@ def run_rate(listener: GraphListener, bag: Path, rate_fps: float, warmup_s: floa
         ['--source', 'bag', '--bag', str(bag), '--rate', f'{rate_fps / BAG_FPS:.6g}', '--loop',
          '--quiet', '--startup-timeout', str(startup_timeout), *graph_options])
     plan = graph.plan_run(args)
-    specs = [p for p in plan.processes if p.name in gs.NODE_NAMES]
+    specs = [p for p in plan.processes if p.name in (*gs.NODE_NAMES, graph.CONTAINER_NAME)]
     listener.arrivals.clear()
     with open(log_path, 'a', encoding='utf-8') as log:
         log.write(f'\n==== {bag.name} at {rate_fps:g} fps\n')
@@ -247,14 +254,16 @@ def collect_graph(args: argparse.Namespace) -> dict[str, Any]:
             for width, height in args.sizes:
                 rates = args.rates or DEFAULT_RATES.get(width, (30.0,))
                 bag = render_bag(folder, width, height, args.bag_frames, args.gesture)
-                runs = []
-                for rate in rates:
-                    runs.append(run_rate(listener, bag, rate, args.warmup, args.seconds,
-                                         log_path, graph_options=args.graph_option))
-                    if args.stop_at_drop and runs[-1]['dropped'] > 0 and rate > BAG_FPS:
-                        break
-                sizes.append({'size': f'{width}x{height}', 'width': width, 'runs': runs,
-                              **_size_summary(width, runs)})
+                for layout in args.layouts:
+                    options = [*LAYOUTS[layout], *args.graph_option]
+                    runs = []
+                    for rate in rates:
+                        runs.append(run_rate(listener, bag, rate, args.warmup, args.seconds,
+                                             log_path, graph_options=options))
+                        if args.stop_at_drop and runs[-1]['dropped'] > 0 and rate > BAG_FPS:
+                            break
+                    sizes.append({'size': f'{width}x{height}', 'width': width, 'layout': layout,
+                                  'runs': runs, **_size_summary(width, runs)})
             log_text = log_path.read_text(encoding='utf-8') if log_path.is_file() else ''
     finally:
         listener.close()
@@ -271,11 +280,12 @@ def _size_summary(width: int, runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def print_graph(result: dict[str, Any]) -> None:
     """Print one row per size and rate, then the per-node CPU and RSS at 30 fps."""
-    print(f'graph over DDS, one process per node, bag replay (30 fps bag, {result["gesture"]}); '
+    print(f'graph over DDS, bag replay (30 fps bag, {result["gesture"]}); '
           f'{result["warmup"] if "warmup" in result else result["warmup_s"]:g} s warm-up, '
           f'{result["seconds"]:g} s window per rate; latency = JointState received - '
           'driver publish time of the pair')
-    header = (f'{"size":>8s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} {"joints":>6s} '
+    header = (f'{"size":>8s} {"layout":>9s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} '
+              f'{"joints":>6s} '
               f'{"dropped":>7s} {"no head":>7s} {"p50 ms":>7s} {"p95 ms":>7s} {"p99 ms":>7s} '
               f'{"cpu %":>6s} {"rss MB":>7s}')
     print(header)
@@ -283,23 +293,29 @@ def print_graph(result: dict[str, Any]) -> None:
     for size in result['sizes']:
         for run in size['runs']:
             lat = run['latency']
-            print(f'{size["size"]:>8s} {run["rate_fps"]:5.0f} {run["input_fps"]:9.1f} '
+            print(f'{size["size"]:>8s} {_layout(size):>9s} {run["rate_fps"]:5.0f} '
+                  f'{run["input_fps"]:9.1f} '
                   f'{run["frames"]:6d} {run["joint_states"]:6d} {run["dropped"]:7d} '
                   f'{run["no_head"]:7d} {lat["p50_ms"]:7.1f} {lat["p95_ms"]:7.1f} '
                   f'{lat["p99_ms"]:7.1f} {run["cpu_percent_total"]:6.1f} '
                   f'{run["peak_rss_mb_total"]:7.0f}')
     for size in result['sizes']:
         base = size['at_30fps']
-        print(f'per node at {base["rate_fps"]:g} fps input, {size["size"]}: ' + ', '.join(
+        print(f'per process at {base["rate_fps"]:g} fps input, {size["size"]}, '
+              f'{_layout(size)}: ' + ', '.join(
             f'{name} {base["cpu_percent"][name]:.1f} % cpu / {base["peak_rss_mb"][name]:.0f} MB'
             for name in base['cpu_percent']))
+
+
+def _layout(size: dict[str, Any]) -> str:
+    return str(size.get('layout', 'processes'))  # JSON written before the layouts: processes
 
 
 def graph_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
     """Summary rows: drop-free rate, latency, CPU and RSS with their targets."""
     figures = []
     for size in result['sizes']:
-        name, width, base = size['size'], size['width'], size['at_30fps']
+        name, width, base = f'{size["size"]} {_layout(size)}', size['width'], size['at_30fps']
         tested = max(r['rate_fps'] for r in size['runs'])
         if width in TARGET_RATE_FPS:
             target = TARGET_RATE_FPS[width]
@@ -364,6 +380,9 @@ def add_graph_parser(subparsers: Any) -> None:
                         help='stop the ramp at the first rate above 30 fps that drops')
     parser.add_argument('--keep-dir', type=Path, default=None,
                         help='render the bags and write graph.log here (kept; bags reused)')
+    parser.add_argument('--layouts', nargs='+', choices=tuple(LAYOUTS), default=list(LAYOUTS),
+                        help='process layouts to measure: one process per node, and all nodes '
+                             'in one container process (default: both)')
     parser.add_argument('--graph-option', action='append', default=[], metavar='OPT',
                         help='extra mocap_graph option, e.g. --graph-option=--params-file=F '
                              '(repeatable)')

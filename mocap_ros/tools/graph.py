@@ -1,4 +1,4 @@
-"""``mocap_graph``: run the motion-capture graph, one process per node.
+"""``mocap_graph``: run the motion-capture graph, one process per node (or all in one).
 
 Starts the nodes with their parameters from ``config/``, prefixes and forwards their logs,
 waits until each is visible in the ROS graph, prints the rate and latency of
@@ -18,6 +18,13 @@ caller's ``ROS_DOMAIN_ID``). ``--network`` opens discovery to the subnet
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``); to reach a robot without multicast, also export
 ``ROS_STATIC_PEERS=<robot ip>[;<ip>...]``. This process opens no socket of its own beyond the
 DDS participant of its probe node.
+
+``--container`` runs the selected nodes in one ``mocap_container`` process instead, on one
+executor thread, as ROS 2's component containers do for C++ nodes: messages between them stay in
+the process, which takes a fifth or more off the graph's CPU and three quarters of its memory;
+the price is that one crash stops every node (``--on-failure restart`` restarts them all) and
+that a slow callback delays the others. The recorder and the bag player stay processes of
+their own.
 
 Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera host and
 ``--split body`` (attention, model_scaler, pose_generator) on the other, both with
@@ -52,6 +59,8 @@ from mocap_ros.tools import graph_spec as gs
 STATS_PERIOD_S = 1.0
 #: A latency above this means the stamps are not live (a bag replayed with its stamps).
 LIVE_LATENCY_LIMIT_S = 10.0
+#: Process name of ``--container`` (and the benchmark's name for it).
+CONTAINER_NAME = 'container'
 #: The recorder drains its queues (up to 10 s) before closing the bag: never kill it sooner.
 RECORDER_STOP_TIMEOUT_S = 20.0
 
@@ -67,7 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser (kept separate so that later options slot in)."""
     parser = argparse.ArgumentParser(
         prog='mocap_graph',
-        description='Run the mocap graph: one process per node, logs prefixed, clean stop.',
+        description='Run the mocap graph: one process per node (or one for all: --container), '
+                    'logs prefixed, clean stop.',
         epilog='Exit status: 0 clean stop, 1 a node died or did not come up, 2 usage error.',
     )
     src = parser.add_argument_group('source (parameters of stereo_driver)')
@@ -98,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help='take <node>.yaml from this folder instead of the package config/')
     sel.add_argument('--node-package', default='mocap_ros.nodes',
                      help='package of the node modules (to run substitutes; default %(default)s)')
+    sel.add_argument('--container', action='store_true',
+                     help='run the nodes in one process (mocap_container), as a component '
+                          'container does: less CPU and memory, but one crash stops them all')
 
     run = parser.add_argument_group('running')
     run.add_argument('--duration', type=float, help='stop after this many seconds')
@@ -235,6 +248,22 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object])
                        finite=finite)
 
 
+def container_process(nodes: Sequence[ProcessSpec]) -> ProcessSpec:
+    """The one ``mocap_container`` process running ``nodes`` (as :func:`_node_process` made them).
+
+    It is up when the last node appears (they are created in order); it is a source, stopped
+    first, if it holds the source, and finite if that source is.
+    """
+    argv = [sys.executable, '-m', 'mocap_ros.ros.container']
+    for node in nodes:
+        # [python, -m, module, --ros-args, ...] -> --node module --ros-args ... --
+        module, ros_args = node.argv[2], list(node.argv[3:])
+        argv += ['--node', module, *ros_args, '--']
+    return ProcessSpec(CONTAINER_NAME, tuple(argv), node_name=nodes[-1].node_name,
+                       stage=max(node.stage for node in nodes),
+                       finite=any(node.finite for node in nodes))
+
+
 def _check_params_file(path: Path) -> None:
     """Raise UsageError unless ``path`` is a YAML mapping (rcl would fail in every node)."""
     import yaml
@@ -278,6 +307,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
             if wanted:
                 extra['wait_for_subscribers'] = format_wanted(wanted)
         processes.append(_node_process(args, name, extra))
+    if args.container:
+        processes = [container_process(processes)]
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
         present = [t for t in bag if matches(t, replay)]
