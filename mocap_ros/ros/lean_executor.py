@@ -20,10 +20,10 @@ from __future__ import annotations
 import inspect
 import os
 from collections.abc import Callable
-from contextlib import ExitStack
 from typing import Any
 
 from rclpy.context import Context
+from rclpy.event_handler import EventHandler
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (
     ExternalShutdownException,
@@ -68,6 +68,8 @@ class LeanExecutor(SingleThreadedExecutor):
         super().__init__(context=context)
         self._wait_set: Any = None
         self._wait_set_sizes: tuple[int, ...] = ()
+        self._counted_waitables: list[Any] | None = None
+        self._counted_events: int | None = 0
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         """Wait up to ``timeout_sec`` (None: forever) and run what became ready."""
@@ -97,29 +99,30 @@ class LeanExecutor(SingleThreadedExecutor):
                 return
             own_guards = [self._guard, self._sigint_gc]
         guards = [g for n in nodes for g in n.guards] + own_guards
-        events = 0
-        for waitable in waitables:
-            counts = waitable.get_num_entities()
-            events += counts.num_events
-            # A waitable may own entities of any kind (an action server owns services).
-            if (counts.num_subscriptions or counts.num_guard_conditions or counts.num_timers
-                    or counts.num_clients or counts.num_services):
-                return super()._spin_once_impl(timeout_sec, wait_condition)
+        events = self._event_count(waitables)
+        if events is None:  # a waitable owning entities of other kinds (an action server)
+            return super()._spin_once_impl(timeout_sec, wait_condition)
         sizes = (len(subscriptions), len(guards), len(timers), len(clients), len(services),
                  events)
         if sizes != self._wait_set_sizes:
             self._wait_set = _rclpy.WaitSet(*sizes, self._context.handle)
             self._wait_set_sizes = sizes
         wait_set = self._wait_set
+        handles = [e.handle for e in (*subscriptions, *guards, *timers, *clients, *services)]
+        # Entered handles are destroyed only once the wait is over (shutdown() from another
+        # thread destroys the executor's guard conditions while it waits on them). Entered in
+        # a plain loop: an ExitStack doubled the cost of a round with a hundred entities.
+        entered: list[Any] = []
         try:
-            # Entered handles are destroyed only once the wait is over (shutdown() from another
-            # thread destroys the executor's guard conditions while it waits on them).
-            with ExitStack() as in_use:
-                in_use.enter_context(self._context.handle)
-                for entity in (*subscriptions, *guards, *timers, *clients, *services):
-                    in_use.enter_context(entity.handle)
+            try:
+                self._context.handle.__enter__()
+                entered.append(self._context.handle)
+                for handle in handles:
+                    handle.__enter__()
+                    entered.append(handle)
                 for waitable in waitables:
-                    in_use.enter_context(waitable)
+                    waitable.__enter__()
+                    entered.append(waitable)
                 wait_set.clear_entities()
                 for sub in subscriptions:
                     wait_set.add_subscription(sub.handle)
@@ -134,6 +137,9 @@ class LeanExecutor(SingleThreadedExecutor):
                 for waitable in waitables:
                     waitable.add_to_wait_set(wait_set)
                 wait_set.wait(timeout_sec_to_nsec(timeout_sec))
+            finally:
+                for item in reversed(entered):
+                    item.__exit__(None, None, None)
         except InvalidHandle:
             return  # an entity went away meanwhile: the next round builds a new wait set
         if self._is_shutdown:
@@ -141,6 +147,28 @@ class LeanExecutor(SingleThreadedExecutor):
         if not self._context.ok():
             raise ExternalShutdownException()
         self._dispatch(wait_set, subscriptions, guards, timers, clients, services, waitables)
+
+    def _event_count(self, waitables: list[Any]) -> int | None:
+        """Events the waitables add to the wait set, or None if one owns other entities.
+
+        Counted again only when the waitables change if they are all QoS event handlers (their
+        counts are fixed), else every round as rclpy does.
+        """
+        if waitables == self._counted_waitables:
+            return self._counted_events
+        events: int | None = 0
+        for waitable in waitables:
+            counts = waitable.get_num_entities()
+            # A waitable may own entities of any kind (an action server owns services).
+            if (counts.num_subscriptions or counts.num_guard_conditions or counts.num_timers
+                    or counts.num_clients or counts.num_services):
+                events = None
+                break
+            events += counts.num_events
+        fixed = all(isinstance(waitable, EventHandler) for waitable in waitables)
+        self._counted_waitables = list(waitables) if fixed else None
+        self._counted_events = events
+        return events
 
     def _dispatch(self, wait_set: Any, subscriptions: list[Any], guards: list[Any],
                   timers: list[Any], clients: list[Any], services: list[Any],
