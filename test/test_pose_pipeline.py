@@ -50,6 +50,20 @@ def test_missing_hand_after_timeout_or_next_head() -> None:
     assert frames[0].hands == {'left': None, 'right': None}
 
 
+def test_only_a_head_waiting_for_its_hands_needs_a_poll() -> None:
+    pairer = PointFramePairer(timeout_s=0.1)
+    pairer.add('left', 10, P, 'cam', 0.0)
+    assert not pairer.waiting  # hands wait for their head without a timeout of their own
+    pairer.add('head', 10, P, 'cam', 0.0)
+    assert pairer.waiting
+    assert [f.stamp_ns for f in pairer.poll(0.11)] == [10]
+    assert not pairer.waiting
+    # Stale head-less hands are dropped by the next point's add, with no poll in between.
+    pairer.add('right', 20, P, 'cam', 1.0)
+    frames, _ = pairer.add('head', 30, P, 'cam', 2.0)
+    assert frames == [] and pairer.dropped == 1 and pairer.waiting
+
+
 def test_repeated_and_out_of_order_stamps_are_dropped() -> None:
     pairer = PointFramePairer(timeout_s=0.0)
     frames, _ = pairer.add('head', 20, P, 'cam', 0.0)

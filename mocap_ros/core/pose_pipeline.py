@@ -125,8 +125,12 @@ class PointFramePairer:
 
     @property
     def waiting(self) -> bool:
-        """Whether a frame waits for its hands (:meth:`poll` has work to do)."""
-        return bool(self._pending)
+        """Whether a frame with its head waits for its hands (:meth:`poll` will emit it).
+
+        Hands still waiting for their head need no poll: a later point's :meth:`add` drops
+        them once stale, and at most ``max_pending`` stamps are kept.
+        """
+        return any(frame.head is not None for frame in self._pending.values())
 
     def poll(self, now_s: float) -> list[PointFrame]:
         """Emit frames whose head waited ``timeout_s``; drop stale head-less stamps."""

@@ -137,7 +137,8 @@ class PoseGeneratorNode(ValidatedNode):
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
-        # Runs only while a frame waits for its hands: an idle 40 Hz timer costs a wake-up each.
+        # Runs only while a frame's head waits for its hands: an idle 40 Hz timer costs a wake-up
+        # each, and so does every reset (it triggers the timer's guard condition).
         self._poll_timer = self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
         self._poll_timer.cancel()
         self._diagnostics_timer = self.create_timer(self._diagnostics_period,
