@@ -6,10 +6,11 @@ The nodes here wake up about a dozen times per camera frame, once per received m
 this machine that bookkeeping costs about as much CPU as the callbacks themselves
 (``mocap_bench transport --executor standard`` against ``--executor lean``).
 
-:class:`LeanExecutor` keeps one wait set while the entity counts stay the same and calls
-subscription, timer, service and guard-condition callbacks directly, in rclpy's order of kinds
-(waitables, timers, subscriptions, guard conditions, clients, services; rclpy goes through
-that order node by node, this executor once for all its nodes). The rest keeps rclpy's own
+:class:`LeanExecutor` keeps one wait set while the entity counts stay the same (and what the
+QoS event handlers add to it while they stay the same handlers) and calls subscription, timer,
+service and guard-condition callbacks directly, in rclpy's order of kinds (waitables, timers,
+subscriptions, guard conditions, clients, services; rclpy goes through that order node by
+node, this executor once for all its nodes). The rest keeps rclpy's own
 path: waitables (QoS event handlers), service clients, coroutine callbacks and tasks from
 :meth:`create_task` run as rclpy tasks, so futures and ``spin_until_future_complete`` behave as
 with the standard executor. Like it, a callback's exception leaves :meth:`spin_once`.
