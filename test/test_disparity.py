@@ -126,6 +126,27 @@ def test_aloe_left_right_checks_improve_quality(aloe_quarter) -> None:  # type: 
 
 
 @pytest.mark.parametrize('mode', ['internal', 'mirrored'])
+def test_one_match_thread_gives_the_whole_frame_match(aloe_quarter, mode) -> None:  # type: ignore[no-untyped-def]
+    """On one thread the left image is matched whole; on two, in halves that differ from it
+    only where a speckle crosses the seam (mirrored: both ways the same two matches)."""
+    one = run_aloe(aloe_quarter, replace(default_params(), lr_check=mode, match_threads=1))
+    two = run_aloe(aloe_quarter, replace(default_params(), lr_check=mode, match_threads=2))
+    differ = np.mean(one.disparity != two.disparity)
+    if mode == 'mirrored':
+        assert differ == 0.0
+    else:
+        assert 0.0 <= differ < 0.005
+    left, right, _ = aloe_quarter
+    params = replace(default_params(), lr_check=mode, min_depth_m=0.0, num_disparities=64)
+    processor = DisparityProcessor(ideal_stereo(left.shape[1], left.shape[0], 500.0, 0.1),
+                                   replace(params, match_threads=1))
+    grey = [cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) for image in (left, right)]
+    whole = processor._left_matcher.compute(*grey)
+    valid = one.valid & (whole >= 0)
+    assert np.array_equal(one.disparity[valid], whole[valid] / np.float32(16.0))
+
+
+@pytest.mark.parametrize('mode', ['internal', 'mirrored'])
 def test_confidence_is_informative(aloe_quarter, mode) -> None:  # type: ignore[no-untyped-def]
     result = run_aloe(aloe_quarter, replace(default_params(), lr_check=mode))
     _, _, scored, bad = aloe_scores(result, aloe_quarter[2])
@@ -282,6 +303,7 @@ def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ig
     ({'uniqueness_ratio': -1}, 'uniqueness_ratio'),
     ({'max_match_width': -1}, 'max_match_width'),
     ({'min_depth_m': -1.0}, 'min_depth_m'),
+    ({'match_threads': 3}, 'match_threads'),
 ])
 def test_bad_params_raise_value_error(change, message) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=message):

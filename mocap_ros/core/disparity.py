@@ -88,6 +88,10 @@ class DisparityParams:
             full size. Disparities come back in full-size pixels with delta_d = factor / 16;
             the pixel settings above (disparities, block, speckle range, lr_max_diff) are
             then in matching-size pixels.
+        match_threads: 2 runs the two matches (left and mirrored right) or the two halves of
+            the left match on two threads, 1 on the caller's thread only. Two finish sooner
+            when frames come back to back; on a VM whose idle second core wakes late, one
+            costs less CPU and no more time at a camera's frame rate.
 
     """
 
@@ -108,6 +112,7 @@ class DisparityParams:
     confidence_texture: float = 0.5
     confidence_disparity_std: float = 0.5
     max_match_width: int = 320
+    match_threads: int = 2
 
     def validate(self) -> None:
         """Raise ValueError naming the first setting OpenCV would reject."""
@@ -137,6 +142,8 @@ class DisparityParams:
                 raise ValueError(f'{name} must not be negative')
         if self.max_match_width < 0:
             raise ValueError('max_match_width must not be negative (0 = no limit)')
+        if self.match_threads not in (1, 2):
+            raise ValueError(f'match_threads {self.match_threads} must be 1 or 2')
         if self.min_depth_m < 0:
             raise ValueError('min_depth_m must not be negative (0 = use num_disparities)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
@@ -248,9 +255,9 @@ class DisparityProcessor:
 
     The rectification maps and matchers are built once; :meth:`set_calibration` rebuilds the
     maps only when the calibration really changed. One processor serves one caller at a time
-    (it reuses work buffers between frames). Two worker threads run the left and the
-    mirrored right match concurrently (OpenCV releases the GIL), or two halves of the left
-    match when the left-right check is off.
+    (it reuses work buffers between frames). With ``match_threads`` 2, two threads run the
+    left and the mirrored right match concurrently (OpenCV releases the GIL), or two halves of
+    the left match otherwise.
     """
 
     def __init__(self, calibration: StereoCalibration, params: DisparityParams) -> None:
@@ -367,7 +374,10 @@ class DisparityProcessor:
             shrunk = (size[0] // self._downsample, size[1] // self._downsample)
             gray_left = cv2.resize(gray_left, shrunk, interpolation=cv2.INTER_AREA)
             gray_right = cv2.resize(gray_right, shrunk, interpolation=cv2.INTER_AREA)
-        if p.lr_check == 'mirrored':
+        if p.lr_check == 'mirrored' and p.match_threads == 1:
+            disp16 = self._left_matcher.compute(gray_left, gray_right)
+            right_disp16 = self._match_right(gray_left, gray_right)
+        elif p.lr_check == 'mirrored':
             left_job = self._pool.submit(self._left_matcher.compute, gray_left, gray_right)
             right_disp16 = self._match_right(gray_left, gray_right)
             disp16 = left_job.result()
@@ -379,7 +389,8 @@ class DisparityProcessor:
     def _match_left(self, gray_left: Image, gray_right: Image) -> Disparity16:
         overlap = max(self.params.block_size, self.params.prefilter_size)
         height = gray_left.shape[0]
-        if self.params.algorithm != 'bm' or height < 4 * overlap:
+        if self.params.algorithm != 'bm' or height < 4 * overlap or \
+                self.params.match_threads == 1:
             return self._left_matcher.compute(gray_left, gray_right)
         # Block matching is row-local: two halves overlapping by a window give the full-frame
         # result, except that a speckle crossing the seam is judged by its part in each half

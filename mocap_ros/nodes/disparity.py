@@ -77,6 +77,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               'confidence 0.5', 0.01, 100.0),
     ParamSpec('max_match_width', 'wider images are matched at 1/2 or 1/4 size, for speed '
               '(0 = always full size)', 0, 8192),
+    ParamSpec('match_threads', 'threads of the match: 2 is faster back to back, 1 costs less '
+              'CPU when idle cores wake slowly (VMs)', 1, 2),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
     *GATE_PARAMS,
