@@ -20,11 +20,11 @@ caller's ``ROS_DOMAIN_ID``). ``--network`` opens discovery to the subnet
 DDS participant of its probe node.
 
 ``--container`` runs the selected nodes in one ``mocap_container`` process instead, on one
-executor thread, as ROS 2's component containers do for C++ nodes: messages between them stay in
-the process, which takes a fifth or more off the graph's CPU and three quarters of its memory;
-the price is that one crash stops every node (``--on-failure restart`` restarts them all) and
-that a slow callback delays the others. The recorder and the bag player stay processes of
-their own.
+executor thread, as ROS 2's component containers do for C++ nodes: messages between them stay
+in the process, which takes about a fifth off the graph's CPU and 70 % off its memory; the
+price is that one crash stops every node (``--on-failure restart`` restarts them all) and that
+a slow callback delays the others. The recorder and the bag player stay processes of their
+own.
 
 Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera host and
 ``--split body`` (attention, model_scaler, pose_generator) on the other, both with
