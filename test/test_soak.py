@@ -1,6 +1,7 @@
-"""A short soak (about 40 s of the whole synthetic graph at 30 fps): the run completes, the
-report has every figure, no node's RSS grows by 5 % or more after the warm-up, and no head
-found by the attention node is lost without being counted.
+"""A short soak (about 40 s of the whole synthetic graph at 30 fps, a process per node and
+then in one container): the run completes, the report has every figure, no process's RSS grows
+by 5 % or more after the warm-up, and no head found by the attention node is lost without being
+counted.
 
 Latency creep is printed but not asserted here (no timing assertions in tests: the machine is
 shared); the 10-minute run is ``mocap_soak --duration 600``.
@@ -15,17 +16,22 @@ from pathlib import Path
 
 import pytest
 
-from mocap_ros.tools.soak import NODE_NAMES
+from mocap_ros.tools.soak import CONTAINER, NODE_NAMES
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 REPO = Path(__file__).resolve().parent.parent
 
 
-def test_short_soak(tmp_path: Path) -> None:
+@pytest.mark.parametrize(('graph_options', 'processes'), [
+    pytest.param([], set(NODE_NAMES), id='a-process-per-node'),
+    pytest.param(['--', '--container'], {CONTAINER}, id='container'),
+])
+def test_short_soak(tmp_path: Path, graph_options: list[str], processes: set[str]) -> None:
     report_path = tmp_path / 'soak.json'
     result = subprocess.run(
         [sys.executable, '-m', 'mocap_ros.tools.soak', '--duration', '40', '--warmup', '12',
-         '--interval', '2', '--json', str(report_path), '--log', str(tmp_path / 'graph.log')],
+         '--interval', '2', '--json', str(report_path), '--log', str(tmp_path / 'graph.log'),
+         *graph_options],
         cwd=REPO, capture_output=True, text=True, timeout=240)
     text = f'{result.stdout}\n{result.stderr}\n' + (tmp_path / 'graph.log').read_text(
         errors='replace')[-4000:]
@@ -35,7 +41,7 @@ def test_short_soak(tmp_path: Path) -> None:
     for key in ('duration_s', 'warmup_s', 'load_average', 'rss', 'latency', 'frames',
                 'graph_exit', 'failures'):
         assert key in report, key
-    assert set(report['rss']) == set(NODE_NAMES), text
+    assert set(report['rss']) == processes, text
     for name, rss in report['rss'].items():
         assert len(rss['pids']) == 1, f'{name} restarted'
         assert rss['samples'] >= 10

@@ -4,7 +4,8 @@ Starts ``mocap_graph`` as a subprocess (by default the synthetic source at 30 fp
 ``mocap_graph`` option after ``--``, e.g. ``-- --source bag --bag BAG --loop``) and, for
 ``--duration`` seconds from the first joint state:
 
-* samples the RSS of every node process (psutil) every ``--interval`` seconds;
+* samples the RSS of every node process (psutil) every ``--interval`` seconds (of the one
+  container process with ``-- --container``);
 * measures the latency of ``/upper_body/joint_states`` (capture stamp -> arrival; for a
   replayed bag, whose stamps are old, from the arrival of the pair's camera_info);
 * counts frames in (stamps on ``/stereo/left/camera_info``), heads found (``/mocap/head``) and
@@ -42,6 +43,8 @@ from pathlib import Path
 from typing import Any
 
 NODE_NAMES = ('stereo_driver', 'disparity', 'attention', 'model_scaler', 'pose_generator')
+#: The one process of ``mocap_graph --container`` (``mocap_soak -- --container``).
+CONTAINER = 'container'
 IN_FLIGHT_S = 1.0  # heads this close to the end may still be on their way
 
 
@@ -195,7 +198,7 @@ def _arrival(info: dict[str, Any]) -> int:
 
 
 def node_processes(graph_pid: int) -> dict[str, Any]:
-    """The graph's node processes by node name (psutil.Process)."""
+    """The graph's node processes by node name (psutil.Process), or its container."""
     import psutil
 
     found: dict[str, Any] = {}
@@ -207,6 +210,10 @@ def node_processes(graph_pid: int) -> dict[str, Any]:
         try:
             cmdline = child.cmdline()
         except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+        if 'mocap_ros.ros.container' in cmdline or any(
+                Path(arg).name == f'mocap_{CONTAINER}' for arg in cmdline[:2]):
+            found[CONTAINER] = child
             continue
         for name in NODE_NAMES:
             if f'mocap_ros.nodes.{name}' in cmdline or any(
@@ -391,7 +398,8 @@ def _judge(report: SoakReport, args: argparse.Namespace) -> None:
         if rss.growth_pct >= args.max_rss_growth:
             report.failures.append(f'{name} RSS grew {rss.growth_pct:.1f} % (bound '
                                    f'{args.max_rss_growth} %)')
-    missing = [n for n in NODE_NAMES if n not in report.rss]
+    expected = (CONTAINER,) if CONTAINER in report.rss else NODE_NAMES
+    missing = [n for n in expected if n not in report.rss]
     if report.rss and missing:
         report.failures.append(f'no RSS samples of {", ".join(missing)}')
     latency = report.latency
