@@ -168,3 +168,45 @@ def test_bag_replay_through_the_container_matches_the_separate_processes(
     golden = json.loads((bags_dir() / 'golden' / f'{name}.json').read_text(encoding='utf-8'))
     assert compare_golden(golden, golden_record(bag, out, metrics)) == []
     assert metrics['limit_violations'] == 0 and metrics['collisions'] == 0
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_graph_restarts_a_dead_container_and_joint_states_resume() -> None:
+    """``--on-failure restart`` applies to the container as to any node process."""
+    import signal
+    import time
+
+    import rclpy
+    from ros_harness import spin_until
+    from sensor_msgs.msg import JointState
+    from test_graph import Graph
+
+    from mocap_ros.ros.qos import RESULT_QOS
+
+    run = Graph('--container', '--on-failure', 'restart', fake=False)
+    try:
+        run.wait_for(r'\[graph\] all nodes up', timeout=90.0)
+        rclpy.init()
+        try:
+            node = rclpy.create_node('container_restart_probe')
+            stamps: list[int] = []
+            node.create_subscription(
+                JointState, '/upper_body/joint_states',
+                lambda msg: stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec),
+                RESULT_QOS)
+            assert spin_until(node, lambda: len(stamps) >= 10, timeout=60.0), run.text
+            killed_at = time.time_ns()
+            os.kill(run.pid_of(graph.CONTAINER_NAME), signal.SIGKILL)
+            # Frames captured after the kill come from the restarted container only.
+            assert spin_until(node, lambda: sum(s > killed_at for s in stamps) >= 10,
+                              timeout=90.0), run.text
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+        assert run.proc.poll() is None  # still running under `restart`
+        run.wait_for(r'restarting container \(restart 1\)')
+    finally:
+        run.close()
+    assert run.proc.returncode == 0, run.text
+    assert 'restarts: container 1' in run.text
