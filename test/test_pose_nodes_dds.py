@@ -129,11 +129,15 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
             inputs: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
             for k in range(24):
                 left, right = _hand_targets(rng)
-                publish('head', stamp, HEAD)
+                # Hands before the head, as attention publishes them: a frame is then complete
+                # when its head arrives. Head first, a stall longer than pairing_timeout_s
+                # between the head and its hands emits the frame without them, as it should
+                # (the likely cause of one CI failure, with head first, not reproduced).
                 publish('left_hand', stamp, left)
                 missing = k % 4 == 3
                 if not missing:
                     publish('right_hand', stamp, right)
+                publish('head', stamp, HEAD)
                 inputs[stamp] = (left, None if missing else right)
                 sent_heads.append(stamp)
                 stamp += PERIOD_NS
@@ -181,7 +185,9 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
             urdf, dict(zip(joint_msg.name, joint_msg.position, strict=True)), rotation,
             np.array([p.x, p.y, p.z]),
         )
-        np.testing.assert_allclose(poses['l_hand'][1], left, atol=1e-6)
+        np.testing.assert_allclose(poses['l_hand'][1], left, atol=1e-6, err_msg=(
+            f'frame {stamp_ns}, scales {scales}, {len(urdfs)} URDFs; pose_generator log:\n'
+            f'{generator.output[-3000:]}'))
         right_positions = list(joint_msg.position[4:])
         if right is None:
             assert right_positions == previous_right, 'missing right hand: the arm must hold'
