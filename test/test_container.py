@@ -31,7 +31,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def _container(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, '-m', 'mocap_ros.ros.container', *args], cwd=REPO,
+    return subprocess.run([sys.executable, '-m', graph.gs.CONTAINER_MODULE, *args], cwd=REPO,
                           capture_output=True, text=True, timeout=timeout,
                           env={**os.environ, 'PYTHONUNBUFFERED': '1'})
 
@@ -114,7 +114,7 @@ def test_graph_plan_puts_the_nodes_in_one_process_and_keeps_the_recorder_apart(
     plan = graph.plan_run(args)
     names = [p.name for p in plan.processes]
     # The ground truth is played by the bag player, a process of its own like the recorder.
-    assert names == ['recorder', graph.CONTAINER_NAME, 'bag_player']
+    assert names == ['recorder', graph.gs.CONTAINER_NAME, 'bag_player']
     container = plan.processes[1]
     argv = list(container.argv)
     modules = [argv[i + 1] for i, token in enumerate(argv) if token == '--node']
@@ -197,7 +197,7 @@ def test_graph_restarts_a_dead_container_and_joint_states_resume() -> None:
                 RESULT_QOS)
             assert spin_until(node, lambda: len(stamps) >= 10, timeout=60.0), run.text
             killed_at = time.time_ns()
-            os.kill(run.pid_of(graph.CONTAINER_NAME), signal.SIGKILL)
+            os.kill(run.pid_of(graph.gs.CONTAINER_NAME), signal.SIGKILL)
             # Frames captured after the kill come from the restarted container only.
             assert spin_until(node, lambda: sum(s > killed_at for s in stamps) >= 10,
                               timeout=90.0), run.text

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from mocap_ros.tools.soak import CONTAINER, NODE_NAMES
+from mocap_ros.tools.graph_spec import CONTAINER_NAME, NODE_NAMES
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 REPO = Path(__file__).resolve().parent.parent
@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 @pytest.mark.parametrize(('graph_options', 'processes'), [
     pytest.param([], set(NODE_NAMES), id='a-process-per-node'),
-    pytest.param(['--', '--container'], {CONTAINER}, id='container'),
+    pytest.param(['--', '--container'], {CONTAINER_NAME}, id='container'),
 ])
 def test_short_soak(tmp_path: Path, graph_options: list[str], processes: set[str]) -> None:
     report_path = tmp_path / 'soak.json'

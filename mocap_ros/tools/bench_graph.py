@@ -173,7 +173,7 @@ def run_rate(listener: GraphListener, bag: Path, rate_fps: float, warmup_s: floa
         ['--source', 'bag', '--bag', str(bag), '--rate', f'{rate_fps / BAG_FPS:.6g}', '--loop',
          '--quiet', '--startup-timeout', str(startup_timeout), *graph_options])
     plan = graph.plan_run(args)
-    specs = [p for p in plan.processes if p.name in (*gs.NODE_NAMES, graph.CONTAINER_NAME)]
+    specs = [p for p in plan.processes if p.name in (*gs.NODE_NAMES, gs.CONTAINER_NAME)]
     listener.arrivals.clear()
     with open(log_path, 'a', encoding='utf-8') as log:
         log.write(f'\n==== {bag.name} at {rate_fps:g} fps\n')

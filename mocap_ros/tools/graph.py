@@ -59,8 +59,6 @@ from mocap_ros.tools import graph_spec as gs
 STATS_PERIOD_S = 1.0
 #: A latency above this means the stamps are not live (a bag replayed with its stamps).
 LIVE_LATENCY_LIMIT_S = 10.0
-#: Process name of ``--container`` (and the benchmark's name for it).
-CONTAINER_NAME = 'container'
 #: The recorder drains its queues (up to 10 s) before closing the bag: never kill it sooner.
 RECORDER_STOP_TIMEOUT_S = 20.0
 
@@ -254,12 +252,12 @@ def container_process(nodes: Sequence[ProcessSpec]) -> ProcessSpec:
     It is up when the last node appears (they are created in order); it is a source, stopped
     first, if it holds the source, and finite if that source is.
     """
-    argv = [sys.executable, '-m', 'mocap_ros.ros.container']
+    argv = [sys.executable, '-m', gs.CONTAINER_MODULE]
     for node in nodes:
         # [python, -m, module, --ros-args, ...] -> --node module --ros-args ... --
         module, ros_args = node.argv[2], list(node.argv[3:])
         argv += ['--node', module, *ros_args, '--']
-    return ProcessSpec(CONTAINER_NAME, tuple(argv), node_name=nodes[-1].node_name,
+    return ProcessSpec(gs.CONTAINER_NAME, tuple(argv), node_name=nodes[-1].node_name,
                        stage=max(node.stage for node in nodes),
                        finite=any(node.finite for node in nodes))
 

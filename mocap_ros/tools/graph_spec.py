@@ -81,6 +81,9 @@ NODES: tuple[NodeSpec, ...] = (
 )
 
 NODE_NAMES: tuple[str, ...] = tuple(spec.name for spec in NODES)
+#: ``mocap_graph --container``: the one process holding the nodes, and what it runs.
+CONTAINER_NAME = 'container'
+CONTAINER_MODULE = 'mocap_ros.ros.container'
 
 #: ``--split`` presets: the two halves of a graph across a camera host and a body host.
 SPLITS: dict[str, tuple[str, ...]] = {

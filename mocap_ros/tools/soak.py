@@ -42,9 +42,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-NODE_NAMES = ('stereo_driver', 'disparity', 'attention', 'model_scaler', 'pose_generator')
-#: The one process of ``mocap_graph --container`` (``mocap_soak -- --container``).
-CONTAINER = 'container'
+from mocap_ros.tools.graph_spec import CONTAINER_MODULE, CONTAINER_NAME, NODE_NAMES
+
 IN_FLIGHT_S = 1.0  # heads this close to the end may still be on their way
 
 
@@ -211,9 +210,9 @@ def node_processes(graph_pid: int) -> dict[str, Any]:
             cmdline = child.cmdline()
         except (psutil.NoSuchProcess, psutil.AccessDenied):
             continue
-        if 'mocap_ros.ros.container' in cmdline or any(
-                Path(arg).name == f'mocap_{CONTAINER}' for arg in cmdline[:2]):
-            found[CONTAINER] = child
+        if CONTAINER_MODULE in cmdline or any(
+                Path(arg).name == f'mocap_{CONTAINER_NAME}' for arg in cmdline[:2]):
+            found[CONTAINER_NAME] = child
             continue
         for name in NODE_NAMES:
             if f'mocap_ros.nodes.{name}' in cmdline or any(
@@ -398,7 +397,7 @@ def _judge(report: SoakReport, args: argparse.Namespace) -> None:
         if rss.growth_pct >= args.max_rss_growth:
             report.failures.append(f'{name} RSS grew {rss.growth_pct:.1f} % (bound '
                                    f'{args.max_rss_growth} %)')
-    expected = (CONTAINER,) if CONTAINER in report.rss else NODE_NAMES
+    expected = (CONTAINER_NAME,) if CONTAINER_NAME in report.rss else NODE_NAMES
     missing = [n for n in expected if n not in report.rss]
     if report.rss and missing:
         report.failures.append(f'no RSS samples of {", ".join(missing)}')
