@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import pytest
@@ -46,6 +47,28 @@ def test_stages_prints_every_stage_and_writes_json(tmp_path: Path,
         assert row['size'] == '160x120'
         assert row['samples'] == 4  # ping-pong over 3 frames: 0 1 2 1
         assert 0.0 < row['median_ms'] <= row['p99_ms']
+
+
+def test_paced_stages_start_frames_on_a_clock(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / 'paced.json'
+    started = time.monotonic()
+    status = bench.main(['stages', '--sizes', '160x120', '--frames', '3', '--repeat', '3',
+                         '--pace', '20', '--json', str(out)])
+    elapsed = time.monotonic() - started
+    assert status == 0
+    assert 'frames started at 20 fps' in capsys.readouterr().out
+    data = json.loads(out.read_text(encoding='utf-8'))['stages']
+    assert data['pace_hz'] == 20.0
+    rows = {row['stage']: row for row in data['rows']}
+    # Warm-up pass back to back, then 3 passes of 4 frames, one every 50 ms.
+    assert elapsed >= 12 * 0.05 - 0.05
+    assert rows['pipeline']['samples'] == 12
+    assert rows['pipeline']['median_ms'] >= rows['vision']['median_ms']
+    for row in rows.values():
+        assert row['median_ms'] <= row['p95_ms'] <= row['p99_ms']
+    with pytest.raises(SystemExit):
+        bench.main(['stages', '--pace', '-1'])
 
 
 def test_peer_compares_with_ikpy_on_the_same_targets(tmp_path: Path,

@@ -14,10 +14,16 @@ are those of the nodes' work:
   transport: the driver builds and serialises two raw images, disparity deserialises them and
   builds and serialises its three outputs, attention deserialises those three;
 * ``pose``: :meth:`PosePipeline.process` on the attention stage's own 3D points;
-* ``vision``: disparity + attention + messages, the three vision nodes' work per frame.
+* ``vision``: disparity + attention + messages, the three vision nodes' work per frame;
+* ``pipeline``: vision + pose, a frame's whole work from the raw pair to the joint angles.
 
-Wall-clock milliseconds (median, p99) and the process CPU time (median; disparity runs two
+Wall-clock milliseconds (median, p95, p99) and the process CPU time (median; disparity runs two
 threads, so its CPU can exceed its wall time) are reported per stage.
+
+By default the frames run back to back. ``--pace FPS`` starts each frame on a clock of that
+rate instead, idle in between as the nodes are at that input rate: a stage's time then
+includes waking up after the gap, and the ``pipeline`` row is the floor of the graph's
+capture-to-JointState latency at that rate, the same work on one thread with no transport.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from mocap_ros.core.triangulation import StereoCamera
 #: Row order of the stage table.
 STAGE_NAMES: tuple[str, ...] = (
     'disparity', 'face', 'silhouette', 'skin', 'tracking', '3d', 'attention', 'messages',
-    'vision', 'pose',
+    'vision', 'pose', 'pipeline',
 )
 #: AttentionProcessor lap names -> the stage names of the table.
 _ATTENTION_LAPS = {'face': 'face', 'silhouette': 'silhouette', 'skin': 'skin',
@@ -86,6 +92,16 @@ def render_frames(width: int, height: int, count: int, gesture: str = 'slow_wave
     intr = source.intrinsics
     camera = StereoCamera(intr.fx, intr.fy, intr.cx, intr.cy, intr.baseline)
     return RenderedFrames(width, height, lefts, rights, stamps, source.calibration, camera)
+
+
+def _pace(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f'pace {text!r} is not a number') from exc
+    if not 0.0 <= value <= 1000.0:
+        raise argparse.ArgumentTypeError(f'pace {text!r} must be 0 (back to back) to 1000 fps')
+    return value
 
 
 def ping_pong(count: int) -> list[int]:
@@ -147,8 +163,14 @@ class _MessageHops:
             conv.image_to_array(self._de(self._ser(msg), self._image_type))
 
 
-def time_stages(frames: RenderedFrames, repeat: int) -> _Timer:
-    """Run every stage over the frames ``repeat`` times (ping-pong order); return the times."""
+def time_stages(frames: RenderedFrames, repeat: int, pace_hz: float = 0.0) -> _Timer:
+    """Run every stage over the frames ``repeat`` times (ping-pong order); return the times.
+
+    Args:
+        frames: the rendered frames.
+        repeat: ping-pong passes.
+        pace_hz: start each frame on a clock of this rate (0: back to back).
+    """
     from mocap_ros.core.attention import AttentionProcessor
     from mocap_ros.core.body_model import load_body_model
     from mocap_ros.core.disparity import DisparityParams, DisparityProcessor
@@ -170,9 +192,16 @@ def time_stages(frames: RenderedFrames, repeat: int) -> _Timer:
     order = ping_pong(len(frames.left))
     stamp = 0
     period_ns = 33_333_333
+    pace_ns = round(1e9 / pace_hz) if pace_hz > 0 else 0
+    next_start = time.perf_counter_ns()
     try:
         for _ in range(repeat):
             for index in order:
+                if pace_ns:
+                    next_start += pace_ns
+                    idle_ns = next_start - time.perf_counter_ns()
+                    if idle_ns > 0:
+                        time.sleep(idle_ns * 1e-9)
                 left, right = frames.left[index], frames.right[index]
                 stamp += period_ns
                 wall0, cpu0 = time.perf_counter_ns(), time.process_time_ns()
@@ -197,7 +226,9 @@ def time_stages(frames: RenderedFrames, repeat: int) -> _Timer:
                             frame.hands[side] = point.as_array()  # type: ignore[index]
                             frame.hand_frame_ids[side] = 'cam'  # type: ignore[index]
                     timer.run('pose', pose.process, frame)
+                wall2, cpu2 = time.perf_counter_ns(), time.process_time_ns()
                 timer.add('vision', (wall1 - wall0) * 1e-6, (cpu1 - cpu0) * 1e-6)
+                timer.add('pipeline', (wall2 - wall0) * 1e-6, (cpu2 - cpu0) * 1e-6)
         for wall, cpu in zip(timer.wall.pop('messages_in'), timer.cpu.pop('messages_in'),
                              strict=True):
             timer.add('messages', wall, cpu)
@@ -213,7 +244,7 @@ def time_stages(frames: RenderedFrames, repeat: int) -> _Timer:
 
 
 def stage_rows(frames: RenderedFrames, timer: _Timer) -> list[dict[str, Any]]:
-    """One row per stage: median/p99 wall ms, median CPU ms, sample count, target."""
+    """One row per stage: median/p95/p99 wall ms, median CPU ms, sample count, target."""
     rows = []
     for name in STAGE_NAMES:
         wall = np.array(timer.wall.get(name, []))
@@ -225,6 +256,7 @@ def stage_rows(frames: RenderedFrames, timer: _Timer) -> list[dict[str, Any]]:
             'stage': name,
             'samples': int(wall.size),
             'median_ms': float(np.median(wall)),
+            'p95_ms': float(np.percentile(wall, 95)),
             'p99_ms': float(np.percentile(wall, 99)),
             'cpu_median_ms': float(np.median(cpu)),
         }
@@ -240,34 +272,40 @@ def collect_stages(args: argparse.Namespace) -> dict[str, Any]:
     for width, height in args.sizes:
         frames = render_frames(width, height, args.frames, args.gesture, args.seed)
         time_stages(frames, 1)  # warm-up: caches, allocations, OpenCV's first calls
-        rows += stage_rows(frames, time_stages(frames, args.repeat))
+        rows += stage_rows(frames, time_stages(frames, args.repeat, args.pace))
     return {'frames': args.frames, 'repeat': args.repeat, 'gesture': args.gesture,
-            'rows': rows}
+            'pace_hz': args.pace, 'rows': rows}
 
 
 def print_stages(result: dict[str, Any]) -> None:
     """Print the stage table."""
+    pace = result.get('pace_hz', 0.0)
+    timing = f'frames started at {pace:g} fps' if pace > 0 else 'frames back to back'
     print(f'{result["frames"]} rendered frames ({result["gesture"]}), {result["repeat"]} '
-          'ping-pong passes; ms per frame (wall clock; cpu = process CPU time)')
-    header = (f'{"size":>8s} {"stage":12s} {"frames":>6s} {"median ms":>9s} {"p99 ms":>8s} '
-              f'{"cpu median":>10s} {"target":>7s}')
+          f'ping-pong passes, {timing}; ms per frame (wall clock; cpu = process CPU time)')
+    header = (f'{"size":>8s} {"stage":12s} {"frames":>6s} {"median ms":>9s} {"p95 ms":>8s} '
+              f'{"p99 ms":>8s} {"cpu median":>10s} {"target":>7s}')
     print(header)
     print('-' * len(header))
     for row in result['rows']:
         target = f'<= {row["target_ms"]:g}' if 'target_ms' in row else ''
         print(f'{row["size"]:>8s} {row["stage"]:12s} {row["samples"]:6d} '
-              f'{row["median_ms"]:9.3f} {row["p99_ms"]:8.3f} {row["cpu_median_ms"]:10.3f} '
+              f'{row["median_ms"]:9.3f} {row["p95_ms"]:8.3f} {row["p99_ms"]:8.3f} '
+              f'{row["cpu_median_ms"]:10.3f} '
               f'{target:>7s}')
 
 
 def stage_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
     """The summary-table figures of the stages: median per stage, and the vision target."""
     figures = []
+    pace = result.get('pace_hz', 0.0)
+    paced = f' at {pace:g} fps' if pace > 0 else ''
     for row in result['rows']:
         figure: dict[str, Any] = {
-            'group': 'stages', 'name': f'{row["stage"]} {row["size"]}',
+            'group': 'stages', 'name': f'{row["stage"]} {row["size"]}{paced}',
             'value': row['median_ms'], 'unit': 'ms median',
-            'detail': f'p99 {row["p99_ms"]:.2f} ms, cpu {row["cpu_median_ms"]:.2f} ms',
+            'detail': f'p95 {row["p95_ms"]:.2f} ms, p99 {row["p99_ms"]:.2f} ms, '
+                      f'cpu {row["cpu_median_ms"]:.2f} ms',
         }
         if 'target_ms' in row:
             figure['target'] = f'<= {row["target_ms"]:g}'
@@ -294,6 +332,9 @@ def add_stages_parser(subparsers: Any) -> None:
     parser.add_argument('--repeat', type=int, default=5, help='ping-pong passes timed')
     parser.add_argument('--gesture', default='slow_wave', help='synthetic gesture')
     parser.add_argument('--seed', type=int, default=0, help='scene seed')
+    parser.add_argument('--pace', type=_pace, default=0.0, metavar='FPS',
+                        help='start each frame on a clock of this rate, idle in between as at '
+                             'that input rate (default 0: back to back)')
     parser.add_argument('--json', default=None, metavar='PATH', help='write JSON')
     parser.set_defaults(run=run_stages, collect=collect_stages, report=print_stages,
                         figures=stage_figures)
