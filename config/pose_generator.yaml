@@ -21,8 +21,10 @@ pose_generator:
     root_facing: optical_axis      # optical_axis: square to the camera | camera: turned to it
     root_reset_distance_m: 0.5     # head jump that restarts the smoothing
     # A head waits this long for its hands. attention publishes them before the head, so
-    # they are normally there already; the wait covers reordering between topics (network).
-    pairing_timeout_s: 0.01
+    # they are normally there already and a hand still missing was not found; the wait only
+    # covers topics overtaking each other on the way (raise it when the points cross a
+    # network).
+    pairing_timeout_s: 0.003
     markers_rate_hz: 10.0
     diagnostics_rate_hz: 2.0
     max_point_distance_m: 8.0

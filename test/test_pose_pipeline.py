@@ -50,6 +50,26 @@ def test_missing_hand_after_timeout_or_next_head() -> None:
     assert frames[0].hands == {'left': None, 'right': None}
 
 
+def test_the_wait_for_hands_starts_at_the_head() -> None:
+    pairer = PointFramePairer(timeout_s=0.1)
+    pairer.add('left', 10, P, 'cam', 0.0)
+    assert pairer.next_deadline() is None  # no head: nothing to time out
+    pairer.add('head', 10, P, 'cam', 0.2)
+    assert pairer.next_deadline() == pytest.approx(0.3)
+    assert pairer.poll(0.25) == []  # 0.25 s after the hand, but only 0.05 s after the head
+    deadline = pairer.next_deadline()
+    assert deadline is not None
+    frames = pairer.poll(deadline)  # what the node does when its timer fires
+    assert [f.stamp_ns for f in frames] == [10] and frames[0].hands['right'] is None
+    assert pairer.next_deadline() is None
+    # Frames leave in stamp order: an older head still waiting holds a newer one back.
+    pairer.add('head', 20, P, 'cam', 1.0)
+    pairer.add('left', 30, P, 'cam', 1.05)
+    assert pairer.next_deadline() == pytest.approx(1.1)
+    assert pairer.poll(1.09) == []
+    assert [f.stamp_ns for f in pairer.poll(1.11)] == [20]
+
+
 def test_only_a_head_waiting_for_its_hands_needs_a_poll() -> None:
     pairer = PointFramePairer(timeout_s=0.1)
     pairer.add('left', 10, P, 'cam', 0.0)

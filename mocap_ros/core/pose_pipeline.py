@@ -56,6 +56,7 @@ class PointFrame:
     )
     hand_frame_ids: dict[Side, str] = field(default_factory=dict)
     first_arrival_s: float = 0.0
+    head_arrival_s: float = 0.0
 
     def complete(self) -> bool:
         """Whether the head and both hands are in."""
@@ -66,12 +67,15 @@ class PointFramePairer:
     """Pair head and hand points by identical stamp, emitting frames in stamp order.
 
     A frame is emitted once it has the head and both hands, or once it has the head and
-    either ``timeout_s`` passed since its first point arrived or a newer head stamp arrived;
-    the missing hands stay None. Points for an already emitted (or older) stamp are dropped,
-    and so is a repeated or older head stamp; :meth:`add` says why.
+    either ``timeout_s`` passed since its head arrived or a newer head stamp arrived; the
+    missing hands stay None. Attention publishes a frame's hands before its head, so a hand
+    that is not in when the head comes was most likely not found: the wait after the head only
+    has to cover points of one frame overtaking each other on the way. Points for an already
+    emitted (or older) stamp are dropped, and so is a repeated or older head stamp; :meth:`add`
+    says why.
 
     Args:
-        timeout_s: how long a frame with its head waits for the hands.
+        timeout_s: how long a frame's head waits for the hands.
         max_pending: incomplete stamps kept at most (the oldest is dropped beyond it).
 
     """
@@ -108,6 +112,7 @@ class PointFramePairer:
             else:
                 frame.head = np.asarray(point, dtype=np.float64)
                 frame.frame_id = frame_id
+                frame.head_arrival_s = now_s
         else:
             if frame.hands[stream] is not None:
                 reason = f'second {stream} hand point for stamp {stamp_ns}; kept the first'
@@ -132,19 +137,27 @@ class PointFramePairer:
         """
         return any(frame.head is not None for frame in self._pending.values())
 
+    def next_deadline(self) -> float | None:
+        """When :meth:`poll` emits the oldest frame whose head waits (None: no such frame)."""
+        for frame in self._pending.values():
+            if frame.head is not None:
+                return frame.head_arrival_s + self._timeout
+        return None
+
     def poll(self, now_s: float) -> list[PointFrame]:
         """Emit frames whose head waited ``timeout_s``; drop stale head-less stamps."""
         ready: list[PointFrame] = []
         for stamp in list(self._pending):
             frame = self._pending[stamp]
-            if now_s - frame.first_arrival_s < self._timeout:
-                break
-            if frame.head is not None:
-                ready += self._emit_older_than(stamp)
-                ready.append(self._pop(stamp))
-            elif now_s - frame.first_arrival_s >= 4.0 * self._timeout + 0.5:
-                del self._pending[stamp]  # hands whose head never came
-                self.dropped += 1
+            if frame.head is None:
+                if now_s - frame.first_arrival_s >= 4.0 * self._timeout + 0.5:
+                    del self._pending[stamp]  # hands whose head never came
+                    self.dropped += 1
+                continue
+            if now_s < frame.head_arrival_s + self._timeout:  # as next_deadline() says
+                break  # frames leave in stamp order
+            ready += self._emit_older_than(stamp)
+            ready.append(self._pop(stamp))
         return ready
 
     def _emit_older_than(self, stamp_ns: int) -> list[PointFrame]:

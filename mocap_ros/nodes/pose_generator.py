@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -97,6 +98,8 @@ _LINK_COLOURS = {
 }
 _ARM_COLOUR = (0.3, 0.5, 0.9)
 _WARN_PERIOD_S = 2.0
+#: Shortest wait of the pairing timer (a deadline already passed fires this soon).
+_MIN_POLL_S = 0.0005
 
 
 def _marker_period(rate_hz: float) -> float | None:
@@ -137,10 +140,13 @@ class PoseGeneratorNode(ValidatedNode):
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
-        # Runs only while a frame's head waits for its hands: an idle 40 Hz timer costs a wake-up
-        # each, and so does every reset (it triggers the timer's guard condition).
-        self._poll_timer = self.create_timer(max(timeout / 2.0, 0.005), self._on_timer)
+        # Armed only while a frame's head waits for its hands, to fire at that frame's deadline:
+        # an idle periodic timer costs a wake-up each, and so does every reset (it triggers the
+        # timer's guard condition).
+        self._poll_timer = self.create_timer(max(timeout, _MIN_POLL_S), self._on_timer,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._poll_timer.cancel()
+        self._armed_deadline: float | None = None
         self._diagnostics_timer = self.create_timer(self._diagnostics_period,
                                                     self._publish_diagnostics)
         self._publish_urdf()
@@ -192,13 +198,22 @@ class PoseGeneratorNode(ValidatedNode):
 
     def _on_timer(self) -> None:
         self._handle(self._pairer.poll(time.monotonic()))
+        self._armed_deadline = None  # fired: a frame still waiting needs the timer set anew
         self._arm_poll_timer()
 
     def _arm_poll_timer(self) -> None:
-        if not self._pairer.waiting:
-            self._poll_timer.cancel()
-        elif self._poll_timer.is_canceled():
-            self._poll_timer.reset()
+        deadline = self._pairer.next_deadline()
+        if deadline is None:
+            if self._armed_deadline is not None:
+                self._poll_timer.cancel()
+                self._armed_deadline = None
+            return
+        if deadline == self._armed_deadline and not self._poll_timer.is_canceled():
+            return
+        delay = max(deadline - time.monotonic(), _MIN_POLL_S)
+        self._poll_timer.timer_period_ns = int(delay * 1e9)
+        self._poll_timer.reset()
+        self._armed_deadline = deadline
 
     def _on_scale(self, msg: Float64) -> None:
         try:
