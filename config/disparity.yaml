@@ -22,8 +22,9 @@ disparity:
     confidence_disparity_std: 0.5  # local disparity std, px, at smoothness confidence 0.5
     max_match_width: 320           # wider images matched at 1/2 or 1/4 size (640x480 -> 320x240,
                                    # about 4x faster); 0 = always full size
-    match_threads: 2               # 2: two matches (or halves) at once; 1: one thread, less CPU
-                                   # where an idle second core wakes late (VMs)
+    match_threads: 0               # 0: auto, two threads only while frames come nearly back
+                                   # to back; 1: the node's thread only, the least CPU at a
+                                   # camera's rate; 2: always two halves at once
     queue_size: 10                 # incomplete stamps kept while pairing
     diagnostics_period_s: 1.0
     # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs

@@ -178,6 +178,7 @@ def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # typ
             assert disparity.alive()
         assert probe.complete() == set(good), disparity.output
         assert counted, (diagnostics, disparity.output)
+        assert diagnostics.get('match_threads') in {'1', '2'}, diagnostics  # what auto chose
         assert 'pair skipped: right image is 160x120 but the calibration is 320x240' \
             in disparity.output
     finally:

@@ -33,6 +33,7 @@ The processor is not meant for concurrent calls (it reuses work buffers between 
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
 from typing import Any
@@ -42,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mocap_ros.core.camera_info import StereoCalibration
+from mocap_ros.core.match_threads import MatchThreadChooser
 from mocap_ros.core.rectification import StereoRectifier
 
 # OpenCV's stubs type every result as a generic array, so these aliases stay loose.
@@ -88,10 +90,12 @@ class DisparityParams:
             full size. Disparities come back in full-size pixels with delta_d = factor / 16;
             the pixel settings above (disparities, block, speckle range, lr_max_diff) are
             then in matching-size pixels.
-        match_threads: 2 runs the two matches (left and mirrored right) or the two halves of
-            the left match on two threads, 1 on the caller's thread only. Two finish sooner
-            when frames come back to back; on a VM whose idle second core wakes late, one
-            costs less CPU and no more time at a camera's frame rate.
+        match_threads: 1 matches on the caller's thread only; 2 runs the two matches (left
+            and mirrored right) or the two halves of the left match on two threads. Two finish
+            sooner when frames come back to back; at a camera's frame rate one costs less CPU
+            for about the same time (an idle second core wakes late, on VMs most of all).
+            0 (auto) uses two only while frames come nearly back to back
+            (:mod:`mocap_ros.core.match_threads`).
 
     """
 
@@ -112,7 +116,7 @@ class DisparityParams:
     confidence_texture: float = 0.5
     confidence_disparity_std: float = 0.5
     max_match_width: int = 320
-    match_threads: int = 2
+    match_threads: int = 0
 
     def validate(self) -> None:
         """Raise ValueError naming the first setting OpenCV would reject."""
@@ -142,8 +146,8 @@ class DisparityParams:
                 raise ValueError(f'{name} must not be negative')
         if self.max_match_width < 0:
             raise ValueError('max_match_width must not be negative (0 = no limit)')
-        if self.match_threads not in (1, 2):
-            raise ValueError(f'match_threads {self.match_threads} must be 1 or 2')
+        if self.match_threads not in (0, 1, 2):
+            raise ValueError(f'match_threads {self.match_threads} must be 0 (auto), 1 or 2')
         if self.min_depth_m < 0:
             raise ValueError('min_depth_m must not be negative (0 = use num_disparities)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
@@ -255,9 +259,9 @@ class DisparityProcessor:
 
     The rectification maps and matchers are built once; :meth:`set_calibration` rebuilds the
     maps only when the calibration really changed. One processor serves one caller at a time
-    (it reuses work buffers between frames). With ``match_threads`` 2, two threads run the
-    left and the mirrored right match concurrently (OpenCV releases the GIL), or two halves of
-    the left match otherwise.
+    (it reuses work buffers between frames). On two threads (``match_threads`` 2, or 0 while
+    frames come nearly back to back) the left and the mirrored right match run concurrently
+    (OpenCV releases the GIL), or two halves of the left match otherwise.
     """
 
     def __init__(self, calibration: StereoCalibration, params: DisparityParams) -> None:
@@ -275,6 +279,7 @@ class DisparityProcessor:
         self._left_matcher = _make_matcher(self._matching)
         self._right_matcher = _make_matcher(self._matching)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix='disparity')
+        self._threads = MatchThreadChooser()
         self._grid: tuple[FloatImage, FloatImage] | None = None
         self._buffers: dict[str, FloatImage] = {}
         texture_energy = (8.0 * params.confidence_texture) ** 2  # 3x3 Sobel gain is 8
@@ -361,6 +366,20 @@ class DisparityProcessor:
         """
         size = self._rectifier.calibration.size
         _check_pair(left, right, size)
+        started = time.monotonic()
+        threads = self.params.match_threads or self._threads.start(started)
+        try:
+            return self._process(left, right, rgb, threads)
+        finally:
+            self._threads.finish(time.monotonic() - started)
+
+    @property
+    def match_threads(self) -> int:
+        """Threads the last frame was matched with (``match_threads`` 0 chooses per frame)."""
+        return self.params.match_threads or self._threads.threads
+
+    def _process(self, left: Image, right: Image, rgb: bool, threads: int) -> DisparityResult:
+        size = self._rectifier.calibration.size
         if left.ndim == 3 and left.shape[2] == 1:
             left = left[:, :, 0]
         if right.ndim == 3 and right.shape[2] == 1:
@@ -374,7 +393,7 @@ class DisparityProcessor:
             shrunk = (size[0] // self._downsample, size[1] // self._downsample)
             gray_left = cv2.resize(gray_left, shrunk, interpolation=cv2.INTER_AREA)
             gray_right = cv2.resize(gray_right, shrunk, interpolation=cv2.INTER_AREA)
-        if p.lr_check == 'mirrored' and p.match_threads == 1:
+        if p.lr_check == 'mirrored' and threads == 1:
             disp16 = self._left_matcher.compute(gray_left, gray_right)
             right_disp16 = self._match_right(gray_left, gray_right)
         elif p.lr_check == 'mirrored':
@@ -382,15 +401,14 @@ class DisparityProcessor:
             right_disp16 = self._match_right(gray_left, gray_right)
             disp16 = left_job.result()
         else:
-            disp16 = self._match_left(gray_left, gray_right)
+            disp16 = self._match_left(gray_left, gray_right, threads)
             right_disp16 = None
         return self._finish(rect_left, gray_left, disp16, right_disp16)
 
-    def _match_left(self, gray_left: Image, gray_right: Image) -> Disparity16:
+    def _match_left(self, gray_left: Image, gray_right: Image, threads: int) -> Disparity16:
         overlap = max(self.params.block_size, self.params.prefilter_size)
         height = gray_left.shape[0]
-        if self.params.algorithm != 'bm' or height < 4 * overlap or \
-                self.params.match_threads == 1:
+        if self.params.algorithm != 'bm' or height < 4 * overlap or threads == 1:
             return self._left_matcher.compute(gray_left, gray_right)
         # Block matching is row-local: two halves overlapping by a window give the full-frame
         # result, except that a speckle crossing the seam is judged by its part in each half

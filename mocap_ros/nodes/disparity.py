@@ -77,8 +77,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               'confidence 0.5', 0.01, 100.0),
     ParamSpec('max_match_width', 'wider images are matched at 1/2 or 1/4 size, for speed '
               '(0 = always full size)', 0, 8192),
-    ParamSpec('match_threads', 'threads of the match: 2 is faster back to back, 1 costs less '
-              'CPU when idle cores wake slowly (VMs)', 1, 2),
+    ParamSpec('match_threads', 'threads of the match: 1 costs the least CPU at a camera\'s '
+              'rate, 2 is faster back to back, 0 picks per frame from the node\'s load', 0, 2),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
     *GATE_PARAMS,
@@ -246,6 +246,9 @@ class DisparityNode(ValidatedNode):
             KeyValue(key='incomplete_dropped', value=str(self._sync.dropped)),
             KeyValue(key='last_processing_ms', value=f'{self._last_ms:.2f}'),
         ]
+        if self._processor is not None:
+            status.values.append(KeyValue(key='match_threads',
+                                          value=str(self._processor.match_threads)))
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
