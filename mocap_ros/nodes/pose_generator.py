@@ -86,10 +86,13 @@ PIPELINE_PARAMS = (
     'scale_change_threshold',
 )
 
+#: In attention's publishing order, hands first: the executor takes ready messages in the order
+#: the subscriptions were made, so a frame whose three points are all in is complete when its
+#: head is taken, without arming the pairing timer.
 _TOPICS: dict[Stream, str] = {
-    'head': '/mocap/head',
     'left': '/mocap/left_hand',
     'right': '/mocap/right_hand',
+    'head': '/mocap/head',
 }
 _LINK_COLOURS = {
     'hips': (0.6, 0.6, 0.6),
