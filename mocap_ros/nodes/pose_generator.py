@@ -207,9 +207,10 @@ class PoseGeneratorNode(ValidatedNode):
     def _arm_poll_timer(self) -> None:
         deadline = self._pairer.next_deadline()
         if deadline is None:
-            if self._armed_deadline is not None:
+            # A timer left running would fire every period with nothing to emit.
+            if not self._poll_timer.is_canceled():
                 self._poll_timer.cancel()
-                self._armed_deadline = None
+            self._armed_deadline = None
             return
         if deadline == self._armed_deadline and not self._poll_timer.is_canceled():
             return
