@@ -135,7 +135,7 @@ class PointFramePairer:
         Hands still waiting for their head need no poll: a later point's :meth:`add` drops
         them once stale, and at most ``max_pending`` stamps are kept.
         """
-        return any(frame.head is not None for frame in self._pending.values())
+        return self.next_deadline() is not None
 
     def next_deadline(self) -> float | None:
         """When :meth:`poll` emits the oldest frame whose head waits (None: no such frame)."""
