@@ -366,10 +366,11 @@ class DisparityProcessor:
         """
         size = self._rectifier.calibration.size
         _check_pair(left, right, size)
-        started = time.monotonic()
-        threads = self.params.match_threads or self._threads.start(started)
+        if self.params.match_threads:
+            return self._process(left, right, rgb, self.params.match_threads)
+        started = time.monotonic()  # auto: the chooser times only what it chooses for
         try:
-            return self._process(left, right, rgb, threads)
+            return self._process(left, right, rgb, self._threads.start(started))
         finally:
             self._threads.finish(time.monotonic() - started)
 
