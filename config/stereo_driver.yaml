@@ -10,9 +10,12 @@ stereo_driver:
     # before the first pair goes out (empty: at once); see mocap_ros/ros/subscriber_gate.py.
     wait_for_subscribers: ''
     wait_timeout_s: 30.0
-    # The subscribers' side of a match can follow the driver's by a few hundred ms (a regression
-    # replay lost its first 7 frames at 10 fps so, the driver having seen every match).
-    wait_settle_s: 1.5
+    # The subscribers' side of a match can follow the driver's: by a few hundred ms on a loaded
+    # machine, and by seconds when a discovery message was lost and waits for its writer's next
+    # heartbeat (Fast DDS default: every 3 s). With 1.5 s here a regression replay lost its
+    # first 14 frames at 10 fps, at attention, every match seen by the publishers. One wait
+    # here covers every hop: each matched on its publisher's side before this one.
+    wait_settle_s: 3.5
     # camera and synthetic
     width: 320
     height: 240

@@ -35,9 +35,12 @@ from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
 #: Longest the player waits for the subscribers it was told to wait for.
 WAIT_SUBSCRIBERS_S = 10.0
-#: Pause after the subscribers matched (their side of a match can lag ours by a few hundred
-#: ms on a loaded machine, see ``subscriber_gate``) and after the last message.
-SETTLE_S = 1.5
+#: Pause after the subscribers matched: their side of a match can lag ours, by seconds when a
+#: discovery message was lost and waits for the next heartbeat (see ``subscriber_gate``); as
+#: long as the driver's ``wait_settle_s``.
+START_SETTLE_S = 3.5
+#: Pause after the last message, for reliable deliveries to complete.
+END_SETTLE_S = 1.5
 
 
 class BagError(ValueError):
@@ -163,7 +166,7 @@ class BagPlayer:
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
             if not short():
-                time.sleep(SETTLE_S)
+                time.sleep(START_SETTLE_S)
                 return []
             time.sleep(0.05)
         return short()
@@ -232,7 +235,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'playing {", ".join(player.topics)} from {args.bag}', flush=True)
         player.play(stop, rate=args.rate, loop=args.loop)
         if not stop.is_set():
-            stop.wait(SETTLE_S)  # let reliable deliveries of the last messages complete
+            stop.wait(END_SETTLE_S)  # let reliable deliveries of the last messages complete
         print(f'published {player.published} messages', flush=True)
     except BagError as exc:
         print(f'error: {exc}', file=sys.stderr)

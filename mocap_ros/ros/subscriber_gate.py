@@ -10,11 +10,13 @@ subscribers each of its output topics will have; it subscribes to its own inputs
 they have all matched (the driver, which has no inputs, holds its first pair instead). A node
 is then visible to its upstream publisher only when everything downstream of it is connected
 as far as each publisher can see. A publisher cannot see the subscriber's own side of a match,
-which can follow by a few hundred ms on a loaded machine, so the driver also waits
-``settle_s`` after its counts are met before the first pair goes out. ``mocap_graph`` fills the
-parameter in from its node table for bag, video and image-folder sources; a live camera does
-not wait. After ``wait_timeout_s`` the node goes ahead anyway and says which topics lacked
-subscribers.
+which can follow by a few hundred ms on a loaded machine, and by seconds when a discovery
+message was lost and waits for the next heartbeat of its reliable writer (Fast DDS's default
+period: 3 s), so the driver also waits ``settle_s`` after its counts are met before the first
+pair goes out. Every other hop matched on its publisher's side before the driver's did, so
+that one wait covers them all. ``mocap_graph`` fills the parameter in from its node table for
+bag, video and image-folder sources; a live camera does not wait. After ``wait_timeout_s`` the
+node goes ahead anyway and says which topics lacked subscribers.
 """
 
 from __future__ import annotations
