@@ -13,8 +13,8 @@ stereo_driver:
     # The subscribers' side of a match can follow the driver's: by a few hundred ms on a loaded
     # machine, and by seconds when a discovery message was lost and waits for its writer's next
     # heartbeat (Fast DDS default: every 3 s). With 1.5 s here a regression replay lost its
-    # first 14 frames at 10 fps, at attention, every match seen by the publishers. One wait
-    # here covers every hop: each matched on its publisher's side before this one.
+    # first 14 frames at 10 fps, at attention, every match seen by the publishers. This one
+    # wait gives every hop at least as long: each matched on its publisher's side before it.
     wait_settle_s: 3.5
     # camera and synthetic
     width: 320

@@ -14,9 +14,9 @@ which can follow by a few hundred ms on a loaded machine, and by seconds when a 
 message was lost and waits for the next heartbeat of its reliable writer (Fast DDS's default
 period: 3 s), so the driver also waits ``settle_s`` after its counts are met before the first
 pair goes out. Every other hop matched on its publisher's side before the driver's did, so
-that one wait covers them all. ``mocap_graph`` fills the parameter in from its node table for
-bag, video and image-folder sources; a live camera does not wait. After ``wait_timeout_s`` the
-node goes ahead anyway and says which topics lacked subscribers.
+that one wait gives each of them at least as long. ``mocap_graph`` fills the parameter in
+from its node table for bag, video and image-folder sources; a live camera does not wait.
+After ``wait_timeout_s`` the node goes ahead anyway and says which topics lacked subscribers.
 """
 
 from __future__ import annotations
