@@ -367,10 +367,10 @@ class DisparityProcessor:
         size = self._rectifier.calibration.size
         _check_pair(left, right, size)
         if self.params.match_threads:
-            return self._process(left, right, rgb, self.params.match_threads)
+            return self._process(left, right, rgb, size, self.params.match_threads)
         started = time.monotonic()  # auto: the chooser times only what it chooses for
         try:
-            return self._process(left, right, rgb, self._threads.start(started))
+            return self._process(left, right, rgb, size, self._threads.start(started))
         finally:
             self._threads.finish(time.monotonic() - started)
 
@@ -379,8 +379,8 @@ class DisparityProcessor:
         """Threads the last frame was matched with (``match_threads`` 0 chooses per frame)."""
         return self.params.match_threads or self._threads.threads
 
-    def _process(self, left: Image, right: Image, rgb: bool, threads: int) -> DisparityResult:
-        size = self._rectifier.calibration.size
+    def _process(self, left: Image, right: Image, rgb: bool, size: tuple[int, int],
+                 threads: int) -> DisparityResult:
         if left.ndim == 3 and left.shape[2] == 1:
             left = left[:, :, 0]
         if right.ndim == 3 and right.shape[2] == 1:
