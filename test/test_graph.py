@@ -496,6 +496,31 @@ def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp
     assert stamps[0] == 1_700_000_000_000_000_000  # original stamps carried through
 
 
+@pytest.mark.dds
+def test_a_stalled_bag_player_loses_no_frame(graph_factory, tmp_path) -> None:
+    """A player stopped for 0.6 s (18 frames) goes on at the recorded spacing: catching up in a
+    burst overflowed the pose generator's input queue (depth 10) and lost the oldest frames."""
+    from rosbags.highlevel import AnyReader
+
+    bag, out = tmp_path / 'points', tmp_path / 'out'
+    _points_bag(bag, frames=90)
+    graph = graph_factory('--source', 'bag', '--bag', str(bag), '--record', str(out))
+    graph.wait_for(r'\[bag_player\] playing ')
+    time.sleep(0.5)
+    player = graph.pid_of('bag_player')
+    os.kill(player, signal.SIGSTOP)
+    try:
+        time.sleep(0.6)
+    finally:
+        os.kill(player, signal.SIGCONT)
+    assert graph.wait() == 0, graph.text
+    assert re.search(r'fell \d+ ms behind the recorded timing', graph.text), graph.text
+    with AnyReader([out]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts['/mocap/head'] == 90
+    assert counts['/upper_body/joint_states'] == 90, graph.text
+
+
 def _stamps_by_topic(bag: Path) -> tuple[dict[str, list[int]], int]:
     """Header stamps per topic, and the number of messages (headerless ones too)."""
     from rosbags.highlevel import AnyReader

@@ -7,6 +7,8 @@ handling; it also feeds the disparity node itself in a shuffled order.
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -203,6 +205,43 @@ def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  
         for stamp in left | right:
             assert (stamp - START_NS) % PERIOD_NS == 0
         assert any((stamp - START_NS) // PERIOD_NS >= 6 for stamp in left)  # a later loop
+    finally:
+        probe.close()
+
+
+def test_a_stalled_driver_replay_goes_on_at_the_recorded_spacing(ros, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Stopped for 0.5 s (10 frames of a 20 fps bag), the replay does not send the frames it is
+    late for in a burst, which subscribers keeping two images would mostly drop."""
+    from sensor_msgs.msg import Image
+
+    from mocap_ros.ros.stamps import stamp_to_ns
+
+    write_bag(tmp_path / 'bag', 30)
+    probe = Probe(ros)
+    arrivals: dict[int, float] = {}
+    probe.node.create_subscription(
+        Image, '/stereo/left/image_raw',
+        lambda msg: arrivals.setdefault(stamp_to_ns(msg.header.stamp), time.monotonic()), 50)
+    args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
+            '-p', 'wait_for_subscribers:=/stereo/left/image_raw=2']  # the probe's and ours
+    try:
+        with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
+            assert spin_until(probe.node, lambda: len(arrivals) >= 5, 30.0)
+            assert driver.proc is not None
+            os.kill(driver.proc.pid, signal.SIGSTOP)
+            try:
+                time.sleep(0.5)
+            finally:
+                os.kill(driver.proc.pid, signal.SIGCONT)
+            resumed = time.monotonic()
+            complete = spin_until(probe.node, lambda: len(arrivals) >= 30, 20.0)
+            driver.stop()
+        missing = sorted(set(range(30)) - {(s - START_NS) // PERIOD_NS for s in arrivals})
+        assert complete, (missing, driver.output)
+        assert 'behind the recorded timing' in driver.output
+        after = sorted(t for t in arrivals.values() if t >= resumed)
+        # At 20 fps, 0.15 s holds three or four frames; a burst would bring the ten late ones.
+        assert sum(t < after[0] + 0.15 for t in after) <= 4, [round(t - resumed, 3) for t in after]
     finally:
         probe.close()
 

@@ -10,12 +10,13 @@ synthetic rig when the source has one, else from the camera_info YAML files
 calibration but the same aspect ratio get the calibration scaled to them.
 
 A timer publishes at the source rate (``rate`` > 0 overrides it); a bag plays with its
-recorded timing divided by ``rate_factor``. When a finite source (video, folder, bag without
-``loop``) ends, the node logs it and stops publishing; it stays alive (as a camera driver that
-lost its camera would) unless ``exit_at_end`` is true, in which case it shuts down cleanly
-(exit code 0; in a container, once the other nodes have had
-:data:`~mocap_ros.ros.runner.DRAIN_S` to pass the last frames on). A source that cannot be
-opened stops the node at start with one error line.
+recorded timing divided by ``rate_factor``, and a replay that falls behind moves the rest of
+its schedule instead of catching up in a burst that subscribers' queues would drop. When a
+finite source (video, folder, bag without ``loop``) ends, the node logs it and stops
+publishing; it stays alive (as a camera driver that lost its camera would) unless
+``exit_at_end`` is true, in which case it shuts down cleanly (exit code 0; in a container, once
+the other nodes have had :data:`~mocap_ros.ros.runner.DRAIN_S` to pass the last frames on). A
+source that cannot be opened stops the node at start with one error line.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.core.camera_info import StereoCalibration, load_stereo_calibration
+from mocap_ros.core.replay_clock import ReplayClock
 from mocap_ros.core.stereo_sources import (
     BagSource,
     CameraSource,
@@ -158,7 +160,7 @@ class StereoDriverNode(ValidatedNode):
         rate = float(p['rate'])
         self._replay = p['source'] == 'bag' and rate <= 0.0
         period = 1.0 / (rate if rate > 0.0 else self._source.rate_hz)
-        self._start: float | None = None
+        self._replay_clock = ReplayClock()
         self._pending: StereoFrame | None = None
         self.published = 0
         self._timer = self.create_timer(period, self._on_timer)
@@ -199,19 +201,28 @@ class StereoDriverNode(ValidatedNode):
         if frame is None:
             self._finish()
             return
+        if self._replay:
+            self._keep_pace(frame)
         self._publish(frame)
         if self._replay:
-            self._schedule_next(frame)
+            self._schedule_next()
 
-    def _schedule_next(self, frame: StereoFrame) -> None:
-        now = time.monotonic()
-        if self._start is None:
-            self._start = now - (frame.play_offset_s or 0.0)
+    def _keep_pace(self, frame: StereoFrame) -> None:
+        clock = self._replay_clock
+        delay_s = clock.sending(frame.play_offset_s or 0.0, time.monotonic())
+        if delay_s:
+            self.get_logger().warning(
+                f'fell {delay_s * 1e3:.0f} ms behind the recorded timing ({clock.delays} times, '
+                f'{clock.delay_s:.2f} s in all): the rest of the replay moves by as much',
+                throttle_duration_sec=_WARN_PERIOD_S)
+
+    def _schedule_next(self) -> None:
         self._pending = self._read_good()
         if self._pending is None:
             self._finish()
             return
-        due = self._start + (self._pending.play_offset_s or 0.0)
+        now = time.monotonic()
+        due = self._replay_clock.due_s(self._pending.play_offset_s or 0.0, now)
         self._timer.timer_period_ns = max(int((due - now) * 1e9), 100_000)
         self._timer.reset()
 

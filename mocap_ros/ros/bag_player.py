@@ -1,7 +1,9 @@
 """Replaying the non-image topics of a rosbag2 (3D points, ground truth) with their timing.
 
 Messages are published serialized, exactly as recorded, at the pace of their bag timestamps
-(scaled by ``rate``), so header stamps stay the original capture stamps. With ``loop``, every
+(scaled by ``rate``), so header stamps stay the original capture stamps. A player that falls
+behind moves the rest of its schedule rather than catching up in a burst
+(:class:`~mocap_ros.core.replay_clock.ReplayClock`). With ``loop``, every
 pass after the first shifts the header stamps by a whole number of bag lengths, so that
 downstream nodes see stamps that keep increasing. Image topics are replayed by
 ``stereo_driver`` (``source:=bag``), not here.
@@ -29,6 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability
 
+from mocap_ros.core.replay_clock import ReplayClock
 from mocap_ros.ros.recorder import matches, message_class
 from mocap_ros.ros.runner import stop_on_signals
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
@@ -133,6 +136,7 @@ class BagPlayer:
 
     def __init__(self, node: Node, path: Path, patterns: Sequence[str]) -> None:
         self._reader = open_bag(path)
+        self._logger = node.get_logger()
         self._connections = [c for c in self._reader.connections if matches(c.topic, patterns)]
         if not self._connections:
             self._reader.close()
@@ -148,6 +152,9 @@ class BagPlayer:
                 msg_type,
             )
         self.published = 0
+        #: How often, and by how much in all, the replay fell behind its recorded timing.
+        self.delays = 0
+        self.delay_s = 0.0
 
     @property
     def topics(self) -> list[str]:
@@ -182,16 +189,24 @@ class BagPlayer:
         start_ns = self._reader.start_time
         span_ns = max(self._reader.end_time - start_ns, 0)
         period_ns = 33_333_333  # one frame at 30 fps between the end of a pass and the next
-        wall_start = time.monotonic()
+        clock = ReplayClock(rate)
         passes = 0
         while not stop.is_set():
             offset_ns = passes * (span_ns + period_ns)
             for topic, timestamp, data in self._messages():
-                due = wall_start + (offset_ns + timestamp - start_ns) / 1e9 / rate
+                offset_s = (offset_ns + timestamp - start_ns) / 1e9
+                due = clock.due_s(offset_s, time.monotonic())
                 while not stop.is_set() and (delay := due - time.monotonic()) > 0:
                     stop.wait(min(delay, 0.1))
                 if stop.is_set():
                     return
+                if delay_s := clock.sending(offset_s, time.monotonic()):
+                    if not self.delays:
+                        self._logger.warning(
+                            f'fell {delay_s * 1e3:.0f} ms behind the recorded timing: the rest '
+                            'of the replay moves by as much (said once; totals at the end)')
+                    self.delays += 1
+                    self.delay_s += delay_s
                 track = self._tracks[topic]
                 track.publisher.publish(shift_header_stamp(data, track.msg_type, offset_ns))
                 self.published += 1
@@ -236,7 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         player.play(stop, rate=args.rate, loop=args.loop)
         if not stop.is_set():
             stop.wait(END_SETTLE_S)  # let reliable deliveries of the last messages complete
-        print(f'published {player.published} messages', flush=True)
+        behind = (f'; fell behind {player.delays} times, {player.delay_s:.2f} s in all'
+                  if player.delays else '')
+        print(f'published {player.published} messages{behind}', flush=True)
     except BagError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
