@@ -1,14 +1,19 @@
-"""PoseGeneratorNode's pairing timer, with its callbacks called directly (no DDS traffic)."""
+"""PoseGeneratorNode's pairing timer, with its callbacks called directly (and, for hands
+queued behind an overdue timer, real DDS messages within this process)."""
 
 from __future__ import annotations
 
 import time
 
 import numpy as np
+import pytest
 import rclpy
 from geometry_msgs.msg import PointStamped
 
 from mocap_ros.nodes.pose_generator import PoseGeneratorNode
+from mocap_ros.ros import qos
+from mocap_ros.ros.lean_executor import LeanExecutor
+from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.stamps import ns_to_stamp
 
 HEAD = np.array([0.0, -0.3, 2.0])
@@ -38,8 +43,8 @@ def test_the_pairing_timer_runs_only_while_a_head_waits() -> None:
         feed['head'](point(1_000, HEAD))
         assert emitted == [1_000] and timer.is_canceled()
 
-        # A head without hands arms the timer; when it fires the frame goes out, and the
-        # timer stops instead of firing on with nothing to do.
+        # A head without hands arms the timer; when it fires (no hand queued) the frame goes
+        # out, and the timer stops instead of firing on with nothing to do.
         feed['head'](point(2_000, HEAD))
         assert emitted == [1_000] and not timer.is_canceled()
         time.sleep(0.004)
@@ -55,3 +60,54 @@ def test_the_pairing_timer_runs_only_while_a_head_waits() -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+@pytest.mark.dds
+def test_hands_queued_behind_an_overdue_timer_still_pair_with_their_head() -> None:
+    """The node took a head and was then descheduled while the hands arrived: when it runs
+    again, the executor fires the overdue timer before it takes the queued hands, and the
+    timer must leave them one more round instead of holding both arms."""
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.003'])
+        frames: list[tuple[int, bool]] = []
+        node._publish = lambda result: frames.append(  # type: ignore[method-assign]
+            (result.stamp_ns, 'no_target' not in (result.solution.left.status,
+                                                  result.solution.right.status)))
+        sender = rclpy.create_node('hands_sender')
+        publishers = {side: sender.create_publisher(PointStamped, f'/mocap/{side}_hand',
+                                                    qos.RESULT_QOS) for side in HANDS}
+        hand_subscriptions = [s for s in node.subscriptions
+                              if s.topic_name in ('/mocap/left_hand', '/mocap/right_hand')]
+        assert len(hand_subscriptions) == 2
+        assert wait_until(lambda: all(p.get_subscription_count() for p in publishers.values()))
+        executor = LeanExecutor()
+        executor.add_node(node)
+        for stamp in (1_000, 2_000, 3_000):
+            node._point_callback('head')(point(stamp, HEAD))
+            for side, publisher in publishers.items():
+                publisher.publish(point(stamp, HANDS[side]))
+            assert wait_until(lambda: all(messages_queued([s], node.context)
+                                          for s in hand_subscriptions))
+            time.sleep(0.004)  # past the head's 3 ms deadline
+            node._on_timer()  # what the executor runs first in the round
+            assert stamp not in [f[0] for f in frames]
+            deadline = time.monotonic() + 10.0
+            while stamp not in [f[0] for f in frames] and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+        assert frames == [(1_000, True), (2_000, True), (3_000, True)]
+        assert node._pairer.dropped == 0
+        executor.shutdown()
+        sender.destroy_node()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def wait_until(condition, timeout_s: float = 10.0) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False

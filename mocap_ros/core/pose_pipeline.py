@@ -66,13 +66,16 @@ class PointFrame:
 class PointFramePairer:
     """Pair head and hand points by identical stamp, emitting frames in stamp order.
 
-    A frame is emitted once it has the head and both hands, or once it has the head and
-    either ``timeout_s`` passed since its head arrived or a newer head stamp arrived; the
-    missing hands stay None. Attention publishes a frame's hands before its head, so a hand
-    that is not in when the head comes was most likely not found: the wait after the head only
-    has to cover points of one frame overtaking each other on the way. Points for an already
-    emitted (or older) stamp are dropped, and so is a repeated or older head stamp; :meth:`add`
-    says why.
+    A frame is emitted by :meth:`add` once it has the head and both hands or a newer head
+    stamp arrives, and by :meth:`poll` once ``timeout_s`` has passed since its head arrived;
+    the missing hands stay None. Only :meth:`poll` ends a wait, so its caller decides when the
+    points already on their way have been added (the node first lets its executor take hands
+    that are queued).
+    With ``timeout_s`` 0 a head does not wait: :meth:`add` emits it at once. Attention
+    publishes a frame's hands before its head, so a hand that is not in when the head comes
+    was most likely not found: the wait after the head only has to cover points of one frame
+    overtaking each other on the way. Points for an already emitted (or older) stamp are
+    dropped, and so is a repeated or older head stamp; :meth:`add` says why.
 
     Args:
         timeout_s: how long a frame's head waits for the hands.
@@ -93,10 +96,11 @@ class PointFramePairer:
         self, stream: Stream, stamp_ns: int, point: FloatArray, frame_id: str, now_s: float
     ) -> tuple[list[PointFrame], str | None]:
         """Add one point; return the frames now ready and a reason if the point was dropped."""
+        self._drop_stale_headless(now_s)
         if self._last_emitted is not None and stamp_ns <= self._last_emitted:
             self.dropped += 1
             kind = 'repeated' if stamp_ns == self._last_emitted else 'out of order'
-            return self.poll(now_s), f'{stream} point stamp {stamp_ns} is {kind}; dropped'
+            return [], f'{stream} point stamp {stamp_ns} is {kind}; dropped'
         frame = self._pending.get(stamp_ns)
         if frame is None:
             frame = PointFrame(stamp_ns=stamp_ns, first_arrival_s=now_s)
@@ -123,10 +127,11 @@ class PointFramePairer:
         if stream == 'head':
             # A newer head means the hands of older frames are not coming any more.
             ready += self._emit_older_than(stamp_ns)
-        if frame.complete():
+        no_wait = stream == 'head' and self._timeout == 0.0
+        if stamp_ns in self._pending and (frame.complete() or no_wait):
             ready += self._emit_older_than(stamp_ns)
             ready.append(self._pop(stamp_ns))
-        return ready + self.poll(now_s), reason
+        return ready, reason
 
     @property
     def waiting(self) -> bool:
@@ -146,19 +151,23 @@ class PointFramePairer:
 
     def poll(self, now_s: float) -> list[PointFrame]:
         """Emit frames whose head waited ``timeout_s``; drop stale head-less stamps."""
+        self._drop_stale_headless(now_s)
         ready: list[PointFrame] = []
         for stamp in list(self._pending):
             frame = self._pending[stamp]
             if frame.head is None:
-                if now_s - frame.first_arrival_s >= 4.0 * self._timeout + 0.5:
-                    del self._pending[stamp]  # hands whose head never came
-                    self.dropped += 1
                 continue
             if now_s < frame.head_arrival_s + self._timeout:  # as next_deadline() says
                 break  # frames leave in stamp order
             ready += self._emit_older_than(stamp)
             ready.append(self._pop(stamp))
         return ready
+
+    def _drop_stale_headless(self, now_s: float) -> None:
+        for stamp in [s for s, f in self._pending.items() if f.head is None]:
+            if now_s - self._pending[stamp].first_arrival_s >= 4.0 * self._timeout + 0.5:
+                del self._pending[stamp]  # hands whose head never came
+                self.dropped += 1
 
     def _emit_older_than(self, stamp_ns: int) -> list[PointFrame]:
         ready = []

@@ -19,6 +19,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, PoseStamped
 from rclpy.clock import Clock, ClockType
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -33,6 +34,7 @@ from mocap_ros.core.pose_pipeline import (
 )
 from mocap_ros.ros import qos
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
+from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
@@ -140,6 +142,7 @@ class PoseGeneratorNode(ValidatedNode):
                                                  qos.RESULT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub)
+        self._point_subscriptions: list[Subscription] = []  # set when the gate opens
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
@@ -159,10 +162,12 @@ class PoseGeneratorNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
-        for stream, topic in _TOPICS.items():
+        self._point_subscriptions = [
             self.create_subscription(
                 PointStamped, topic, self._point_callback(stream), qos.RESULT_QOS
             )
+            for stream, topic in _TOPICS.items()
+        ]
         self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
@@ -200,6 +205,13 @@ class PoseGeneratorNode(ValidatedNode):
         return callback
 
     def _on_timer(self) -> None:
+        if messages_queued(self._point_subscriptions, self.context):
+            # Executors run timers before subscriptions: after this node was descheduled, the
+            # hands a head waits for can be queued behind this overdue callback. One more round
+            # takes them before a frame is declared without them.
+            self._poll_timer.timer_period_ns = int(_MIN_POLL_S * 1e9)
+            self._poll_timer.reset()
+            return
         self._handle(self._pairer.poll(time.monotonic()))
         self._armed_deadline = None  # fired: a frame still waiting needs the timer set anew
         self._arm_poll_timer()
