@@ -69,13 +69,14 @@ class PointFramePairer:
     A frame is emitted by :meth:`add` once it has the head and both hands or a newer head
     stamp arrives, and by :meth:`poll` once ``timeout_s`` has passed since its head arrived;
     the missing hands stay None. Only :meth:`poll` ends a wait, so its caller decides when the
-    points already on their way have been added (the node first lets its executor take hands
-    that are queued).
-    With ``timeout_s`` 0 a head does not wait: :meth:`add` emits it at once. Attention
-    publishes a frame's hands before its head, so a hand that is not in when the head comes
-    was most likely not found: the wait after the head only has to cover points of one frame
-    overtaking each other on the way. Points for an already emitted (or older) stamp are
-    dropped, and so is a repeated or older head stamp; :meth:`add` says why.
+    points already on their way have been added (the node first lets its executor take the
+    hands that are queued). With ``timeout_s`` 0 a head does not wait: :meth:`add` emits it
+    at once.
+
+    Attention publishes a frame's hands before its head, so a hand that is not in when the
+    head comes was most likely not found: the wait after the head only has to cover points of
+    one frame overtaking each other on the way. Points for an already emitted (or older) stamp
+    are dropped, and so is a repeated or older head stamp; :meth:`add` says why.
 
     Args:
         timeout_s: how long a frame's head waits for the hands.
