@@ -152,9 +152,17 @@ class BagPlayer:
                 msg_type,
             )
         self.published = 0
-        #: How often, and by how much in all, the replay fell behind its recorded timing.
-        self.delays = 0
-        self.delay_s = 0.0
+        self._clock: ReplayClock | None = None
+
+    @property
+    def delays(self) -> int:
+        """How often the replay fell behind its recorded timing and moved its schedule."""
+        return self._clock.delays if self._clock is not None else 0
+
+    @property
+    def delay_s(self) -> float:
+        """How far the schedule moved in all, seconds."""
+        return self._clock.delay_s if self._clock is not None else 0.0
 
     @property
     def topics(self) -> list[str]:
@@ -189,7 +197,7 @@ class BagPlayer:
         start_ns = self._reader.start_time
         span_ns = max(self._reader.end_time - start_ns, 0)
         period_ns = 33_333_333  # one frame at 30 fps between the end of a pass and the next
-        clock = ReplayClock(rate)
+        self._clock = clock = ReplayClock(rate)
         passes = 0
         while not stop.is_set():
             offset_ns = passes * (span_ns + period_ns)
@@ -200,13 +208,11 @@ class BagPlayer:
                     stop.wait(min(delay, 0.1))
                 if stop.is_set():
                     return
-                if delay_s := clock.sending(offset_s, time.monotonic()):
-                    if not self.delays:
-                        self._logger.warning(
-                            f'fell {delay_s * 1e3:.0f} ms behind the recorded timing: the rest '
-                            'of the replay moves by as much (said once; totals at the end)')
-                    self.delays += 1
-                    self.delay_s += delay_s
+                delay_s = clock.sending(offset_s, time.monotonic())
+                if delay_s and clock.delays == 1:
+                    self._logger.warning(
+                        f'fell {delay_s * 1e3:.0f} ms behind the recorded timing: the rest of '
+                        'the replay moves by as much (said once; totals at the end)')
                 track = self._tracks[topic]
                 track.publisher.publish(shift_header_stamp(data, track.msg_type, offset_ns))
                 self.published += 1
