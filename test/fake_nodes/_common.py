@@ -54,6 +54,10 @@ class FakeNode(Node):
             self._joints = self.create_publisher(JointState, '/upper_body/joint_states',
                                                  RESULT_QOS)
             self.create_subscription(PointStamped, '/mocap/head', self._pose, RESULT_QOS)
+            # The real node's other inputs, so that a point player waiting for its subscribers
+            # finds them (the stand-in answers each head alone).
+            for topic in ('/mocap/left_hand', '/mocap/right_hand'):
+                self.create_subscription(PointStamped, topic, lambda _msg: None, RESULT_QOS)
 
     def _param(self, name: str, default: object) -> object:
         if self.has_parameter(name):
