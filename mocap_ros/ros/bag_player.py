@@ -5,8 +5,8 @@ Messages are published serialized, exactly as recorded, at the pace of their bag
 behind moves the rest of its schedule rather than catching up in a burst
 (:class:`~mocap_ros.core.replay_clock.ReplayClock`). With ``loop``, every pass after the first
 shifts the header stamps by a whole number of bag lengths, so that downstream nodes see stamps
-that keep increasing. Image topics are replayed by
-``stereo_driver`` (``source:=bag``), not here.
+that keep increasing. Image topics are replayed by ``stereo_driver`` (``source:=bag``), not
+here.
 
 Run by ``mocap_graph --source bag``; also ``python -m mocap_ros.ros.bag_player BAG TOPIC...``.
 """
