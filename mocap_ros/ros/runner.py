@@ -16,6 +16,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from mocap_ros.ros.dds_profile import apply_default_profile
+from mocap_ros.ros.heap import keep_freed_memory
 from mocap_ros.ros.lean_executor import executor_choice, make_executor
 
 RCLError = _rclpy.RCLError
@@ -52,6 +53,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     """
     global _hosted_nodes
     apply_default_profile()
+    keep_freed_memory()
     try:
         choice = executor_choice()
     except ValueError as exc:
