@@ -6,7 +6,8 @@ largest such buffer and trims the heap once more than twice that is free at its 
 several buffers freed together at the end of a frame it trims every frame, and the next frame's
 buffers fault their pages in again (attention: about 140 page faults a frame at 320x240, the
 stereo driver 85). With the two thresholds fixed above a frame's working set, freed buffers are
-reused as they are. Memory stays at the peak the process already reached.
+reused as they are. A process then keeps up to 32 MiB it has freed instead of returning it;
+its peak memory is what it was.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def keep_freed_memory(environ: Mapping[str, str] | None = None) -> bool:
         return False
     try:
         mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, TypeError):  # TypeError: no CDLL(None) on Windows
         return False
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     mallopt.restype = ctypes.c_int
