@@ -32,18 +32,24 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability
 
 from mocap_ros.core.replay_clock import ReplayClock
+from mocap_ros.ros.params import load_defaults
 from mocap_ros.ros.recorder import matches, message_class
 from mocap_ros.ros.runner import stop_on_signals
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
 #: Longest the player waits for the subscribers it was told to wait for.
 WAIT_SUBSCRIBERS_S = 10.0
-#: Pause after the subscribers matched: their side of a match can lag ours, by seconds when a
-#: discovery message was lost and waits for the next heartbeat (see ``subscriber_gate``); as
-#: long as the driver's ``wait_settle_s``.
-START_SETTLE_S = 3.5
 #: Pause after the last message, for reliable deliveries to complete.
 END_SETTLE_S = 1.5
+
+
+def start_settle_s() -> float:
+    """The pause after the subscribers matched: the driver's default ``wait_settle_s``.
+
+    Their side of a match can lag ours, by seconds when a discovery message was lost and waits
+    for the next heartbeat (see ``subscriber_gate``); the driver waits as long for the same.
+    """
+    return float(load_defaults('stereo_driver')['wait_settle_s'])
 
 
 class BagError(ValueError):
@@ -181,7 +187,7 @@ class BagPlayer:
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
             if not short():
-                time.sleep(START_SETTLE_S)
+                time.sleep(start_settle_s())
                 return []
             time.sleep(0.05)
         return short()
