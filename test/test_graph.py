@@ -8,6 +8,7 @@ runs the real nodes once they are installed.
 from __future__ import annotations
 
 import importlib.util
+import io
 import os
 import re
 import shutil
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
+from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL, ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
 from mocap_ros.tools.graph import main as graph_main
 
@@ -279,6 +280,53 @@ def test_supervisor_escalates_sigint_to_sigterm_then_sigkill() -> None:
     outcome = supervisor.run(duration=1.5)
     assert outcome.killed == ('stubborn',)  # SIGTERM stopped the other one
     assert supervisor.pid('polite') is None and supervisor.pid('stubborn') is None
+
+
+@pytest.mark.skipif(DUMP_STACKS_SIGNAL is None, reason='no SIGUSR1 on this platform')
+def test_a_child_that_does_not_stop_is_asked_for_its_stacks_before_the_kill() -> None:
+    hangs = ('import faulthandler, signal, sys, time; '
+             f'faulthandler.register({int(DUMP_STACKS_SIGNAL or 0)}, all_threads=True); '
+             'signal.signal(signal.SIGINT, signal.SIG_IGN); '
+             'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
+             'def stuck_in_shutdown():\n'
+             '    time.sleep(60)\n'
+             'print("ready", flush=True); stuck_in_shutdown()')
+    log = io.StringIO()
+    supervisor = Supervisor([ProcessSpec('stubborn', (sys.executable, '-c', hangs))],
+                            env=dict(os.environ), is_up=lambda name: True, stop_timeout=0.5,
+                            out=log, err=log)
+    outcome = supervisor.run(duration=1.0)
+    assert outcome.killed == ('stubborn',)
+    text = log.getvalue()
+    assert re.search(r'\[stubborn\].*line \d+ in stuck_in_shutdown', text), text
+
+
+@pytest.mark.dds
+@pytest.mark.skipif(DUMP_STACKS_SIGNAL is None, reason='no SIGUSR1 on this platform')
+def test_a_node_process_writes_its_stacks_on_the_dump_signal_and_runs_on(tmp_path) -> None:
+    script = tmp_path / 'node.py'
+    script.write_text(
+        'import rclpy.node\n'
+        'from mocap_ros.ros.runner import run_node\n'
+        'class Idle(rclpy.node.Node):\n'
+        '    def __init__(self):\n'
+        '        super().__init__("idle_for_stacks")\n'
+        '        self.create_timer(0.2, lambda: print("tick", flush=True))\n'
+        'raise SystemExit(run_node(Idle))\n', encoding='utf-8')
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == 'tick'
+        assert DUMP_STACKS_SIGNAL is not None
+        proc.send_signal(DUMP_STACKS_SIGNAL)
+        assert proc.stdout.readline().strip() == 'tick'  # still running
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert 'Current thread' in err and 'in spin' in err, err
 
 
 # -- over DDS, stand-in nodes ----------------------------------------------------------------
@@ -578,7 +626,7 @@ def test_real_graph_publishes_joint_states_and_stops_cleanly(graph_factory, sig)
     graph.wait_for(r'\[graph\] joint_states \d+\.\d fps', timeout=60.0)
     graph.proc.send_signal(sig)
     assert graph.wait() == 0, graph.text
-    assert 'killed after the stop timeout' not in graph.text
+    assert 'killed after the stop timeout' not in graph.text, graph.text
 
 
 # -- a graph split across two hosts: two network namespaces joined by a veth pair -------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import signal
 import sys
@@ -18,6 +19,7 @@ from rclpy.node import Node
 from mocap_ros.ros.dds_profile import apply_default_profile
 from mocap_ros.ros.heap import keep_freed_memory
 from mocap_ros.ros.lean_executor import executor_choice, make_executor
+from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
 RCLError = _rclpy.RCLError
 
@@ -54,6 +56,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     global _hosted_nodes
     apply_default_profile()
     keep_freed_memory()
+    if DUMP_STACKS_SIGNAL is not None:  # so that a process that hangs can say where
+        faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
     try:
         choice = executor_choice()
     except ValueError as exc:

@@ -36,6 +36,12 @@ MAX_QUICK_DEATHS = 5
 FIRST_BACKOFF_S = 0.5
 MAX_BACKOFF_S = 10.0
 POLL_S = 0.05
+#: Signal on which a mocap_ros node writes every thread's stack to stderr (``faulthandler``).
+#: A child that did not stop gets it before it is killed, so that the log says where it hung.
+DUMP_STACKS_SIGNAL: signal.Signals | None = getattr(signal, 'SIGUSR1', None)
+#: How long the stacks get to reach the log before the kill.
+DUMP_STACKS_WAIT_S = 0.5
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -412,11 +418,16 @@ class Supervisor:
                         child.proc.send_signal(sig)
                 if self._wait_for_exit(running, timeout):
                     break
-            for child in running:
-                if child.alive():
-                    killed.append(child.spec.name)
-                    self.say(f'{child.spec.name} did not stop, killing it')
-                    self._kill(child)
+            stuck = [c for c in running if c.alive()]
+            if stuck and DUMP_STACKS_SIGNAL is not None and not self._force.is_set():
+                for child in stuck:
+                    assert child.proc is not None
+                    child.proc.send_signal(DUMP_STACKS_SIGNAL)
+                time.sleep(DUMP_STACKS_WAIT_S)
+            for child in stuck:
+                killed.append(child.spec.name)
+                self.say(f'{child.spec.name} did not stop, killing it')
+                self._kill(child)
         for child in self._children:
             for reader in child.readers:
                 reader.join(timeout=1.0)
