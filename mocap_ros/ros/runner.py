@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import gc
 import signal
@@ -56,8 +57,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     global _hosted_nodes
     apply_default_profile()
     keep_freed_memory()
-    if DUMP_STACKS_SIGNAL is not None:  # so that a process that hangs can say where
-        faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
+    _dump_stacks_on_signal()
     try:
         choice = executor_choice()
     except ValueError as exc:
@@ -96,6 +96,15 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         rclpy.try_shutdown()
         _hosted_nodes = 0
     return 0
+
+
+def _dump_stacks_on_signal() -> None:
+    """Write every thread's stack to stderr on the supervisor's signal, so a hang says where."""
+    if DUMP_STACKS_SIGNAL is None:
+        return
+    # Not when stderr has no file descriptor (captured) or is None.
+    with contextlib.suppress(OSError, ValueError, RuntimeError):
+        faulthandler.register(DUMP_STACKS_SIGNAL, all_threads=True)
 
 
 def request_exit(node: Node) -> None:
