@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -138,6 +139,47 @@ def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixtur
         assert set(run['cpu_percent']) == processes[size['layout']]
         assert all(v > 0 for v in run['peak_rss_mb'].values())
         assert {'p50_ms', 'p95_ms', 'p99_ms'} <= set(run['latency'])
+
+
+@pytest.mark.dds
+def test_frozen_graph_measures_the_messaging_alone(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str],
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip('psutil', reason='psutil measures the node processes')
+    from mocap_ros.tools import graph
+    from mocap_ros.tools.bench_graph import graph_figures
+
+    started: list[tuple[str, ...]] = []
+    plan_run = graph.plan_run
+
+    def recording_plan_run(args: Any) -> Any:
+        plan = plan_run(args)
+        started.extend(process.argv for process in plan.processes)
+        return plan
+
+    monkeypatch.setattr(graph, 'plan_run', recording_plan_run)
+    out = tmp_path / 'frozen.json'
+    status = bench.main(['graph', '--sizes', '320x240', '--rates', '30', '--seconds', '1',
+                         '--warmup', '1', '--bag-frames', '30', '--layouts', 'processes',
+                         '--frozen', '--keep-dir', str(tmp_path / 'work'), '--json', str(out)])
+    assert status == 0
+    assert 'the figures are the messaging alone' in capsys.readouterr().out
+    result = json.loads(out.read_text(encoding='utf-8'))['graph']
+    (size,) = result['sizes']
+    assert size['frozen'] is True and size['layout'] == 'processes'
+    run = size['runs'][0]
+    # Every frame still goes through all five nodes and comes out under its own stamp.
+    assert run['frames'] > 0
+    assert run['joint_states'] + run['dropped'] == run['frames']
+    assert run['joint_states'] >= run['frames'] // 2
+    assert set(run['cpu_percent']) == {'stereo_driver', 'disparity', 'attention',
+                                       'model_scaler', 'pose_generator'}
+    figures = graph_figures(result)
+    assert figures and all('target' not in figure for figure in figures)
+    assert all('frozen' in figure['name'] for figure in figures)
+    # The nodes started were the frozen ones.
+    modules = {argv[2] for argv in started if argv[1] == '-m'}
+    assert {f'mocap_ros.tools.frozen_nodes.{name}' for name in run['cpu_percent']} <= modules
 
 
 @pytest.mark.dds

@@ -31,6 +31,10 @@ Definitions:
   one core; peak RSS: the kernel's high-water mark of each node's resident memory (VmHWM,
   start-up included), summed for the graph (an upper bound of the simultaneous peak). In the
   container layout the one process is all of it.
+
+``--frozen`` runs :mod:`mocap_ros.tools.frozen_nodes` instead of the nodes: the same graph with
+every processor returning its first frame's result, so that each message is still taken,
+converted and published. Its CPU is what the layout's messaging alone costs; it has no targets.
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ TARGET_CPU_PERCENT = 50.0
 TARGET_RSS_MB = 600.0
 BAG_FPS = 30.0
 DEFAULT_RATES = {320: (30.0, 60.0, 100.0, 150.0), 640: (30.0, 45.0, 60.0)}
+#: The nodes with their processing frozen (``--frozen``).
+FROZEN_NODE_PACKAGE = 'mocap_ros.tools.frozen_nodes'
 #: Process layouts: the mocap_graph options that give them.
 LAYOUTS: dict[str, tuple[str, ...]] = {'processes': (), 'container': ('--container',)}
 
@@ -256,6 +262,8 @@ def collect_graph(args: argparse.Namespace) -> dict[str, Any]:
                 bag = render_bag(folder, width, height, args.bag_frames, args.gesture)
                 for layout in args.layouts:
                     options = [*LAYOUTS[layout], *args.graph_option]
+                    if args.frozen:
+                        options += ['--node-package', FROZEN_NODE_PACKAGE]
                     runs = []
                     for rate in rates:
                         runs.append(run_rate(listener, bag, rate, args.warmup, args.seconds,
@@ -263,7 +271,8 @@ def collect_graph(args: argparse.Namespace) -> dict[str, Any]:
                         if args.stop_at_drop and runs[-1]['dropped'] > 0 and rate > BAG_FPS:
                             break
                     sizes.append({'size': f'{width}x{height}', 'width': width, 'layout': layout,
-                                  'runs': runs, **_size_summary(width, runs)})
+                                  'frozen': bool(args.frozen), 'runs': runs,
+                                  **_size_summary(width, runs)})
             log_text = log_path.read_text(encoding='utf-8') if log_path.is_file() else ''
     finally:
         listener.close()
@@ -284,7 +293,11 @@ def print_graph(result: dict[str, Any]) -> None:
           f'{result["warmup"] if "warmup" in result else result["warmup_s"]:g} s warm-up, '
           f'{result["seconds"]:g} s window per rate; latency = JointState received - '
           'driver publish time of the pair')
-    header = (f'{"size":>8s} {"layout":>9s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} '
+    if any(size.get('frozen') for size in result['sizes']):
+        print('frozen: every processor returns its first result (mocap_ros.tools.frozen_nodes); '
+              'the figures are the messaging alone')
+    width = max([9, *(len(_layout(size)) for size in result['sizes'])])
+    header = (f'{"size":>8s} {"layout":>{width}s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} '
               f'{"joints":>6s} '
               f'{"dropped":>7s} {"no head":>7s} {"p50 ms":>7s} {"p95 ms":>7s} {"p99 ms":>7s} '
               f'{"cpu %":>6s} {"rss MB":>7s}')
@@ -293,7 +306,7 @@ def print_graph(result: dict[str, Any]) -> None:
     for size in result['sizes']:
         for run in size['runs']:
             lat = run['latency']
-            print(f'{size["size"]:>8s} {_layout(size):>9s} {run["rate_fps"]:5.0f} '
+            print(f'{size["size"]:>8s} {_layout(size):>{width}s} {run["rate_fps"]:5.0f} '
                   f'{run["input_fps"]:9.1f} '
                   f'{run["frames"]:6d} {run["joint_states"]:6d} {run["dropped"]:7d} '
                   f'{run["no_head"]:7d} {lat["p50_ms"]:7.1f} {lat["p95_ms"]:7.1f} '
@@ -308,16 +321,22 @@ def print_graph(result: dict[str, Any]) -> None:
 
 
 def _layout(size: dict[str, Any]) -> str:
-    return str(size.get('layout', 'processes'))  # JSON written before the layouts: processes
+    layout = str(size.get('layout', 'processes'))  # JSON written before the layouts: processes
+    return f'{layout}, frozen' if size.get('frozen') else layout
 
 
 def graph_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
-    """Summary rows: drop-free rate, latency, CPU and RSS with their targets."""
+    """Summary rows: drop-free rate, latency, CPU and RSS with their targets.
+
+    A frozen graph (``--frozen``) gives its latency and CPU only, without targets: they are the
+    floor its messaging sets, not results.
+    """
     figures = []
     for size in result['sizes']:
         name, width, base = f'{size["size"]} {_layout(size)}', size['width'], size['at_30fps']
+        frozen = bool(size.get('frozen'))
         tested = max(r['rate_fps'] for r in size['runs'])
-        if width in TARGET_RATE_FPS:
+        if width in TARGET_RATE_FPS and not frozen:
             target = TARGET_RATE_FPS[width]
             figures.append({'group': 'graph', 'name': f'drop-free input rate {name}',
                             'value': size['drop_free_fps'], 'unit': 'fps',
@@ -335,6 +354,9 @@ def graph_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
             'value': base['cpu_percent_total'], 'unit': '% of one core',
             'detail': ', '.join(f'{k} {v:.0f}' for k, v in base['cpu_percent'].items()),
         }
+        if frozen:
+            figures += [row, cpu]
+            continue
         if width == 320:
             row.update(target=f'<= {TARGET_P95_MS:g}', ok=lat['p95_ms'] <= TARGET_P95_MS)
             cpu.update(target=f'<= {TARGET_CPU_PERCENT:g}',
@@ -386,6 +408,9 @@ def add_graph_parser(subparsers: Any) -> None:
     parser.add_argument('--graph-option', action='append', default=[], metavar='OPT',
                         help='extra mocap_graph option, e.g. --graph-option=--params-file=F '
                              '(repeatable)')
+    parser.add_argument('--frozen', action='store_true',
+                        help='freeze every processor after its first frame, to measure what the '
+                             'messaging alone costs (no targets)')
     parser.add_argument('--json', default=None, metavar='PATH', help='write JSON')
     parser.set_defaults(run=run_graph, collect=collect_graph, report=print_graph,
                         figures=graph_figures)
