@@ -12,6 +12,7 @@ height range.
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from typing import Literal
 
@@ -119,15 +120,17 @@ class HeightEstimator:
     def _estimate(self) -> float | None:
         if len(self._samples) < self._min_samples:
             return self._ratio
-        values = np.fromiter(self._samples, dtype=np.float64)
-        median = float(np.median(values))
-        spread = _MAD_TO_SIGMA * float(np.median(np.abs(values - median)))
+        # Pure Python: for a window of tens of samples it is several times cheaper than numpy's
+        # per-call overhead, and this runs once per head point.
+        values = list(self._samples)
+        median = statistics.median(values)
+        spread = _MAD_TO_SIGMA * statistics.median([abs(v - median) for v in values])
         # A floor on the spread: a few millimetres of quantised depth must not reject all.
-        spread = max(spread, 0.002)
-        inliers = values[np.abs(values - median) <= self._outlier_mads * spread]
-        if inliers.size < self._min_samples:
+        limit = self._outlier_mads * max(spread, 0.002)
+        inliers = [v for v in values if abs(v - median) <= limit]
+        if len(inliers) < self._min_samples:
             return self._ratio
-        return float(np.clip(np.median(inliers), self._min_ratio, self._max_ratio))
+        return float(min(max(statistics.median(inliers), self._min_ratio), self._max_ratio))
 
     @property
     def ratio(self) -> float | None:
