@@ -52,6 +52,18 @@ def test_a_frozen_method_can_relabel_its_first_result_per_call() -> None:
     assert processor.calls == 1
 
 
+def test_a_frozen_method_keeps_computing_until_a_result_is_worth_keeping() -> None:
+    class Processor(_Counting):
+        pass
+
+    freeze_method(Processor, 'process', until=lambda result: result['value'] > 2)
+    processor = Processor()
+    assert [processor.process(v)['call'] for v in (1, 2)] == [1, 2]  # neither kept
+    kept = processor.process(3)
+    assert processor.process(0) is kept and processor.process(1) is kept
+    assert processor.calls == 3
+
+
 def _run(code: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, '-c', textwrap.dedent(code)], capture_output=True,
                           text=True, timeout=120, check=False)

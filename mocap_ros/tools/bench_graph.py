@@ -33,7 +33,7 @@ Definitions:
   container layout the one process is all of it.
 
 ``--frozen`` runs :mod:`mocap_ros.tools.frozen_nodes` instead of the nodes: the same graph with
-every processor returning its first frame's result, so that each message is still taken,
+every processor returning one kept result (see there), so that each message is still taken,
 converted and published. Its CPU is what the layout's messaging alone costs; it has no targets.
 """
 
@@ -294,7 +294,7 @@ def print_graph(result: dict[str, Any]) -> None:
           f'{result["seconds"]:g} s window per rate; latency = JointState received - '
           'driver publish time of the pair')
     if any(size.get('frozen') for size in result['sizes']):
-        print('frozen: every processor returns its first result (mocap_ros.tools.frozen_nodes); '
+        print('frozen: every processor returns one kept result (mocap_ros.tools.frozen_nodes); '
               'the figures are the messaging alone')
     width = max([9, *(len(_layout(size)) for size in result['sizes'])])
     header = (f'{"size":>8s} {"layout":>{width}s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} '

@@ -1,4 +1,4 @@
-"""The real model scaler: its work per head point is a few arithmetic operations."""
+"""The real model scaler: its work per head point is small (a median of 60 samples)."""
 
 from __future__ import annotations
 
