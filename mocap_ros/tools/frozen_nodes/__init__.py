@@ -4,10 +4,10 @@
 (``mocap_graph --node-package mocap_ros.tools.frozen_nodes``). Each is the real node, with the
 same parameters, subscriptions, pairing, conversions and publishers, but its processor computes
 frames only until it has a representative result (attention: the first frame in which it found
-a head) and returns that result for every later one. So every message is still
-taken, converted and published as in the real graph, and the CPU such a graph takes is the floor
-that the layout's messaging sets under the real graph's; the rest is the nodes' own work. The
-driver is the real one: it reads and publishes the input either way.
+a head) and returns that result for every later one. So every message is still taken,
+converted and published as in the real graph, and the CPU such a graph takes is the floor that
+the layout's messaging sets under the real graph's; the rest is the nodes' own work. The driver
+is the real one: it reads and publishes the input either way.
 
 Each module patches a processor class when imported: use these modules in benchmark processes
 only.

@@ -1,7 +1,7 @@
 """The attention node with ``AttentionProcessor.process`` frozen once it has found a head.
 
-Until then it computes every frame, so the frozen graph publishes a frame's points (and the pose
-generator its joints) whenever the real one would in steady tracking.
+Until then it computes every frame. After it, every frame gets the points of the kept one (the
+head, and the hands found with it), so the rest of the frozen graph is fed as in steady tracking.
 """
 
 from __future__ import annotations
