@@ -212,4 +212,10 @@ def test_attention_node(ros) -> None:  # type: ignore[no-untyped-def]
     statuses = [s for a in diagnostics for s in a.status if s.name.startswith('attention')]
     assert statuses, 'no attention diagnostics'
     keys = {kv.key for s in statuses for kv in s.values}
-    assert {'frames', 'skipped', 'head_found', 'face_ms_median', 'total_ms_median'} <= keys
+    assert {'frames', 'skipped', 'head_found', 'face_ms_median', 'total_ms_median',
+            'incomplete_dropped'} <= keys
+    # The unpaired frame left two stamps incomplete (its own and its confidence's); each period
+    # counts its own.
+    incomplete = sum(int(kv.value) for s in statuses for kv in s.values
+                     if kv.key == 'incomplete_dropped')
+    assert incomplete >= 2

@@ -224,6 +224,7 @@ class AttentionNode(ValidatedNode):
         self._last_image = -np.inf
         self._frames = 0
         self._skipped = 0
+        self._dropped_reported = 0
         self._found = {'head': 0, 'left_hand': 0, 'right_hand': 0}
         self._times: dict[str, list[float]] = {stage: [] for stage in STAGES}
         self._last_error = ''
@@ -358,8 +359,12 @@ class AttentionNode(ValidatedNode):
         values = [
             KeyValue(key='frames', value=str(frames)),
             KeyValue(key='skipped', value=str(self._skipped)),
+            # Stamps that never got all four inputs (an image lost on the way), this period.
+            KeyValue(key='incomplete_dropped',
+                     value=str(self._sync.dropped - self._dropped_reported)),
             KeyValue(key='head_state', value=self._last_head_source),
         ]
+        self._dropped_reported = self._sync.dropped
         for name, count in self._found.items():
             values.append(KeyValue(key=f'{name}_found', value=f'{count}/{frames}'))
         for stage, times in self._times.items():
