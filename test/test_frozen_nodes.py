@@ -69,22 +69,23 @@ def _run(code: str) -> subprocess.CompletedProcess[str]:
                           text=True, timeout=120, check=False)
 
 
+#: The processor class each frozen module patches (the driver and the model scaler are real).
+_FROZEN_PROCESSORS = {'disparity': ('mocap_ros.core.disparity', 'DisparityProcessor'),
+                      'attention': ('mocap_ros.core.attention', 'AttentionProcessor'),
+                      'pose_generator': ('mocap_ros.core.pose_pipeline', 'PosePipeline')}
+
+
 @pytest.mark.parametrize('name', NODE_NAMES)
 def test_each_frozen_module_is_the_real_node(name: str) -> None:
-    frozen = {'disparity': 'mocap_ros.core.disparity:DisparityProcessor',
-              'attention': 'mocap_ros.core.attention:AttentionProcessor',
-              'pose_generator': 'mocap_ros.core.pose_pipeline:PosePipeline'}.get(name)
-    check = ''
-    if frozen is not None:
-        module, cls = frozen.split(':')
-        check = (f'from {module} import {cls}\n'
-                 f'assert getattr({cls}.process, "_mocap_frozen", False), "not frozen"\n')
     result = _run(f"""
         import importlib
         frozen = importlib.import_module('mocap_ros.tools.frozen_nodes.{name}')
         real = importlib.import_module('mocap_ros.nodes.{name}')
         assert frozen.NODE_CLASS is real.NODE_CLASS and frozen.main is real.main
-        {check.replace(chr(10), chr(10) + ' ' * 8)}
+        processor = {_FROZEN_PROCESSORS.get(name)!r}
+        if processor is not None:
+            cls = getattr(importlib.import_module(processor[0]), processor[1])
+            assert getattr(cls.process, '_mocap_frozen', False), 'not frozen'
         print('ok')
     """)
     assert result.returncode == 0, result.stderr
