@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from rclpy.qos import ReliabilityPolicy
+from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
 
 from mocap_ros.ros import qos
 
@@ -59,7 +59,8 @@ def test_an_override_of_one_topic_leaves_the_others(ros) -> None:  # type: ignor
                       '/stereo/right/camera_info'):
             assert publishers[topic].depth == qos.IMAGE_PUB_QOS.depth, topic
         assert qos.IMAGE_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
-        assert qos.IMAGE_QOS.depth == 2 and qos.IMAGE_PUB_QOS.depth == 2
+        assert qos.IMAGE_QOS.depth == 5 and qos.IMAGE_PUB_QOS.depth == 2
+        assert qos_profile_sensor_data == qos.IMAGE_QOS
     finally:
         driver.destroy_node()
         attention.destroy_node()

@@ -123,15 +123,47 @@ def test_driver_and_disparity_pipeline(ros, pair_folder: Path) -> None:  # type:
         probe.close()
 
 
+class StereoFeed:
+    """Publishes stereo frames (two mono images and their camera_info) as the driver does."""
+
+    def __init__(self, node) -> None:  # type: ignore[no-untyped-def]
+        from sensor_msgs.msg import CameraInfo, Image
+
+        from mocap_ros.core.camera_info import ideal_stereo
+        from mocap_ros.ros import qos
+
+        self.node = node
+        self.pubs = [node.create_publisher(kind, topic, qos.IMAGE_PUB_QOS) for kind, topic in (
+            (Image, TOPICS[0]), (Image, TOPICS[1]), (CameraInfo, TOPICS[2]),
+            (CameraInfo, TOPICS[3]))]
+        self.rig = ideal_stereo(320, 240, 300.0, 0.12)
+        self.left, self.right, _ = textured_pair()
+
+    def connected(self) -> bool:
+        return all(p.get_subscription_count() > 0 for p in self.pubs)
+
+    def publish(self, stamp_ns: int, order=(0, 1, 2, 3), right_image=None, right_info=None,  # type: ignore[no-untyped-def]
+                spin_s: float = 0.05) -> None:
+        """Publish one frame's four messages in ``order``, spinning ``spin_s`` after each."""
+        from mocap_ros.ros.camera_info_msg import calibration_to_msg
+        from mocap_ros.ros.image_conversion import array_to_image
+        from mocap_ros.ros.stamps import ns_to_stamp
+
+        stamp = ns_to_stamp(stamp_ns)
+        right_image = self.right if right_image is None else right_image
+        msgs = [array_to_image(self.left, 'mono8', stamp, 'stereo_left_optical_frame'),
+                array_to_image(right_image, 'mono8', stamp, 'stereo_right_optical_frame'),
+                calibration_to_msg(self.rig.left, stamp, 'stereo_left_optical_frame'),
+                calibration_to_msg(right_info or self.rig.right, stamp,
+                                   'stereo_right_optical_frame')]
+        for index in order:
+            self.pubs[index].publish(msgs[index])
+            if spin_s:
+                spin_until(self.node, lambda: False, timeout=spin_s)
+
+
 def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # type: ignore[no-untyped-def]
     from diagnostic_msgs.msg import DiagnosticArray
-    from sensor_msgs.msg import CameraInfo, Image
-
-    from mocap_ros.core.camera_info import ideal_stereo
-    from mocap_ros.ros import qos
-    from mocap_ros.ros.camera_info_msg import calibration_to_msg
-    from mocap_ros.ros.image_conversion import array_to_image
-    from mocap_ros.ros.stamps import ns_to_stamp
 
     probe = Probe(ros)
     diagnostics: dict[str, str] = {}
@@ -142,37 +174,23 @@ def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # typ
                 diagnostics.update({kv.key: kv.value for kv in status.values})
 
     probe.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-    pubs = [probe.node.create_publisher(kind, topic, qos.IMAGE_PUB_QOS) for kind, topic in (
-        (Image, TOPICS[0]), (Image, TOPICS[1]), (CameraInfo, TOPICS[2]), (CameraInfo, TOPICS[3]))]
-    rig = ideal_stereo(320, 240, 300.0, 0.12)
-    left, right, _ = textured_pair()
+    feed = StereoFeed(probe.node)
     orders = [(1, 3, 2, 0), (0, 2, 3, 1), (3, 1, 0, 2), (2, 0, 1, 3)]
     good = [START_NS + i * PERIOD_NS for i in range(4)]
     bad_size, bad_info = START_NS + 10 * PERIOD_NS, START_NS + 11 * PERIOD_NS
 
-    def publish(stamp_ns: int, order, right_image=right, right_info=rig.right) -> None:  # type: ignore[no-untyped-def]
-        stamp = ns_to_stamp(stamp_ns)
-        msgs = [array_to_image(left, 'mono8', stamp, 'stereo_left_optical_frame'),
-                array_to_image(right_image, 'mono8', stamp, 'stereo_right_optical_frame'),
-                calibration_to_msg(rig.left, stamp, 'stereo_left_optical_frame'),
-                calibration_to_msg(right_info, stamp, 'stereo_right_optical_frame')]
-        for index in order:
-            pubs[index].publish(msgs[index])
-            spin_until(probe.node, lambda: False, timeout=0.05)
-
     try:
         with NodeProcess('mocap_ros.nodes.disparity') as disparity:
-            connected = spin_until(
-                probe.node, lambda: all(p.get_subscription_count() > 0 for p in pubs), 20.0)
+            connected = spin_until(probe.node, feed.connected, 20.0)
             assert connected, disparity.output
             spin_until(probe.node, lambda: False, timeout=1.0)  # let discovery settle
             for stamp_ns, order in zip(good[:2], orders[:2], strict=True):
-                publish(stamp_ns, order)
-            publish(bad_size, orders[0], right_image=right[::2, ::2].copy())
-            uncalibrated = replace(rig.right, K=np.zeros((3, 3)))
-            publish(bad_info, orders[1], right_info=uncalibrated)
+                feed.publish(stamp_ns, order)
+            feed.publish(bad_size, orders[0], right_image=feed.right[::2, ::2].copy())
+            uncalibrated = replace(feed.rig.right, K=np.zeros((3, 3)))
+            feed.publish(bad_info, orders[1], right_info=uncalibrated)
             for stamp_ns, order in zip(good[2:], orders[2:], strict=True):
-                publish(stamp_ns, order)
+                feed.publish(stamp_ns, order)
             spin_until(probe.node, lambda: probe.complete() >= set(good), timeout=15.0)
             # Both bad pairs are counted (the log is rate-limited, so one line may cover both).
             counted = spin_until(probe.node, lambda: diagnostics.get('pairs_skipped') == '2'
@@ -183,6 +201,34 @@ def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # typ
         assert diagnostics.get('match_threads') in {'1', '2'}, diagnostics  # what auto chose
         assert 'pair skipped: right image is 160x120 but the calibration is 320x240' \
             in disparity.output
+    finally:
+        probe.close()
+
+
+def test_a_stalled_disparity_node_loses_none_of_the_frames_its_queues_hold(ros) -> None:  # type: ignore[no-untyped-def]
+    """Descheduled while four frames come in, the node processes all four once it runs again:
+    its image queues hold sensor data's five frames, not two."""
+    probe = Probe(ros)
+    feed = StereoFeed(probe.node)
+    stamps = [START_NS + i * PERIOD_NS for i in range(4)]
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity') as disparity:
+            assert spin_until(probe.node, feed.connected, 20.0), disparity.output
+            spin_until(probe.node, lambda: False, timeout=1.0)  # let discovery settle
+            feed.publish(START_NS - PERIOD_NS)  # a frame through, so the node is running
+            assert spin_until(probe.node, lambda: len(probe.complete()) == 1, 15.0), \
+                disparity.output
+            assert disparity.proc is not None
+            os.kill(disparity.proc.pid, signal.SIGSTOP)
+            try:
+                for stamp_ns in stamps:
+                    feed.publish(stamp_ns, spin_s=0.0)
+                    spin_until(probe.node, lambda: False, timeout=0.02)
+            finally:
+                os.kill(disparity.proc.pid, signal.SIGCONT)
+            spin_until(probe.node, lambda: probe.complete() >= set(stamps), timeout=15.0)
+            assert disparity.alive()
+        assert probe.complete() - {START_NS - PERIOD_NS} == set(stamps), disparity.output
     finally:
         probe.close()
 
@@ -211,7 +257,7 @@ def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  
 
 def test_a_stalled_driver_replay_goes_on_at_the_recorded_spacing(ros, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """Stopped for 0.5 s (10 frames of a 20 fps bag), the replay does not send the frames it is
-    late for in a burst, which subscribers keeping two images would mostly drop."""
+    late for in a burst, of which subscribers keeping five images would drop half."""
     from sensor_msgs.msg import Image
 
     from mocap_ros.ros.stamps import stamp_to_ns

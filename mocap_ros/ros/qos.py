@@ -1,4 +1,4 @@
-"""QoS profiles: images drop old frames instead of queueing latency."""
+"""QoS profiles: images drop old frames instead of queueing latency without bound."""
 
 from __future__ import annotations
 
@@ -13,10 +13,13 @@ from rclpy.qos import (
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-#: Image and camera_info subscriptions: sensor data, keep only the newest two frames.
+#: Image and camera_info subscriptions: ROS's sensor-data profile (``qos_profile_sensor_data``,
+#: as image_transport and stereo_image_proc subscribe), best effort, the newest five frames. A
+#: node descheduled for up to four frame periods loses nothing (at 100 fps, two frames were too
+#: few for this VM's stalls); a node slower than its camera lags at most five frames behind.
 IMAGE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=2,
+    depth=5,
     reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
 )
