@@ -58,23 +58,79 @@ def test_short_soak(tmp_path: Path, graph_options: list[str], processes: set[str
     assert all(f.startswith('latency creep') for f in report['failures']), report['failures']
 
 
-def test_frames_from_before_the_probe_saw_an_input_are_not_counted() -> None:
-    # A live driver publishes from its start; the probe's camera_info reader can match later
-    # than its joint-state reader (seen in CI: 1208 frames out for 1195 in).
+SECOND = 10**9
+FPS = 30
+
+
+def _probe(inputs: dict[int, int], heads: dict[int, int], outputs: dict[int, int]):  # type: ignore[no-untyped-def]
     import threading
     from types import SimpleNamespace
 
+    from mocap_ros.tools.soak import CounterTrack
+
+    tracks = {name: CounterTrack() for name in ('disparity', 'attention', 'pose_generator')}
+    return SimpleNamespace(lock=threading.Lock(), inputs=inputs, heads=heads, outputs=outputs,
+                           tracks=tracks)
+
+
+def _steady_run(seconds: int, attention_missing: int = 0):  # type: ignore[no-untyped-def]
+    """30 fps for ``seconds``: the probe sees every frame from 0.5 s on; disparity and the pose
+    generator report running totals that include 40 frames from before the probe, attention
+    reports per period, from 2.3 s on (its first message matched late)."""
+    frames = seconds * FPS
+    arrival = {i: i * SECOND // FPS + 5 * 10**6 for i in range(frames)}  # stamp = index
+    seen = {i: t for i, t in arrival.items() if t >= SECOND // 2}
+    probe = _probe(inputs=seen, heads=dict(seen), outputs=dict(seen))
+    for k in range(1, seconds):
+        t = k * SECOND + 10**8
+        done = sum(1 for a in arrival.values() if a <= t)
+        probe.tracks['disparity'].add(t, {'processed': 40 + done, 'skipped': 0})
+        probe.tracks['pose_generator'].add(t, {'frames': 40 + done, 'skipped': 0})
+    last = 0
+    for k in range(2, seconds):
+        t = k * SECOND + 3 * 10**8
+        done = sum(1 for a in arrival.values() if a <= t)
+        missing = attention_missing if k == 5 else 0
+        probe.tracks['attention'].add(t, {'frames': done - last - missing, 'skipped': 0,
+                                          'heads_found': done - last - missing},
+                                      per_period=True)
+        last = done
+    return probe
+
+
+def test_the_drops_are_counted_where_every_node_reported() -> None:
+    # Counted from the nodes' starts, disparity's totals held 40 frames attention's periods
+    # never covered: they showed as dropped before attention (79 in a 10-minute soak where
+    # every frame but the ones without a head gave a joint state).
+    from mocap_ros.tools.soak import frame_figures
+
+    frames = frame_figures(_steady_run(12), cutoff_ns=100 * SECOND)
+    assert frames.drops == {'before_disparity (queue or incomplete pair)': 0,
+                            'disparity_bad_pair': 0,
+                            'before_attention (queue or incomplete frame)': 0,
+                            'attention_bad_frame': 0, 'attention_no_head': 0,
+                            'pose_generator_skipped': 0}
+    assert frames.counted_s == pytest.approx(11.1 - 2.3)
+    assert frames.counted_in == frames.counted_out == pytest.approx(8.8 * FPS, abs=1)
+
+
+def test_a_frame_attention_did_not_get_is_counted_before_it() -> None:
+    from mocap_ros.tools.soak import frame_figures
+
+    frames = frame_figures(_steady_run(12, attention_missing=3), cutoff_ns=100 * SECOND)
+    assert frames.drops['before_attention (queue or incomplete frame)'] == 3
+    assert frames.drops['before_disparity (queue or incomplete pair)'] == 0
+
+
+def test_frames_from_before_the_probe_saw_an_input_are_not_counted() -> None:
+    # A live driver publishes from its start; the probe's camera_info reader can match later
+    # than its joint-state reader (seen in CI: 1208 frames out for 1195 in).
     from mocap_ros.tools.soak import frame_figures
 
     stamps = list(range(0, 100))
-    probe = SimpleNamespace(
-        lock=threading.Lock(),
-        inputs={s: s for s in stamps[13:]},
-        heads={s: s for s in stamps},
-        outputs={s: s for s in stamps if s != 50},
-        counters={'disparity': {'processed': 87, 'skipped': 0},
-                  'attention': {'frames': 87, 'skipped': 0, 'heads_found': 87},
-                  'pose_generator': {'skipped': 1}})
-    frames = frame_figures(probe, cutoff_ns=1000)  # type: ignore[arg-type]
+    probe = _probe(inputs={s: s for s in stamps[13:]}, heads={s: s for s in stamps},
+                   outputs={s: s for s in stamps if s != 50})
+    probe.tracks['pose_generator'].add(99, {'frames': 99, 'skipped': 1})
+    frames = frame_figures(probe, cutoff_ns=1000)
     assert (frames.frames_in, frames.heads, frames.frames_out) == (87, 87, 86)
     assert frames.heads_without_output == 1 and frames.unexplained == 0

@@ -10,7 +10,8 @@ Starts ``mocap_graph`` as a subprocess (by default the synthetic source at 30 fp
   replayed bag, whose stamps are old, from the arrival of the pair's camera_info);
 * counts frames in (stamps on ``/stereo/left/camera_info``), heads found (``/mocap/head``) and
   frames out (joint states), and the drops each node counts or its neighbours' counters
-  imply (from ``/diagnostics``).
+  imply (from ``/diagnostics``), over the span in which every node had reported, so that the
+  counters and the frames cover the same stamps.
 
 It prints a table and exits 1 when a bound is broken: a node's RSS grows by ``--max-rss-growth``
 percent or more between the warm-up and the end (medians of three samples each), the median
@@ -26,6 +27,7 @@ not start or ended early. A 10-minute run: ``mocap_soak --duration 600``.
 from __future__ import annotations
 
 import argparse
+import bisect
 import contextlib
 import json
 import os
@@ -75,11 +77,27 @@ class LatencyFigures:
 
 @dataclass
 class FrameFigures:
-    """Frames in and out, and the drops on the way."""
+    """Frames in and out, and the drops on the way.
+
+    Attributes:
+        frames_in: stereo pairs the probe saw (from its first one on).
+        heads: heads found among them.
+        frames_out: joint states among them.
+        counted_s: the span over which the nodes' drop counters were read.
+        counted_in: frames in within that span.
+        counted_out: their joint states.
+        drops: what each stage counted (or its neighbours' counters imply) in that span.
+        heads_without_output: heads found that never gave a joint state.
+        unexplained: those of them the pose generator did not count as skipped.
+
+    """
 
     frames_in: int
     heads: int
     frames_out: int
+    counted_s: float
+    counted_in: int
+    counted_out: int
     drops: dict[str, int]
     heads_without_output: int
     unexplained: int
@@ -121,9 +139,8 @@ class SoakProbe:
         self.heads: dict[int, int] = {}
         self.outputs: dict[int, int] = {}
         self.latencies: list[tuple[float, float, str]] = []  # (monotonic, ms, source)
-        self.counters: dict[str, dict[str, int]] = {
-            'disparity': {}, 'attention': {'frames': 0, 'skipped': 0, 'heads_found': 0},
-            'pose_generator': {}}
+        self.tracks: dict[str, CounterTrack] = {
+            name: CounterTrack() for name in ('disparity', 'attention', 'pose_generator')}
         deep = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
         def on_input(msg: CameraInfo, info: dict[str, Any]) -> None:
@@ -148,10 +165,11 @@ class SoakProbe:
                     return
                 self.latencies.append((time.monotonic(), latency, source))
 
-        def on_diagnostics(msg: DiagnosticArray) -> None:
+        def on_diagnostics(msg: DiagnosticArray, info: dict[str, Any]) -> None:
             with self.lock:
                 for status in msg.status:
-                    self._count(status.name, {kv.key: kv.value for kv in status.values})
+                    self._count(status.name, {kv.key: kv.value for kv in status.values},
+                                _arrival(info))
 
         self.node.create_subscription(CameraInfo, '/stereo/left/camera_info', on_input, deep)
         self.node.create_subscription(PointStamped, '/mocap/head', on_head, deep)
@@ -166,23 +184,21 @@ class SoakProbe:
         with contextlib.suppress(Exception):  # the context was shut down under us
             self._executor.spin()
 
-    def _count(self, name: str, values: dict[str, str]) -> None:
+    def _count(self, name: str, values: dict[str, str], arrival_ns: int) -> None:
         def number(key: str) -> int:
             text = values.get(key, '0').split('/')[0]
             return int(text) if text.isdigit() else 0
 
-        if name.startswith('disparity'):  # cumulative counters
-            self.counters['disparity'] = {
-                'processed': number('pairs_processed'), 'skipped': number('pairs_skipped'),
-                'incomplete': number('incomplete_dropped')}
-        elif name.startswith('attention'):  # counters of one period each
-            attention = self.counters['attention']
-            attention['frames'] += number('frames')
-            attention['skipped'] += number('skipped')
-            attention['heads_found'] += number('head_found')
-        elif name.startswith('pose_generator'):  # cumulative
-            self.counters['pose_generator'] = {
-                'frames': number('frames'), 'skipped': number('skipped_frames')}
+        if name.startswith('disparity'):
+            self.tracks['disparity'].add(arrival_ns, {
+                'processed': number('pairs_processed'), 'skipped': number('pairs_skipped')})
+        elif name.startswith('attention'):
+            self.tracks['attention'].add(arrival_ns, {
+                'frames': number('frames'), 'skipped': number('skipped'),
+                'heads_found': number('head_found')}, per_period=True)
+        elif name.startswith('pose_generator'):
+            self.tracks['pose_generator'].add(arrival_ns, {
+                'frames': number('frames'), 'skipped': number('skipped_frames')})
 
     def close(self) -> None:
         """Stop spinning and shut rclpy down."""
@@ -257,13 +273,54 @@ def latency_figures(latencies: Sequence[tuple[float, float, str]], start: float,
         bound_ms=round(creep * first_p50 + slack_ms, 1), samples=len(first) + len(last))
 
 
+class CounterTrack:
+    """One node's frame counters over time, from its diagnostics messages.
+
+    Disparity and the pose generator publish running totals since their start, attention the
+    counts of each period; both become running totals here, up to a constant (what a node
+    counted before the probe's first message), so only differences between two times are
+    meaningful. Between messages the totals are interpolated linearly.
+    """
+
+    def __init__(self) -> None:
+        self.times: list[int] = []
+        self.totals: list[dict[str, int]] = []
+
+    def add(self, time_ns: int, counts: dict[str, int], per_period: bool = False) -> None:
+        """Record ``counts`` received at ``time_ns`` (per-period counts are accumulated)."""
+        if per_period and self.totals:
+            counts = {key: self.totals[-1].get(key, 0) + value for key, value in counts.items()}
+        self.times.append(time_ns)
+        self.totals.append(counts)
+
+    def between(self, start_ns: int, end_ns: int) -> dict[str, float]:
+        """What the node counted from ``start_ns`` to ``end_ns`` (within the messages' span)."""
+        start, end = self._at(start_ns), self._at(end_ns)
+        return {key: end[key] - start.get(key, 0.0) for key in end}
+
+    def _at(self, time_ns: int) -> dict[str, float]:
+        index = bisect.bisect_right(self.times, time_ns)
+        if index == 0:
+            return {key: float(value) for key, value in self.totals[0].items()}
+        if index == len(self.times):
+            return {key: float(value) for key, value in self.totals[-1].items()}
+        t0, t1 = self.times[index - 1], self.times[index]
+        weight = (time_ns - t0) / (t1 - t0) if t1 > t0 else 1.0
+        before, after = self.totals[index - 1], self.totals[index]
+        return {key: before.get(key, 0) + weight * (value - before.get(key, 0))
+                for key, value in after.items()}
+
+
 def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
-    """Frames in and out and the drops between, from the probe's stamps and node counters."""
+    """Frames in and out and the drops between, from the probe's stamps and node counters.
+
+    The drops are counted over the span in which every reporting node had sent diagnostics
+    and the probe saw inputs, so that the nodes' counters and the probe's stamps cover the same
+    frames (a node's counters before the probe's first message of it are unknown).
+    """
     with probe.lock:
         inputs, heads, outputs = dict(probe.inputs), dict(probe.heads), dict(probe.outputs)
-        disparity = dict(probe.counters['disparity'])
-        attention = dict(probe.counters['attention'])
-        pose = dict(probe.counters['pose_generator'])
+        tracks = {name: track for name, track in probe.tracks.items() if len(track.times) >= 2}
     # A live source publishes from its start, and the probe's reader of the inputs may match
     # the driver later than its readers of heads and outputs match theirs: frames from before
     # the first input it saw are not counted at all.
@@ -271,23 +328,40 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
         first = min(inputs)
         heads = {s: t for s, t in heads.items() if s >= first}
         outputs = {s: t for s, t in outputs.items() if s >= first}
-    processed = disparity.get('processed', 0)
-    skipped = disparity.get('skipped', 0)
-    drops = {
-        # newest-frame queues of a busy node: each stage's counters tell how many came in
-        'before_disparity (queue or incomplete pair)': max(0, len(inputs) - processed - skipped),
-        'disparity_bad_pair': skipped,
-        'before_attention (queue)': max(
-            0, processed - attention['frames'] - attention['skipped']),
-        'attention_bad_frame': attention['skipped'],
-        'attention_no_head': max(0, attention['frames'] - attention['heads_found']),
-        'pose_generator_skipped': pose.get('skipped', 0),
-    }
+    arrivals = inputs.values()
+    start = max([*(track.times[0] for track in tracks.values()), min(arrivals, default=0)])
+    end = min([*(track.times[-1] for track in tracks.values()), max(arrivals, default=0)])
+    window = {s for s, arrival in inputs.items() if start <= arrival <= end}
+    counted = {name: track.between(start, end) for name, track in tracks.items()}
+    disparity = counted.get('disparity', {})
+    attention = counted.get('attention', {})
+    pose = counted.get('pose_generator', {})
+    drops: dict[str, int] = {}
+
+    def count(name: str, value: float) -> None:
+        drops[name] = max(0, round(value))
+
+    if disparity:
+        count('before_disparity (queue or incomplete pair)',
+              len(window) - disparity['processed'] - disparity['skipped'])
+        count('disparity_bad_pair', disparity['skipped'])
+    if disparity and attention:
+        count('before_attention (queue or incomplete frame)',
+              disparity['processed'] - attention['frames'] - attention['skipped'])
+    if attention:
+        count('attention_bad_frame', attention['skipped'])
+        count('attention_no_head', attention['frames'] - attention['heads_found'])
+    if pose:
+        count('pose_generator_skipped', pose['skipped'])
     judged = [s for s, arrival in heads.items() if arrival < cutoff_ns]
     without = sum(1 for s in judged if s not in outputs)
+    pose_totals = probe.tracks['pose_generator'].totals
+    skipped_since_start = pose_totals[-1]['skipped'] if pose_totals else 0  # a running total
     return FrameFigures(frames_in=len(inputs), heads=len(heads), frames_out=len(outputs),
-                        drops=drops, heads_without_output=without,
-                        unexplained=max(0, without - pose.get('skipped', 0)))
+                        counted_s=max(0.0, (end - start) * 1e-9), counted_in=len(window),
+                        counted_out=sum(1 for s in window if s in outputs), drops=drops,
+                        heads_without_output=without,
+                        unexplained=max(0, without - skipped_since_start))
 
 
 #: The driver keeps this many camera_info messages for its reliable readers (2 by default):
@@ -435,11 +509,13 @@ def format_report(report: SoakReport) -> str:
     if report.frames is not None:
         fr = report.frames
         lines += ['', f'frames in (stereo pairs)  {fr.frames_in}', f'heads found              '
-                  f'{fr.heads}', f'frames out (joint states) {fr.frames_out}', 'counted drops:']
+                  f'{fr.heads}', f'frames out (joint states) {fr.frames_out}',
+                  f'counted drops, over the {fr.counted_s:.0f} s every node reported '
+                  f'({fr.counted_in} frames in, {fr.counted_out} out):']
         lines += [f'  {key:44s} {value}' for key, value in fr.drops.items()]
-        balance = fr.frames_in - fr.frames_out - sum(fr.drops.values())
-        lines.append(f'  in - out - counted (counters lag the stamps by up to a diagnostics '
-                     f'period) {balance:+d}')
+        balance = fr.counted_in - fr.counted_out - sum(fr.drops.values())
+        lines.append(f'  in - out - counted (the counters are read between diagnostics '
+                     f'messages) {balance:+d}')
         lines.append(f'heads without a joint state {fr.heads_without_output}, unexplained '
                      f'{fr.unexplained}')
     lines += ['', f'graph exit status {report.graph_exit}',
