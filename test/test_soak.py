@@ -73,10 +73,11 @@ def _probe(inputs: dict[int, int], heads: dict[int, int], outputs: dict[int, int
                            tracks=tracks)
 
 
-def _steady_run(seconds: int, attention_missing: int = 0):  # type: ignore[no-untyped-def]
+def _steady_run(seconds: int, attention_missing: int = 0, incomplete: int = 0):  # type: ignore[no-untyped-def]
     """30 fps for ``seconds``: the probe sees every frame from 0.5 s on; disparity and the pose
     generator report running totals that include 40 frames from before the probe, attention
-    reports per period, from 2.3 s on (its first message matched late)."""
+    reports per period, from 2.3 s on (its first message matched late); in its period ending at
+    5.3 s it gets ``attention_missing`` frames fewer, ``incomplete`` of them incomplete."""
     frames = seconds * FPS
     arrival = {i: i * SECOND // FPS + 5 * 10**6 for i in range(frames)}  # stamp = index
     seen = {i: t for i, t in arrival.items() if t >= SECOND // 2}
@@ -84,7 +85,8 @@ def _steady_run(seconds: int, attention_missing: int = 0):  # type: ignore[no-un
     for k in range(1, seconds):
         t = k * SECOND + 10**8
         done = sum(1 for a in arrival.values() if a <= t)
-        probe.tracks['disparity'].add(t, {'processed': 40 + done, 'skipped': 0})
+        probe.tracks['disparity'].add(t, {'processed': 40 + done, 'skipped': 0,
+                                          'incomplete': 0})
         probe.tracks['pose_generator'].add(t, {'frames': 40 + done, 'skipped': 0})
     last = 0
     for k in range(2, seconds):
@@ -92,7 +94,8 @@ def _steady_run(seconds: int, attention_missing: int = 0):  # type: ignore[no-un
         done = sum(1 for a in arrival.values() if a <= t)
         missing = attention_missing if k == 5 else 0
         probe.tracks['attention'].add(t, {'frames': done - last - missing, 'skipped': 0,
-                                          'heads_found': done - last - missing},
+                                          'heads_found': done - last - missing,
+                                          'incomplete': incomplete if k == 5 else 0},
                                       per_period=True)
         last = done
     return probe
@@ -105,21 +108,42 @@ def test_the_drops_are_counted_where_every_node_reported() -> None:
     from mocap_ros.tools.soak import frame_figures
 
     frames = frame_figures(_steady_run(12), cutoff_ns=100 * SECOND)
-    assert frames.drops == {'before_disparity (queue or incomplete pair)': 0,
-                            'disparity_bad_pair': 0,
-                            'before_attention (queue or incomplete frame)': 0,
+    assert frames.drops == {'before_disparity, lost whole': 0,
+                            'before_disparity, incomplete pair': 0, 'disparity_bad_pair': 0,
+                            'before_attention, lost whole': 0,
+                            'before_attention, incomplete frame': 0,
                             'attention_bad_frame': 0, 'attention_no_head': 0,
                             'pose_generator_skipped': 0}
-    assert frames.counted_s == pytest.approx(11.1 - 2.3)
-    assert frames.counted_in == frames.counted_out == pytest.approx(8.8 * FPS, abs=1)
+    # From attention's first period with frames in it (3.3 s) to disparity's last message.
+    assert frames.counted_s == pytest.approx(11.1 - 3.3)
+    assert frames.counted_in == frames.counted_out == pytest.approx(7.8 * FPS, abs=1)
+
+
+def test_frames_before_a_node_matched_the_driver_are_not_counted_as_lost() -> None:
+    # One process per node: the probe can match the driver a second before disparity does, and
+    # the frames between showed as 18-31 "lost whole before disparity" in soaks at 30 fps.
+    from mocap_ros.tools.soak import frame_figures
+
+    probe = _steady_run(12)
+    late = type(probe.tracks['disparity'])()
+    for t, totals in zip(probe.tracks['disparity'].times, probe.tracks['disparity'].totals,
+                         strict=True):
+        before_match = t < 4 * SECOND
+        late.add(t, {**totals, 'processed': 40 + 3 * FPS if before_match else totals['processed']})
+    probe.tracks['disparity'] = late
+    frames = frame_figures(probe, cutoff_ns=100 * SECOND)
+    assert frames.drops['before_disparity, lost whole'] == 0
+    assert frames.counted_s == pytest.approx(11.1 - 4.1)
 
 
 def test_a_frame_attention_did_not_get_is_counted_before_it() -> None:
     from mocap_ros.tools.soak import frame_figures
 
-    frames = frame_figures(_steady_run(12, attention_missing=3), cutoff_ns=100 * SECOND)
-    assert frames.drops['before_attention (queue or incomplete frame)'] == 3
-    assert frames.drops['before_disparity (queue or incomplete pair)'] == 0
+    frames = frame_figures(_steady_run(12, attention_missing=3, incomplete=1),
+                           cutoff_ns=100 * SECOND)
+    assert frames.drops['before_attention, lost whole'] == 2
+    assert frames.drops['before_attention, incomplete frame'] == 1
+    assert frames.drops['before_disparity, lost whole'] == 0
 
 
 def test_frames_from_before_the_probe_saw_an_input_are_not_counted() -> None:

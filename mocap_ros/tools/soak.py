@@ -10,8 +10,8 @@ Starts ``mocap_graph`` as a subprocess (by default the synthetic source at 30 fp
   replayed bag, whose stamps are old, from the arrival of the pair's camera_info);
 * counts frames in (stamps on ``/stereo/left/camera_info``), heads found (``/mocap/head``) and
   frames out (joint states), and the drops each node counts or its neighbours' counters
-  imply (from ``/diagnostics``), over the span in which every node had reported, so that the
-  counters and the frames cover the same stamps.
+  imply (from ``/diagnostics``), over the span in which every node was counting frames, so
+  that the counters and the frames cover the same stamps.
 
 It prints a table and exits 1 when a bound is broken: a node's RSS grows by ``--max-rss-growth``
 percent or more between the warm-up and the end (medians of three samples each), the median
@@ -191,11 +191,13 @@ class SoakProbe:
 
         if name.startswith('disparity'):
             self.tracks['disparity'].add(arrival_ns, {
-                'processed': number('pairs_processed'), 'skipped': number('pairs_skipped')})
+                'processed': number('pairs_processed'), 'skipped': number('pairs_skipped'),
+                'incomplete': number('incomplete_dropped')})
         elif name.startswith('attention'):
             self.tracks['attention'].add(arrival_ns, {
                 'frames': number('frames'), 'skipped': number('skipped'),
-                'heads_found': number('head_found')}, per_period=True)
+                'heads_found': number('head_found'),
+                'incomplete': number('incomplete_dropped')}, per_period=True)
         elif name.startswith('pose_generator'):
             self.tracks['pose_generator'].add(arrival_ns, {
                 'frames': number('frames'), 'skipped': number('skipped_frames')})
@@ -293,6 +295,13 @@ class CounterTrack:
         self.times.append(time_ns)
         self.totals.append(counts)
 
+    def counting_since(self) -> int:
+        """When a counter first grew (the node was receiving frames), else the first message."""
+        for time_ns, totals in zip(self.times, self.totals, strict=True):
+            if any(value > self.totals[0].get(key, 0) for key, value in totals.items()):
+                return time_ns
+        return self.times[0]
+
     def between(self, start_ns: int, end_ns: int) -> dict[str, float]:
         """What the node counted from ``start_ns`` to ``end_ns`` (within the messages' span)."""
         start, end = self._at(start_ns), self._at(end_ns)
@@ -314,9 +323,11 @@ class CounterTrack:
 def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
     """Frames in and out and the drops between, from the probe's stamps and node counters.
 
-    The drops are counted over the span in which every reporting node had sent diagnostics
-    and the probe saw inputs, so that the nodes' counters and the probe's stamps cover the same
-    frames (a node's counters before the probe's first message of it are unknown).
+    The drops are counted over the span in which every reporting node was counting frames and
+    the probe saw inputs, so that the nodes' counters and the probe's stamps cover the same
+    frames: a node's counters before the probe's first message of it are unknown, and a node
+    that has not matched the driver yet (discovery, one process per node) misses frames the
+    probe sees.
     """
     with probe.lock:
         inputs, heads, outputs = dict(probe.inputs), dict(probe.heads), dict(probe.outputs)
@@ -329,7 +340,8 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
         heads = {s: t for s, t in heads.items() if s >= first}
         outputs = {s: t for s, t in outputs.items() if s >= first}
     arrivals = inputs.values()
-    start = max([*(track.times[0] for track in tracks.values()), min(arrivals, default=0)])
+    start = max([*(track.counting_since() for track in tracks.values()),
+                 min(arrivals, default=0)])
     end = min([*(track.times[-1] for track in tracks.values()), max(arrivals, default=0)])
     window = {s for s, arrival in inputs.items() if start <= arrival <= end}
     counted = {name: track.between(start, end) for name, track in tracks.items()}
@@ -341,13 +353,18 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
     def count(name: str, value: float) -> None:
         drops[name] = max(0, round(value))
 
+    # A frame lost whole never reached the node (a queue overwritten, or all its messages lost);
+    # an incomplete one lost some of its messages on the way.
     if disparity:
-        count('before_disparity (queue or incomplete pair)',
-              len(window) - disparity['processed'] - disparity['skipped'])
+        count('before_disparity, lost whole',
+              len(window) - disparity['processed'] - disparity['skipped']
+              - disparity['incomplete'])
+        count('before_disparity, incomplete pair', disparity['incomplete'])
         count('disparity_bad_pair', disparity['skipped'])
     if disparity and attention:
-        count('before_attention (queue or incomplete frame)',
-              disparity['processed'] - attention['frames'] - attention['skipped'])
+        count('before_attention, lost whole', disparity['processed'] - attention['frames']
+              - attention['skipped'] - attention['incomplete'])
+        count('before_attention, incomplete frame', attention['incomplete'])
     if attention:
         count('attention_bad_frame', attention['skipped'])
         count('attention_no_head', attention['frames'] - attention['heads_found'])
@@ -510,7 +527,7 @@ def format_report(report: SoakReport) -> str:
         fr = report.frames
         lines += ['', f'frames in (stereo pairs)  {fr.frames_in}', f'heads found              '
                   f'{fr.heads}', f'frames out (joint states) {fr.frames_out}',
-                  f'counted drops, over the {fr.counted_s:.0f} s every node reported '
+                  f'counted drops, over the {fr.counted_s:.0f} s every node counted frames '
                   f'({fr.counted_in} frames in, {fr.counted_out} out):']
         lines += [f'  {key:44s} {value}' for key, value in fr.drops.items()]
         balance = fr.counted_in - fr.counted_out - sum(fr.drops.values())
