@@ -295,6 +295,12 @@ class CounterTrack:
         self.times.append(time_ns)
         self.totals.append(counts)
 
+    def copy(self) -> CounterTrack:
+        """A snapshot of the track."""
+        track = CounterTrack()
+        track.times, track.totals = list(self.times), list(self.totals)
+        return track
+
     def counting_since(self) -> int:
         """When a counter first grew (the node was receiving frames), else the first message."""
         for time_ns, totals in zip(self.times, self.totals, strict=True):
@@ -331,7 +337,9 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
     """
     with probe.lock:
         inputs, heads, outputs = dict(probe.inputs), dict(probe.heads), dict(probe.outputs)
-        tracks = {name: track for name, track in probe.tracks.items() if len(track.times) >= 2}
+        # Copies: the probe goes on spinning, and its tracks on growing.
+        tracks = {name: track.copy() for name, track in probe.tracks.items()
+                  if len(track.times) >= 2}
         pose_totals = list(probe.tracks['pose_generator'].totals)
     # A live source publishes from its start, and the probe's reader of the inputs may match
     # the driver later than its readers of heads and outputs match theirs: frames from before
