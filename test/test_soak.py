@@ -101,7 +101,7 @@ def _steady_run(seconds: int, attention_missing: int = 0, incomplete: int = 0): 
     return probe
 
 
-def test_the_drops_are_counted_where_every_node_reported() -> None:
+def test_the_drops_are_counted_where_every_node_counted_frames() -> None:
     # Counted from the nodes' starts, disparity's totals held 40 frames attention's periods
     # never covered: they showed as dropped before attention (79 in a 10-minute soak where
     # every frame but the ones without a head gave a joint state).

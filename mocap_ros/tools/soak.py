@@ -338,9 +338,8 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
     with probe.lock:
         inputs, heads, outputs = dict(probe.inputs), dict(probe.heads), dict(probe.outputs)
         # Copies: the probe goes on spinning, and its tracks on growing.
-        tracks = {name: track.copy() for name, track in probe.tracks.items()
-                  if len(track.times) >= 2}
-        pose_totals = list(probe.tracks['pose_generator'].totals)
+        snapshots = {name: track.copy() for name, track in probe.tracks.items()}
+    tracks = {name: track for name, track in snapshots.items() if len(track.times) >= 2}
     # A live source publishes from its start, and the probe's reader of the inputs may match
     # the driver later than its readers of heads and outputs match theirs: frames from before
     # the first input it saw are not counted at all.
@@ -381,6 +380,7 @@ def frame_figures(probe: SoakProbe, cutoff_ns: int) -> FrameFigures:
         count('pose_generator_skipped', pose['skipped'])
     judged = [s for s, arrival in heads.items() if arrival < cutoff_ns]
     without = sum(1 for s in judged if s not in outputs)
+    pose_totals = snapshots['pose_generator'].totals
     skipped_since_start = pose_totals[-1]['skipped'] if pose_totals else 0  # a running total
     return FrameFigures(frames_in=len(inputs), heads=len(heads), frames_out=len(outputs),
                         counted_s=max(0.0, (end - start) * 1e-9), counted_in=len(window),
