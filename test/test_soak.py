@@ -122,10 +122,10 @@ def test_the_drops_are_counted_where_every_node_counted_frames() -> None:
 def test_frames_before_a_node_matched_the_driver_are_not_counted_as_lost() -> None:
     # One process per node: the probe can match the driver a second before disparity does, and
     # the frames between showed as 18-31 "lost whole before disparity" in soaks at 30 fps.
-    from mocap_ros.tools.soak import frame_figures
+    from mocap_ros.tools.soak import CounterTrack, frame_figures
 
     probe = _steady_run(12)
-    late = type(probe.tracks['disparity'])()
+    late = CounterTrack()
     for t, totals in zip(probe.tracks['disparity'].times, probe.tracks['disparity'].totals,
                          strict=True):
         before_match = t < 4 * SECOND

@@ -38,7 +38,7 @@ def freeze_method(cls: type, name: str,
     if getattr(compute, '_mocap_frozen', False):
         return
 
-    def first_result(self: Any, *args: Any, **kwargs: Any) -> Any:
+    def kept_result(self: Any, *args: Any, **kwargs: Any) -> Any:
         results = self.__dict__.setdefault(_FROZEN_ATTRIBUTE, {})
         if name not in results:
             result = compute(self, *args, **kwargs)
@@ -47,6 +47,6 @@ def freeze_method(cls: type, name: str,
             return result
         return results[name] if relabel is None else relabel(results[name], args)
 
-    first_result._mocap_frozen = True  # type: ignore[attr-defined]
-    first_result.__doc__ = compute.__doc__
-    setattr(cls, name, first_result)
+    kept_result._mocap_frozen = True  # type: ignore[attr-defined]
+    kept_result.__doc__ = compute.__doc__
+    setattr(cls, name, kept_result)
