@@ -347,7 +347,7 @@ def test_node_pairs_out_of_order_messages_in_process() -> None:
     try:
         node = DisparityNode()
         pairs: list[int] = []
-        node._publish = lambda result, msg: pairs.append(msg.header.stamp.nanosec)  # type: ignore[method-assign]
+        node._publish = lambda result, msg, encoding: pairs.append(msg.header.stamp.nanosec)  # type: ignore[method-assign]
 
         def messages(ns: int) -> list:  # type: ignore[type-arg]
             stamp = ns_to_stamp(ns)

@@ -269,10 +269,38 @@ def test_bag_image_decoding() -> None:
     padded = np.arange(2 * 6, dtype=np.uint8)  # step 6 for 4 mono pixels
     np.testing.assert_array_equal(bag_image_to_array(Msg('mono8', padded, step=6)),
                                   padded.reshape(2, 6)[:, :4])
-    with pytest.raises(FrameError, match='unsupported encoding'):
-        bag_image_to_array(Msg('yuv422', rgb))
+    with pytest.raises(FrameError, match="unsupported encoding '8UC3'"):
+        bag_image_to_array(Msg('8UC3', rgb))
     with pytest.raises(FrameError, match='empty'):
         bag_image_to_array(Msg('mono8', rgb, width=0))
+    with pytest.raises(FrameError, match='truncated'):
+        bag_image_to_array(Msg('rgb8', rgb[:-1]))
+
+
+def test_bag_images_from_other_cameras_come_out_bgr() -> None:
+    """bgra8 (as a ZED gives), Bayer (machine-vision cameras), YUYV (webcams), mono16 (BE)."""
+    class Msg:
+        def __init__(self, encoding: str, pixels: np.ndarray, bigendian: bool = False) -> None:
+            self.encoding, self.height, self.width = encoding, *pixels.shape[:2]
+            self.is_bigendian = bigendian
+            self.data = np.ascontiguousarray(pixels).view(np.uint8).reshape(-1)
+            self.step = self.data.size // self.height
+
+    bgr = np.zeros((4, 6, 3), np.uint8)
+    bgr[..., 0], bgr[..., 1], bgr[..., 2] = 200, 120, 40  # one colour: demosaicing is exact
+    bgra = np.dstack([bgr, np.full((4, 6), 255, np.uint8)])
+    np.testing.assert_array_equal(bag_image_to_array(Msg('bgra8', bgra)), bgr)
+    rggb = np.empty((4, 6), np.uint8)
+    rggb[0::2, 0::2], rggb[1::2, 1::2] = 40, 200  # red and blue sites
+    rggb[0::2, 1::2] = rggb[1::2, 0::2] = 120
+    np.testing.assert_array_equal(bag_image_to_array(Msg('bayer_rggb8', rggb)), bgr)
+    yuyv = np.empty((4, 6, 2), np.uint8)
+    yuyv[..., 0], yuyv[:, 0::2, 1], yuyv[:, 1::2, 1] = 126, 128, 128  # grey
+    grey = bag_image_to_array(Msg('yuyv', yuyv))
+    assert grey.shape == (4, 6, 3) and np.ptp(grey) == 0 and abs(int(grey[0, 0, 0]) - 128) <= 1
+    sixteen = (np.arange(24, dtype=np.uint16).reshape(4, 6) * 2000).astype('>u2')
+    np.testing.assert_array_equal(bag_image_to_array(Msg('mono16', sixteen, bigendian=True)),
+                                  (sixteen.astype(np.uint16) >> 8).astype(np.uint8))
 
 
 def test_synthetic_source() -> None:

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import pytest
 from ros_harness import NodeProcess, spin_until
+from test_camera_encodings import mosaic, pack_yuv422
 from test_disparity import textured_pair
 from test_stereo_sources import PERIOD_NS, START_NS, TOPICS, write_bag
 
@@ -143,16 +144,20 @@ class StereoFeed:
         return all(p.get_subscription_count() > 0 for p in self.pubs)
 
     def publish(self, stamp_ns: int, order=(0, 1, 2, 3), right_image=None, right_info=None,  # type: ignore[no-untyped-def]
-                spin_s: float = 0.05) -> None:
-        """Publish one frame's four messages in ``order``, spinning ``spin_s`` after each."""
+                spin_s: float = 0.05, images=None, encoding: str = 'mono8') -> None:
+        """Publish one frame's four messages in ``order``, spinning ``spin_s`` after each.
+
+        ``images`` (left, right) in ``encoding`` replace the feed's mono pair.
+        """
         from mocap_ros.ros.camera_info_msg import calibration_to_msg
         from mocap_ros.ros.image_conversion import array_to_image
         from mocap_ros.ros.stamps import ns_to_stamp
 
         stamp = ns_to_stamp(stamp_ns)
         right_image = self.right if right_image is None else right_image
-        msgs = [array_to_image(self.left, 'mono8', stamp, 'stereo_left_optical_frame'),
-                array_to_image(right_image, 'mono8', stamp, 'stereo_right_optical_frame'),
+        left_image, right_image = images or (self.left, right_image)
+        msgs = [array_to_image(left_image, encoding, stamp, 'stereo_left_optical_frame'),
+                array_to_image(right_image, encoding, stamp, 'stereo_right_optical_frame'),
                 calibration_to_msg(self.rig.left, stamp, 'stereo_left_optical_frame'),
                 calibration_to_msg(right_info or self.rig.right, stamp,
                                    'stereo_right_optical_frame')]
@@ -201,6 +206,52 @@ def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # typ
         assert diagnostics.get('match_threads') in {'1', '2'}, diagnostics  # what auto chose
         assert 'pair skipped: right image is 160x120 but the calibration is 320x240' \
             in disparity.output
+    finally:
+        probe.close()
+
+
+def test_disparity_reads_the_raw_encodings_cameras_publish(ros) -> None:  # type: ignore[no-untyped-def]
+    """Bayer (machine-vision cameras), YUYV (webcams), bgra8 (the ZED) and mono16 pairs are
+    decoded before matching: the box's disparity comes out as from mono8, image_rect in
+    bgr8 (mono8 for mono16)."""
+    from mocap_ros.ros.image_conversion import image_to_array
+
+    probe = Probe(ros)
+    feed = StereoFeed(probe.node)
+    colour = [cv2.applyColorMap(image, cv2.COLORMAP_JET) for image in (feed.left, feed.right)]
+    alpha = np.full(feed.left.shape, 255, np.uint8)
+    cases = {  # encoding: (left, right, image_rect encoding)
+        'bayer_grbg8': ([mosaic(c, 'grbg') for c in colour], 'bgr8'),
+        'yuyv': ([pack_yuv422(c, 'yuyv') for c in colour], 'bgr8'),
+        'bgra8': ([np.dstack([c, alpha]) for c in colour], 'bgr8'),
+        'mono16': ([image.astype(np.uint16) * 256 + 255 for image in (feed.left, feed.right)],
+                   'mono8'),
+    }
+    stamps = {encoding: START_NS + i * PERIOD_NS for i, encoding in enumerate(cases)}
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity') as disparity:
+            assert spin_until(probe.node, feed.connected, 20.0), disparity.output
+            spin_until(probe.node, lambda: False, timeout=1.0)  # let discovery settle
+            for _ in range(4):  # best effort: resend what has not come out
+                for encoding, (images, _) in cases.items():
+                    if stamps[encoding] not in probe.complete():
+                        feed.publish(stamps[encoding], images=images, encoding=encoding)
+                if spin_until(probe.node, lambda: probe.complete() >= set(stamps.values()),
+                              3.0):
+                    break
+            assert disparity.alive()
+        assert probe.complete() >= set(stamps.values()), disparity.output
+        for encoding, ((left, _), rect_encoding) in cases.items():
+            stamp = stamps[encoding]
+            box = image_to_array(probe.received['/stereo/disparity'][stamp].image)[BOX]
+            assert np.median(box[box >= 0]) == pytest.approx(30.0, abs=0.5), encoding
+            rect = probe.received['/stereo/left/image_rect'][stamp]
+            assert rect.encoding == rect_encoding, encoding
+            if encoding == 'bgra8':  # identity rectification: the image itself, alpha dropped
+                np.testing.assert_array_equal(image_to_array(rect), left[:, :, :3])
+            if encoding == 'mono16':
+                np.testing.assert_array_equal(image_to_array(rect), feed.left)
+        assert 'skipped' not in disparity.output
     finally:
         probe.close()
 

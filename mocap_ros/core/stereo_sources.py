@@ -25,6 +25,13 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from mocap_ros.core.camera_encodings import (
+    CAMERA_ENCODINGS,
+    PIXEL_LAYOUTS,
+    ImageDataError,
+    decode_camera_image,
+    pixel_array,
+)
 from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 
@@ -323,24 +330,24 @@ _INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 def bag_image_to_array(msg: Any) -> Image:
     """Decode a (rosbags) sensor_msgs/Image as mono or BGR uint8.
 
+    Every camera encoding of :mod:`mocap_ros.core.camera_encodings` is read: Bayer and YUV
+    4:2:2 come out in colour, mono16 as mono8.
+
     Raises:
         FrameError: unsupported encoding, empty, or truncated data.
 
     """
-    channels = {'mono8': 1, 'bgr8': 3, 'rgb8': 3}.get(msg.encoding)
-    if channels is None:
-        raise FrameError(f'unsupported encoding {msg.encoding!r} (mono8, bgr8, rgb8)')
-    height, width, step = int(msg.height), int(msg.width), int(msg.step)
-    if height == 0 or width == 0:
-        raise FrameError('empty image')
-    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
-    row = width * channels
-    if step < row or data.size < step * height:
-        raise FrameError(f'truncated image: {data.size} bytes for {width}x{height} '
-                         f'{msg.encoding} (step {step})')
-    image = data[: step * height].reshape(height, step)[:, :row]
-    image = np.ascontiguousarray(image).reshape((height, width, channels) if channels > 1
-                                                else (height, width))
+    layout = PIXEL_LAYOUTS.get(msg.encoding)
+    if layout is None:
+        raise FrameError(f'unsupported encoding {msg.encoding!r} '
+                         f'({", ".join(CAMERA_ENCODINGS)})')
+    try:
+        pixels = pixel_array(np.asarray(msg.data, dtype=np.uint8), int(msg.width),
+                             int(msg.height), int(msg.step), layout,
+                             bool(getattr(msg, 'is_bigendian', False)))
+        image = decode_camera_image(pixels, msg.encoding)
+    except ImageDataError as exc:
+        raise FrameError(f'{msg.encoding} image: {exc}') from exc
     if msg.encoding == 'rgb8':
         image = np.asarray(cv2.cvtColor(image, cv2.COLOR_RGB2BGR), dtype=np.uint8)
     return image

@@ -1,15 +1,19 @@
 """disparity node: rectified left image, disparity and confidence from a raw stereo pair.
 
 Modelled on stereo_image_proc's disparity node. Subscribes ``/stereo/left/image_raw``,
-``/stereo/right/image_raw`` (mono8, bgr8 or rgb8), ``/stereo/left/camera_info`` and
-``/stereo/right/camera_info``, paired by identical capture stamp. Publishes, with that stamp
-and the left image's frame id:
+``/stereo/right/image_raw``, ``/stereo/left/camera_info`` and ``/stereo/right/camera_info``,
+paired by identical capture stamp. The images may be in any encoding a camera driver
+publishes (:data:`mocap_ros.core.camera_encodings.CAMERA_ENCODINGS`: mono8/16, bgr8, rgb8,
+bgra8, rgba8, Bayer 8/16 bit, YUV 4:2:2), both in the same; they are decoded as image_proc's
+debayer node would before rectification. Publishes, with that stamp and the left image's
+frame id:
 
 * ``/stereo/disparity`` (stereo_msgs/DisparityImage, 32FC1): ``f`` and ``t`` (baseline, m)
   from the right projection matrix, ``min_disparity``/``max_disparity`` of the search,
   ``delta_d`` = 1/16 px (x the matching downsampling), ``valid_window``; invalid pixels hold a
   value below ``min_disparity`` (``min_disparity - 1`` when matching at full size).
-* ``/stereo/left/image_rect`` (same encoding as the input).
+* ``/stereo/left/image_rect``: mono8, bgr8 and rgb8 as they came, mono16 as mono8, every other
+  colour encoding as bgr8.
 * ``/stereo/confidence`` (mono8): per-pixel confidence x 255, 0 where the disparity is invalid
   (see :mod:`mocap_ros.core.disparity` for what it measures).
 * ``/diagnostics``: pairs processed and skipped, processing time.
@@ -31,6 +35,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from stereo_msgs.msg import DisparityImage
 
+from mocap_ros.core.camera_encodings import decode_camera_image, decoded_encoding
 from mocap_ros.core.disparity import (
     ALGORITHMS,
     LR_CHECKS,
@@ -42,14 +47,13 @@ from mocap_ros.core.disparity import (
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
-from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
+from mocap_ros.ros.image_conversion import array_to_image, image_to_array
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'disparity'
-INPUT_ENCODINGS = ('mono8', 'bgr8', 'rgb8')
 STREAMS = ('left image', 'right image', 'left camera_info', 'right camera_info')
 
 PARAMS: tuple[ParamSpec, ...] = (
@@ -197,22 +201,19 @@ class DisparityNode(ValidatedNode):
         if left_msg.encoding != right_msg.encoding:
             self._skip(f'left is {left_msg.encoding}, right is {right_msg.encoding}')
             return
-        if left_msg.encoding not in INPUT_ENCODINGS:
-            self._skip(f'unsupported encoding {left_msg.encoding!r} '
-                       f'(supported: {", ".join(INPUT_ENCODINGS)})')
-            return
         try:
-            left = image_to_array(left_msg)
-            right = image_to_array(right_msg)
-            result = processor.process(left, right, rgb=left_msg.encoding == 'rgb8')
-        except (ImageConversionError, ValueError) as exc:
+            encoding = decoded_encoding(left_msg.encoding)
+            left = decode_camera_image(image_to_array(left_msg), left_msg.encoding)
+            right = decode_camera_image(image_to_array(right_msg), right_msg.encoding)
+            result = processor.process(left, right, rgb=encoding == 'rgb8')
+        except ValueError as exc:  # the images' ImageDataError, or the processor's checks
             self._skip(str(exc))
             return
-        self._publish(result, left_msg)
+        self._publish(result, left_msg, encoding)
         self.processed += 1
         self._last_ms = (time.perf_counter() - start) * 1e3
 
-    def _publish(self, result: DisparityResult, left_msg: Image) -> None:
+    def _publish(self, result: DisparityResult, left_msg: Image, encoding: str) -> None:
         header = left_msg.header
         disparity = DisparityImage()
         disparity.header = header
@@ -229,7 +230,7 @@ class DisparityNode(ValidatedNode):
         confidence = np.asarray(cv2.convertScaleAbs(result.confidence, alpha=255.0),
                                 dtype=np.uint8)
         self._disparity_pub.publish(disparity)
-        self._rect_pub.publish(array_to_image(result.rect_left, left_msg.encoding, header.stamp,
+        self._rect_pub.publish(array_to_image(result.rect_left, encoding, header.stamp,
                                               header.frame_id))
         self._confidence_pub.publish(array_to_image(confidence, 'mono8', header.stamp,
                                                     header.frame_id))

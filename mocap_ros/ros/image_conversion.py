@@ -1,4 +1,9 @@
-"""sensor_msgs/Image <-> numpy, for the encodings the pipeline uses (a small cv_bridge)."""
+"""sensor_msgs/Image <-> numpy, for the encodings the pipeline uses (a small cv_bridge).
+
+The arrays keep the message's layout: a raw camera encoding (Bayer, YUV 4:2:2, ...) comes out
+as its pixel array, which :func:`mocap_ros.core.camera_encodings.decode_camera_image` turns
+into mono8 or BGR8.
+"""
 
 from __future__ import annotations
 
@@ -9,19 +14,18 @@ import numpy.typing as npt
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import Image
 
-#: encoding -> (numpy dtype, channels)
+from mocap_ros.core.camera_encodings import PIXEL_LAYOUTS, ImageDataError, pixel_array
+
+#: encoding -> (numpy dtype, channels): the cameras' encodings, depth and disparity.
 ENCODINGS: dict[str, tuple[type[np.generic], int]] = {
-    'mono8': (np.uint8, 1),
-    'bgr8': (np.uint8, 3),
-    'rgb8': (np.uint8, 3),
-    'mono16': (np.uint16, 1),
+    **PIXEL_LAYOUTS,
     '16UC1': (np.uint16, 1),
     '32FC1': (np.float32, 1),
 }
 
 
-class ImageConversionError(ValueError):
-    """The message cannot be read as an image (encoding, size or data length)."""
+#: The message cannot be read as an image (encoding, size or data length).
+ImageConversionError = ImageDataError
 
 
 def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
@@ -30,29 +34,13 @@ def image_to_array(msg: Image) -> npt.NDArray[np.generic]:
     Raises:
         ImageConversionError: unsupported encoding, empty image, or inconsistent size.
     """
-    if msg.encoding not in ENCODINGS:
+    layout = ENCODINGS.get(msg.encoding)
+    if layout is None:
         raise ImageConversionError(
             f'unsupported encoding {msg.encoding!r} (supported: {", ".join(ENCODINGS)})'
         )
-    dtype, channels = ENCODINGS[msg.encoding]
-    height, width = int(msg.height), int(msg.width)
-    if height == 0 or width == 0:
-        raise ImageConversionError(f'empty image ({width}x{height})')
-    itemsize = np.dtype(dtype).itemsize
-    row = width * channels * itemsize
-    if msg.step < row:
-        raise ImageConversionError(f'step {msg.step} is smaller than a row ({row} bytes)')
-    data = msg.data
-    buffer = np.frombuffer(data, dtype=np.uint8) if not isinstance(data, np.ndarray) else data
-    if buffer.size < msg.step * height:
-        raise ImageConversionError(
-            f'data holds {buffer.size} bytes, expected {msg.step * height} for {width}x{height}'
-        )
-    rows = buffer[: msg.step * height].reshape(height, msg.step)[:, :row]
-    array = np.ascontiguousarray(rows).view(dtype)
-    if msg.is_bigendian != (np.dtype(dtype).byteorder == '>') and itemsize > 1:
-        array = array.byteswap()
-    return array.reshape(height, width, channels) if channels > 1 else array.reshape(height, width)
+    return pixel_array(msg.data, int(msg.width), int(msg.height), int(msg.step), layout,
+                       bool(msg.is_bigendian))
 
 
 def array_to_image(
