@@ -11,6 +11,7 @@ import yaml
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.core.camera_info import (
+    CameraCalibration,
     StereoCalibration,
     calibration_to_dict,
     ideal_stereo,
@@ -142,3 +143,56 @@ def test_camera_info_message_round_trip() -> None:
         msg_to_calibration(empty)
     with pytest.raises(ValueError):
         msgs_to_stereo(right, left)
+
+
+def _distorted_rig_left() -> CameraCalibration:
+    """A left camera whose maps are not the identity (rotated R), for map comparisons."""
+    import cv2
+
+    rotation, _ = cv2.Rodrigues(np.array([0.0, np.radians(2.0), 0.0]))
+    return replace(default_rig().left, R=rotation)
+
+
+@pytest.mark.parametrize('model, zeros', [('plumb_bob', 5), ('rational_polynomial', 8),
+                                          ('equidistant', 4)])
+def test_an_empty_distortion_vector_means_no_distortion(model: str, zeros: int) -> None:
+    """As in image_geometry: drivers of rectified streams publish D = [] (here with R != I)."""
+    from mocap_ros.core.rectification import StereoRectifier
+
+    base = _distorted_rig_left()
+    empty = replace(base, distortion_model=model, D=np.zeros(0))
+    empty.validate()
+    right = default_rig().right
+    with_zeros = StereoRectifier(StereoCalibration(replace(empty, D=np.zeros(zeros)), right))
+    with_empty = StereoRectifier(StereoCalibration(empty, right))
+    image = np.random.default_rng(0).integers(0, 256, (base.height, base.width), np.uint8)
+    rectified = with_empty.rectify_left(image)
+    assert not np.array_equal(rectified, image)  # R is not the identity: maps were built
+    np.testing.assert_array_equal(rectified, with_zeros.rectify_left(image))
+
+
+def test_plumb_bob_takes_every_coefficient_count_opencv_reads() -> None:
+    """Some drivers name 8 rational coefficients plumb_bob; OpenCV (and image_geometry) go by
+    the count, so the result is that of rational_polynomial."""
+    from mocap_ros.core.rectification import StereoRectifier
+
+    coefficients = np.array([-0.2, 0.05, 0.001, -0.002, 0.01, 0.1, -0.05, 0.02])
+    right = default_rig().right
+    images = {}
+    for model in ('plumb_bob', 'rational_polynomial'):
+        camera = replace(_distorted_rig_left(), distortion_model=model, D=coefficients)
+        camera.validate()
+        image = np.random.default_rng(1).integers(0, 256, (camera.height, camera.width),
+                                                  np.uint8)
+        images[model] = StereoRectifier(StereoCalibration(camera, right)).rectify_left(image)
+    np.testing.assert_array_equal(images['plumb_bob'], images['rational_polynomial'])
+    for count, model in ((3, 'plumb_bob'), (5, 'equidistant')):
+        with pytest.raises(ValueError, match='coefficients, got'):
+            replace(default_rig().left, distortion_model=model, D=np.zeros(count)).validate()
+
+
+def test_a_yaml_file_with_no_distortion_coefficients_loads(tmp_path: Path) -> None:
+    data = calibration_to_dict(default_rig().left)
+    data['distortion_coefficients'].update(data=[], cols=0)
+    camera = load_camera_info(_write(tmp_path, 'rectified.yaml', data))
+    assert camera.D.size == 0 and camera.is_rectified

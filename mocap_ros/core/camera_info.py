@@ -29,11 +29,14 @@ import yaml
 
 FloatArray = npt.NDArray[np.float64]
 
-#: distortion model -> accepted numbers of coefficients
+#: distortion model -> accepted numbers of coefficients. As in image_geometry, no coefficients
+#: mean no distortion (drivers of already rectified streams publish an empty D), and the
+#: polynomial models take every count OpenCV reads, whatever the model's name says.
+_POLYNOMIAL_COUNTS = (0, 4, 5, 8, 12, 14)
 DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
-    'plumb_bob': (5,),
-    'rational_polynomial': (8, 12, 14),
-    'equidistant': (4,),
+    'plumb_bob': _POLYNOMIAL_COUNTS,
+    'rational_polynomial': _POLYNOMIAL_COUNTS,
+    'equidistant': (0, 4),
 }
 
 # Relative tolerance for "the two rectified cameras share fx', fy', cy'".

@@ -25,13 +25,16 @@ class _CameraMaps:
             return
         size = (camera.width, camera.height)
         new_k = camera.P[:, :3]
-        if camera.distortion_model == 'equidistant':
+        fisheye = camera.distortion_model == 'equidistant'
+        # An empty D means no distortion.
+        distortion = camera.D if camera.D.size else np.zeros(4 if fisheye else 5)
+        if fisheye:
             self.map1, self.map2 = cv2.fisheye.initUndistortRectifyMap(
-                camera.K, camera.D, camera.R, new_k, size, cv2.CV_16SC2)
+                camera.K, distortion, camera.R, new_k, size, cv2.CV_16SC2)
         else:
             # Fixed-point maps: remap with them is about twice as fast as with float maps.
             self.map1, self.map2 = cv2.initUndistortRectifyMap(
-                camera.K, camera.D, camera.R, new_k, size, cv2.CV_16SC2)
+                camera.K, distortion, camera.R, new_k, size, cv2.CV_16SC2)
 
     def apply(self, image: Image) -> Image:
         if self.identity:
