@@ -154,6 +154,9 @@ def test_child_env_is_localhost_unless_network() -> None:
         (['--domain-id', '999'], 'within 0..232'),
         (['--params-file', '/nonexistent.yaml'], 'not found'),
         (['--node-package', 'no_such_package'], 'is not installed'),
+        (['--remap', 'image_raw:=/cam/image_raw'], 'is not /FROM:=/TO'),
+        (['--remap', '/stereo/disparity'], 'is not /FROM:=/TO'),
+        (['--remap', '/a:=/b', '--remap', '/a:=/c'], 'renames /a twice (/b, /c)'),
     ],
 )
 def test_usage_errors_are_one_line(args: list[str], message: str, capsys) -> None:
@@ -214,6 +217,36 @@ def test_plan_of_a_default_run_with_recording(tmp_path: Path) -> None:
     assert 'source:=synthetic' in driver.argv
     assert plan.env['ROS_DOMAIN_ID'] == '7'
     assert plan.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+
+
+def test_remaps_reach_every_node_the_recorder_and_the_subscriber_counts(tmp_path: Path) -> None:
+    """A camera driver's topic names for the graph's: each node, the container, the
+    recorder and the replay's subscriber counts see the new names."""
+    from mocap_ros.ros.subscriber_gate import parse_wanted
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    remaps = ['/stereo/disparity:=/cam/disparity', '/upper_body/joint_states:=/robot/targets']
+    options = [*FAKE, '--source', 'images', '--images', str(tmp_path),
+               *(token for rule in remaps for token in ('--remap', rule))]
+    sys.path.insert(0, str(REPO / 'test'))
+    try:
+        plan = plan_run(build_parser().parse_args(
+            [*options, '--record', str(tmp_path / 'run')]))
+        container = plan_run(build_parser().parse_args([*options, '--container']))
+    finally:
+        sys.path.remove(str(REPO / 'test'))
+    recorder, *nodes = plan.processes
+    for node in nodes:
+        for rule in remaps:
+            assert ('-r', rule) in zip(node.argv, node.argv[1:], strict=False), node.argv
+    disparity = next(n for n in nodes if n.name == 'disparity')
+    (wait,) = (a.partition(':=')[2] for a in disparity.argv
+               if a.startswith('wait_for_subscribers:='))
+    assert parse_wanted(wait)['/cam/disparity'] == 1  # attention's subscription
+    assert '/stereo/disparity' not in parse_wanted(wait)
+    assert '/robot/targets' in recorder.argv and '/upper_body/joint_states' not in recorder.argv
+    (process,) = container.processes
+    assert process.argv.count('-r') == len(gs.NODE_NAMES) * (1 + len(remaps))  # + __node
 
 
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
@@ -481,6 +514,31 @@ def test_graph_runs_a_subset_of_nodes(graph_factory, selection, expected, from_e
         assert f'expecting from elsewhere (another host or source): {from_elsewhere}' in graph.text
     else:
         assert 'expecting from elsewhere' not in graph.text
+
+
+@pytest.mark.dds
+def test_remapped_topics_carry_a_camera_drivers_frames_to_the_joint_states(graph_factory) -> None:
+    """A camera driver of its own publishes under other names; the graph's nodes take its
+    topic through --remap and publish the joint states under a new name, which the graph's
+    report follows."""
+    camera_info = '/cam/left/camera_info'
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join([str(REPO / 'test'),
+                                                        os.environ.get('PYTHONPATH', '')])}
+    camera = subprocess.Popen(
+        [sys.executable, '-m', 'fake_nodes.stereo_driver', '--ros-args', '-r',
+         '__node:=stereo_driver', '-r', f'/stereo/left/camera_info:={camera_info}'],
+        cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        graph = graph_factory('--nodes', 'disparity,attention,model_scaler,pose_generator',
+                              '--remap', f'/stereo/left/camera_info:={camera_info}',
+                              '--remap', '/upper_body/joint_states:=/robot/targets',
+                              '--duration', '10')
+        graph.wait_for(r'\[graph\] joint_states [1-9]\d*\.\d fps', timeout=60.0)
+        assert graph.wait() == 0, graph.text
+        assert f'expecting from elsewhere (another host or source): {camera_info}' in graph.text
+    finally:
+        camera.send_signal(signal.SIGINT)
+        camera.wait(timeout=10.0)
 
 
 @pytest.mark.dds

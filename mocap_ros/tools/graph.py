@@ -26,6 +26,10 @@ price is that one crash stops every node (``--on-failure restart`` restarts them
 a slow callback delays the others. The recorder and the bag player stay processes of their
 own.
 
+Topic names: ``--remap FROM:=TO`` renames a topic in every node (``-r FROM:=TO``, as a launch
+file's remappings), e.g. to take a camera driver's topics with ``--nodes`` leaving out the
+stereo driver; this process's probe, the recorder and the replay's subscriber counts follow.
+
 Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera host and
 ``--split body`` (attention, model_scaler, pose_generator) on the other, both with
 ``--network`` and the same ``--domain-id``.
@@ -102,6 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
     sel.add_argument('--params-file', action='append', default=[], type=Path,
                      help='extra ROS parameter file given to every node after its own config '
                           '(repeatable; sections name nodes or use /**)')
+    sel.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                     help='rename a topic in every node (repeatable), e.g. '
+                     '/stereo/left/image_raw:=/zed/left/image_raw to take a camera driver\'s '
+                     'topics; absolute names')
     sel.add_argument('--config-dir', type=Path,
                      help='take <node>.yaml from this folder instead of the package config/')
     sel.add_argument('--node-package', default='mocap_ros.nodes',
@@ -220,6 +228,25 @@ def _check_source(args: argparse.Namespace) -> dict[str, str] | None:
     return topics
 
 
+def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
+    """Turn ``--remap FROM:=TO`` rules into a mapping of absolute topic names.
+
+    Raises:
+        UsageError: a rule without ``:=``, a relative name, or one topic renamed twice.
+
+    """
+    remaps: dict[str, str] = {}
+    for rule in rules:
+        source, sep, target = rule.partition(':=')
+        if not sep or not source.startswith('/') or not target.startswith('/') \
+                or ':=' in target:
+            raise UsageError(f'--remap {rule!r} is not /FROM:=/TO (absolute topic names)')
+        if remaps.get(source, target) != target:
+            raise UsageError(f'--remap renames {source} twice ({remaps[source]}, {target})')
+        remaps[source] = target
+    return remaps
+
+
 def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object]) -> ProcessSpec:
     module = f'{args.node_package}.{name}'
     if importlib.util.find_spec(args.node_package) is None or \
@@ -238,6 +265,8 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object])
             '--params-file', str(config)]
     for path in args.params_file:
         argv += ['--params-file', str(path)]
+    for source, target in parse_remaps(args.remap).items():
+        argv += ['-r', f'{source}:={target}']
     for key, value in extra.items():
         argv += ['-p', f'{key}:={_ros_value(value)}']
     is_source = name == 'stereo_driver'
@@ -289,6 +318,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
         if not path.is_file():
             raise UsageError(f'parameter file {path} not found')
         _check_params_file(path)
+    remaps = parse_remaps(args.remap)
     bag = _check_source(args)
     names = _select_nodes(args, bag)
     notes: list[str] = []
@@ -303,7 +333,9 @@ def plan_run(args: argparse.Namespace) -> Plan:
             wanted = gs.expected_subscribers(name, names, lambda topic: args.record is not None
                                              and matches(topic, _record_topics(args)))
             if wanted:
-                extra['wait_for_subscribers'] = format_wanted(wanted)
+                # The nodes count the subscribers of their topics under the remapped names.
+                extra['wait_for_subscribers'] = format_wanted(
+                    {remaps.get(topic, topic): count for topic, count in wanted.items()})
         processes.append(_node_process(args, name, extra))
     if args.container:
         processes = [container_process(processes)]
@@ -322,6 +354,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
     missing = gs.missing_inputs(names)
     if bag is not None:
         missing = [t for t in missing if t not in bag]
+    missing = [remaps.get(topic, topic) for topic in missing]
     if missing:
         notes.append('expecting from elsewhere (another host or source): ' + ', '.join(missing))
     env = child_env(domain_id=args.domain_id, network=args.network)
@@ -355,13 +388,16 @@ def _recorder_process(args: argparse.Namespace) -> ProcessSpec:
     out: Path = args.record
     if out.exists():
         raise UsageError(f'{out} exists already; choose a new name for --record')
+    remaps = parse_remaps(args.remap)
     topics = _record_topics(args)
-    argv = [sys.executable, '-m', 'mocap_ros.ros.recorder', str(out), *topics]
+    # Recorded as they are on the wire: under their remapped names.
+    argv = [sys.executable, '-m', 'mocap_ros.ros.recorder', str(out),
+            *(remaps.get(topic, topic) for topic in topics)]
     for topic in topics:
         if topic in gs.TOPIC_TYPES:
-            argv += ['--type', f'{topic}={gs.TOPIC_TYPES[topic]}']
+            argv += ['--type', f'{remaps.get(topic, topic)}={gs.TOPIC_TYPES[topic]}']
         if topic in gs.LATCHED_TOPICS:
-            argv += ['--latched', topic]
+            argv += ['--latched', remaps.get(topic, topic)]
     return ProcessSpec('recorder', tuple(argv), node_name='mocap_recorder', stage=0,
                        restartable=False, stop_timeout=RECORDER_STOP_TIMEOUT_S)
 
@@ -443,7 +479,7 @@ def describe_latency(samples: Sequence[Sample], p99: bool = False) -> str:
 class GraphProbe(BackgroundNode):
     """The graph process's own node: node visibility and the joint-state statistics."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, remaps: dict[str, str] | None = None) -> None:
         from sensor_msgs.msg import CameraInfo, JointState
 
         from mocap_ros.ros.qos import IMAGE_QOS, RESULT_QOS
@@ -460,10 +496,11 @@ class GraphProbe(BackgroundNode):
             received = int(info.get('received_timestamp') or time.time_ns())
             self.stats.add_input(stamp_to_ns(msg.header.stamp), received)
 
-        self.node.create_subscription(JointState, '/upper_body/joint_states', on_joint_state,
-                                      RESULT_QOS)
-        self.node.create_subscription(CameraInfo, '/stereo/left/camera_info', on_camera_info,
-                                      IMAGE_QOS)
+        remaps = remaps or {}
+        joint_states, camera_info = (remaps.get(topic, topic) for topic in (
+            '/upper_body/joint_states', '/stereo/left/camera_info'))
+        self.node.create_subscription(JointState, joint_states, on_joint_state, RESULT_QOS)
+        self.node.create_subscription(CameraInfo, camera_info, on_camera_info, IMAGE_QOS)
         self.start()
 
 
@@ -517,7 +554,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # This process's probe must see the same domain as the children.
     os.environ.update(plan.env)
-    probe = GraphProbe(f'mocap_graph_{os.getpid()}')
+    probe = GraphProbe(f'mocap_graph_{os.getpid()}', parse_remaps(args.remap))
     supervisor = Supervisor(
         plan.processes, env=plan.env, is_up=probe.is_up, on_failure=args.on_failure,
         startup_timeout=args.startup_timeout, stop_timeout=args.stop_timeout,
