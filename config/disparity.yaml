@@ -26,6 +26,9 @@ disparity:
                                    # to back; 1: the node's thread only, the least CPU at a
                                    # camera's rate; 2: always two halves at once
     queue_size: 10                 # incomplete stamps kept while pairing
+    approximate_sync: false        # true: pair the cameras by nearest stamp (cameras that stamp
+                                   # their frames independently, as stereo_image_proc's option)
+    approximate_sync_tolerance_seconds: 0.0  # largest stamp difference paired (0: no limit)
     diagnostics_period_s: 1.0
     # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
     # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.

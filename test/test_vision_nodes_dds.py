@@ -144,22 +144,24 @@ class StereoFeed:
         return all(p.get_subscription_count() > 0 for p in self.pubs)
 
     def publish(self, stamp_ns: int, order=(0, 1, 2, 3), right_image=None, right_info=None,  # type: ignore[no-untyped-def]
-                spin_s: float = 0.05, images=None, encoding: str = 'mono8') -> None:
+                spin_s: float = 0.05, images=None, encoding: str = 'mono8',
+                right_offset_ns: int = 0) -> None:
         """Publish one frame's four messages in ``order``, spinning ``spin_s`` after each.
 
-        ``images`` (left, right) in ``encoding`` replace the feed's mono pair.
+        ``images`` (left, right) in ``encoding`` replace the feed's mono pair; the right
+        camera's image and camera_info are stamped ``right_offset_ns`` after the left's.
         """
         from mocap_ros.ros.camera_info_msg import calibration_to_msg
         from mocap_ros.ros.image_conversion import array_to_image
         from mocap_ros.ros.stamps import ns_to_stamp
 
-        stamp = ns_to_stamp(stamp_ns)
+        stamp, right_stamp = ns_to_stamp(stamp_ns), ns_to_stamp(stamp_ns + right_offset_ns)
         right_image = self.right if right_image is None else right_image
         left_image, right_image = images or (self.left, right_image)
         msgs = [array_to_image(left_image, encoding, stamp, 'stereo_left_optical_frame'),
-                array_to_image(right_image, encoding, stamp, 'stereo_right_optical_frame'),
+                array_to_image(right_image, encoding, right_stamp, 'stereo_right_optical_frame'),
                 calibration_to_msg(self.rig.left, stamp, 'stereo_left_optical_frame'),
-                calibration_to_msg(right_info or self.rig.right, stamp,
+                calibration_to_msg(right_info or self.rig.right, right_stamp,
                                    'stereo_right_optical_frame')]
         for index in order:
             self.pubs[index].publish(msgs[index])
@@ -252,6 +254,39 @@ def test_disparity_reads_the_raw_encodings_cameras_publish(ros) -> None:  # type
             if encoding == 'mono16':
                 np.testing.assert_array_equal(image_to_array(rect), feed.left)
         assert 'skipped' not in disparity.output
+    finally:
+        probe.close()
+
+
+@pytest.mark.parametrize('approximate', [False, True])
+def test_approximate_sync_pairs_cameras_that_stamp_their_own_frames(ros, approximate) -> None:  # type: ignore[no-untyped-def]
+    """The right camera stamps 9 ms after the left (two free-running drivers): pairs come out,
+    under the left stamps, only with approximate_sync; exact stamps pair in either mode."""
+    from mocap_ros.ros.image_conversion import image_to_array
+
+    probe = Probe(ros)
+    feed = StereoFeed(probe.node)
+    offset = [START_NS + i * PERIOD_NS for i in range(6)]
+    exact = START_NS + 10 * PERIOD_NS
+    args = ['-p', f'approximate_sync:={str(approximate).lower()}']
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity', args) as disparity:
+            assert spin_until(probe.node, feed.connected, 20.0), disparity.output
+            spin_until(probe.node, lambda: False, timeout=1.0)  # let discovery settle
+            for stamp_ns in offset:
+                feed.publish(stamp_ns, right_offset_ns=9_000_000)
+            feed.publish(exact)
+            spin_until(probe.node, lambda: exact in probe.complete(), timeout=15.0)
+            spin_until(probe.node, lambda: False, timeout=0.5)
+            assert disparity.alive()
+        # Best effort: a frame may be lost on the way, but none is paired under a wrong stamp.
+        expected = {*offset, exact} if approximate else {exact}
+        assert exact in probe.complete() and probe.complete() <= expected, disparity.output
+        assert len(probe.complete()) >= len(expected) - 1, (probe.complete(), disparity.output)
+        if approximate:
+            stamp = min(probe.complete())
+            box = image_to_array(probe.received['/stereo/disparity'][stamp].image)[BOX]
+            assert np.median(box[box >= 0]) == pytest.approx(30.0, abs=0.5)
     finally:
         probe.close()
 

@@ -48,3 +48,105 @@ class ExactTimeSynchronizer(Generic[T]):
     def pending_stamps(self) -> Sequence[int]:
         """Stamps still waiting for a stream, oldest first."""
         return list(self._pending)
+
+
+class ApproximateStereoSynchronizer(Generic[T]):
+    """Pair two cameras that stamp their frames independently (as ``approximate_sync``).
+
+    stereo_image_proc's ``approximate_sync`` does this with message_filters. Streams are 0 left
+    image, 1 right image, 2 left camera_info, 3 right camera_info, as for
+    :class:`ExactTimeSynchronizer`. Each camera's image and camera_info carry one stamp (a
+    driver stamps both from one capture), so they pair exactly; the two cameras then pair by
+    nearest stamp. A left frame's nearest right frame is final once a right frame at or after
+    it has come (later ones are farther), or, while the right camera runs ahead, once the
+    left frame is nearer to the newest right frame than half the right camera's frame period
+    (the next right frame would be farther). Frames are paired oldest first; a right frame
+    passed over is dropped, and so is a left frame whose nearest right frame is farther than
+    ``tolerance_ns`` (when positive). :attr:`dropped` counts the left frames (whose stamps the
+    outputs carry) that were not paired.
+
+    Args:
+        queue_size: frames of either camera kept while unpaired, and image/camera_info stamps
+            kept while waiting for their partner.
+        tolerance_ns: largest stamp difference paired (0: no limit but the nearest frame).
+    """
+
+    #: Stamp intervals of each camera used to estimate its frame period.
+    PERIOD_SAMPLES = 9
+
+    def __init__(self, queue_size: int = 10, tolerance_ns: int = 0) -> None:
+        if queue_size < 1 or tolerance_ns < 0:
+            raise ValueError('queue_size must be positive and tolerance_ns not negative')
+        self._tolerance_ns = tolerance_ns
+        self._queue_size = queue_size
+        # Per camera: its image with its camera_info (streams 0/2 and 1/3).
+        self._cameras = (ExactTimeSynchronizer[T](2, queue_size),
+                         ExactTimeSynchronizer[T](2, queue_size))
+        self._frames: tuple[OrderedDict[int, tuple[T, ...]], ...] = (OrderedDict(),
+                                                                     OrderedDict())
+        self._intervals: tuple[list[int], list[int]] = ([], [])
+        self._last_stamp: list[int | None] = [None, None]
+        self._unpaired_left = 0
+
+    @property
+    def dropped(self) -> int:
+        """Left frames not paired: without their camera_info, or without a right frame."""
+        return self._cameras[0].dropped + self._unpaired_left
+
+    def add(self, stream: int, stamp_ns: int, item: T) -> list[tuple[T, ...]]:
+        """Add ``item`` of ``stream``; return the pairs this completes, oldest first.
+
+        A pair is (left image, right image, left info, right info). One message can complete
+        two pairs when a left frame waited for the right camera's next frame.
+        """
+        if not 0 <= stream < 4:
+            raise ValueError(f'stream index {stream} out of range')
+        camera = stream % 2
+        frame = self._cameras[camera].add(stream // 2, stamp_ns, item)
+        if frame is None:
+            return []
+        self._add_frame(camera, stamp_ns, frame)
+        return self._pair()
+
+    def _add_frame(self, camera: int, stamp_ns: int, frame: tuple[T, ...]) -> None:
+        last = self._last_stamp[camera]
+        if last is not None and stamp_ns <= last:
+            # Out of order or repeated: the pairing needs stamp order.
+            self._unpaired_left += camera == 0
+            return
+        if last is not None:
+            intervals = self._intervals[camera]
+            intervals.append(stamp_ns - last)
+            del intervals[: -self.PERIOD_SAMPLES]
+        self._last_stamp[camera] = stamp_ns
+        frames = self._frames[camera]
+        frames[stamp_ns] = frame
+        while len(frames) > self._queue_size:
+            frames.popitem(last=False)
+            self._unpaired_left += camera == 0
+
+    def _half_period(self, camera: int) -> int | None:
+        intervals = sorted(self._intervals[camera])
+        return intervals[len(intervals) // 2] // 2 if intervals else None
+
+    def _pair(self) -> list[tuple[T, ...]]:
+        lefts, rights = self._frames
+        pairs: list[tuple[T, ...]] = []
+        while lefts and rights:
+            left_stamp = next(iter(lefts))
+            right_stamp = min(rights, key=lambda stamp: abs(stamp - left_stamp))
+            newest_right = next(reversed(rights))
+            half_period = self._half_period(1)
+            final = newest_right >= left_stamp or (
+                half_period is not None and left_stamp - newest_right < half_period)
+            if not final:
+                break
+            left = lefts.pop(left_stamp)
+            if self._tolerance_ns and abs(right_stamp - left_stamp) > self._tolerance_ns:
+                self._unpaired_left += 1  # its nearest right frame is too far: no partner
+                continue
+            for stamp in [s for s in rights if s < right_stamp]:
+                del rights[stamp]
+            right = rights.pop(right_stamp)
+            pairs.append((left[0], right[0], left[1], right[1]))
+        return pairs

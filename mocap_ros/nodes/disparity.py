@@ -2,11 +2,12 @@
 
 Modelled on stereo_image_proc's disparity node. Subscribes ``/stereo/left/image_raw``,
 ``/stereo/right/image_raw``, ``/stereo/left/camera_info`` and ``/stereo/right/camera_info``,
-paired by identical capture stamp. The images may be in any encoding a camera driver
-publishes (:data:`mocap_ros.core.camera_encodings.CAMERA_ENCODINGS`: mono8/16, bgr8, rgb8,
-bgra8, rgba8, Bayer 8/16 bit, YUV 4:2:2), both in the same; they are decoded as image_proc's
-debayer node would before rectification. Publishes, with that stamp and the left image's
-frame id:
+paired by identical capture stamp (with ``approximate_sync``, as stereo_image_proc's, the two
+cameras by nearest stamp, each image with its own camera_info). The images may be in any
+encoding a camera driver publishes (:data:`mocap_ros.core.camera_encodings.CAMERA_ENCODINGS`:
+mono8/16, bgr8, rgb8, bgra8, rgba8, Bayer 8/16 bit, YUV 4:2:2), both in the same; they are
+decoded as image_proc's debayer node would before rectification. Publishes, with the left
+image's stamp and frame id:
 
 * ``/stereo/disparity`` (stereo_msgs/DisparityImage, 32FC1): ``f`` and ``t`` (baseline, m)
   from the right projection matrix, ``min_disparity``/``max_disparity`` of the search,
@@ -44,7 +45,7 @@ from mocap_ros.core.disparity import (
     DisparityProcessor,
     DisparityResult,
 )
-from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
+from mocap_ros.core.stamp_sync import ApproximateStereoSynchronizer, ExactTimeSynchronizer
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
@@ -84,12 +85,18 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('match_threads', 'threads of the match: 1 costs the least CPU at a camera\'s '
               'rate, 2 is faster back to back, 0 picks per frame from the node\'s load', 0, 2),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
+    ParamSpec('approximate_sync', 'pair the two cameras by nearest stamp, for cameras that '
+              'stamp their frames independently (else identical stamps only)', read_only=True),
+    ParamSpec('approximate_sync_tolerance_seconds', 'approximate_sync: largest stamp '
+              'difference of a pair (0 = no limit but the nearest frame)', 0.0, 10.0,
+              read_only=True),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
     *GATE_PARAMS,
 )
 #: Node parameters that are not the matcher's: the others, changed at run time, rebuild the
 #: matcher for the next pair.
-NODE_PARAMS = ('queue_size', 'diagnostics_period_s')
+NODE_PARAMS = ('queue_size', 'approximate_sync', 'approximate_sync_tolerance_seconds',
+               'diagnostics_period_s')
 
 _WARN_PERIOD_S = 2.0
 
@@ -109,8 +116,12 @@ class DisparityNode(ValidatedNode):
         self._params.validate()
         self._processor: DisparityProcessor | None = None
         self._info_keys: tuple[Any, ...] | None = None
-        self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
-            len(STREAMS), int(p['queue_size']))
+        self._sync: ExactTimeSynchronizer[Any] | ApproximateStereoSynchronizer[Any]
+        if p['approximate_sync']:
+            self._sync = ApproximateStereoSynchronizer(
+                int(p['queue_size']), int(float(p['approximate_sync_tolerance_seconds']) * 1e9))
+        else:
+            self._sync = ExactTimeSynchronizer(len(STREAMS), int(p['queue_size']))
         self._disparity_pub = self.create_publisher(DisparityImage, '/stereo/disparity',
                                                     **qos.overridable(qos.IMAGE_PUB_QOS))
         self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect',
@@ -160,7 +171,12 @@ class DisparityNode(ValidatedNode):
             self._diagnostics_timer.reset()
 
     def _on_message(self, stream: int, msg: Any) -> None:
-        group = self._sync.add(stream, stamp_to_ns(msg.header.stamp), msg)
+        stamp = stamp_to_ns(msg.header.stamp)
+        if isinstance(self._sync, ApproximateStereoSynchronizer):
+            for group in self._sync.add(stream, stamp, msg):
+                self._on_pair(*group)
+            return
+        group = self._sync.add(stream, stamp, msg)
         if group is not None:
             self._on_pair(*group)
 
