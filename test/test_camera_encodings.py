@@ -77,7 +77,7 @@ def test_a_bayer_mosaic_decodes_to_the_colour_image_it_was_taken_from(
 
 
 @pytest.mark.parametrize('pattern', PATTERNS)
-def test_a_16_bit_bayer_mosaic_keeps_its_high_byte(colour: np.ndarray, pattern: str) -> None:
+def test_a_16_bit_bayer_mosaic_is_scaled_to_8_bits(colour: np.ndarray, pattern: str) -> None:
     raw = mosaic(colour, pattern).astype(np.uint16) * 256 + 77  # low byte: sensor noise
     decoded = decode_camera_image(raw, f'bayer_{pattern}16')
     assert decoded.dtype == np.uint8
@@ -103,10 +103,11 @@ def test_alpha_is_dropped_and_rgba_becomes_bgr(colour: np.ndarray) -> None:
     np.testing.assert_array_equal(decode_camera_image(rgba, 'rgba8'), colour)
 
 
-def test_mono16_becomes_mono8_by_its_high_byte() -> None:
-    sixteen = np.array([[0, 255, 256, 65535], [4095, 32768, 511, 1000]], np.uint16)
+def test_mono16_becomes_mono8_scaled_as_cv_bridge_scales_it() -> None:
+    """x 255/65535, rounded: 257 n maps to n."""
+    sixteen = np.array([[0, 128, 129, 65535], [4095, 32768, 257 * 100, 1000]], np.uint16)
     np.testing.assert_array_equal(decode_camera_image(sixteen, 'mono16'),
-                                  np.array([[0, 0, 1, 255], [15, 128, 1, 3]], np.uint8))
+                                  np.array([[0, 0, 1, 255], [16, 128, 100, 4]], np.uint8))
 
 
 def test_the_direct_encodings_come_back_as_they_are(colour: np.ndarray) -> None:

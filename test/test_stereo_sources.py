@@ -298,9 +298,10 @@ def test_bag_images_from_other_cameras_come_out_bgr() -> None:
     yuyv[..., 0], yuyv[:, 0::2, 1], yuyv[:, 1::2, 1] = 126, 128, 128  # grey
     grey = bag_image_to_array(Msg('yuyv', yuyv))
     assert grey.shape == (4, 6, 3) and np.ptp(grey) == 0 and abs(int(grey[0, 0, 0]) - 128) <= 1
-    sixteen = (np.arange(24, dtype=np.uint16).reshape(4, 6) * 2000).astype('>u2')
+    grey_levels = np.arange(24, dtype=np.uint16).reshape(4, 6) * 10
+    sixteen = (grey_levels * 257).astype('>u2')  # 257 n is n in 8 bits
     np.testing.assert_array_equal(bag_image_to_array(Msg('mono16', sixteen, bigendian=True)),
-                                  (sixteen.astype(np.uint16) >> 8).astype(np.uint8))
+                                  grey_levels.astype(np.uint8))
 
 
 def test_synthetic_source() -> None:

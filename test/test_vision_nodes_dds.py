@@ -226,8 +226,8 @@ def test_disparity_reads_the_raw_encodings_cameras_publish(ros) -> None:  # type
         'bayer_grbg8': ([mosaic(c, 'grbg') for c in colour], 'bgr8'),
         'yuyv': ([pack_yuv422(c, 'yuyv') for c in colour], 'bgr8'),
         'bgra8': ([np.dstack([c, alpha]) for c in colour], 'bgr8'),
-        'mono16': ([image.astype(np.uint16) * 256 + 255 for image in (feed.left, feed.right)],
-                   'mono8'),
+        'mono16': ([image.astype(np.uint16) * 257 for image in (feed.left, feed.right)],
+                   'mono8'),  # 257 n is n in 8 bits
     }
     stamps = {encoding: START_NS + i * PERIOD_NS for i, encoding in enumerate(cases)}
     try:

@@ -5,7 +5,7 @@ Camera drivers publish ``image_raw`` in whatever the sensor gives: Bayer mosaics
 stereo_image_proc pipeline image_proc's debayer node turns those into ``image_mono`` and
 ``image_color`` before rectification; here the disparity node and the bag source read them
 directly. The conversions are cv_bridge's: the Bayer and YUV codes it uses, alpha dropped,
-16 bits to 8 by dropping the low byte (a divide by 256).
+16 bits to 8 scaled by 255/65535 and rounded.
 
 An encoding's pixel array is what :data:`PIXEL_LAYOUTS` says: ``(h, w)`` for one channel,
 ``(h, w, c)`` otherwise (packed YUV: two bytes per pixel, ``(h, w, 2)``).
@@ -159,4 +159,4 @@ def decode_camera_image(pixels: Image, encoding: str) -> Image:
 
 
 def _to_8_bits(image: Image) -> Image:
-    return np.right_shift(image, 8).astype(np.uint8)
+    return np.asarray(cv2.convertScaleAbs(image, alpha=255.0 / 65535.0))
