@@ -219,3 +219,54 @@ def test_attention_node(ros) -> None:  # type: ignore[no-untyped-def]
     incomplete = sum(int(kv.value) for s in statuses for kv in s.values
                      if kv.key == 'incomplete_dropped')
     assert incomplete >= 2
+
+
+def test_mono_images_give_the_head_only_and_say_why_once(ros) -> None:  # type: ignore[no-untyped-def]
+    """Infrared or mono stereo cameras: no colour, no skin model, so no hands; the node says
+    so once instead of publishing nothing about them in silence."""
+    import cv2
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import CameraInfo, Image
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import stamp_to_ns
+
+    scene = make_scene(seed=5)
+    grey = cv2.cvtColor(scene.left, cv2.COLOR_BGR2GRAY)
+    received: dict[str, set[int]] = {name: set() for name in OUTPUTS}
+    with NodeProcess('mocap_ros.nodes.attention') as node_process:
+        node = ros.create_node('attention_mono_probe')
+        try:
+            pubs = (
+                node.create_publisher(Image, '/stereo/left/image_rect', qos.IMAGE_PUB_QOS),
+                node.create_publisher(DisparityImage, '/stereo/disparity', qos.IMAGE_PUB_QOS),
+                node.create_publisher(Image, '/stereo/confidence', qos.IMAGE_PUB_QOS),
+                node.create_publisher(CameraInfo, '/stereo/left/camera_info',
+                                      qos.IMAGE_PUB_QOS),
+            )
+            for name in OUTPUTS:
+                node.create_subscription(
+                    PointStamped, f'/mocap/{name}',
+                    lambda m, n=name: received[n].add(stamp_to_ns(m.header.stamp)),
+                    qos.RESULT_QOS)
+            assert spin_until(node, lambda: all(p.get_subscription_count() for p in pubs),
+                              30.0), node_process.output
+            for k in range(40):
+                stamp = START_NS + k * PERIOD_NS
+                image, disparity, confidence, info = messages(scene, stamp)
+                mono = array_to_image(grey, 'mono8', image.header.stamp, FRAME)
+                for pub, msg in zip(pubs, (mono, disparity, confidence, info), strict=True):
+                    pub.publish(msg)
+                    spin_until(node, lambda: False, 0.02)
+                if len(received['head']) >= 10:
+                    break
+            spin_until(node, lambda: False, 0.5)
+            assert node_process.alive()
+        finally:
+            node.destroy_node()
+    assert len(received['head']) >= 10, node_process.output
+    assert not received['left_hand'] and not received['right_hand']
+    assert node_process.output.count('image_rect is mono8: without colour') == 1, \
+        node_process.output

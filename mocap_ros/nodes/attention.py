@@ -1,6 +1,7 @@
 """attention node: rectified left image + disparity -> 3D head and hands (paper section 2.1).
 
-Subscribes ``/stereo/left/image_rect`` (bgr8, rgb8 or mono8), ``/stereo/disparity``
+Subscribes ``/stereo/left/image_rect`` (bgr8, rgb8, or mono8: the head only, as hands are
+found by their skin colour; said once in the log), ``/stereo/disparity``
 (stereo_msgs/DisparityImage, 32FC1), ``/stereo/confidence`` (mono8 0..255 or 32FC1 0..1) and
 ``/stereo/left/camera_info``, paired by identical capture stamp. Publishes
 ``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped in the image's
@@ -224,6 +225,7 @@ class AttentionNode(ValidatedNode):
         self._last_image = -np.inf
         self._frames = 0
         self._skipped = 0
+        self._warned_mono = False
         self._dropped_reported = 0
         self._found = {'head': 0, 'left_hand': 0, 'right_hand': 0}
         self._times: dict[str, list[float]] = {stage: [] for stage in STAGES}
@@ -307,6 +309,11 @@ class AttentionNode(ValidatedNode):
                 f'frame skipped: {exc}', throttle_duration_sec=_WARN_PERIOD_S
             )
             return
+        if image.encoding == 'mono8' and not self._warned_mono:
+            self._warned_mono = True
+            self.get_logger().warning(
+                'image_rect is mono8: without colour there is no skin model, so only the head '
+                'is found, never the hands (stereo cameras in colour are needed for them)')
         self._frames += 1
         self._publish(image, result)
         self._publish_image(image, left, result)
