@@ -70,6 +70,7 @@ setup(
             'mocap_eval = mocap_ros.tools.eval:main',
             'mocap_bench = mocap_ros.tools.bench:main',
             'mocap_calibrate = mocap_ros.tools.calibrate:main',
+            'mocap_disparity = mocap_ros.tools.disparity_tool:main',
             'mocap_soak = mocap_ros.tools.soak:main',
         ],
     },

@@ -136,6 +136,16 @@ def test_calibrate_errors(files, args, fragment, usage) -> None:  # type: ignore
     assert_one_line_error(result, fragment, usage)
 
 
+def test_disparity_tool_errors(tmp_path: Path) -> None:
+    result = run('mocap_disparity', 'mocap_ros.tools.disparity_tool',
+                 [str(tmp_path / 'left.png'), str(tmp_path / 'right.png')])
+    assert_one_line_error(result, 'left.png not found')
+    (tmp_path / 'left.png').write_text('not an image')
+    result = run('mocap_disparity', 'mocap_ros.tools.disparity_tool',
+                 [str(tmp_path / 'left.png'), str(tmp_path / 'right.png')])
+    assert_one_line_error(result, 'cannot read the image')
+
+
 @pytest.mark.parametrize('args, fragment', [
     (['solver', '--frames', 'many'], "invalid int value: 'many'"),
     (['--only', 'nosuch'], 'unknown benchmark nosuch'),
