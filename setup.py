@@ -47,6 +47,8 @@ setup(
             'mcap-ros2-support>=0.5,<0.7',
             'ruff>=0.6',
             'mypy>=1.10',
+            # test_colcon_install.py builds the package as a ROS workspace would.
+            'colcon-common-extensions>=0.3',
         ],
         'bench': ['ikpy>=3.4,<5', 'psutil>=5.9'],
     },
