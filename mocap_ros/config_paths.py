@@ -20,7 +20,7 @@ def share_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory(PACKAGE))
-    except (ImportError, LookupError, ValueError) as exc:
+    except (ImportError, LookupError, ValueError, OSError) as exc:
         raise FileNotFoundError(f'cannot find the {PACKAGE} share directory: {exc}') from exc
 
 
@@ -32,3 +32,36 @@ def config_path(name: str) -> Path:
 def msg_defs_dir() -> Path:
     """Return the folder of the bag-only ``.msg`` definitions."""
     return share_dir() / 'msg_defs'
+
+
+def resolve_url(url: str, default_name: str) -> Path:
+    """Resolve a camera_info URL as camera_info_manager does, for local files.
+
+    Args:
+        url: empty (the package's ``config/<default_name>``), a path, ``file:///abs/path``,
+            or ``package://<package>/<path inside its share directory>``.
+        default_name: the file of ``config/`` an empty URL stands for.
+
+    Raises:
+        ValueError: another scheme, or a package that is not installed.
+
+    """
+    if not url:
+        return config_path(default_name)
+    if url.startswith('file://'):
+        return Path(url.removeprefix('file://'))
+    if url.startswith('package://'):
+        package, _, inside = url.removeprefix('package://').partition('/')
+        if not package or not inside:
+            raise ValueError(f'{url!r} is not package://<package>/<path>')
+        if package == PACKAGE:
+            return share_dir() / inside
+        try:
+            from ament_index_python.packages import get_package_share_directory
+
+            return Path(get_package_share_directory(package)) / inside
+        except (ImportError, LookupError, ValueError, OSError) as exc:
+            raise ValueError(f'{url}: package {package!r} not found ({exc})') from exc
+    if '://' in url:
+        raise ValueError(f'{url!r}: only paths, file:// and package:// URLs are read')
+    return Path(url)

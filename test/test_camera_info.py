@@ -196,3 +196,27 @@ def test_a_yaml_file_with_no_distortion_coefficients_loads(tmp_path: Path) -> No
     data['distortion_coefficients'].update(data=[], cols=0)
     camera = load_camera_info(_write(tmp_path, 'rectified.yaml', data))
     assert camera.D.size == 0 and camera.is_rectified
+
+
+def test_camera_info_urls_resolve_as_camera_info_manager_reads_local_ones(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mocap_ros.config_paths import resolve_url
+
+    own = config_path('stereo_left.yaml')
+    assert resolve_url('', 'stereo_left.yaml') == own
+    assert resolve_url('package://mocap_ros/config/stereo_left.yaml', 'x') == own
+    assert resolve_url(f'file://{own}', 'x') == own
+    assert resolve_url(str(tmp_path / 'cam.yaml'), 'x') == tmp_path / 'cam.yaml'
+    # Another package, found through the ament index of AMENT_PREFIX_PATH.
+    prefix = tmp_path / 'install'
+    (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages').mkdir(parents=True)
+    (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'my_rig').touch()
+    (prefix / 'share' / 'my_rig' / 'calibration').mkdir(parents=True)
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(prefix))
+    assert resolve_url('package://my_rig/calibration/left.yaml', 'x') == (
+        prefix / 'share' / 'my_rig' / 'calibration' / 'left.yaml')
+    for url, message in (('package://no_such_package/left.yaml', "package 'no_such_package'"),
+                         ('package://my_rig', 'is not package://<package>/<path>'),
+                         ('http://example.org/left.yaml', 'only paths, file://')):
+        with pytest.raises(ValueError, match=message):
+            resolve_url(url, 'x')

@@ -174,6 +174,9 @@ NODE_CASES = [
                        '-p', 'left_camera_info_url:={bad.yaml}'], 'cannot read camera_info'),
     ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
                        '-p', 'left_camera_info_url:={list.yaml}'], 'camera_info'),
+    ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
+                       '-p', 'left_camera_info_url:=package://no_such_rig/left.yaml'],
+     "package 'no_such_rig' not found"),
 ]
 
 

@@ -5,7 +5,8 @@ Publishes ``/stereo/left/image_raw`` and ``/stereo/right/image_raw`` (sensor_msg
 ``/stereo/right/camera_info``, all four with the pair's capture stamp. The frames come from
 :mod:`mocap_ros.core.stereo_sources`; the calibration from the bag's camera_info topics or the
 synthetic rig when the source has one, else from the camera_info YAML files
-(``left_camera_info_url`` / ``right_camera_info_url``: a path, ``file://`` path, or empty for
+(``left_camera_info_url`` / ``right_camera_info_url``: a path, a ``file://`` or
+``package://<package>/<path>`` URL as camera_info_manager takes, or empty for
 ``config/stereo_left.yaml`` / ``config/stereo_right.yaml``). Frames of another size than the
 calibration but the same aspect ratio get the calibration scaled to them.
 
@@ -23,12 +24,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from sensor_msgs.msg import CameraInfo, Image
 
-from mocap_ros.config_paths import config_path
+from mocap_ros.config_paths import resolve_url
 from mocap_ros.core.camera_info import StereoCalibration, load_stereo_calibration
 from mocap_ros.core.replay_clock import ReplayClock
 from mocap_ros.core.stereo_sources import (
@@ -87,22 +87,16 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('synthetic_gesture', 'synthetic: gesture name', read_only=True),
     ParamSpec('synthetic_seed', 'synthetic: seed of textures and noise', 0, 2**31 - 1,
               read_only=True),
-    ParamSpec('left_camera_info_url', 'left camera_info YAML (empty = package default)',
-              read_only=True),
-    ParamSpec('right_camera_info_url', 'right camera_info YAML (empty = package default)',
-              read_only=True),
+    ParamSpec('left_camera_info_url', 'left camera_info YAML: path, file:// or package:// URL '
+              '(empty = package default)', read_only=True),
+    ParamSpec('right_camera_info_url', 'right camera_info YAML: path, file:// or package:// '
+              'URL (empty = package default)', read_only=True),
     ParamSpec('left_frame_id', 'frame id of the left images', read_only=True),
     ParamSpec('right_frame_id', 'frame id of the right images', read_only=True),
 )
 
 _WARN_PERIOD_S = 2.0
 _MAX_SKIPPED_IN_A_ROW = 1000
-
-
-def _file_url(url: str, default_name: str) -> Path:
-    if not url:
-        return config_path(default_name)
-    return Path(url.removeprefix('file://'))
 
 
 def open_source(p: dict[str, Any]) -> StereoSource:
@@ -136,8 +130,8 @@ class StereoDriverNode(ValidatedNode):
         self._source = open_source(p)
         try:
             calibration = self._source.calibration or load_stereo_calibration(
-                _file_url(p['left_camera_info_url'], 'stereo_left.yaml'),
-                _file_url(p['right_camera_info_url'], 'stereo_right.yaml'))
+                resolve_url(p['left_camera_info_url'], 'stereo_left.yaml'),
+                resolve_url(p['right_camera_info_url'], 'stereo_right.yaml'))
         except ValueError:
             self._source.close()
             raise
