@@ -220,3 +220,65 @@ def test_camera_info_urls_resolve_as_camera_info_manager_reads_local_ones(
                          ('http://example.org/left.yaml', 'only paths, file://')):
         with pytest.raises(ValueError, match=message):
             resolve_url(url, 'x')
+
+
+def _fields(camera: CameraCalibration) -> tuple:  # type: ignore[type-arg]
+    return (camera.width, camera.height, 'cam', camera.distortion_model, camera.D.ravel(),
+            camera.K.ravel(), camera.R.ravel(), camera.P.ravel())
+
+
+def test_a_binned_region_of_interest_rectifies_as_the_same_part_of_the_full_image() -> None:
+    """A driver delivering pixels 2x2-binned from a region of the sensor (its camera_info
+    says so in binning and roi): rectifying that image with the reduced calibration gives the
+    same region, binned, of the full image rectified with the full calibration."""
+    import cv2
+
+    from mocap_ros.core.camera_info import calibration_from_fields
+    from mocap_ros.core.rectification import StereoRectifier
+
+    rig = default_rig()
+    full = replace(rig.left.scaled(640, 480), D=np.array([-0.1, 0.02, 0.0, 0.0, 0.0]))
+    full = replace(full, R=_distorted_rig_left().R)
+    right = rig.right.scaled(640, 480)
+    rng = np.random.default_rng(3)
+    image = cv2.GaussianBlur(rng.integers(0, 256, (480, 640), np.uint8), (0, 0), 4.0)
+    image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX)
+    full_rect = StereoRectifier(StereoCalibration(full, right)).rectify_left(image)
+    x, y, width, height = 96, 64, 480, 352
+
+    def part(of: np.ndarray) -> np.ndarray:
+        return cv2.resize(of[y:y + height, x:x + width], (width // 2, height // 2),
+                          interpolation=cv2.INTER_AREA)
+
+    reduced = calibration_from_fields(*_fields(full), 2, 2, (x, y, width, height))
+    assert (reduced.width, reduced.height) == (240, 176)
+    reduced_right = calibration_from_fields(*_fields(right), 2, 2, (x, y, width, height))
+    rect = StereoRectifier(StereoCalibration(reduced, reduced_right)).rectify_left(part(image))
+    inner = (slice(12, -12), slice(12, -12))
+    error = np.abs(rect.astype(int) - part(full_rect))[inner].mean()
+    assert error < 2.0
+    # Ignoring the ROI offset would misplace it by tens of pixels.
+    unshifted = calibration_from_fields(*_fields(full), 2, 2)
+    wrong = StereoRectifier(StereoCalibration(
+        replace(unshifted, width=240, height=176),
+        replace(calibration_from_fields(*_fields(right), 2, 2), width=240, height=176)),
+    ).rectify_left(part(image))
+    assert np.abs(wrong.astype(int) - part(full_rect))[inner].mean() > 4 * error
+    with pytest.raises(ValueError, match=r'roi .* is not inside'):
+        calibration_from_fields(*_fields(full), 1, 1, (600, 0, 100, 480))
+
+
+def test_the_attention_node_reads_the_delivered_image_from_a_binned_camera_info() -> None:
+    from sensor_msgs.msg import CameraInfo
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.nodes.attention import camera_from_messages
+
+    info = CameraInfo(width=640, height=480, binning_x=2, binning_y=2)
+    info.p = [600.0, 0.0, 330.0, 0.0, 0.0, 602.0, 250.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height = 10, 20, 600, 440
+    disparity = DisparityImage(f=300.0, t=0.12)  # the disparity node's, of the same image
+    camera = camera_from_messages(disparity, info)
+    assert (camera.fx, camera.fy, camera.cx, camera.cy) == (300.0, 301.0, 160.0, 115.0)
+    plain = camera_from_messages(disparity, CameraInfo(p=info.p))
+    assert (plain.fy, plain.cx, plain.cy) == (602.0, 330.0, 250.0)

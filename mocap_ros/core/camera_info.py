@@ -323,12 +323,31 @@ def ideal_stereo(width: int, height: int, focal_px: float, baseline_m: float,
     return StereoCalibration(camera(names[0], P_left), camera(names[1], P_right))
 
 
+def binning_and_roi(binning_x: int, binning_y: int,
+                    roi: tuple[int, int, int, int] = (0, 0, 0, 0)) -> FloatArray:
+    """The 3x3 map from full-sensor pixels to those of an image cropped to ``roi``, then binned.
+
+    CameraInfo gives K and P of the full sensor; a driver delivering a region of interest
+    (x_offset, y_offset, width, height) and/or binned pixels says so in ``roi`` and
+    ``binning_x``/``binning_y`` (0 or 1: none). Left-multiplied onto K or P it gives the
+    delivered image's, as image_geometry computes them (the offset first, then the binning).
+    """
+    bx, by = max(int(binning_x), 1), max(int(binning_y), 1)
+    return np.array([[1.0 / bx, 0.0, -roi[0] / bx], [0.0, 1.0 / by, -roi[1] / by],
+                     [0.0, 0.0, 1.0]])
+
+
 def calibration_from_fields(width: int, height: int, camera_name: str, distortion_model: str,
-                            d: Any, k: Any, r: Any, p: Any) -> CameraCalibration:
+                            d: Any, k: Any, r: Any, p: Any, binning_x: int = 0,
+                            binning_y: int = 0,
+                            roi: tuple[int, int, int, int] = (0, 0, 0, 0)) -> CameraCalibration:
     """Build (without validating) from sensor_msgs/CameraInfo fields (d, k, r, p flat).
 
+    With binning or a region of interest the result is the calibration of the delivered
+    image (see :func:`binning_and_roi`; a ROI of zeros is the whole sensor).
+
     Raises:
-        ValueError: k, r or p have the wrong number of values.
+        ValueError: k, r or p have the wrong number of values, or the ROI leaves the sensor.
 
     """
     def matrix(values: Any, rows: int, cols: int, label: str) -> FloatArray:
@@ -338,7 +357,20 @@ def calibration_from_fields(width: int, height: int, camera_name: str, distortio
                              f'{rows * cols}')
         return array.reshape(rows, cols)
 
-    return CameraCalibration(int(width), int(height), camera_name,
-                             matrix(k, 3, 3, 'k'), np.asarray(d, dtype=np.float64).reshape(-1),
-                             distortion_model or 'plumb_bob', matrix(r, 3, 3, 'r'),
-                             matrix(p, 3, 4, 'p'))
+    K, P = matrix(k, 3, 3, 'k'), matrix(p, 3, 4, 'p')
+    width, height = int(width), int(height)
+    x, y, roi_width, roi_height = (int(v) for v in roi)
+    if roi_width == 0 and roi_height == 0 and x == 0 and y == 0:
+        roi_width, roi_height = width, height
+    if x < 0 or y < 0 or roi_width <= 0 or roi_height <= 0 or x + roi_width > width \
+            or y + roi_height > height:
+        raise ValueError(f'CameraInfo roi {(x, y, roi_width, roi_height)} is not inside the '
+                         f'{width}x{height} sensor')
+    bx, by = max(int(binning_x), 1), max(int(binning_y), 1)
+    if (bx, by) != (1, 1) or (x, y, roi_width, roi_height) != (0, 0, width, height):
+        reduce = binning_and_roi(bx, by, (x, y, roi_width, roi_height))
+        K, P = reduce @ K, reduce @ P
+        width, height = roi_width // bx, roi_height // by
+    return CameraCalibration(width, height, camera_name, K,
+                             np.asarray(d, dtype=np.float64).reshape(-1),
+                             distortion_model or 'plumb_bob', matrix(r, 3, 3, 'r'), P)

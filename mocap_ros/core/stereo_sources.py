@@ -435,9 +435,11 @@ class BagSource(StereoSource):
             for conn, _, raw in self._reader.messages(connections=[connection]):
                 msg: Any = self._reader.deserialize(raw, conn.msgtype)
                 try:
+                    roi = msg.roi
                     cameras.append(calibration_from_fields(
                         msg.width, msg.height, topic, msg.distortion_model, msg.d, msg.k, msg.r,
-                        msg.p))
+                        msg.p, msg.binning_x, msg.binning_y,
+                        (roi.x_offset, roi.y_offset, roi.width, roi.height)))
                 except ValueError as exc:
                     raise SourceError(f'bag camera_info {topic!r}: {exc}') from exc
                 break

@@ -47,7 +47,7 @@ from mocap_ros.core.disparity import (
 )
 from mocap_ros.core.stamp_sync import ApproximateStereoSynchronizer, ExactTimeSynchronizer
 from mocap_ros.ros import qos
-from mocap_ros.ros.camera_info_msg import msgs_to_stereo
+from mocap_ros.ros.camera_info_msg import msgs_to_stereo, roi_of
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
@@ -103,7 +103,7 @@ _WARN_PERIOD_S = 2.0
 
 def _info_key(msg: CameraInfo) -> tuple[Any, ...]:
     return (msg.width, msg.height, msg.distortion_model, tuple(msg.d), tuple(msg.k),
-            tuple(msg.r), tuple(msg.p))
+            tuple(msg.r), tuple(msg.p), msg.binning_x, msg.binning_y, roi_of(msg))
 
 
 class DisparityNode(ValidatedNode):

@@ -26,15 +26,22 @@ def calibration_to_msg(calibration: CameraCalibration, stamp: Time, frame_id: st
     return msg
 
 
+def roi_of(msg: CameraInfo) -> tuple[int, int, int, int]:
+    """(x_offset, y_offset, width, height) of the message's region of interest."""
+    roi = msg.roi
+    return int(roi.x_offset), int(roi.y_offset), int(roi.width), int(roi.height)
+
+
 def msg_to_calibration(msg: CameraInfo, name: str = '') -> CameraCalibration:
-    """Return the validated calibration held by ``msg``.
+    """Return the validated calibration of the images ``msg`` describes (binning, ROI applied).
 
     Raises:
         ValueError: the message is uncalibrated (all zeros) or malformed.
 
     """
-    calibration = calibration_from_fields(msg.width, msg.height, name or msg.header.frame_id,
-                                          msg.distortion_model, msg.d, msg.k, msg.r, msg.p)
+    calibration = calibration_from_fields(
+        msg.width, msg.height, name or msg.header.frame_id, msg.distortion_model, msg.d,
+        msg.k, msg.r, msg.p, msg.binning_x, msg.binning_y, roi_of(msg))
     calibration.validate()
     return calibration
 
