@@ -249,6 +249,49 @@ def test_remaps_reach_every_node_the_recorder_and_the_subscriber_counts(tmp_path
     assert process.argv.count('-r') == len(gs.NODE_NAMES) * (1 + len(remaps))  # + __node
 
 
+CAMERA_REMAPS = [f'/stereo/{side}/{kind}:=/cam/{side}/{kind}'
+                 for side in ('left', 'right') for kind in ('image_raw', 'camera_info')]
+
+
+def test_a_bag_of_a_cameras_own_topics_is_read_under_the_remapped_names(tmp_path: Path,
+                                                                        capsys) -> None:
+    from test_stereo_sources import write_bag
+
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    write_bag(tmp_path / 'cam', 3, namespace='/cam')
+    options = ['--source', 'bag', '--bag', str(tmp_path / 'cam'), '--nodes',
+               'stereo_driver,disparity']
+    assert graph_main(options) == 2  # unremapped: the bag holds no stereo topic of the graph
+    assert 'holds neither' in capsys.readouterr().err
+    plan = plan_run(build_parser().parse_args(
+        [*options, *(token for rule in CAMERA_REMAPS for token in ('--remap', rule))]))
+    driver = next(p for p in plan.processes if p.name == 'stereo_driver')
+    for key, topic in (('left_topic', '/cam/left/image_raw'),
+                       ('right_info_topic', '/cam/right/camera_info')):
+        assert f'{key}:={topic}' in driver.argv, driver.argv
+
+
+@pytest.mark.dds
+@pytest.mark.skipif(bool(REAL_NODES_MISSING), reason='needs the real nodes')
+def test_a_remapped_bag_replays_through_the_real_driver_and_disparity(graph_factory,
+                                                                      tmp_path) -> None:
+    from rosbags.highlevel import AnyReader
+    from test_stereo_sources import write_bag
+
+    write_bag(tmp_path / 'cam', 12, namespace='/cam')
+    out = tmp_path / 'run'
+    graph = graph_factory('--source', 'bag', '--bag', str(tmp_path / 'cam'), '--nodes',
+                          'stereo_driver,disparity', '--record', str(out), '--record-images',
+                          *(token for rule in CAMERA_REMAPS for token in ('--remap', rule)),
+                          fake=False)
+    assert graph.wait(timeout=120.0) == 0, graph.text
+    with AnyReader([out]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts.get('/cam/left/image_raw') == 12, counts
+    assert counts.get('/stereo/disparity') == 12, (counts, graph.text)
+
+
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
     code = 'import sys, time; time.sleep(0.3); sys.exit(3)'
     spec = ProcessSpec('crasher', (sys.executable, '-c', code))

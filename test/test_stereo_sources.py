@@ -148,7 +148,8 @@ def test_missing_camera_device() -> None:
 
 
 def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = True,
-              truncate: int | None = None, shuffle_right: bool = False) -> None:
+              truncate: int | None = None, shuffle_right: bool = False,
+              namespace: str = '/stereo') -> None:
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -161,11 +162,11 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     rig = ideal_stereo(WIDTH, HEIGHT, 60.0, 0.1)
     with Writer(path, version=9, storage_plugin=plugin) as writer:
-        conns = {topic: writer.add_connection(topic, kind.__msgtype__, typestore=ts)
-                 for topic, kind in (('/stereo/left/image_raw', Image),
-                                     ('/stereo/right/image_raw', Image),
-                                     ('/stereo/left/camera_info', CameraInfo),
-                                     ('/stereo/right/camera_info', CameraInfo))}
+        conns = {topic: writer.add_connection(f'{namespace}{topic}', kind.__msgtype__,
+                                              typestore=ts)
+                 for topic, kind in (('/left/image_raw', Image), ('/right/image_raw', Image),
+                                     ('/left/camera_info', CameraInfo),
+                                     ('/right/camera_info', CameraInfo))}
         for i in range(count):
             stamp_ns = START_NS + i * PERIOD_NS
             header = Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
@@ -179,7 +180,7 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                     data = data[:100]
                 msg = Image(header=header, height=HEIGHT, width=WIDTH, encoding='bgr8',
                             is_bigendian=0, step=WIDTH * 3, data=data)
-                writer.write(conns[f'/stereo/{side}/image_raw'], stamp_ns + 1000,
+                writer.write(conns[f'/{side}/image_raw'], stamp_ns + 1000,
                              ts.serialize_cdr(msg, Image.__msgtype__))
             if with_info:
                 for side, camera in (('left', rig.left), ('right', rig.right)):
@@ -190,7 +191,7 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                         binning_x=0, binning_y=0,
                         roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0,
                                              do_rectify=False))
-                    writer.write(conns[f'/stereo/{side}/camera_info'], stamp_ns + 2000,
+                    writer.write(conns[f'/{side}/camera_info'], stamp_ns + 2000,
                                  ts.serialize_cdr(info, CameraInfo.__msgtype__))
 
 

@@ -28,7 +28,8 @@ own.
 
 Topic names: ``--remap FROM:=TO`` renames a topic in every node (``-r FROM:=TO``, as a launch
 file's remappings), e.g. to take a camera driver's topics with ``--nodes`` leaving out the
-stereo driver; this process's probe, the recorder and the replay's subscriber counts follow.
+stereo driver; this process's probe, the recorder and the replay's subscriber counts follow,
+and a bag is read under the new names (a bag recorded from that camera driver replays).
 
 Split across hosts: ``--split camera`` (stereo_driver + disparity) on the camera host and
 ``--split body`` (attention, model_scaler, pose_generator) on the other, both with
@@ -176,9 +177,20 @@ def _finite_source(args: argparse.Namespace) -> bool:
     return args.source in ('bag', 'video', 'images') and not args.loop
 
 
-def _source_params(args: argparse.Namespace, bag_images: bool) -> dict[str, object]:
+#: stereo_driver's parameters naming the bag topics it reads, and the graph topic of each.
+_BAG_TOPIC_PARAMS = {
+    'left_topic': '/stereo/left/image_raw', 'right_topic': '/stereo/right/image_raw',
+    'left_info_topic': '/stereo/left/camera_info', 'right_info_topic': '/stereo/right/camera_info',
+}
+
+
+def _source_params(args: argparse.Namespace, bag_images: bool,
+                   remaps: dict[str, str]) -> dict[str, object]:
     """Parameters of stereo_driver (names as in config/stereo_driver.yaml)."""
     params: dict[str, object] = {'source': args.source}
+    if bag_images:  # a renamed topic is read from the bag under its new name too
+        params.update({key: remaps[topic] for key, topic in _BAG_TOPIC_PARAMS.items()
+                       if topic in remaps})
     optional = {
         'bag_path': args.bag if bag_images else None,
         'rate_factor': args.rate if bag_images else None,
@@ -211,7 +223,11 @@ def _select_nodes(args: argparse.Namespace, bag: dict[str, str] | None) -> tuple
     return gs.NODE_NAMES
 
 
-def _check_source(args: argparse.Namespace) -> dict[str, str] | None:
+def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str, str] | None:
+    """Check the source options; for a bag, return its topics under their graph names.
+
+    A bag topic that a ``--remap`` rule renames a graph topic to stands for that graph topic.
+    """
     needs = {'bag': args.bag, 'video': args.video, 'images': args.images}
     if args.source in needs and needs[args.source] is None:
         raise UsageError(f'--source {args.source} needs --{args.source} PATH')
@@ -220,9 +236,11 @@ def _check_source(args: argparse.Namespace) -> dict[str, str] | None:
     from mocap_ros.ros.bag_player import BagError, bag_topics
 
     try:
-        topics = bag_topics(args.bag)
+        recorded = bag_topics(args.bag)
     except BagError as exc:
         raise UsageError(str(exc)) from exc
+    graph_names = {wire: graph for graph, wire in remaps.items()}
+    topics = {graph_names.get(topic, topic): kind for topic, kind in recorded.items()}
     if not (gs.bag_holds_points(topics) or gs.bag_holds_images(topics)):
         raise UsageError(f'bag {args.bag} holds neither /mocap/* points nor stereo images')
     return topics
@@ -319,13 +337,13 @@ def plan_run(args: argparse.Namespace) -> Plan:
             raise UsageError(f'parameter file {path} not found')
         _check_params_file(path)
     remaps = parse_remaps(args.remap)
-    bag = _check_source(args)
+    bag = _check_source(args, remaps)
     names = _select_nodes(args, bag)
     notes: list[str] = []
     processes: list[ProcessSpec] = []
     bag_images = bag is not None and 'stereo_driver' in names
     for name in names:
-        extra = _source_params(args, bag_images) if name == 'stereo_driver' else {}
+        extra = _source_params(args, bag_images, remaps) if name == 'stereo_driver' else {}
         if _finite_source(args) or bag is not None:
             # A replay must not start before the whole graph has matched (discovery takes a
             # few hundred ms per pair), or its first frames are lost at the last hop to match:
@@ -363,7 +381,10 @@ def plan_run(args: argparse.Namespace) -> Plan:
 
 def _player_process(args: argparse.Namespace, topics: list[str],
                     names: Sequence[str]) -> ProcessSpec:
-    argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag), *topics]
+    """The bag player of ``topics`` (graph names; played under their names in the bag)."""
+    remaps = parse_remaps(args.remap)
+    argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag),
+            *(remaps.get(topic, topic) for topic in topics)]
     if args.rate is not None:
         argv += ['--rate', str(args.rate)]
     if args.loop:
@@ -375,7 +396,7 @@ def _player_process(args: argparse.Namespace, topics: list[str],
         if args.record is not None and matches(topic, _record_topics(args)):
             count += 1
         if count:
-            argv += ['--wait-for', f'{topic}={count}']
+            argv += ['--wait-for', f'{remaps.get(topic, topic)}={count}']
     return ProcessSpec('bag_player', tuple(argv), node_name='mocap_bag_player', stage=2,
                        finite=not args.loop)
 
