@@ -70,11 +70,23 @@ def messages(scene: Scene, stamp_ns: int, confidence_stamp_ns: int | None = None
     return image, disparity, confidence, info
 
 
+def input_publishers(node):  # type: ignore[no-untyped-def]
+    """Publishers of the attention node's four inputs, in the order of :func:`messages`."""
+    from sensor_msgs.msg import CameraInfo, Image
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.ros import qos
+
+    return (node.create_publisher(Image, '/stereo/left/image_rect', qos.IMAGE_PUB_QOS),
+            node.create_publisher(DisparityImage, '/stereo/disparity', qos.IMAGE_PUB_QOS),
+            node.create_publisher(Image, '/stereo/confidence', qos.IMAGE_PUB_QOS),
+            node.create_publisher(CameraInfo, '/stereo/left/camera_info', qos.IMAGE_PUB_QOS))
+
+
 def test_attention_node(ros) -> None:  # type: ignore[no-untyped-def]
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped
-    from sensor_msgs.msg import CameraInfo, Image
-    from stereo_msgs.msg import DisparityImage
+    from sensor_msgs.msg import Image
 
     from mocap_ros.ros import qos
     from mocap_ros.ros.image_conversion import array_to_image, image_to_array
@@ -88,13 +100,7 @@ def test_attention_node(ros) -> None:  # type: ignore[no-untyped-def]
     with node_process:
         node = ros.create_node('attention_probe')
         try:
-            pubs = (
-                node.create_publisher(Image, '/stereo/left/image_rect', qos.IMAGE_PUB_QOS),
-                node.create_publisher(DisparityImage, '/stereo/disparity', qos.IMAGE_PUB_QOS),
-                node.create_publisher(Image, '/stereo/confidence', qos.IMAGE_PUB_QOS),
-                node.create_publisher(CameraInfo, '/stereo/left/camera_info',
-                                      qos.IMAGE_PUB_QOS),
-            )
+            pubs = input_publishers(node)
             for name in OUTPUTS:
                 node.create_subscription(
                     PointStamped, f'/mocap/{name}',
@@ -226,8 +232,6 @@ def test_mono_images_give_the_head_only_and_say_why_once(ros) -> None:  # type: 
     so once instead of publishing nothing about them in silence."""
     import cv2
     from geometry_msgs.msg import PointStamped
-    from sensor_msgs.msg import CameraInfo, Image
-    from stereo_msgs.msg import DisparityImage
 
     from mocap_ros.ros import qos
     from mocap_ros.ros.image_conversion import array_to_image
@@ -239,13 +243,7 @@ def test_mono_images_give_the_head_only_and_say_why_once(ros) -> None:  # type: 
     with NodeProcess('mocap_ros.nodes.attention') as node_process:
         node = ros.create_node('attention_mono_probe')
         try:
-            pubs = (
-                node.create_publisher(Image, '/stereo/left/image_rect', qos.IMAGE_PUB_QOS),
-                node.create_publisher(DisparityImage, '/stereo/disparity', qos.IMAGE_PUB_QOS),
-                node.create_publisher(Image, '/stereo/confidence', qos.IMAGE_PUB_QOS),
-                node.create_publisher(CameraInfo, '/stereo/left/camera_info',
-                                      qos.IMAGE_PUB_QOS),
-            )
+            pubs = input_publishers(node)
             for name in OUTPUTS:
                 node.create_subscription(
                     PointStamped, f'/mocap/{name}',
