@@ -85,6 +85,24 @@ def test_units_guessed(shared_mocap_dir: Path) -> None:
     assert load_bvh(shared_mocap_dir / 'cmu_13_14_laugh_dazskel.bvh').unit_scale() == 0.01
 
 
+@pytest.mark.parametrize('name', sorted(CLIPS))
+def test_units_guessed_whichever_axis_is_up(shared_mocap_dir: Path, name: str) -> None:
+    """Exporters that write Z-up (or lay the rest pose along another axis): the guess goes by
+    the skeleton's own hips-to-head direction, not by the file's Y axis."""
+    import re
+
+    text = (shared_mocap_dir / name).read_text(encoding='utf-8')
+
+    def z_up(match: re.Match[str]) -> str:  # a quarter turn about x: y -> z, z -> -y
+        x, y, z = (float(v) for v in match.group(2).split())
+        return f'{match.group(1)}{x} {-z} {y}'
+
+    rotated = re.sub(r'(OFFSET\s+)([-\d.eE+]+\s+[-\d.eE+]+\s+[-\d.eE+]+)', z_up, text)
+    assert rotated != text
+    assert parse_bvh(rotated).unit_scale() == pytest.approx(load_bvh(
+        shared_mocap_dir / name).unit_scale())
+
+
 def test_forward_kinematics_and_channel_order() -> None:
     clip = parse_bvh(SMALL)
     assert clip.joint_names == ['Hips', 'Chest', 'Chest_end', 'Arm', 'Arm_end']

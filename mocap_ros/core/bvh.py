@@ -24,8 +24,6 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 _AXES = {'X': 0, 'Y': 1, 'Z': 2}
-#: BVH files are Y-up by convention (both CMU dialects are).
-_UP_AXIS = 1
 _CHANNEL_RE = re.compile(r'^([XYZ])(position|rotation)$', re.IGNORECASE)
 
 #: Metres per file unit that BVH exporters use: metres, centimetres, inches, millimetres and
@@ -160,7 +158,9 @@ class BvhClip:
     def unit_scale(self) -> float:
         """Guess metres per file unit from the rest skeleton's height.
 
-        The head joint sits at about 0.87 of the stature; of the usual units
+        The height is measured along the rest skeleton's own hips-to-head direction, so a file
+        written Z-up (or with its rest pose along any axis) gives the same guess. The head
+        joint sits at about 0.87 of the stature; of the usual units
         (:data:`UNIT_CANDIDATES_M`) the one giving a stature closest to 1.70 m (in ratio) wins.
 
         Raises:
@@ -168,8 +168,12 @@ class BvhClip:
 
         """
         rest = self.rest_positions()
-        up = _UP_AXIS
-        extent = rest[self.role('head'), up] - float(np.min(rest[:, up]))
+        up = rest[self.role('head')] - rest[self.role('hips')]
+        length = float(np.linalg.norm(up))
+        if not np.isfinite(length) or length <= 0.0:
+            raise ValueError('cannot guess the BVH unit: the head is not above the hips')
+        heights = rest @ (up / length)
+        extent = heights[self.role('head')] - float(np.min(heights))
         if not np.isfinite(extent) or extent <= 0.0:
             raise ValueError('cannot guess the BVH unit: the head is not above the lowest joint')
         stature_units = extent / _HEAD_JOINT_OVER_STATURE
