@@ -177,3 +177,88 @@ def test_truncated_real_file(shared_mocap_dir: Path, tmp_path: Path) -> None:
     cut.write_text(text[: len(text) // 2])
     with pytest.raises(ValueError, match=r'truncated|values'):
         load_bvh(cut)
+
+
+def _arm_skeleton(names: dict[str, str]) -> str:
+    """A BVH of hips, head and two arms named by ``names`` (role -> joint name)."""
+    def arm(side: str, sign: int) -> str:
+        return f"""  JOINT {names[f'{side}_shoulder']}
+  {{
+    OFFSET {sign * 15} 45 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT {names[f'{side}_elbow']}
+    {{
+      OFFSET {sign * 28} 0 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT {names[f'{side}_wrist']}
+      {{
+        OFFSET {sign * 25} 0 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT {names[f'{side}_finger_base']}
+        {{
+          OFFSET {sign * 9} 0 0
+          CHANNELS 3 Zrotation Xrotation Yrotation
+          End Site
+          {{
+            OFFSET {sign * 3} 0 0
+          }}
+        }}
+      }}
+    }}
+  }}
+"""
+    channels = 6 + 3 + 4 * 2 * 3
+    return f"""HIERARCHY
+ROOT {names['hips']}
+{{
+  OFFSET 0 95 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT {names['head']}
+  {{
+    OFFSET 0 60 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {{
+      OFFSET 0 15 0
+    }}
+  }}
+{arm('left', 1)}{arm('right', -1)}}}
+MOTION
+Frames: 1
+Frame Time: 0.0333333
+{' '.join(['0'] * channels)}
+"""
+
+
+SKELETON_DIALECTS = {
+    '3ds Max Biped': {
+        'hips': 'Bip01_Pelvis', 'head': 'Bip01_Head', 'left_shoulder': 'Bip01_L_UpperArm',
+        'left_elbow': 'Bip01_L_Forearm', 'left_wrist': 'Bip01_L_Hand',
+        'left_finger_base': 'Bip01_L_Finger2', 'right_shoulder': 'Bip01_R_UpperArm',
+        'right_elbow': 'Bip01_R_Forearm', 'right_wrist': 'Bip01_R_Hand',
+        'right_finger_base': 'Bip01_R_Finger2'},
+    'Unreal': {
+        'hips': 'pelvis', 'head': 'head', 'left_shoulder': 'upperarm_l',
+        'left_elbow': 'lowerarm_l', 'left_wrist': 'hand_l', 'left_finger_base': 'middle_01_l',
+        'right_shoulder': 'upperarm_r', 'right_elbow': 'lowerarm_r', 'right_wrist': 'hand_r',
+        'right_finger_base': 'middle_01_r'},
+    'Rigify': {
+        'hips': 'hips', 'head': 'head', 'left_shoulder': 'upper_arm.L',
+        'left_elbow': 'forearm.L', 'left_wrist': 'hand.L', 'left_finger_base': 'f_middle.01.L',
+        'right_shoulder': 'upper_arm.R', 'right_elbow': 'forearm.R', 'right_wrist': 'hand.R',
+        'right_finger_base': 'f_middle.01.R'},
+    'Mixamo': {
+        'hips': 'mixamorig:Hips', 'head': 'mixamorig:Head', 'left_shoulder': 'mixamorig:LeftArm',
+        'left_elbow': 'mixamorig:LeftForeArm', 'left_wrist': 'mixamorig:LeftHand',
+        'left_finger_base': 'mixamorig:LeftHandMiddle1',
+        'right_shoulder': 'mixamorig:RightArm', 'right_elbow': 'mixamorig:RightForeArm',
+        'right_wrist': 'mixamorig:RightHand', 'right_finger_base': 'mixamorig:RightHandMiddle1'},
+}
+
+
+@pytest.mark.parametrize('dialect', sorted(SKELETON_DIALECTS))
+def test_the_joint_roles_of_other_exporters_resolve(dialect: str) -> None:
+    names = SKELETON_DIALECTS[dialect]
+    clip = parse_bvh(_arm_skeleton(names), dialect)
+    for role, name in names.items():
+        assert clip.joint_names[clip.role(role)] == name, (dialect, role)

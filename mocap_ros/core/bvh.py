@@ -33,21 +33,31 @@ UNIT_CANDIDATES_M: tuple[float, ...] = (1.0, 0.01, 0.0254, 0.001, 0.0254 / 0.45)
 #: Head-joint (top of the neck) height over stature of an adult, for the unit guess only.
 _HEAD_JOINT_OVER_STATURE = 0.87
 
-#: Name patterns of each joint role after normalisation (lower case, no ``prefix:``, no ``_``),
-#: tried in order. The cgspeed ``LeftShoulder`` is the clavicle, so it is not a shoulder here.
+#: Name patterns of each joint role after normalisation (see :func:`_normalise`), tried in
+#: order: CMU's two dialects (cgspeed, Daz), Mixamo, 3ds Max Biped (``Bip01 L UpperArm``),
+#: Unreal (``upperarm_l``) and Blender's Rigify (``upper_arm.L``). The cgspeed
+#: ``LeftShoulder`` is the clavicle, so it is not a shoulder here.
 _ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
     'hips': ('hips', 'hip', 'pelvis', 'root'),
     'head': ('head',),
-    'left_shoulder': ('leftarm', 'lshldr', 'leftuparm', 'lshoulder', 'lupperarm', 'lupperarm'),
-    'right_shoulder': ('rightarm', 'rshldr', 'rightuparm', 'rshoulder', 'rupperarm'),
-    'left_elbow': ('leftforearm', 'lforearm', 'leftlowarm', 'lelbow', 'leftelbow'),
-    'right_elbow': ('rightforearm', 'rforearm', 'rightlowarm', 'relbow', 'rightelbow'),
-    'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist'),
-    'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist'),
+    'left_shoulder': ('leftarm', 'lshldr', 'leftuparm', 'lshoulder', 'lupperarm', 'upperarml'),
+    'right_shoulder': ('rightarm', 'rshldr', 'rightuparm', 'rshoulder', 'rupperarm',
+                       'upperarmr'),
+    'left_elbow': ('leftforearm', 'lforearm', 'leftlowarm', 'lelbow', 'leftelbow', 'lowerarml',
+                   'forearml'),
+    'right_elbow': ('rightforearm', 'rforearm', 'rightlowarm', 'relbow', 'rightelbow',
+                    'lowerarmr', 'forearmr'),
+    'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist', 'handl'),
+    'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist', 'handr'),
     # Base of the middle finger (the hand's far end); cgspeed's FingerBase sits on the wrist.
-    'left_finger_base': ('lmid1', 'lefthandmiddle1', 'leftmiddle1', 'leftfingerbase'),
-    'right_finger_base': ('rmid1', 'righthandmiddle1', 'rightmiddle1', 'rightfingerbase'),
+    'left_finger_base': ('lmid1', 'lefthandmiddle1', 'leftmiddle1', 'leftfingerbase', 'lfinger2',
+                         'middle01l', 'fmiddle01l'),
+    'right_finger_base': ('rmid1', 'righthandmiddle1', 'rightmiddle1', 'rightfingerbase',
+                          'rfinger2', 'middle01r', 'fmiddle01r'),
 }
+
+# 3ds Max Biped names every bone after its biped ("Bip01 L UpperArm").
+_BIPED_PREFIX = re.compile(r'^bip0*1')
 
 #: Roles :meth:`BvhClip.role` resolves.
 ROLES: tuple[str, ...] = tuple(_ROLE_PATTERNS)
@@ -76,7 +86,9 @@ class BvhJoint:
 
 
 def _normalise(name: str) -> str:
-    return name.split(':')[-1].replace('_', '').replace(' ', '').lower()
+    """Lower case, without a ``namespace:`` prefix, separators (``_ .-``) or Biped's ``Bip01``."""
+    plain = re.sub(r'[_.\s-]', '', name.split(':')[-1]).lower()
+    return _BIPED_PREFIX.sub('', plain)
 
 
 class BvhClip:
