@@ -134,7 +134,8 @@ def test_rotation_channels_apply_in_file_order() -> None:
 
 def test_role_errors() -> None:
     clip = parse_bvh(SMALL)
-    with pytest.raises(ValueError, match='role'):
+    with pytest.raises(ValueError, match=r"role 'left_elbow' \(named one of leftforearm, .*"
+                       r"its joints: Hips, Chest, Arm$"):
         clip.role('left_elbow')
     with pytest.raises(ValueError, match='unknown joint role'):
         clip.role('tail')

@@ -147,7 +147,10 @@ class BvhClip:
             for joint_name, k in normalised:
                 if joint_name == pattern:
                     return k
-        raise ValueError(f'no joint of the skeleton plays the role {name!r}')
+        joints = ', '.join(joint.name for joint in self.joints if not joint.end_site)
+        raise ValueError(f'no joint of the skeleton plays the role {name!r} (named one of '
+                         f'{", ".join(patterns)} once lower-cased without separators); its '
+                         f'joints: {joints}')
 
     def has_role(self, name: str) -> bool:
         """Return whether :meth:`role` resolves ``name``."""
