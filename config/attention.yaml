@@ -47,6 +47,8 @@ attention:
     depth_gate_px: 2.0              # weakly supported jumps larger than this are rejected
     # Node
     sync_queue_size: 10             # stamps waiting for all four inputs
+    use_confidence: true            # false: a disparity source without /stereo/confidence
+                                    # (stereo_image_proc, GPU matchers): valid = confident
     attention_image_max_rate_hz: 10.0 # /mocap/attention/image, only with subscribers (0: off)
     diagnostics_period_s: 1.0
     opencv_threads: 1               # OpenCV threads of this process (0: OpenCV default)

@@ -268,3 +268,52 @@ def test_mono_images_give_the_head_only_and_say_why_once(ros) -> None:  # type: 
     assert not received['left_hand'] and not received['right_hand']
     assert node_process.output.count('image_rect is mono8: without colour') == 1, \
         node_process.output
+
+
+def test_a_disparity_source_without_confidence_gives_the_same_points(ros) -> None:  # type: ignore[no-untyped-def]
+    """use_confidence false (stereo_image_proc, a GPU matcher): three inputs, and the head and
+    hands come out at their true places, every valid disparity taken as confident."""
+    from geometry_msgs.msg import PointStamped
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.stamps import stamp_to_ns
+
+    received: dict[str, dict[int, PointStamped]] = {name: {} for name in OUTPUTS}
+    truth: dict[int, dict[str, Point3]] = {}
+    with NodeProcess('mocap_ros.nodes.attention',
+                     ['-p', 'use_confidence:=false']) as node_process:
+        node = ros.create_node('attention_no_confidence_probe')
+        try:
+            image_pub, disparity_pub, confidence_pub, info_pub = input_publishers(node)
+            for name in OUTPUTS:
+                node.create_subscription(
+                    PointStamped, f'/mocap/{name}',
+                    lambda m, n=name: received[n].__setitem__(stamp_to_ns(m.header.stamp), m),
+                    qos.RESULT_QOS)
+            assert spin_until(node, lambda: all(p.get_subscription_count() for p in (
+                image_pub, disparity_pub, info_pub)), 30.0), node_process.output
+            assert confidence_pub.get_subscription_count() == 0  # not subscribed at all
+            for k in range(40):
+                stamp = START_NS + k * PERIOD_NS
+                scene = make_scene(seed=k)
+                image, disparity, _, info = messages(scene, stamp)
+                for pub, msg in ((image_pub, image), (disparity_pub, disparity),
+                                 (info_pub, info)):
+                    pub.publish(msg)
+                    spin_until(node, lambda: False, 0.02)
+                truth[stamp] = {'head': scene.head, 'left_hand': scene.hands['left'],
+                                'right_hand': scene.hands['right']}
+                if sum(s in received['head'] for s in truth) >= 10:
+                    break
+            spin_until(node, lambda: False, 0.5)
+            assert node_process.alive(), node_process.output
+        finally:
+            node.destroy_node()
+    answered = [s for s in truth if s in received['head']]
+    assert len(answered) >= 10, node_process.output
+    for stamp in answered[3:]:  # after the hands' tracks have started
+        for name, point in truth[stamp].items():
+            msg = received[name].get(stamp)
+            assert msg is not None, (name, stamp)
+            measured = np.array([msg.point.x, msg.point.y, msg.point.z])
+            assert np.linalg.norm(measured - point.as_array()) < 0.03, (name, measured, point)

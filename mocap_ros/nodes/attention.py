@@ -2,8 +2,10 @@
 
 Subscribes ``/stereo/left/image_rect`` (bgr8, rgb8, or mono8: the head only, as hands are
 found by their skin colour; said once in the log), ``/stereo/disparity``
-(stereo_msgs/DisparityImage, 32FC1), ``/stereo/confidence`` (mono8 0..255 or 32FC1 0..1) and
-``/stereo/left/camera_info``, paired by identical capture stamp. Publishes
+(stereo_msgs/DisparityImage, 32FC1), ``/stereo/confidence`` (mono8 0..255 or 32FC1 0..1;
+with ``use_confidence`` false it is not subscribed, for disparity sources that have none, such
+as stereo_image_proc) and ``/stereo/left/camera_info``, paired by identical capture stamp.
+Publishes
 ``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped in the image's
 frame, the left rectified optical frame; a region not found is not published),
 ``/mocap/attention/image`` (only with subscribers, rate-limited) and ``/diagnostics``. All the
@@ -124,6 +126,9 @@ PARAMS: tuple[ParamSpec, ...] = (
           0.0, 100.0),
     _spec('sync_queue_size', 'stamps kept while waiting for all four inputs', 1, 100,
           read_only=True),
+    _spec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
+          '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',
+          read_only=True),
     _spec('attention_image_max_rate_hz', 'maximum rate of /mocap/attention/image, published '
           'only with subscribers (0: off)', 0.0, 1000.0),
     _spec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
@@ -134,10 +139,15 @@ PARAMS: tuple[ParamSpec, ...] = (
 
 #: Node parameters that are not the processor's: the others rebuild the processor when they
 #: change at run time (the head and hands are searched afresh, the skin model relearned).
-NODE_PARAMS = ('sync_queue_size', 'attention_image_max_rate_hz', 'diagnostics_period_s',
-               'opencv_threads')
+NODE_PARAMS = ('sync_queue_size', 'use_confidence', 'attention_image_max_rate_hz',
+               'diagnostics_period_s', 'opencv_threads')
 _WARN_PERIOD_S = 2.0
-_STREAMS = ('image', 'disparity', 'confidence', 'camera_info')
+_INPUTS = (
+    ('image', Image, '/stereo/left/image_rect'),
+    ('disparity', DisparityImage, '/stereo/disparity'),
+    ('confidence', Image, '/stereo/confidence'),
+    ('camera_info', CameraInfo, '/stereo/left/camera_info'),
+)
 
 
 def attention_params(p: dict[str, Any]) -> AttentionParams:
@@ -224,9 +234,12 @@ class AttentionNode(ValidatedNode):
         if int(params['opencv_threads']) > 0:
             set_opencv_threads(int(params['opencv_threads']))
         self._processor = AttentionProcessor(attention_params(params))
+        self._inputs = tuple(entry for entry in _INPUTS
+                             if params['use_confidence'] or entry[0] != 'confidence')
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
-            len(_STREAMS), int(params['sync_queue_size'])
+            len(self._inputs), int(params['sync_queue_size'])
         )
+        self._full_confidence: np.ndarray | None = None
         rate = float(params['attention_image_max_rate_hz'])
         self._image_period = 1.0 / rate if rate > 0.0 else None
         self._last_image = -np.inf
@@ -257,13 +270,7 @@ class AttentionNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
-        topics = (
-            (Image, '/stereo/left/image_rect'),
-            (DisparityImage, '/stereo/disparity'),
-            (Image, '/stereo/confidence'),
-            (CameraInfo, '/stereo/left/camera_info'),
-        )
-        for index, (msg_type, topic) in enumerate(topics):
+        for index, (_, msg_type, topic) in enumerate(self._inputs):
             self.create_subscription(
                 msg_type, topic, self._callback(index), **qos.overridable(qos.IMAGE_QOS)
             )
@@ -283,12 +290,30 @@ class AttentionNode(ValidatedNode):
     def _callback(self, index: int):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:
             complete = self._sync.add(index, stamp_to_ns(msg.header.stamp), msg)
-            if complete is not None:
+            if complete is None:
+                return
+            if len(complete) == len(_INPUTS):
                 self._on_frame(*complete)
+            else:  # no confidence topic: every valid disparity fully confident
+                image, disparity, info = complete
+                self._on_frame(image, disparity, None, info)
 
         return callback
 
-    def _on_frame(self, image: Image, disparity: DisparityImage, confidence: Image,
+    def _confidence_array(self, confidence: Image | None,
+                          disparity: DisparityImage) -> np.ndarray:
+        if confidence is not None:
+            if confidence.encoding not in ('mono8', '32FC1'):
+                raise InputError(
+                    f'confidence encoding {confidence.encoding!r} is not mono8 or 32FC1'
+                )
+            return image_to_array(confidence)
+        shape = (int(disparity.image.height), int(disparity.image.width))
+        if self._full_confidence is None or self._full_confidence.shape != shape:
+            self._full_confidence = np.full(shape, 255, np.uint8)
+        return self._full_confidence
+
+    def _on_frame(self, image: Image, disparity: DisparityImage, confidence: Image | None,
                   info: CameraInfo) -> None:
         try:
             left = image_to_array(image)
@@ -298,14 +323,10 @@ class AttentionNode(ValidatedNode):
                 left = np.ascontiguousarray(left[:, :, ::-1])
             if disparity.image.encoding != '32FC1':
                 raise InputError(f'disparity encoding {disparity.image.encoding!r} is not 32FC1')
-            if confidence.encoding not in ('mono8', '32FC1'):
-                raise InputError(
-                    f'confidence encoding {confidence.encoding!r} is not mono8 or 32FC1'
-                )
             result = self._processor.process(
                 left,  # type: ignore[arg-type]
                 image_to_array(disparity.image),  # type: ignore[arg-type]
-                image_to_array(confidence),
+                self._confidence_array(confidence, disparity),
                 camera_from_messages(disparity, info),
                 float(disparity.min_disparity),
             )
