@@ -197,8 +197,10 @@ OUTPUT_TOPICS = {'camera_info': '/stereo/left/camera_info',
                  'joint_states': '/upper_body/joint_states', 'root_pose': '/upper_body/root_pose'}
 
 
-def write_bag(path: Path, truth: dict[str, Stream], outputs: dict[str, Stream]) -> None:
-    """A bag as mocap_graph --record writes it (bag time = receive time)."""
+def write_bag(path: Path, truth: dict[str, Stream], outputs: dict[str, Stream],
+              renamed: dict[str, str] | None = None) -> None:
+    """A bag as mocap_graph --record writes it (bag time = receive time), its topics renamed
+    by ``renamed`` as ``mocap_graph --remap`` records them."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -233,6 +235,7 @@ def write_bag(path: Path, truth: dict[str, Stream], outputs: dict[str, Stream]) 
 
     topics = [(f'/ground_truth/{k}', k, s) for k, s in truth.items()]
     topics += [(OUTPUT_TOPICS.get(k, f'/mocap/{k}'), k, s) for k, s in outputs.items()]
+    topics = [((renamed or {}).get(topic, topic), k, s) for topic, k, s in topics]
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         for topic, key, s in topics:
             conn = writer.add_connection(topic, message(key, T0, s.values[0])[0], typestore=store)
@@ -262,6 +265,25 @@ def test_mocap_eval_prints_a_table_and_writes_json(tmp_path: Path, capsys) -> No
 
     topics = {m.channel.topic for m in read_ros2_messages(str(bag / 'run.mcap'))}
     assert '/ground_truth/left_elbow' in topics and '/upper_body/joint_states' in topics
+
+
+def test_mocap_eval_reads_a_run_recorded_under_remapped_names(tmp_path: Path, capsys) -> None:
+    truth, joints = true_run()
+    outputs = outputs_with_known_errors(truth, joints)
+    renamed = {'/upper_body/joint_states': '/robot/targets', '/mocap/head': '/person/head'}
+    write_bag(tmp_path / 'run', truth, outputs, renamed)
+    out = tmp_path / 'eval.json'
+    rules = [token for source, target in renamed.items()
+             for token in ('--remap', f'{source}:={target}')]
+    assert eval_main([str(tmp_path / 'run'), '--json', str(out), *rules]) == 0
+    data = json.loads(out.read_text())
+    assert data['regions']['head']['error_cm']['median'] == pytest.approx(2.0)
+    assert data['joint_angle_error_deg']['per_joint']['l_elbow']['median'] == pytest.approx(5.0)
+    # Without the rules the renamed streams are not found: no head, no joint state.
+    assert eval_main([str(tmp_path / 'run'), '--json', str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data['regions']['head']['error_cm']['count'] == 0
+    assert data['joint_angle_error_deg']['overall']['count'] == 0
 
 
 def _run_cli(*args: str) -> subprocess.CompletedProcess[str]:

@@ -19,6 +19,7 @@ import numpy as np
 
 from mocap_ros.core.body_model import JOINT_NAMES, load_body_model
 from mocap_ros.core.evaluation import ELBOWS, REGIONS, Report, Stats, Stream, evaluate
+from mocap_ros.tools.graph_spec import parse_remaps
 
 OUTPUT_TOPICS: dict[str, str] = {
     'camera_info': '/stereo/left/camera_info',
@@ -60,8 +61,13 @@ def _values(key: str, msg: Any) -> list[float] | None:
     return [0.0]  # camera_info, disparity: only the stamps count
 
 
-def read_run(path: Path) -> tuple[dict[str, Stream], dict[str, Stream], list[str]]:
+def read_run(path: Path, remaps: dict[str, str] | None = None
+             ) -> tuple[dict[str, Stream], dict[str, Stream], list[str]]:
     """Read the graph's outputs and the ground truth from a bag.
+
+    Args:
+        path: the bag.
+        remaps: graph topic -> the name it was recorded under (``mocap_graph --remap``).
 
     Returns:
         outputs, truth (by short name) and notes on skipped messages.
@@ -76,11 +82,12 @@ def read_run(path: Path) -> tuple[dict[str, Stream], dict[str, Stream], list[str
         reader = open_bag(path)
     except BagError as exc:
         raise EvalError(str(exc)) from exc
-    wanted = {**{t: ('out', k) for k, t in OUTPUT_TOPICS.items()},
-              **{t: ('truth', k) for k, t in TRUTH_TOPICS.items()}}
+    renamed = remaps or {}
+    wanted = {**{renamed.get(t, t): ('out', k) for k, t in OUTPUT_TOPICS.items()},
+              **{renamed.get(t, t): ('truth', k) for k, t in TRUTH_TOPICS.items()}}
     try:
         topics = {c.topic for c in reader.connections}
-        if not any(t in topics for t in TRUTH_TOPICS.values()):
+        if not any(renamed.get(t, t) in topics for t in TRUTH_TOPICS.values()):
             raise EvalError(f'bag {path} has no /ground_truth/* topic: nothing to compare with '
                             '(replay a mocap_synth bag: mocap_graph --source bag --bag BAG '
                             '--record OUT)')
@@ -172,9 +179,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--json', type=Path, metavar='OUT', help='also write the figures here')
     parser.add_argument('--no-collisions', action='store_true',
                         help='skip the collision check (the slowest part)')
+    parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='a topic the run was recorded under another name (the '
+                        'mocap_graph --remap rules of the run), repeatable')
     args = parser.parse_args(argv)
     try:
-        outputs, truth, notes = read_run(args.bag)
+        outputs, truth, notes = read_run(args.bag, parse_remaps(args.remap))
         report = evaluate(outputs, truth, load_body_model(),
                           check_collisions=not args.no_collisions)
     except (EvalError, ValueError) as exc:

@@ -247,22 +247,11 @@ def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str,
 
 
 def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
-    """Turn ``--remap FROM:=TO`` rules into a mapping of absolute topic names.
-
-    Raises:
-        UsageError: a rule without ``:=``, a relative name, or one topic renamed twice.
-
-    """
-    remaps: dict[str, str] = {}
-    for rule in rules:
-        source, sep, target = rule.partition(':=')
-        if not sep or not source.startswith('/') or not target.startswith('/') \
-                or ':=' in target:
-            raise UsageError(f'--remap {rule!r} is not /FROM:=/TO (absolute topic names)')
-        if remaps.get(source, target) != target:
-            raise UsageError(f'--remap renames {source} twice ({remaps[source]}, {target})')
-        remaps[source] = target
-    return remaps
+    """:func:`graph_spec.parse_remaps`, a mistake being a :class:`UsageError`."""
+    try:
+        return gs.parse_remaps(rules)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
 
 
 def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object]) -> ProcessSpec:

@@ -225,3 +225,22 @@ TOPIC_TYPES: dict[str, str] = {
 
 #: Topics published transient-local (late subscribers get the last value).
 LATCHED_TOPICS: frozenset[str] = frozenset({'/mocap/model_scale', '/upper_body/robot_description'})
+
+
+def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
+    """Turn ``FROM:=TO`` topic rules (``--remap``) into a mapping of absolute topic names.
+
+    Raises:
+        ValueError: a rule without ``:=``, a relative name, or one topic renamed twice.
+
+    """
+    remaps: dict[str, str] = {}
+    for rule in rules:
+        source, sep, target = rule.partition(':=')
+        if not sep or not source.startswith('/') or not target.startswith('/') \
+                or ':=' in target:
+            raise ValueError(f'--remap {rule!r} is not /FROM:=/TO (absolute topic names)')
+        if remaps.get(source, target) != target:
+            raise ValueError(f'--remap renames {source} twice ({remaps[source]}, {target})')
+        remaps[source] = target
+    return remaps
