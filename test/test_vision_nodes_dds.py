@@ -222,7 +222,7 @@ def test_disparity_reads_the_raw_encodings_cameras_publish(ros) -> None:  # type
     feed = StereoFeed(probe.node)
     colour = [cv2.applyColorMap(image, cv2.COLORMAP_JET) for image in (feed.left, feed.right)]
     alpha = np.full(feed.left.shape, 255, np.uint8)
-    cases = {  # encoding: (left, right, image_rect encoding)
+    cases = {  # encoding: ([left, right], image_rect encoding)
         'bayer_grbg8': ([mosaic(c, 'grbg') for c in colour], 'bgr8'),
         'yuyv': ([pack_yuv422(c, 'yuyv') for c in colour], 'bgr8'),
         'bgra8': ([np.dstack([c, alpha]) for c in colour], 'bgr8'),
@@ -275,8 +275,10 @@ def test_approximate_sync_pairs_cameras_that_stamp_their_own_frames(ros, approxi
             spin_until(probe.node, lambda: False, timeout=1.0)  # let discovery settle
             for stamp_ns in offset:
                 feed.publish(stamp_ns, right_offset_ns=9_000_000)
-            feed.publish(exact)
-            spin_until(probe.node, lambda: exact in probe.complete(), timeout=15.0)
+            for _ in range(4):  # best effort: resend until it comes out
+                feed.publish(exact)
+                if spin_until(probe.node, lambda: exact in probe.complete(), timeout=3.0):
+                    break
             spin_until(probe.node, lambda: False, timeout=0.5)
             assert disparity.alive()
         # Best effort: a frame may be lost on the way, but none is paired under a wrong stamp.
