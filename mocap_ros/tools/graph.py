@@ -156,6 +156,8 @@ class Plan:
     processes: list[ProcessSpec]
     env: dict[str, str]
     notes: list[str] = field(default_factory=list)
+    #: ``--remap`` rules: graph topic -> the name it goes by.
+    remaps: dict[str, str] = field(default_factory=dict)
 
 
 def _read_node_params(path: Path, name: str) -> dict[str, Any]:
@@ -254,7 +256,8 @@ def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
         raise UsageError(str(exc)) from exc
 
 
-def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object]) -> ProcessSpec:
+def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
+                  remaps: dict[str, str]) -> ProcessSpec:
     module = f'{args.node_package}.{name}'
     if importlib.util.find_spec(args.node_package) is None or \
             importlib.util.find_spec(module) is None:
@@ -272,7 +275,7 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object])
             '--params-file', str(config)]
     for path in args.params_file:
         argv += ['--params-file', str(path)]
-    for source, target in parse_remaps(args.remap).items():
+    for source, target in remaps.items():
         argv += ['-r', f'{source}:={target}']
     for key, value in extra.items():
         argv += ['-p', f'{key}:={_ros_value(value)}']
@@ -343,21 +346,21 @@ def plan_run(args: argparse.Namespace) -> Plan:
                 # The nodes count the subscribers of their topics under the remapped names.
                 extra['wait_for_subscribers'] = format_wanted(
                     {remaps.get(topic, topic): count for topic, count in wanted.items()})
-        processes.append(_node_process(args, name, extra))
+        processes.append(_node_process(args, name, extra, remaps))
     if args.container:
         processes = [container_process(processes)]
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
         present = [t for t in bag if matches(t, replay)]
         if present:
-            processes.append(_player_process(args, present, names))
+            processes.append(_player_process(args, present, names, remaps))
     if args.record is not None:
         if args.record.suffix == '.mcap':
             # A rosbag2 is a directory; `OUT.mcap` means the bag whose MCAP file that is.
             args.record = args.record.with_suffix('')
             notes.append(f'recording into the bag directory {args.record} '
                          f'(MCAP file {args.record / (args.record.name + ".mcap")})')
-        processes.insert(0, _recorder_process(args))
+        processes.insert(0, _recorder_process(args, remaps))
     missing = gs.missing_inputs(names)
     if bag is not None:
         missing = [t for t in missing if t not in bag]
@@ -365,13 +368,12 @@ def plan_run(args: argparse.Namespace) -> Plan:
     if missing:
         notes.append('expecting from elsewhere (another host or source): ' + ', '.join(missing))
     env = child_env(domain_id=args.domain_id, network=args.network)
-    return Plan(processes, env, notes)
+    return Plan(processes, env, notes, remaps)
 
 
-def _player_process(args: argparse.Namespace, topics: list[str],
-                    names: Sequence[str]) -> ProcessSpec:
+def _player_process(args: argparse.Namespace, topics: list[str], names: Sequence[str],
+                    remaps: dict[str, str]) -> ProcessSpec:
     """The bag player of ``topics`` (graph names; played under their names in the bag)."""
-    remaps = parse_remaps(args.remap)
     argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag),
             *(remaps.get(topic, topic) for topic in topics)]
     if args.rate is not None:
@@ -394,11 +396,10 @@ def _record_topics(args: argparse.Namespace) -> list[str]:
     return [*gs.RECORD_TOPICS, *(gs.RECORD_IMAGE_TOPICS if args.record_images else ())]
 
 
-def _recorder_process(args: argparse.Namespace) -> ProcessSpec:
+def _recorder_process(args: argparse.Namespace, remaps: dict[str, str]) -> ProcessSpec:
     out: Path = args.record
     if out.exists():
         raise UsageError(f'{out} exists already; choose a new name for --record')
-    remaps = parse_remaps(args.remap)
     topics = _record_topics(args)
     # Recorded as they are on the wire: under their remapped names.
     argv = [sys.executable, '-m', 'mocap_ros.ros.recorder', str(out),
@@ -564,7 +565,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # This process's probe must see the same domain as the children.
     os.environ.update(plan.env)
-    probe = GraphProbe(f'mocap_graph_{os.getpid()}', parse_remaps(args.remap))
+    probe = GraphProbe(f'mocap_graph_{os.getpid()}', plan.remaps)
     supervisor = Supervisor(
         plan.processes, env=plan.env, is_up=probe.is_up, on_failure=args.on_failure,
         startup_timeout=args.startup_timeout, stop_timeout=args.stop_timeout,
