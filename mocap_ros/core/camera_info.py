@@ -323,6 +323,12 @@ def ideal_stereo(width: int, height: int, focal_px: float, baseline_m: float,
     return StereoCalibration(camera(names[0], P_left), camera(names[1], P_right))
 
 
+def roi_of(info: Any) -> tuple[int, int, int, int]:
+    """(x_offset, y_offset, width, height) of a CameraInfo's ROI (rclpy or rosbags message)."""
+    roi = info.roi
+    return int(roi.x_offset), int(roi.y_offset), int(roi.width), int(roi.height)
+
+
 def binning_and_roi(binning_x: int, binning_y: int,
                     roi: tuple[int, int, int, int] = (0, 0, 0, 0)) -> FloatArray:
     """The 3x3 map from full-sensor pixels to those of an image cropped to ``roi``, then binned.

@@ -32,7 +32,7 @@ from mocap_ros.core.camera_encodings import (
     decode_camera_image,
     pixel_array,
 )
-from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields
+from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields, roi_of
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 
 # OpenCV's stubs type every result as a generic array.
@@ -435,11 +435,9 @@ class BagSource(StereoSource):
             for conn, _, raw in self._reader.messages(connections=[connection]):
                 msg: Any = self._reader.deserialize(raw, conn.msgtype)
                 try:
-                    roi = msg.roi
                     cameras.append(calibration_from_fields(
                         msg.width, msg.height, topic, msg.distortion_model, msg.d, msg.k, msg.r,
-                        msg.p, msg.binning_x, msg.binning_y,
-                        (roi.x_offset, roi.y_offset, roi.width, roi.height)))
+                        msg.p, msg.binning_x, msg.binning_y, roi_of(msg)))
                 except ValueError as exc:
                     raise SourceError(f'bag camera_info {topic!r}: {exc}') from exc
                 break

@@ -34,7 +34,7 @@ from mocap_ros.core.attention import (
     draw_attention,
     set_opencv_threads,
 )
-from mocap_ros.core.camera_info import binning_and_roi
+from mocap_ros.core.camera_info import binning_and_roi, roi_of
 from mocap_ros.core.face import FaceParams
 from mocap_ros.core.hands import HandParams
 from mocap_ros.core.region_depth import DEPTH_METHODS, RegionDepthParams
@@ -44,7 +44,6 @@ from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.core.tracking import TrackParams
 from mocap_ros.core.triangulation import Point3, StereoCamera
 from mocap_ros.ros import qos
-from mocap_ros.ros.camera_info_msg import roi_of
 from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
@@ -216,11 +215,13 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoC
 
     """
     try:
-        p = np.asarray(info.p, dtype=np.float64).reshape(3, 4)
-        if info.binning_x > 1 or info.binning_y > 1 or any(roi_of(info)[:2]):
-            p = binning_and_roi(info.binning_x, info.binning_y, roi_of(info)) @ p
-        return StereoCamera(fx=float(disparity.f), fy=float(p[1, 1]), cx=float(p[0, 2]),
-                            cy=float(p[1, 2]), baseline_m=float(disparity.t))
+        fy, cx, cy = float(info.p[5]), float(info.p[2]), float(info.p[6])
+        roi = roi_of(info)
+        if info.binning_x > 1 or info.binning_y > 1 or roi[0] or roi[1]:
+            p = binning_and_roi(info.binning_x, info.binning_y, roi) @ np.reshape(info.p, (3, 4))
+            fy, cx, cy = float(p[1, 1]), float(p[0, 2]), float(p[1, 2])
+        return StereoCamera(fx=float(disparity.f), fy=fy, cx=cx, cy=cy,
+                            baseline_m=float(disparity.t))
     except ValueError as exc:
         raise InputError(f'unusable calibration: {exc}') from exc
 

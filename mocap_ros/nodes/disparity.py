@@ -37,6 +37,7 @@ from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from stereo_msgs.msg import DisparityImage
 
 from mocap_ros.core.camera_encodings import decode_camera_image, decoded_encoding
+from mocap_ros.core.camera_info import roi_of
 from mocap_ros.core.disparity import (
     ALGORITHMS,
     LR_CHECKS,
@@ -47,7 +48,7 @@ from mocap_ros.core.disparity import (
 )
 from mocap_ros.core.stamp_sync import ApproximateStereoSynchronizer, ExactTimeSynchronizer
 from mocap_ros.ros import qos
-from mocap_ros.ros.camera_info_msg import msgs_to_stereo, roi_of
+from mocap_ros.ros.camera_info_msg import msgs_to_stereo
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node

@@ -9,6 +9,7 @@ from mocap_ros.core.camera_info import (
     CameraCalibration,
     StereoCalibration,
     calibration_from_fields,
+    roi_of,
 )
 
 
@@ -24,12 +25,6 @@ def calibration_to_msg(calibration: CameraCalibration, stamp: Time, frame_id: st
     msg.r = [float(v) for v in calibration.R.reshape(-1)]
     msg.p = [float(v) for v in calibration.P.reshape(-1)]
     return msg
-
-
-def roi_of(msg: CameraInfo) -> tuple[int, int, int, int]:
-    """(x_offset, y_offset, width, height) of the message's region of interest."""
-    roi = msg.roi
-    return int(roi.x_offset), int(roi.y_offset), int(roi.width), int(roi.height)
 
 
 def msg_to_calibration(msg: CameraInfo, name: str = '') -> CameraCalibration:
