@@ -115,8 +115,12 @@ def decoded_encoding(encoding: str) -> str:
         return 'mono8'
     if encoding in PIXEL_LAYOUTS:
         return 'bgr8'
-    raise ImageDataError(f'unsupported encoding {encoding!r} (supported: '
-                        f'{", ".join(CAMERA_ENCODINGS)})')
+    raise _unsupported(encoding)
+
+
+def _unsupported(encoding: str) -> ImageDataError:
+    return ImageDataError(f'unsupported encoding {encoding!r} (supported: '
+                          f'{", ".join(CAMERA_ENCODINGS)})')
 
 
 def decode_camera_image(pixels: Image, encoding: str) -> Image:
@@ -134,8 +138,10 @@ def decode_camera_image(pixels: Image, encoding: str) -> Image:
             packed YUV (two pixels share their chroma).
 
     """
-    decoded_encoding(encoding)  # raises for an encoding not read here
-    dtype, channels = PIXEL_LAYOUTS[encoding]
+    layout = PIXEL_LAYOUTS.get(encoding)
+    if layout is None:
+        raise _unsupported(encoding)
+    dtype, channels = layout
     ndim = 2 if channels == 1 else 3
     if (pixels.dtype != dtype or pixels.ndim != ndim
             or (channels > 1 and pixels.shape[2] != channels) or pixels.size == 0):

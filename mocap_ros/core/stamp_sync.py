@@ -71,7 +71,7 @@ class ApproximateStereoSynchronizer(Generic[T]):
         tolerance_ns: largest stamp difference paired (0: no limit but the nearest frame).
     """
 
-    #: Stamp intervals of each camera used to estimate its frame period.
+    #: Stamp intervals of the right camera used to estimate its frame period.
     PERIOD_SAMPLES = 9
 
     def __init__(self, queue_size: int = 10, tolerance_ns: int = 0) -> None:
@@ -84,7 +84,7 @@ class ApproximateStereoSynchronizer(Generic[T]):
                          ExactTimeSynchronizer[T](2, queue_size))
         self._frames: tuple[OrderedDict[int, tuple[T, ...]], ...] = (OrderedDict(),
                                                                      OrderedDict())
-        self._intervals: tuple[list[int], list[int]] = ([], [])
+        self._right_intervals: list[int] = []
         self._last_stamp: list[int | None] = [None, None]
         self._unpaired_left = 0
 
@@ -114,10 +114,9 @@ class ApproximateStereoSynchronizer(Generic[T]):
             # Out of order or repeated: the pairing needs stamp order.
             self._unpaired_left += camera == 0
             return
-        if last is not None:
-            intervals = self._intervals[camera]
-            intervals.append(stamp_ns - last)
-            del intervals[: -self.PERIOD_SAMPLES]
+        if last is not None and camera == 1:
+            self._right_intervals.append(stamp_ns - last)
+            del self._right_intervals[: -self.PERIOD_SAMPLES]
         self._last_stamp[camera] = stamp_ns
         frames = self._frames[camera]
         frames[stamp_ns] = frame
@@ -125,8 +124,8 @@ class ApproximateStereoSynchronizer(Generic[T]):
             frames.popitem(last=False)
             self._unpaired_left += camera == 0
 
-    def _half_period(self, camera: int) -> int | None:
-        intervals = sorted(self._intervals[camera])
+    def _right_half_period(self) -> int | None:
+        intervals = sorted(self._right_intervals)
         return intervals[len(intervals) // 2] // 2 if intervals else None
 
     def _pair(self) -> list[tuple[T, ...]]:
@@ -136,7 +135,7 @@ class ApproximateStereoSynchronizer(Generic[T]):
             left_stamp = next(iter(lefts))
             right_stamp = min(rights, key=lambda stamp: abs(stamp - left_stamp))
             newest_right = next(reversed(rights))
-            half_period = self._half_period(1)
+            half_period = self._right_half_period()
             final = newest_right >= left_stamp or (
                 half_period is not None and left_stamp - newest_right < half_period)
             if not final:

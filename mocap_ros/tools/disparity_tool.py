@@ -84,7 +84,7 @@ def disparity_params(overrides: Sequence[str], calibrated: bool,
 
     """
     values = dict(load_defaults('disparity'))
-    known = {f for f in DisparityParams.__dataclass_fields__}
+    known = set(DisparityParams.__dataclass_fields__)
     if not calibrated:
         values['min_depth_m'] = 0.0  # no metric rig: the range is num_disparities
         if num_disparities is not None:
