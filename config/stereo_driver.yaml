@@ -22,6 +22,7 @@ stereo_driver:
     fps: 30.0                      # also the rate of the images source
     left_device: '0'               # index or /dev/videoN
     right_device: '1'              # empty: left_device delivers side-by-side frames
+    camera_fourcc: ''              # e.g. MJPG: two webcams on one USB bus often need it
     # video
     left_video: ''
     right_video: ''                # empty: left_video is side by side

@@ -147,6 +147,45 @@ def test_missing_camera_device() -> None:
         CameraSource('/dev/video_does_not_exist', '', 320, 240, 30.0)
 
 
+class FakeCapture:
+    """cv2.VideoCapture of a device that keeps what was asked of it, in order."""
+
+    def __init__(self, device: int | str) -> None:
+        self.device, self.asked = device, []
+
+    def isOpened(self) -> bool:  # noqa: N802 - OpenCV's name
+        return True
+
+    def set(self, prop: int, value: float) -> bool:
+        self.asked.append((prop, value))
+        return True
+
+    def release(self) -> None:
+        pass
+
+
+def test_two_cameras_are_asked_for_the_pixel_format_before_the_size(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import cv2
+
+    from mocap_ros.core import stereo_sources
+
+    monkeypatch.setattr(stereo_sources.cv2, 'VideoCapture', FakeCapture)
+    source = CameraSource('0', '/dev/video2', 640, 480, 30.0, fourcc='MJPG')
+    captures = source._captures
+    assert [c.device for c in captures] == [0, '/dev/video2']
+    for capture in captures:
+        props = [prop for prop, _ in capture.asked]
+        assert props[0] == cv2.CAP_PROP_FOURCC
+        assert capture.asked[0][1] == cv2.VideoWriter.fourcc(*'MJPG')
+        assert props.index(cv2.CAP_PROP_FOURCC) < props.index(cv2.CAP_PROP_FRAME_WIDTH)
+    plain = CameraSource('0', '', 320, 240, 30.0)  # side by side, the driver's format
+    assert cv2.CAP_PROP_FOURCC not in [prop for prop, _ in plain._captures[0].asked]
+    assert (cv2.CAP_PROP_FRAME_WIDTH, 640) in plain._captures[0].asked
+    with pytest.raises(SourceError, match="fourcc 'MJPEG' is not four characters"):
+        CameraSource('0', '1', 320, 240, 30.0, fourcc='MJPEG')
+
+
 def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = True,
               truncate: int | None = None, shuffle_right: bool = False,
               namespace: str = '/stereo') -> None:

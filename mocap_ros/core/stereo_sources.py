@@ -151,13 +151,24 @@ class CameraSource(StereoSource):
     """Two V4L2 devices, or one side-by-side device (``right_device`` empty), via OpenCV."""
 
     def __init__(self, left_device: str, right_device: str, width: int, height: int,
-                 fps: float) -> None:
-        """Open the device(s) and request the size and rate.
+                 fps: float, fourcc: str = '') -> None:
+        """Open the device(s) and request the size, rate and pixel format.
+
+        Args:
+            left_device: left (or side-by-side) device, an index or a path.
+            right_device: right device; empty when the left one delivers both.
+            width: image width per camera, px.
+            height: image height, px.
+            fps: frame rate asked for.
+            fourcc: pixel format asked for, e.g. ``MJPG``: two webcams on one USB bus often
+                have the bandwidth for both only compressed (empty: the driver's default).
 
         Raises:
-            SourceError: a device cannot be opened.
+            SourceError: a device cannot be opened, or ``fourcc`` is not four characters.
 
         """
+        if fourcc and len(fourcc) != 4:
+            raise SourceError(f'camera fourcc {fourcc!r} is not four characters (e.g. MJPG)')
         self.side_by_side = not right_device
         self.rate_hz = fps
         self._captures = [_open_capture(left_device, 'camera')]
@@ -169,6 +180,8 @@ class CameraSource(StereoSource):
                 raise
         frame_width = 2 * width if self.side_by_side else width
         for capture in self._captures:
+            if fourcc:  # before the size: a driver offers the sizes of its current format
+                capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*fourcc))
             capture.set(cv2.CAP_PROP_FRAME_WIDTH, frame_width)
             capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
             capture.set(cv2.CAP_PROP_FPS, fps)

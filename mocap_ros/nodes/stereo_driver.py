@@ -70,6 +70,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('right_device', 'camera: right device (empty = left_device is side by side)',
               read_only=True),
+    ParamSpec('camera_fourcc', 'camera: pixel format asked for, e.g. MJPG (two webcams on one '
+              'USB bus often need it); empty = the driver default', read_only=True),
     ParamSpec('left_video', 'video: left (or side-by-side) file', read_only=True),
     ParamSpec('right_video', 'video: right file (empty = left_video is side by side)',
               read_only=True),
@@ -104,7 +106,7 @@ def open_source(p: dict[str, Any]) -> StereoSource:
     kind = p['source']
     if kind == 'camera':
         return CameraSource(str(p['left_device']), str(p['right_device']), int(p['width']),
-                            int(p['height']), float(p['fps']))
+                            int(p['height']), float(p['fps']), str(p['camera_fourcc']))
     if kind == 'video':
         return VideoSource(p['left_video'], p['right_video'], bool(p['loop']))
     if kind == 'images':
