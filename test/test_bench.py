@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -117,6 +118,29 @@ def test_a_bad_option_is_a_usage_error() -> None:
         bench.main(['--only', 'nonsense'])
 
 
+def test_pss_is_sampled_over_the_window_and_a_gone_process_adds_nothing() -> None:
+    import math
+    import subprocess
+    import sys
+
+    from mocap_ros.tools import bench_graph
+
+    child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+    try:
+        pids = {'me': os.getpid(), 'child': child.pid}
+        started = time.monotonic()
+        peaks, total = bench_graph._watch_pss(pids, 0.3)
+        assert time.monotonic() - started >= 0.3
+        assert peaks['me'] > peaks['child'] > 0
+        assert max(peaks.values()) < total <= sum(peaks.values()) + 1e-6
+    finally:
+        child.kill()
+        child.wait()
+    assert math.isnan(bench_graph._pss_mb(child.pid))
+    peaks, total = bench_graph._watch_pss({'me': os.getpid(), 'child': child.pid}, 0.0)
+    assert peaks['child'] == 0.0 and total == peaks['me'] > 0
+
+
 @pytest.mark.dds
 def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip('psutil', reason='psutil measures the node processes')
@@ -138,6 +162,11 @@ def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixtur
         assert run['joint_states'] + run['dropped'] == run['frames']
         assert set(run['cpu_percent']) == processes[size['layout']]
         assert all(v > 0 for v in run['peak_rss_mb'].values())
+        # A node's PSS counts its share of the pages it shares, so it is below its RSS.
+        for name, pss in run['peak_pss_mb'].items():
+            assert 0 < pss <= run['peak_rss_mb'][name]
+        assert max(run['peak_pss_mb'].values()) <= run['peak_pss_mb_total']
+        assert run['peak_pss_mb_total'] <= sum(run['peak_pss_mb'].values()) + 1e-6
         assert {'p50_ms', 'p95_ms', 'p99_ms'} <= set(run['latency'])
 
 

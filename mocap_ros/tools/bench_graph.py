@@ -30,7 +30,15 @@ Definitions:
 * CPU: each node process's user + system CPU time over the window (all its threads), in % of
   one core; peak RSS: the kernel's high-water mark of each node's resident memory (VmHWM,
   start-up included), summed for the graph (an upper bound of the simultaneous peak). In the
-  container layout the one process is all of it.
+  container layout the one process is all of it;
+* peak PSS: the highest sum over the nodes of their proportional set size (``Pss`` of
+  ``/proc/<pid>/smaps_rollup``, sampled every second of the window): a page mapped by n
+  processes counts 1/n in each, so the sum is the memory the graph takes from the machine.
+  Summed RSS counts the shared libraries (OpenCV, Fast DDS, numpy, Python) once per process,
+  and how much of a library a process has resident depends on how the kernel cached the file
+  (a file read whole, as after an install, is cached in large folios, and a page fault maps
+  more of it at once), so the same graph's RSS sum varies by a quarter with what the machine
+  read before (README).
 
 ``--frozen`` runs :mod:`mocap_ros.tools.frozen_nodes` instead of the nodes: the same graph with
 every processor returning one kept result (see there), so that each message is still taken,
@@ -41,6 +49,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import tempfile
 import threading
@@ -59,6 +68,7 @@ TARGET_RATE_FPS = {320: 100.0, 640: 30.0}
 TARGET_P95_MS = 25.0
 TARGET_CPU_PERCENT = 50.0
 TARGET_RSS_MB = 600.0
+PSS_SAMPLE_PERIOD_S = 1.0
 BAG_FPS = 30.0
 DEFAULT_RATES = {320: (30.0, 60.0, 100.0, 150.0), 640: (30.0, 45.0, 60.0)}
 #: The nodes with their processing frozen (``--frozen``).
@@ -145,6 +155,34 @@ def _peak_rss_mb(pid: int) -> float:
     return float('nan')
 
 
+def _pss_mb(pid: int) -> float:
+    """The process's proportional set size (``Pss`` of smaps_rollup), MB; NaN once it is gone."""
+    try:
+        for line in Path(f'/proc/{pid}/smaps_rollup').read_text(encoding='utf-8').splitlines():
+            if line.startswith('Pss:'):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float('nan')
+
+
+def _watch_pss(pids: dict[str, int], seconds: float) -> tuple[dict[str, float], float]:
+    """Sample every node's PSS each second for ``seconds``: per-node peaks, peak of the sum."""
+    peaks = dict.fromkeys(pids, 0.0)
+    peak_total = 0.0
+    deadline = time.monotonic() + seconds
+    while True:
+        sample = {name: _pss_mb(pid) for name, pid in pids.items()}
+        for name, value in sample.items():
+            if not math.isnan(value):  # NaN: the process is gone
+                peaks[name] = max(peaks[name], value)
+        peak_total = max(peak_total, sum(v for v in sample.values() if not math.isnan(v)))
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return peaks, peak_total
+        time.sleep(min(PSS_SAMPLE_PERIOD_S, left))
+
+
 def _cpu_seconds(processes: dict[str, Any]) -> dict[str, float]:
     out = {}
     for name, proc in processes.items():
@@ -199,7 +237,7 @@ def run_rate(listener: GraphListener, bag: Path, rate_fps: float, warmup_s: floa
             processes = {s.name: psutil.Process(supervisor.pid(s.name)) for s in specs}
             time.sleep(warmup_s)
             cpu0, wall0 = _cpu_seconds(processes), time.time_ns()
-            time.sleep(seconds)
+            pss, pss_total = _watch_pss({n: p.pid for n, p in processes.items()}, seconds)
             cpu1, wall1 = _cpu_seconds(processes), time.time_ns()
             rss = {name: _peak_rss_mb(proc.pid) for name, proc in processes.items()}
             time.sleep(0.5)  # frames still in flight at the end of the window
@@ -229,6 +267,8 @@ def run_rate(listener: GraphListener, bag: Path, rate_fps: float, warmup_s: floa
         'cpu_percent_total': float(sum(cpu.values())),
         'peak_rss_mb': rss,
         'peak_rss_mb_total': float(sum(rss.values())),
+        'peak_pss_mb': pss,
+        'peak_pss_mb_total': pss_total,
     }
 
 
@@ -300,7 +340,7 @@ def print_graph(result: dict[str, Any]) -> None:
     header = (f'{"size":>8s} {"layout":>{width}s} {"rate":>5s} {"input fps":>9s} {"frames":>6s} '
               f'{"joints":>6s} '
               f'{"dropped":>7s} {"no head":>7s} {"p50 ms":>7s} {"p95 ms":>7s} {"p99 ms":>7s} '
-              f'{"cpu %":>6s} {"rss MB":>7s}')
+              f'{"cpu %":>6s} {"rss MB":>7s} {"pss MB":>7s}')
     print(header)
     print('-' * len(header))
     for size in result['sizes']:
@@ -311,12 +351,13 @@ def print_graph(result: dict[str, Any]) -> None:
                   f'{run["frames"]:6d} {run["joint_states"]:6d} {run["dropped"]:7d} '
                   f'{run["no_head"]:7d} {lat["p50_ms"]:7.1f} {lat["p95_ms"]:7.1f} '
                   f'{lat["p99_ms"]:7.1f} {run["cpu_percent_total"]:6.1f} '
-                  f'{run["peak_rss_mb_total"]:7.0f}')
+                  f'{run["peak_rss_mb_total"]:7.0f} {run.get("peak_pss_mb_total", math.nan):7.0f}')
     for size in result['sizes']:
         base = size['at_30fps']
         print(f'per process at {base["rate_fps"]:g} fps input, {size["size"]}, '
               f'{_layout(size)}: ' + ', '.join(
-            f'{name} {base["cpu_percent"][name]:.1f} % cpu / {base["peak_rss_mb"][name]:.0f} MB'
+            f'{name} {base["cpu_percent"][name]:.1f} % cpu / {base["peak_rss_mb"][name]:.0f} MB '
+            f'rss / {base.get("peak_pss_mb", {}).get(name, math.nan):.0f} MB pss'
             for name in base['cpu_percent']))
 
 
@@ -368,6 +409,13 @@ def graph_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
             'ok': rss <= TARGET_RSS_MB,
             'detail': ', '.join(f'{k} {v:.0f}' for k, v in base['peak_rss_mb'].items()),
         }]
+        if 'peak_pss_mb_total' in base:
+            pss = max(r['peak_pss_mb_total'] for r in size['runs'])
+            figures.append({
+                'group': 'graph', 'name': f'peak PSS of the graph {name}', 'value': pss,
+                'unit': 'MB (shared pages split between the nodes)',
+                'detail': ', '.join(f'{k} {v:.0f}' for k, v in base['peak_pss_mb'].items()),
+            })
     return figures
 
 
