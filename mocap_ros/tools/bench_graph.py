@@ -33,7 +33,8 @@ Definitions:
   container layout the one process is all of it;
 * peak PSS: the highest sum over the nodes of their proportional set size (``Pss`` of
   ``/proc/<pid>/smaps_rollup``, sampled every second of the window): a page mapped by n
-  processes counts 1/n in each, so the sum is the memory the graph takes from the machine.
+  processes counts 1/n in each, so the sum is the memory the graph takes from the machine
+  (slightly less: the bench's own process shares Python, numpy and rclpy with the nodes).
   Summed RSS counts the shared libraries (OpenCV, Fast DDS, numpy, Python) once per process,
   and how much of a library a process has resident depends on how the kernel cached the file
   (a file read whole, as after an install, is cached in large folios, and a page fault maps
