@@ -145,26 +145,25 @@ def render_bag(folder: Path, width: int, height: int, frames: int, gesture: str)
     return path
 
 
-def _peak_rss_mb(pid: int) -> float:
-    """The kernel's high-water mark of the process's resident set (VmHWM), MB."""
+def _proc_memory_mb(pid: int, file: str, field: str) -> float:
+    """A ``field: N kB`` line of ``/proc/<pid>/<file>``, in MB; NaN once the process is gone."""
     try:
-        for line in Path(f'/proc/{pid}/status').read_text(encoding='utf-8').splitlines():
-            if line.startswith('VmHWM:'):
+        for line in Path(f'/proc/{pid}/{file}').read_text(encoding='utf-8').splitlines():
+            if line.startswith(f'{field}:'):
                 return int(line.split()[1]) / 1024.0
     except OSError:
         pass
     return float('nan')
+
+
+def _peak_rss_mb(pid: int) -> float:
+    """The kernel's high-water mark of the process's resident set (VmHWM), MB."""
+    return _proc_memory_mb(pid, 'status', 'VmHWM')
 
 
 def _pss_mb(pid: int) -> float:
-    """The process's proportional set size (``Pss`` of smaps_rollup), MB; NaN once it is gone."""
-    try:
-        for line in Path(f'/proc/{pid}/smaps_rollup').read_text(encoding='utf-8').splitlines():
-            if line.startswith('Pss:'):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return float('nan')
+    """The process's proportional set size (``Pss`` of smaps_rollup), MB."""
+    return _proc_memory_mb(pid, 'smaps_rollup', 'Pss')
 
 
 def _watch_pss(pids: dict[str, int], seconds: float) -> tuple[dict[str, float], float]:
