@@ -173,10 +173,10 @@ def _watch_pss(pids: dict[str, int], seconds: float) -> tuple[dict[str, float], 
     deadline = time.monotonic() + seconds
     while True:
         sample = {name: _pss_mb(pid) for name, pid in pids.items()}
-        for name, value in sample.items():
-            if not math.isnan(value):  # NaN: the process is gone
-                peaks[name] = max(peaks[name], value)
-        peak_total = max(peak_total, sum(v for v in sample.values() if not math.isnan(v)))
+        alive = {name: value for name, value in sample.items() if not math.isnan(value)}
+        for name, value in alive.items():
+            peaks[name] = max(peaks[name], value)
+        peak_total = max(peak_total, sum(alive.values()))
         left = deadline - time.monotonic()
         if left <= 0:
             return peaks, peak_total
