@@ -18,6 +18,17 @@
   </transport_descriptors>
   <participant profile_name="mocap_participant" is_default_profile="true">
     <rtps>
+      <builtin>
+        <discovery_config>
+          <!-- Announce every 100 ms for the first 3 s (Fast DDS: 5 times, then every 3 s):
+               the graph's processes start together and busy both cores, and a participant
+               whose first 5 announcements went unseen was found only 3 s later. -->
+          <initialAnnouncements>
+            <count>30</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
+      </builtin>
       <userTransports>
         <transport_id>mocap_shm</transport_id>
         <transport_id>mocap_udp</transport_id>
