@@ -2,10 +2,10 @@
 
 Each bag of ``bags/`` (rendered by ``scripts/regenerate_bags.sh``) is replayed once per
 module by ``mocap_graph --source bag --record`` (every node a separate process, real DDS) at
-:data:`~mocap_ros.tools.demo.REPLAY_FPS` frames per second with reliable image
-subscriptions, so that a loaded 2-core machine drops nothing and the figures measure
-accuracy. The recording is evaluated with the evaluation module against the source bag's
-ground truth (all played frames count as input) and compared with ``bags/golden/<bag>.json``.
+:data:`REGRESSION_FPS` frames per second with reliable image subscriptions, so that a loaded
+2-core machine drops nothing and the figures measure accuracy. The recording is evaluated with
+the evaluation module against the source bag's ground truth (all played frames count as
+input) and compared with ``bags/golden/<bag>.json``.
 
 Requirements (issue 4), not loosened to fit the pipeline: head and hands 3D error median
 <= 3 cm and p95 <= 6 cm, elbow error median <= 8 cm, no joint-limit violation, no
@@ -35,7 +35,11 @@ HEAD_HAND_MEDIAN_CM = 3.0
 HEAD_HAND_P95_CM = 6.0
 ELBOW_MEDIAN_CM = 8.0
 MIN_OUT_RATIO = 0.95
-#: A replay of 150 frames at 10 fps takes ~25 s; this only stops a hung graph.
+#: Twice the demo's rate, two thirds of a camera's: one process per node takes about 70 % of one
+#: core at 30 fps on a slow 2-core machine (``mocap_bench graph``), and the image topics keep
+#: 10 frames for a reliable subscriber that falls behind, so the speed drops nothing.
+REGRESSION_FPS = 20.0
+#: A replay of 150 frames at 20 fps takes ~15 s; this only stops a hung graph.
 REPLAY_TIMEOUT_S = 240.0
 
 
@@ -47,7 +51,7 @@ def run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
     bag = bags_dir() / name
     assert (bag / 'metadata.yaml').is_file(), f'{bag} is missing: scripts/regenerate_bags.sh'
     out = tmp_path_factory.mktemp(name) / 'run'
-    result = replay(bag, out, capture=True, timeout=REPLAY_TIMEOUT_S)
+    result = replay(bag, out, fps=REGRESSION_FPS, capture=True, timeout=REPLAY_TIMEOUT_S)
     assert result.returncode == 0, (f'mocap_graph exited {result.returncode}:\n'
                                     f'{result.stdout[-3000:]}\n{result.stderr[-3000:]}')
     metrics = evaluate_replay(bag, out)

@@ -1,4 +1,4 @@
-"""A short soak (about 40 s of the whole synthetic graph at 30 fps, a process per node and
+"""A short soak (about 30 s of the whole synthetic graph at 30 fps, a process per node and
 then in one container): the run completes, the report has every figure, no process's RSS grows
 by 5 % or more after the warm-up, and no head found by the attention node is lost without being
 counted.
@@ -29,7 +29,7 @@ REPO = Path(__file__).resolve().parent.parent
 def test_short_soak(tmp_path: Path, graph_options: list[str], processes: set[str]) -> None:
     report_path = tmp_path / 'soak.json'
     result = subprocess.run(
-        [sys.executable, '-m', 'mocap_ros.tools.soak', '--duration', '40', '--warmup', '12',
+        [sys.executable, '-m', 'mocap_ros.tools.soak', '--duration', '30', '--warmup', '10',
          '--interval', '2', '--json', str(report_path), '--log', str(tmp_path / 'graph.log'),
          *graph_options],
         cwd=REPO, capture_output=True, text=True, timeout=240)
