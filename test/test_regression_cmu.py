@@ -5,7 +5,8 @@ idle; it may not be committed, so the test skips where ``../shared`` is absent) 
 onto the body model by ``mocap_synth --bvh`` with its default sensor noise and lighting (the
 bag is not committed, so its size does not matter); 90 frames at 30 fps (3 s of the clip played at
 the 60 fps subject 141 was captured at), replayed by ``mocap_graph --source bag --record``
-at 10 fps and evaluated against the rendered ground truth.
+at the committed bags' rate (``test_regression.REGRESSION_FPS``) and evaluated against the
+rendered ground truth.
 
 Bounds, and why:
 * head and hands: median <= 3 cm, p95 <= 6 cm, as for the built-in gestures: the attention
@@ -24,6 +25,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_regression import REGRESSION_FPS
 
 from mocap_ros.tools.demo import evaluate_replay, replay
 
@@ -46,7 +48,7 @@ def test_cmu_wave_through_the_graph(shared_mocap_dir: Path, tmp_path: Path) -> N
                     '--bvh-fps', '60', '--frames', str(FRAMES), '--quiet',
                     '-o', str(bag)], check=True, timeout=300)
     out = tmp_path / 'run'
-    result = replay(bag, out, capture=True, timeout=240)
+    result = replay(bag, out, fps=REGRESSION_FPS, capture=True, timeout=240)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     metrics = evaluate_replay(bag, out)
     table = metrics['table']
