@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from test_regression import REGRESSION_FPS
 
 from mocap_ros.nodes.disparity import DisparityNode
 from mocap_ros.nodes.model_scaler import ModelScalerNode
@@ -160,7 +161,8 @@ def test_bag_replay_through_the_container_matches_the_separate_processes(
     name = 'slow_wave'
     bag = bags_dir() / name
     out = tmp_path / 'run'
-    result = replay(bag, out, capture=True, timeout=240.0, extra=['--container'])
+    result = replay(bag, out, fps=REGRESSION_FPS, capture=True, timeout=240.0,
+                    extra=['--container'])
     assert result.returncode == 0, f'{result.stdout[-3000:]}\n{result.stderr[-3000:]}'
     metrics = evaluate_replay(bag, out)
     # Every frame, the last ones included: the driver's end waits for the others to drain.
