@@ -8,11 +8,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from mocap_ros.tools import bench
 
-MACHINE_FIELDS = {'cpu', 'cores', 'usable_cores', 'python', 'numpy', 'opencv', 'load_average'}
+MACHINE_FIELDS = {'cpu', 'cores', 'usable_cores', 'python', 'numpy', 'opencv', 'load_average',
+                  'stereo_bm_reference_ms'}
 
 
 def test_machine_info_describes_the_machine() -> None:
@@ -20,6 +22,21 @@ def test_machine_info_describes_the_machine() -> None:
     assert set(info) >= MACHINE_FIELDS
     assert info['cores'] >= 1
     assert len(info['load_average']) == 3
+    assert info['stereo_bm_reference_ms'] > 0.0
+
+
+def test_speed_reference_matches_the_shifted_pair() -> None:
+    """The reference times a real match: the pair's shift comes out as its disparity."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    left = cv2.GaussianBlur((rng.random((240, 320)) * 255).astype(np.uint8), (3, 3), 0)
+    right = np.roll(left, -bench._REFERENCE_SHIFT_PX, axis=1)
+    disparity = cv2.StereoBM.create(48, 9).compute(left, right).astype(np.float32) / 16.0
+    valid = disparity[:, 60:-20][disparity[:, 60:-20] > 0]
+    assert valid.size > 0.9 * disparity[:, 60:-20].size
+    assert np.median(valid) == pytest.approx(bench._REFERENCE_SHIFT_PX, abs=0.5)
+    assert bench.speed_reference_ms(repeats=3) > 0.0
 
 
 def test_every_benchmark_is_registered_and_in_the_bare_run() -> None:

@@ -49,9 +49,47 @@ from mocap_ros.core.body_model import (
     load_body_model,
 )
 
+#: Shift of the speed reference's right image, px (any value inside its disparity range).
+_REFERENCE_SHIFT_PX = 10
+
+
+def speed_reference_ms(repeats: int = 30) -> float:
+    """Median ms of OpenCV's block matcher on a fixed 320x240 pair, on one thread.
+
+    The matcher is the largest part of a frame's work, and this VM's speed has differed by half
+    between sessions on the same code (3.3 and 5.1 ms for this figure), so a run's other
+    figures are read against it. The settings are fixed here, not the disparity node's, so the
+    figure stays comparable when the node's configuration changes: 48 disparities, 9 px blocks,
+    the node's filters of 2026-12 (texture 10, uniqueness 10 %, speckle window 100 px, range 4).
+    """
+    import cv2
+
+    rng = np.random.default_rng(0)
+    noise = (rng.random((240, 320)) * 255).astype(np.uint8)
+    left = cv2.GaussianBlur(noise, (3, 3), 0)
+    right = np.roll(left, -_REFERENCE_SHIFT_PX, axis=1)
+    matcher = cv2.StereoBM.create(48, 9)
+    matcher.setTextureThreshold(10)
+    matcher.setUniquenessRatio(10)
+    matcher.setSpeckleWindowSize(100)
+    matcher.setSpeckleRange(4)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        for _ in range(3):
+            matcher.compute(left, right)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            matcher.compute(left, right)
+            times.append(time.perf_counter() - start)
+    finally:
+        cv2.setNumThreads(threads)
+    return round(float(np.median(times)) * 1e3, 3)
+
 
 def machine_info() -> dict[str, Any]:
-    """CPU model, core counts and Python/numpy versions of this machine."""
+    """CPU model, core counts, versions, load and speed reference of this machine."""
     cpu = platform.processor() or 'unknown'
     try:
         for line in Path('/proc/cpuinfo').read_text(encoding='utf-8').splitlines():
@@ -68,8 +106,10 @@ def machine_info() -> dict[str, Any]:
         import cv2
 
         opencv = cv2.__version__
+        reference: float | None = speed_reference_ms()
     except ImportError:  # pragma: no cover - a dependency of the package
         opencv = 'not installed'
+        reference = None
     return {
         'cpu': cpu,
         'cores': os.cpu_count(),
@@ -78,6 +118,7 @@ def machine_info() -> dict[str, Any]:
         'numpy': np.__version__,
         'opencv': opencv,
         'load_average': [round(v, 2) for v in os.getloadavg()],
+        'stereo_bm_reference_ms': reference,
         'time_utc': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
     }
 
@@ -89,13 +130,22 @@ def _print_machine(info: dict[str, Any]) -> None:
         f'python {info["python"]}, numpy {info["numpy"]}, OpenCV {info["opencv"]}, '
         f'load average {load} (1/5/15 min)'
     )
+    if info.get('stereo_bm_reference_ms') is not None:
+        print(f'speed reference: StereoBM 320x240, 48 disparities, one thread: '
+              f'{info["stereo_bm_reference_ms"]:.2f} ms median (speed_reference_ms)')
 
 
 def finish_run(args: argparse.Namespace, results: dict[str, Any]) -> int:
-    """Write ``results`` with the machine's description to ``args.json`` if given; return 0."""
+    """Print the machine's description after the run; write it with ``results`` to ``args.json``.
+
+    Returns:
+        0.
+    """
+    info = machine_info()
+    _print_machine(info)
     path = getattr(args, 'json', None)
     if path is not None:
-        payload = {'machine': machine_info(), **results}
+        payload = {'machine': info, **results}
         Path(path).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
         print(f'wrote {path}')
     return 0
@@ -259,7 +309,6 @@ def solver_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
 
 def run_solver(args: argparse.Namespace) -> int:
     """Benchmark the pose solver; print a table, optionally write JSON."""
-    _print_machine(machine_info())
     result = collect_solver(args)
     print_solver(result)
     return finish_run(args, {'solver': result})
@@ -352,7 +401,8 @@ def run_all(parser: argparse.ArgumentParser, names: Sequence[str], extra: Sequen
     _print_machine(info)
     print_summary(figures)
     info_after = machine_info()
-    print(f'load average at the end: {", ".join(f"{v:.2f}" for v in info_after["load_average"])}')
+    print(f'load average at the end: {", ".join(f"{v:.2f}" for v in info_after["load_average"])}'
+          f'; speed reference {info_after["stereo_bm_reference_ms"]} ms')
     if json_path is not None:
         payload = {'machine': info, 'machine_at_end': info_after, 'figures': figures, **results}
         Path(json_path).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
