@@ -26,6 +26,7 @@ from mocap_ros.core.evaluation import (
     match_stamps,
     quaternion_matrix,
     scale_at,
+    shoulder_rotation_errors,
 )
 from mocap_ros.tools.eval import main as eval_main
 
@@ -122,6 +123,27 @@ def test_joint_angle_error_wraps_around_pi() -> None:
     np.testing.assert_allclose(np.rad2deg(joint_angle_errors(truth, est)), 2.0, atol=1e-9)
 
 
+def test_shoulder_rotation_error_ignores_the_parameterisation() -> None:
+    """(theta1 + pi, pi - theta2, theta3 + pi) is the same rotation: raw errors of 180 deg,
+    no rotation error; a humeral turn of 10 deg is a rotation error of 10 deg."""
+    rng = np.random.default_rng(2)
+    left = np.column_stack([rng.uniform(-1.0, 1.0, (N, 3)), np.full(N, 0.5)])
+    right = np.column_stack([rng.uniform(-1.0, 1.0, (N, 3)), np.full(N, 0.5)])
+    truth = stream(np.array([angles_to_joint_positions(a, b)
+                             for a, b in zip(left, right, strict=True)]))
+    other = left + np.array([np.pi, 0.0, np.pi, 0.0])
+    other[:, 1] = np.pi - left[:, 1]
+    turned = right + np.array([0.0, 0.0, np.deg2rad(10.0), 0.0])
+    estimate = stream(np.array([angles_to_joint_positions(a, b)
+                                for a, b in zip(other, turned, strict=True)]))
+    raw = np.rad2deg(joint_angle_errors(truth, estimate))
+    assert raw[:, JOINT_NAMES.index('l_p_shoulder')].min() > 179.0
+    rotation = np.rad2deg(shoulder_rotation_errors(truth, estimate))
+    assert rotation.shape == (N, 2)
+    np.testing.assert_allclose(rotation[:, 0], 0.0, atol=1e-5)
+    np.testing.assert_allclose(rotation[:, 1], 10.0, atol=1e-9)
+
+
 def test_quaternion_of_the_facing_rotation_round_trips() -> None:
     np.testing.assert_allclose(quaternion_matrix(ROOT_Q), R_CAMERA_BODY_FACING, atol=1e-12)
 
@@ -147,6 +169,12 @@ def test_evaluate_reports_the_errors_that_were_put_in() -> None:
     assert elbow.count == N
     assert elbow.median == pytest.approx(5.0)
     assert report.joint_errors['l_y_shoulder'].median == pytest.approx(0.0, abs=1e-9)
+    # Only frames 50 and 51 move a shoulder: the left one, 1.2 rad across the torso.
+    left_shoulder = report.shoulder_errors['left_shoulder']
+    assert left_shoulder.count == N and left_shoulder.median == pytest.approx(0.0, abs=1e-6)
+    assert left_shoulder.max == pytest.approx(np.rad2deg(1.2))
+    assert report.shoulder_errors['right_shoulder'].max == pytest.approx(0.0, abs=1e-6)
+    assert report.shoulder_errors['both'].count == 2 * N
     # The root is 3 cm off: every elbow where the pose is right is 3 cm off.
     assert report.elbow_errors['right_elbow'].median == pytest.approx(3.0)
     assert report.elbow_errors['left_elbow'].median == pytest.approx(3.0, abs=0.2)
@@ -259,6 +287,9 @@ def test_mocap_eval_prints_a_table_and_writes_json(tmp_path: Path, capsys) -> No
     assert data['regions']['left_hand']['detection_rate'] == pytest.approx(0.9)
     assert data['joint_angle_error_deg']['per_joint']['l_elbow']['median'] == pytest.approx(5.0)
     assert data['elbow_error_cm']['right_elbow']['median'] == pytest.approx(3.0)
+    assert data['shoulder_rotation_error_deg']['left_shoulder']['max'] == pytest.approx(
+        np.rad2deg(1.2))
+    assert 'shoulder rotation error (deg' in table
     assert data['latency_ms']['end_to_end']['median'] == pytest.approx(9.0)
     # The same bag also reads with the MCAP reference reader.
     from mcap_ros2.reader import read_ros2_messages

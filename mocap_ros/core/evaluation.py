@@ -26,12 +26,14 @@ from mocap_ros.core.body_model import (
     FloatArray,
     arm_forward_kinematics,
     joint_positions_to_angles,
+    shoulder_rotation,
 )
 
 IntArray = npt.NDArray[np.int64]
 
 REGIONS: tuple[str, ...] = ('head', 'left_hand', 'right_hand')
 ELBOWS: tuple[str, ...] = ('left_elbow', 'right_elbow')
+SHOULDERS: tuple[str, ...] = ('left_shoulder', 'right_shoulder')
 LIMIT_TOLERANCE_RAD = 1e-6
 #: A capture-to-arrival time above this means the stamps are not live (a bag replayed with
 #: its original stamps): latencies are then measured from the first recorded stage's arrival.
@@ -134,6 +136,28 @@ def joint_angle_errors(truth: Stream, estimate: Stream) -> FloatArray:
     return np.abs(wrap_angle(estimate.values[ie, :8] - truth.values[it, :8]))
 
 
+def shoulder_rotation_errors(truth: Stream, estimate: Stream) -> FloatArray:
+    """Return ``(M, 2)`` angles (rad) between true and estimated shoulder rotations per arm.
+
+    The angle of ``R_true^T R_estimate`` for each arm of the stamp-matched frames (left, right),
+    ``R = Rx(theta1) Ry(theta2) Rz(theta3)`` as :func:`shoulder_rotation`. Unlike the three
+    raw angles it does not depend on the parameterisation: near ``theta2 = +-90 deg`` theta1
+    and theta3 turn fast and in opposite directions for a small motion of the arm, and
+    ``(theta1 + pi, pi - theta2, theta3 + pi)`` is the same rotation as ``(theta1, theta2,
+    theta3)``, so their raw errors may be large while the arm is where it should be.
+    """
+    it, ie = match_stamps(truth.stamps, estimate.stamps)
+    errors = np.zeros((len(it), 2))
+    for row, (kt, ke) in enumerate(zip(it, ie, strict=True)):
+        true_arms = joint_positions_to_angles(truth.values[kt, :8])
+        estimated_arms = joint_positions_to_angles(estimate.values[ke, :8])
+        for side, (true, estimated) in enumerate(zip(true_arms, estimated_arms, strict=True)):
+            relative = shoulder_rotation(*true[:3]).T @ shoulder_rotation(*estimated[:3])
+            cosine = (float(np.trace(relative)) - 1.0) / 2.0
+            errors[row, side] = np.arccos(np.clip(cosine, -1.0, 1.0))
+    return errors
+
+
 def quaternion_matrix(q: FloatArray) -> FloatArray:
     """Rotation matrix of a unit quaternion ``(x, y, z, w)`` (normalised here)."""
     x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
@@ -217,6 +241,7 @@ class Report:
     joint_errors: dict[str, Stats]
     joint_overall: Stats
     elbow_errors: dict[str, Stats]
+    shoulder_errors: dict[str, Stats]
     limit_violations: int
     collisions: int | None
     pose_frames: int
@@ -242,6 +267,8 @@ class Report:
                 'per_joint': {name: s.as_dict() for name, s in self.joint_errors.items()},
             },
             'elbow_error_cm': {name: s.as_dict() for name, s in self.elbow_errors.items()},
+            'shoulder_rotation_error_deg': {
+                name: s.as_dict() for name, s in self.shoulder_errors.items()},
             'limit_violations': self.limit_violations,
             'collisions': self.collisions,
             'pose_frames': self.pose_frames,
@@ -359,6 +386,7 @@ def evaluate(
         regions[name] = (rate, Stats.of(errors, 100.0))
 
     joint_errors: dict[str, Stats] = {}
+    shoulder_errors: dict[str, Stats] = {}
     overall = Stats(0, None, None, None)
     true_joints = truth.get('joint_states')
     if true_joints is not None and len(true_joints) and len(joints):
@@ -366,6 +394,10 @@ def evaluate(
         joint_errors = {n: Stats.of(errors[:, k], 180.0 / np.pi)
                         for k, n in enumerate(JOINT_NAMES)}
         overall = Stats.of(errors, 180.0 / np.pi)
+        rotations = shoulder_rotation_errors(true_joints, joints)
+        shoulder_errors = {name: Stats.of(rotations[:, k], 180.0 / np.pi)
+                           for k, name in enumerate(SHOULDERS)}
+        shoulder_errors['both'] = Stats.of(rotations.ravel(), 180.0 / np.pi)
 
     scale = streams.get('model_scale', Stream.of([], [], np.zeros((0, 1))))
     if len(scale) == 0:
@@ -401,6 +433,7 @@ def evaluate(
         joint_errors=joint_errors,
         joint_overall=overall,
         elbow_errors=elbow_errors,
+        shoulder_errors=shoulder_errors,
         limit_violations=limit_violations(model, positions),
         collisions=collisions,
         pose_frames=len(joints),

@@ -147,6 +147,10 @@ def format_report(path: Path, report: Report, scale_note: str | None) -> str:
         ['  (not measured)']
     lines += ['joint angle error (deg)', header, _stats_row('all joints', report.joint_overall)]
     lines += [_stats_row(name, stats) for name, stats in report.joint_errors.items()]
+    if report.shoulder_errors:
+        # Near theta2 = +-90 deg the raw angles say little; the rotation's error does not care.
+        lines += ['shoulder rotation error (deg, angle between the rotations)', header]
+        lines += [_stats_row(name, stats) for name, stats in report.shoulder_errors.items()]
     collisions = '-' if report.collisions is None else str(report.collisions)
     lines.append(f'limit violations {report.limit_violations} / {report.pose_frames} frames, '
                  f'collisions {collisions} / {report.pose_frames} frames')
