@@ -57,10 +57,11 @@ def speed_reference_ms(repeats: int = 30) -> float:
     """Median ms of OpenCV's block matcher on a fixed 320x240 pair, on one thread.
 
     The matcher is the largest part of a frame's work, and this VM's speed has differed by half
-    between sessions on the same code (3.3 and 5.1 ms for this figure), so a run's other
-    figures are read against it. The settings are fixed here, not the disparity node's, so the
-    figure stays comparable when the node's configuration changes: 48 disparities, 9 px blocks,
-    the node's filters of 2026-12 (texture 10, uniqueness 10 %, speckle window 100 px, range 4).
+    between hours of one day on the same code (3.3 and 5.1 ms for this figure), so a run's
+    other figures are read against it. The settings are fixed here, not read from the disparity
+    node's configuration, so the figure stays comparable when that changes: 48 disparities, 9 px
+    blocks, the node's filters of 2026-12 (texture 10, uniqueness 10 %, speckle window 100 px,
+    range 4).
     """
     import cv2
 
