@@ -29,13 +29,11 @@ def test_speed_reference_matches_the_shifted_pair() -> None:
     """The reference times a real match: the pair's shift comes out as its disparity."""
     import cv2
 
-    rng = np.random.default_rng(0)
-    left = cv2.GaussianBlur((rng.random((240, 320)) * 255).astype(np.uint8), (3, 3), 0)
-    right = np.roll(left, -bench._REFERENCE_SHIFT_PX, axis=1)
+    left, right = bench.reference_pair()
     disparity = cv2.StereoBM.create(48, 9).compute(left, right).astype(np.float32) / 16.0
     valid = disparity[:, 60:-20][disparity[:, 60:-20] > 0]
     assert valid.size > 0.9 * disparity[:, 60:-20].size
-    assert np.median(valid) == pytest.approx(bench._REFERENCE_SHIFT_PX, abs=0.5)
+    assert np.median(valid) == pytest.approx(bench.REFERENCE_SHIFT_PX, abs=0.5)
     assert bench.speed_reference_ms(repeats=3) > 0.0
 
 

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap_ros.core.body_model import (
     BodyModel,
@@ -50,7 +51,20 @@ from mocap_ros.core.body_model import (
 )
 
 #: Shift of the speed reference's right image, px (any value inside its disparity range).
-_REFERENCE_SHIFT_PX = 10
+REFERENCE_SHIFT_PX = 10
+
+
+def reference_pair() -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.uint8]]:
+    """The speed reference's grey 320x240 pair: smoothed noise, the right image shifted left.
+
+    Every pixel but the left border's matches at :data:`REFERENCE_SHIFT_PX`.
+    """
+    import cv2
+
+    rng = np.random.default_rng(0)
+    noise = (rng.random((240, 320)) * 255).astype(np.uint8)
+    left = cv2.GaussianBlur(noise, (3, 3), 0)
+    return left, np.roll(left, -REFERENCE_SHIFT_PX, axis=1)
 
 
 def speed_reference_ms(repeats: int = 30) -> float:
@@ -65,10 +79,7 @@ def speed_reference_ms(repeats: int = 30) -> float:
     """
     import cv2
 
-    rng = np.random.default_rng(0)
-    noise = (rng.random((240, 320)) * 255).astype(np.uint8)
-    left = cv2.GaussianBlur(noise, (3, 3), 0)
-    right = np.roll(left, -_REFERENCE_SHIFT_PX, axis=1)
+    left, right = reference_pair()
     matcher = cv2.StereoBM.create(48, 9)
     matcher.setTextureThreshold(10)
     matcher.setUniquenessRatio(10)
