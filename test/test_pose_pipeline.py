@@ -168,6 +168,18 @@ def test_bad_points_hold_the_arm_or_skip_the_frame() -> None:
         pipeline.process(PointFrame(stamp_ns=5))
 
 
+def test_far_points_are_refused_without_overflow() -> None:
+    """Points beyond max_point_distance_m are refused, also where their norm overflows."""
+    import warnings
+
+    pipeline = PosePipeline(MODEL, max_point_distance_m=8.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        assert 'more than 8.0 m away' in str(pipeline.check_point(np.array([1e308, 0, 1e308])))
+        assert '8.1 m away (max 8.0)' in str(pipeline.check_point(np.array([4.7, 4.7, 4.7])))
+        assert pipeline.check_point(np.array([4.0, 4.0, 4.0])) is None
+
+
 def test_scale_threshold() -> None:
     pipeline = PosePipeline(MODEL, scale_change_threshold=0.01)
     assert not pipeline.set_scale(1.005)

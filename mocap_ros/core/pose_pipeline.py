@@ -388,6 +388,9 @@ class PosePipeline:
             return f'point {values.tolist()} is not three finite numbers'
         if values[2] <= 0.0:
             return f'point {values.tolist()} is not in front of the camera (z <= 0)'
+        # A coordinate beyond the limit puts the point beyond it; the norm of ~1e308 overflows.
+        if float(np.max(np.abs(values))) > self._max_distance:
+            return f'point {values.tolist()} is more than {self._max_distance} m away'
         distance = float(np.linalg.norm(values))
         if distance > self._max_distance:
             return f'point {values.tolist()} is {distance:.1f} m away (max {self._max_distance})'
