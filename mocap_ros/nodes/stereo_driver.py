@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -42,7 +42,7 @@ from mocap_ros.core.stereo_sources import (
     VideoSource,
 )
 from mocap_ros.ros import qos
-from mocap_ros.ros.camera_info_msg import calibration_to_msg
+from mocap_ros.ros.camera_info_msg import calibration_to_msg, restamped
 from mocap_ros.ros.image_conversion import array_to_image
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import request_exit, run_node
@@ -122,6 +122,9 @@ def open_source(p: dict[str, Any]) -> StereoSource:
 
 class StereoDriverNode(ValidatedNode):
     """Publishes the pairs of a :class:`StereoSource` with their camera_info."""
+
+    #: Never changes a message it published or received (mocap_ros.ros.intra_process).
+    INTRA_PROCESS_SAFE: ClassVar[bool] = True
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
@@ -250,12 +253,10 @@ class StereoDriverNode(ValidatedNode):
         encoding = 'mono8' if frame.left.ndim == 2 else 'bgr8'
         left = array_to_image(frame.left, encoding, stamp, self._frame_ids[0])
         right = array_to_image(frame.right, encoding, stamp, self._frame_ids[1])
-        for info in infos:
-            info.header.stamp = stamp
         self._left_pub.publish(left)
         self._right_pub.publish(right)
-        self._left_info_pub.publish(infos[0])
-        self._right_info_pub.publish(infos[1])
+        self._left_info_pub.publish(restamped(infos[0], stamp))
+        self._right_info_pub.publish(restamped(infos[1], stamp))
         self.published += 1
 
     def _finish(self) -> None:

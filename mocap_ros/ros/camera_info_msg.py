@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Header
 
 from mocap_ros.core.camera_info import (
     CameraCalibration,
@@ -25,6 +26,22 @@ def calibration_to_msg(calibration: CameraCalibration, stamp: Time, frame_id: st
     msg.r = [float(v) for v in calibration.R.reshape(-1)]
     msg.p = [float(v) for v in calibration.P.reshape(-1)]
     return msg
+
+
+def restamped(template: CameraInfo, stamp: Time) -> CameraInfo:
+    """A new CameraInfo holding ``template``'s calibration under ``stamp``.
+
+    A message is never changed once published: in ``mocap_container`` the subscribers of the
+    same process receive the published object itself (:mod:`mocap_ros.ros.intra_process`), so
+    a driver that reused one message per camera would change frames still queued. About 25 µs.
+    """
+    return CameraInfo(
+        header=Header(stamp=stamp, frame_id=template.header.frame_id),
+        height=template.height, width=template.width,
+        distortion_model=template.distortion_model,
+        d=template.d, k=template.k, r=template.r, p=template.p,
+        binning_x=template.binning_x, binning_y=template.binning_y, roi=template.roi,
+    )
 
 
 def msg_to_calibration(msg: CameraInfo, name: str = '') -> CameraCalibration:
