@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -20,6 +21,7 @@ from test_regression import REGRESSION_FPS
 from mocap_ros.nodes.disparity import DisparityNode
 from mocap_ros.nodes.model_scaler import ModelScalerNode
 from mocap_ros.ros.container import (
+    NO_INTRA_PROCESS,
     ContainerUsageError,
     NodeEntry,
     parse_container_argv,
@@ -128,6 +130,16 @@ def test_graph_plan_puts_the_nodes_in_one_process_and_keeps_the_recorder_apart(
     # It holds the source: up with its last node, stopped first, finite with the bag.
     assert container.node_name == 'pose_generator'
     assert container.stage == 2 and container.finite
+    assert NO_INTRA_PROCESS not in argv
+
+
+def test_graph_passes_no_intra_process_to_the_container_only() -> None:
+    args = graph.build_parser().parse_args(['--container', '--no-intra-process'])
+    (container,) = graph.plan_run(args).processes
+    assert list(container.argv[:4]) == [sys.executable, '-m', graph.gs.CONTAINER_MODULE,
+                                        NO_INTRA_PROCESS]
+    with pytest.raises(graph.UsageError, match='--container only'):
+        graph.plan_run(graph.build_parser().parse_args(['--no-intra-process']))
 
 
 def test_graph_container_of_the_body_half(tmp_path: Path) -> None:
@@ -170,6 +182,11 @@ def test_bag_replay_through_the_container_matches_the_separate_processes(
     golden = json.loads((bags_dir() / 'golden' / f'{name}.json').read_text(encoding='utf-8'))
     assert compare_golden(golden, golden_record(bag, out, metrics)) == []
     assert metrics['limit_violations'] == 0 and metrics['collisions'] == 0
+    # The images stayed in the process: no other process subscribes to them.
+    output = result.stdout + result.stderr  # the nodes log to stderr
+    handed = re.search(r'(\d+) messages handed over within the process', output)
+    assert handed is not None, output[-3000:]
+    assert int(handed.group(1)) >= 5 * metrics['frames']['in']
 
 
 @pytest.mark.dds

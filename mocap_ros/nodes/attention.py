@@ -17,7 +17,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -228,6 +228,9 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoC
 
 class AttentionNode(ValidatedNode):
     """Thin ROS wrapper around :class:`AttentionProcessor`."""
+
+    #: Never changes a message it published or received (mocap_ros.ros.intra_process).
+    INTRA_PROCESS_SAFE: ClassVar[bool] = True
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
@@ -109,6 +109,9 @@ def _info_key(msg: CameraInfo) -> tuple[Any, ...]:
 
 class DisparityNode(ValidatedNode):
     """Thin ROS wrapper around :class:`DisparityProcessor`."""
+
+    #: Never changes a message it published or received (mocap_ros.ros.intra_process).
+    INTRA_PROCESS_SAFE: ClassVar[bool] = True
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from geometry_msgs.msg import PointStamped
@@ -78,6 +78,9 @@ def build_estimator(params: dict[str, Any]) -> HeightEstimator:
 
 class ModelScalerNode(ValidatedNode):
     """Thin ROS wrapper around :class:`HeightEstimator`."""
+
+    #: Never changes a message it published or received (mocap_ros.ros.intra_process).
+    INTRA_PROCESS_SAFE: ClassVar[bool] = True
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

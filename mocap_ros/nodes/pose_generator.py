@@ -13,7 +13,7 @@ import statistics
 import time
 from collections import Counter
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -113,6 +113,9 @@ def _marker_period(rate_hz: float) -> float | None:
 
 class PoseGeneratorNode(ValidatedNode):
     """Thin ROS wrapper around :class:`PosePipeline` and :class:`PointFramePairer`."""
+
+    #: Never changes a message it published or received (mocap_ros.ros.intra_process).
+    INTRA_PROCESS_SAFE: ClassVar[bool] = True
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

@@ -17,6 +17,10 @@ Why: a message to another process is cut into 64 KB fragments, sent through a tr
 woken up for in the receiving process's DDS threads; between the nodes of one process Fast DDS
 hands the serialised message straight to the reader. On two cores that is a large part of what
 the graph spends beyond its algorithms (``mocap_bench graph --layouts processes container``).
+Further, as rclcpp's intra-process communication does, the nodes of this package hand each
+other the message objects themselves, without DDS, while no other process subscribes to the
+topic (:mod:`mocap_ros.ros.intra_process`); ``--no-intra-process``, before the first
+``--node``, sends every message over DDS.
 What it costs: the nodes share one Python thread (a slow callback delays the others) and one
 crash ends them all; process-wide settings such as attention's ``opencv_threads`` apply to
 every node in the process.
@@ -42,8 +46,10 @@ NODE_PACKAGE = 'mocap_ros.nodes'
 #: Module attribute holding a node module's class, when ``--node`` names only the module.
 NODE_CLASS_ATTRIBUTE = 'NODE_CLASS'
 
-_USAGE = ('usage: mocap_container [--ros-args ARGS... --] --node NODE [--ros-args ARGS... --] '
-          '[--node NODE ...]')
+_USAGE = ('usage: mocap_container [--no-intra-process] [--ros-args ARGS... --] --node NODE '
+          '[--ros-args ARGS... --] [--node NODE ...]')
+#: The option, before the first ``--node``, that sends every message over DDS.
+NO_INTRA_PROCESS = '--no-intra-process'
 
 
 class ContainerUsageError(ValueError):
@@ -148,6 +154,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(_USAGE)
         print(__doc__.split('\n\n', 1)[1].split('\n\nExit status')[0])
         return 0
+    intra_process = True
+    while args and args[0] == NO_INTRA_PROCESS:
+        intra_process = False
+        args.pop(0)
     try:
         global_args, entries = parse_container_argv(args)
         factories = node_factories(entries)
@@ -155,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{_USAGE}\nerror: {exc}', file=sys.stderr)
         return 2
     return run_nodes(factories, ['mocap_container', *global_args],
-                     names=[entry.label for entry in entries])
+                     names=[entry.label for entry in entries], intra_process=intra_process)
 
 
 if __name__ == '__main__':

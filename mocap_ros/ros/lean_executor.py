@@ -14,12 +14,17 @@ node, this executor once for all its nodes). The rest keeps rclpy's own
 path: waitables (QoS event handlers), service clients, coroutine callbacks and tasks from
 :meth:`create_task` run as rclpy tasks, so futures and ``spin_until_future_complete`` behave as
 with the standard executor. Like it, a callback's exception leaves :meth:`spin_once`.
+
+Given an :class:`~mocap_ros.ros.intra_process.IntraProcessBus`, it also runs each subscription's
+callback on a message handed over in the process, after the one it took from DDS if any, and
+does not block while an inbox holds one.
 """
 
 from __future__ import annotations
 
 import inspect
 import os
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -34,6 +39,8 @@ from rclpy.executors import (
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
+
+from mocap_ros.ros.intra_process import IntraProcessBus
 
 #: Environment variable choosing the executor of mocap_ros node processes.
 EXECUTOR_VARIABLE = 'MOCAP_EXECUTOR'
@@ -54,23 +61,45 @@ def executor_choice(environ: dict[str, str] | None = None) -> str:
     return choice
 
 
-def make_executor(choice: str, context: Context | None = None) -> SingleThreadedExecutor:
-    """The executor ``choice`` (one of :data:`EXECUTORS`) names."""
+def make_executor(choice: str, context: Context | None = None,
+                  intra_process: bool = False) -> SingleThreadedExecutor:
+    """The executor ``choice`` (one of :data:`EXECUTORS`) names.
+
+    Args:
+        choice: ``lean`` or ``standard``.
+        context: the nodes' context (None: the global one).
+        intra_process: hand messages between its nodes over as objects (``lean`` only;
+            :mod:`mocap_ros.ros.intra_process`).
+
+    """
     if choice == 'lean':
-        return LeanExecutor(context=context)
+        return LeanExecutor(context=context, intra_process=intra_process)
     return SingleThreadedExecutor(context=context)
 
 
 class LeanExecutor(SingleThreadedExecutor):
     """Single-threaded executor with a direct path for the callbacks a node runs per message."""
 
-    def __init__(self, *, context: Context | None = None) -> None:
-        """Create the executor (for ``context``, default the global one)."""
+    def __init__(self, *, context: Context | None = None, intra_process: bool = False) -> None:
+        """Create the executor (for ``context``, default the global one).
+
+        Args:
+            context: the nodes' context (None: the global one).
+            intra_process: give the executor an :class:`IntraProcessBus` (:attr:`bus`).
+
+        """
         super().__init__(context=context)
+        self.bus = IntraProcessBus(self._context, self.wake) if intra_process else None
         self._wait_set: Any = None
         self._wait_set_sizes: tuple[int, ...] = ()
         self._counted_waitables: list[Any] | None = None
         self._counted_events: int | None = 0
+
+    def shutdown(self, timeout_sec: float | None = None) -> bool:
+        """Shut down as rclpy's executor does; publishers get their own publish back first."""
+        if self.bus is not None:
+            self.bus.close()
+        return super().shutdown(timeout_sec)
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         """Wait up to ``timeout_sec`` (None: forever) and run what became ready."""
@@ -89,6 +118,9 @@ class LeanExecutor(SingleThreadedExecutor):
             return
         if isinstance(timeout_sec, TimeoutObject):
             timeout_sec = timeout_sec.timeout
+        bus = self.bus
+        if bus is not None:
+            bus.executor_thread = threading.get_ident()
         nodes = self.get_nodes()
         subscriptions = [s for n in nodes for s in n.subscriptions]
         timers = [t for n in nodes for t in n.timers]
@@ -108,6 +140,10 @@ class LeanExecutor(SingleThreadedExecutor):
         if sizes != self._wait_set_sizes:
             self._wait_set = _rclpy.WaitSet(*sizes, self._context.handle)
             self._wait_set_sizes = sizes
+            if bus is not None:  # entities came or went: route the publishers anew
+                bus.connect(nodes)
+        if bus is not None and bus.pending():
+            timeout_sec = 0.0
         wait_set = self._wait_set
         handles = [e.handle for e in (*subscriptions, *guards, *timers, *clients, *services)]
         # Entered handles are destroyed only once the wait is over (shutdown() from another
@@ -185,9 +221,14 @@ class LeanExecutor(SingleThreadedExecutor):
         for tmr in timers:
             if tmr.handle.pointer in timers_ready:
                 self._run_timer(tmr)
+        take_local = self.bus.take if self.bus is not None else None
         for sub in subscriptions:
             if sub.handle.pointer in subs_ready:
                 self._run_subscription(sub)
+            if take_local is not None:
+                msg = take_local(sub)
+                if msg is not None:
+                    self._run_callback(sub.callback, msg)
         for gc in guards:
             if gc.handle.pointer in guards_ready and gc.callback is not None:
                 self._run_callback(gc.callback)

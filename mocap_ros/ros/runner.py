@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from mocap_ros.ros.dds_profile import apply_default_profile
 from mocap_ros.ros.heap import keep_freed_memory
-from mocap_ros.ros.lean_executor import executor_choice, make_executor
+from mocap_ros.ros.lean_executor import EXECUTOR_VARIABLE, executor_choice, make_executor
 from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
 RCLError = _rclpy.RCLError
@@ -42,13 +42,16 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
-              names: Sequence[str] | None = None) -> int:
+              names: Sequence[str] | None = None, intra_process: bool = False) -> int:
     """Create the nodes in order, spin them on one executor, and shut down cleanly.
 
     Args:
         factories: each makes one node; they run in this process and this thread.
         args: the process's command line for ``rclpy.init`` (None: ``sys.argv``).
         names: what to call each node in an error line (default: none for a single node).
+        intra_process: hand messages between the nodes over as objects while no other process
+            reads them (:mod:`mocap_ros.ros.intra_process`); needs the lean executor, and says
+            so on stderr when ``MOCAP_EXECUTOR=standard`` leaves it off.
 
     Returns:
         0 after Ctrl-C, SIGTERM or an external shutdown; 1 when a node cannot start (one line
@@ -69,6 +72,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
     nodes: list[Node] = []
+    executor = None
     _hosted_nodes = len(factories)
     try:
         for index, factory in enumerate(factories):
@@ -81,7 +85,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         # What exists now (modules, the nodes) lives as long as the process. Kept out of the
         # cyclic collector, a full collection no longer stalls a frame (attention: 7-10 ms).
         gc.freeze()
-        executor = make_executor(choice)
+        if intra_process and choice != 'lean':
+            print(f'note: {EXECUTOR_VARIABLE}={choice}: messages between the nodes go over DDS '
+                  '(handing them over in the process needs the lean executor)', file=sys.stderr)
+        executor = make_executor(choice, intra_process=intra_process)
         for node in nodes:
             executor.add_node(node)
         executor.spin()
@@ -91,6 +98,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
     finally:
+        bus = getattr(executor, 'bus', None)
+        if bus is not None and nodes:
+            nodes[0].get_logger().info(
+                f'{bus.handed_over} messages handed over within the process, '
+                f'{bus.sent_over_dds} sent over DDS to other readers')
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()

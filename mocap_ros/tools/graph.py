@@ -55,6 +55,7 @@ from typing import Any
 import yaml
 
 from mocap_ros.config_paths import config_path
+from mocap_ros.ros.container import NO_INTRA_PROCESS
 from mocap_ros.ros.probe import BackgroundNode
 from mocap_ros.ros.recorder import matches
 from mocap_ros.ros.subscriber_gate import format_wanted
@@ -118,6 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
     sel.add_argument('--container', action='store_true',
                      help='run the nodes in one process (mocap_container), as a component '
                           'container does: less CPU and memory, but one crash stops them all')
+    sel.add_argument('--no-intra-process', action='store_true',
+                     help='with --container: send every message between the nodes over DDS '
+                          'instead of handing it over in the process while no other process '
+                          'reads the topic')
 
     run = parser.add_argument_group('running')
     run.add_argument('--duration', type=float, help='stop after this many seconds')
@@ -285,13 +290,16 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
                        finite=finite)
 
 
-def container_process(nodes: Sequence[ProcessSpec]) -> ProcessSpec:
+def container_process(nodes: Sequence[ProcessSpec], intra_process: bool = True) -> ProcessSpec:
     """The one ``mocap_container`` process running ``nodes`` (as :func:`_node_process` made them).
 
     It is up when the last node appears (they are created in order); it is a source, stopped
-    first, if it holds the source, and finite if that source is.
+    first, if it holds the source, and finite if that source is. Without ``intra_process``
+    every message between its nodes goes over DDS.
     """
     argv = [sys.executable, '-m', gs.CONTAINER_MODULE]
+    if not intra_process:
+        argv.append(NO_INTRA_PROCESS)
     for node in nodes:
         # [python, -m, module, --ros-args, ...] -> --node module --ros-args ... --
         module, ros_args = node.argv[2], list(node.argv[3:])
@@ -347,8 +355,10 @@ def plan_run(args: argparse.Namespace) -> Plan:
                 extra['wait_for_subscribers'] = format_wanted(
                     {remaps.get(topic, topic): count for topic, count in wanted.items()})
         processes.append(_node_process(args, name, extra, remaps))
+    if args.no_intra_process and not args.container:
+        raise UsageError('--no-intra-process applies to --container only')
     if args.container:
-        processes = [container_process(processes)]
+        processes = [container_process(processes, intra_process=not args.no_intra_process)]
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
         present = [t for t in bag if matches(t, replay)]
