@@ -21,10 +21,11 @@ DDS participant of its probe node.
 
 ``--container`` runs the selected nodes in one ``mocap_container`` process instead, on one
 executor thread, as ROS 2's component containers do for C++ nodes: messages between them stay
-in the process, which takes about a fifth off the graph's CPU and 70 % off its memory; the
-price is that one crash stops every node (``--on-failure restart`` restarts them all) and that
-a slow callback delays the others. The recorder and the bag player stay processes of their
-own.
+in the process, handed over as objects while no other process reads the topic
+(``--no-intra-process``: over DDS), which takes about a fifth off the graph's CPU and 70 % off
+its memory; the price is that one crash stops every node (``--on-failure restart`` restarts
+them all) and that a slow callback delays the others. The recorder and the bag player stay
+processes of their own.
 
 Topic names: ``--remap FROM:=TO`` renames a topic in every node (``-r FROM:=TO``, as a launch
 file's remappings), e.g. to take a camera driver's topics with ``--nodes`` leaving out the
