@@ -8,12 +8,15 @@ one, must subscribe once it has two, and must say so; a wrong topic is refused a
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import pytest
 from ros_harness import NodeProcess, spin_until
 
 from mocap_ros.ros.subscriber_gate import format_wanted, parse_wanted
+from mocap_ros.tools import graph
 from mocap_ros.tools import graph_spec as gs
+from mocap_ros.tools.demo import bags_dir
 
 
 def test_parse_wanted_reads_counts_and_defaults_to_one() -> None:
@@ -40,6 +43,39 @@ def test_expected_subscribers_counts_the_graph_and_the_recorder() -> None:
     assert gs.expected_subscribers('attention', ('attention', 'pose_generator')) == {
         '/mocap/head': 1, '/mocap/left_hand': 1, '/mocap/right_hand': 1}
     assert gs.expected_subscribers('pose_generator', names) == {}
+
+
+def test_a_topic_switched_off_by_a_parameter_is_not_waited_for(tmp_path: Path) -> None:
+    """Attention without ``use_confidence`` never subscribes to /stereo/confidence."""
+    names = gs.NODE_NAMES
+    without = gs.expected_subscribers(
+        'disparity', names,
+        params=lambda node: {'use_confidence': False} if node == 'attention' else {})
+    assert without == {'/stereo/left/image_rect': 1, '/stereo/disparity': 1}
+
+    params = tmp_path / 'params.yaml'
+    params.write_text('attention:\n  ros__parameters:\n    use_confidence: false\n',
+                      encoding='utf-8')
+    bag = str(bags_dir() / 'slow_wave')
+
+    def disparity_wait(*options: str) -> dict[str, int]:
+        plan = graph.plan_run(graph.build_parser().parse_args(
+            ['--source', 'bag', '--bag', bag, *options]))
+        disparity = next(p for p in plan.processes if p.name == 'disparity')
+        (wait,) = (a.partition(':=')[2] for a in disparity.argv
+                   if a.startswith('wait_for_subscribers:='))
+        return parse_wanted(wait)
+
+    assert disparity_wait()['/stereo/confidence'] == 1
+    assert '/stereo/confidence' not in disparity_wait('--params-file', str(params))
+    # Recorded, it still has the recorder's subscription.
+    recorded = disparity_wait('--params-file', str(params), '--record',
+                              str(tmp_path / 'rec'), '--record-images')
+    assert recorded['/stereo/confidence'] == 1
+    wildcard = tmp_path / 'all.yaml'
+    wildcard.write_text('/**:\n  ros__parameters:\n    use_confidence: false\n',
+                        encoding='utf-8')
+    assert '/stereo/confidence' not in disparity_wait('--params-file', str(wildcard))
 
 
 @pytest.fixture(scope='module')

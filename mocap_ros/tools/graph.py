@@ -175,6 +175,38 @@ def _read_node_params(path: Path, name: str) -> dict[str, Any]:
     return dict(params) if isinstance(params, dict) else {}
 
 
+def _params_in_file(path: Path, name: str) -> dict[str, Any]:
+    """The parameters a ``--params-file`` gives node ``name`` (wildcard entries first)."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return {}  # refused with a reason by _check_params_file
+    if not isinstance(data, dict):
+        return {}
+    merged: dict[str, Any] = {}
+    for key in ('/**', '**', name, f'/{name}', f'/**/{name}'):
+        entry = data.get(key)
+        params = entry.get('ros__parameters') if isinstance(entry, dict) else None
+        if isinstance(params, dict):
+            merged.update(params)
+    return merged
+
+
+def node_params(args: argparse.Namespace, name: str) -> dict[str, Any]:
+    """Node ``name``'s parameters from its config file and the ``--params-file`` s, in order.
+
+    What the node will run with but for what it is given on its own command line; used where
+    the plan depends on a parameter (a topic it does not subscribe to).
+    """
+    spec = gs.node_spec(name)
+    config = (args.config_dir / spec.config_file) if args.config_dir else \
+        config_path(spec.config_file)
+    params = _params_in_file(config, name) if config.is_file() else {}
+    for path in args.params_file:
+        params.update(_params_in_file(path, name))
+    return params
+
+
 def _ros_value(value: object) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
@@ -349,8 +381,10 @@ def plan_run(args: argparse.Namespace) -> Plan:
             # A replay must not start before the whole graph has matched (discovery takes a
             # few hundred ms per pair), or its first frames are lost at the last hop to match:
             # each node takes input only once its outputs' subscribers are there.
-            wanted = gs.expected_subscribers(name, names, lambda topic: args.record is not None
-                                             and matches(topic, _record_topics(args)))
+            wanted = gs.expected_subscribers(
+                name, names,
+                lambda topic: args.record is not None and matches(topic, _record_topics(args)),
+                params=lambda node: node_params(args, node))
             if wanted:
                 # The nodes count the subscribers of their topics under the remapped names.
                 extra['wait_for_subscribers'] = format_wanted(
@@ -394,7 +428,7 @@ def _player_process(args: argparse.Namespace, topics: list[str], names: Sequence
     # Every subscriber must have matched before the first message, or the first frames are lost
     # to it (discovery takes a few hundred ms per pair).
     for topic in topics:
-        count = sum(topic in gs.node_spec(n).subscribes for n in names)
+        count = sum(topic in gs.subscribed_topics(n, node_params(args, n)) for n in names)
         if args.record is not None and matches(topic, _record_topics(args)):
             count += 1
         if count:

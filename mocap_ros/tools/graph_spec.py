@@ -6,9 +6,9 @@ before touching DDS, and tests can check the table without starting anything.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 HostRole = Literal['camera', 'body']
 
@@ -23,6 +23,8 @@ class NodeSpec:
         role: the host it belongs to when the graph is split (camera host or body host).
         subscribes: topics it needs.
         publishes: topics it provides.
+        switches: ``(topic, parameter)``: of its ``subscribes``, topics it takes only while
+            that boolean parameter is true.
 
     """
 
@@ -31,6 +33,7 @@ class NodeSpec:
     role: HostRole
     subscribes: tuple[str, ...]
     publishes: tuple[str, ...]
+    switches: tuple[tuple[str, str], ...] = ()
 
     @property
     def config_file(self) -> str:
@@ -63,6 +66,7 @@ NODES: tuple[NodeSpec, ...] = (
         ('/stereo/left/image_rect', '/stereo/disparity', '/stereo/confidence',
          '/stereo/left/camera_info'),
         (*_POINTS, '/mocap/attention/image'),
+        (('/stereo/confidence', 'use_confidence'),),
     ),
     NodeSpec('model_scaler', 'mocap_ros.nodes.model_scaler', 'body', ('/mocap/head',),
              ('/mocap/model_scale',)),
@@ -171,22 +175,36 @@ def bag_holds_images(topics: Iterable[str]) -> bool:
     return {'/stereo/left/image_raw', '/stereo/right/image_raw'} <= have
 
 
-def expected_subscribers(name: str, names: Sequence[str],
-                         recorded: Callable[[str], bool] = lambda topic: False) -> dict[str, int]:
+def subscribed_topics(name: str, params: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+    """The topics node ``name`` subscribes to with parameters ``params`` (None: defaults)."""
+    spec = node_spec(name)
+    off = {topic for topic, key in spec.switches
+           if params is not None and params.get(key, True) is False}
+    return tuple(topic for topic in spec.subscribes if topic not in off)
+
+
+def expected_subscribers(
+    name: str, names: Sequence[str], recorded: Callable[[str], bool] = lambda topic: False,
+    params: Callable[[str], Mapping[str, Any]] | None = None,
+) -> dict[str, int]:
     """How many subscribers each output of node ``name`` has in a graph of ``names``.
 
     Args:
         name: the publishing node.
         names: the nodes of the graph.
         recorded: whether a recorder of the graph subscribes to a topic (one more subscriber).
+        params: each node's parameters as it will run (None: their defaults), for the topics
+            a parameter switches off (:attr:`NodeSpec.switches`).
 
     Returns:
         topic -> subscriber count, for the outputs that have at least one subscriber.
 
     """
+    inputs = {other: subscribed_topics(other, params(other) if params else None)
+              for other in names}
     counts: dict[str, int] = {}
     for topic in node_spec(name).publishes:
-        count = sum(topic in node_spec(other).subscribes for other in names)
+        count = sum(topic in inputs[other] for other in names)
         count += int(recorded(topic))
         if count:
             counts[topic] = count
