@@ -48,6 +48,10 @@ def test_a_late_message_moves_the_rest_of_the_schedule_instead_of_a_burst() -> N
     assert clock.delays == 1
     assert clock.delay_s == pytest.approx(0.5)
     assert sent[-1] == pytest.approx(19 * period + 0.5)
+    assert clock.delay_note(0.5) == ('fell 500 ms behind the recorded timing (1 time, 0.50 s '
+                                     'in all): the rest of the replay moves by as much')
+    clock.sending(20 * period, now + 1.0)
+    assert '(2 times, 1.' in clock.delay_note(0.9)
 
 
 def test_bad_arguments_are_refused() -> None:

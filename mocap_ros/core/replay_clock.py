@@ -59,3 +59,9 @@ class ReplayClock:
         self.delay_s += lateness
         self.delays += 1
         return lateness
+
+    def delay_note(self, delay_s: float) -> str:
+        """What a replay tells its user when the schedule moved by ``delay_s`` (one line)."""
+        times = 'time' if self.delays == 1 else 'times'
+        return (f'fell {delay_s * 1e3:.0f} ms behind the recorded timing ({self.delays} {times}, '
+                f'{self.delay_s:.2f} s in all): the rest of the replay moves by as much')

@@ -210,10 +210,8 @@ class StereoDriverNode(ValidatedNode):
         clock = self._replay_clock
         delay_s = clock.sending(frame.play_offset_s or 0.0, time.monotonic())
         if delay_s:
-            self.get_logger().warning(
-                f'fell {delay_s * 1e3:.0f} ms behind the recorded timing ({clock.delays} times, '
-                f'{clock.delay_s:.2f} s in all): the rest of the replay moves by as much',
-                throttle_duration_sec=_WARN_PERIOD_S)
+            self.get_logger().warning(clock.delay_note(delay_s),
+                                      throttle_duration_sec=_WARN_PERIOD_S)
 
     def _schedule_next(self) -> None:
         self._pending = self._read_good()

@@ -216,9 +216,8 @@ class BagPlayer:
                     return
                 delay_s = clock.sending(offset_s, time.monotonic())
                 if delay_s and clock.delays == 1:
-                    self._logger.warning(
-                        f'fell {delay_s * 1e3:.0f} ms behind the recorded timing: the rest of '
-                        'the replay moves by as much (said once; totals at the end)')
+                    self._logger.warning(f'{clock.delay_note(delay_s)} (said once; totals at '
+                                         'the end)')
                 track = self._tracks[topic]
                 track.publisher.publish(shift_header_stamp(data, track.msg_type, offset_ns))
                 self.published += 1
