@@ -15,6 +15,7 @@ from mocap_ros.core.attention import (
     AttentionProcessor,
     InputError,
     draw_attention,
+    validate_inputs,
 )
 from mocap_ros.core.region_depth import RegionDepthParams
 from mocap_ros.core.triangulation import Point3
@@ -143,6 +144,18 @@ def test_bad_input_is_refused(change: str) -> None:
         left = np.dstack([left, left[..., :1]])
     with pytest.raises(InputError):
         AttentionProcessor(AttentionParams()).process(left, disparity, confidence, scene.camera)
+
+
+@pytest.mark.filterwarnings('error')
+def test_a_threshold_beyond_float32_is_judged_without_overflow() -> None:
+    left = np.zeros((4, 4), np.uint8)
+    disparity = np.full((4, 4), 5.0, np.float32)
+    confidence = np.zeros((4, 4), np.uint8)
+    for threshold in (1e39, float('inf'), float('nan'), 6.0):
+        with pytest.raises(InputError, match='no valid pixel'):
+            validate_inputs(left, disparity, confidence, threshold)
+    for threshold in (-1e39, float('-inf'), 5.0):
+        validate_inputs(left, disparity, confidence, threshold)
 
 
 def test_drawing_marks_head_yellow_and_hands_green() -> None:

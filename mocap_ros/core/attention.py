@@ -141,6 +141,9 @@ class AttentionResult:
         return self.left_hand if side == 'left' else self.right_hand
 
 
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def validate_inputs(
     left: npt.NDArray[np.generic],
     disparity: npt.NDArray[np.generic],
@@ -169,7 +172,10 @@ def validate_inputs(
             f'{disparity.shape[1]}x{disparity.shape[0]}, confidence '
             f'{confidence.shape[1]}x{confidence.shape[0]}'
         )
-    if not np.any(np.asarray(disparity, dtype=np.float32) >= min_disparity):
+    # Beyond float32's range no float32 disparity reaches the threshold, and below it every
+    # finite one does; cast to float32 for the comparison, such a threshold would overflow.
+    threshold = max(min_disparity, -_FLOAT32_MAX)
+    if threshold > _FLOAT32_MAX or not np.any(disparity >= np.float32(threshold)):
         raise InputError(f'disparity has no valid pixel (none >= {min_disparity})')
 
 
