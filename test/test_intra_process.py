@@ -122,6 +122,25 @@ def test_another_reader_makes_the_publisher_use_dds_and_each_reader_gets_each_me
     assert len(local) == 6
 
 
+def test_a_replaced_subscription_gets_the_messages(executor: LeanExecutor) -> None:
+    publisher = _node(executor, 'talker').create_publisher(Int32, TOPIC, 10)
+    listener = _node(executor, 'listener')
+    old: list[Any] = []
+    listener.destroy_subscription(listener.create_subscription(Int32, TOPIC, old.append, 10))
+    _matched(executor, publisher, 0)
+    first = listener.create_subscription(Int32, TOPIC, old.append, 10)
+    _matched(executor, publisher, 1)
+    # Replaced between two rounds: the executor's counts stay the same.
+    listener.destroy_subscription(first)
+    new: list[Any] = []
+    listener.create_subscription(Int32, TOPIC, new.append, 10)
+    _matched(executor, publisher, 1)
+    msg = Int32(data=5)
+    publisher.publish(msg)
+    assert _spin_until(executor, lambda: len(new) == 1)
+    assert new[0] is msg and not old
+
+
 def test_a_latched_topic_stays_on_dds_for_late_readers(executor: LeanExecutor) -> None:
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     publisher = _node(executor, 'talker').create_publisher(Int32, TOPIC, latched)

@@ -92,6 +92,8 @@ class LeanExecutor(SingleThreadedExecutor):
         self.bus = IntraProcessBus(self._context, self.wake) if intra_process else None
         self._wait_set: Any = None
         self._wait_set_sizes: tuple[int, ...] = ()
+        self._routed_sizes: tuple[int, ...] = ()
+        self._routed_subscriptions: list[Any] = []
         self._counted_waitables: list[Any] | None = None
         self._counted_events: int | None = 0
 
@@ -140,10 +142,14 @@ class LeanExecutor(SingleThreadedExecutor):
         if sizes != self._wait_set_sizes:
             self._wait_set = _rclpy.WaitSet(*sizes, self._context.handle)
             self._wait_set_sizes = sizes
-            if bus is not None:  # entities came or went: route the publishers anew
+        if bus is not None:
+            # Entities came or went, or a subscription was replaced by another (the counts
+            # stay): route the publishers anew.
+            if sizes != self._routed_sizes or subscriptions != self._routed_subscriptions:
                 bus.connect(nodes)
-        if bus is not None and bus.pending():
-            timeout_sec = 0.0
+                self._routed_sizes, self._routed_subscriptions = sizes, subscriptions
+            if bus.pending():
+                timeout_sec = 0.0
         wait_set = self._wait_set
         handles = [e.handle for e in (*subscriptions, *guards, *timers, *clients, *services)]
         # Entered handles are destroyed only once the wait is over (shutdown() from another
