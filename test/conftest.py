@@ -1,9 +1,11 @@
-"""Shared fixtures: paths to the shared reference data, and DDS isolation."""
+"""Shared fixtures: paths to the shared reference data, DDS isolation, an rclpy context."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -18,6 +20,16 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
 from mocap_ros.ros.dds_profile import apply_default_profile  # noqa: E402
 
 apply_default_profile()
+
+
+@pytest.fixture()
+def context() -> Iterator[Any]:
+    """An rclpy context of the test's own, shut down after it."""
+    rclpy = pytest.importorskip('rclpy')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
 
 
 @pytest.fixture(scope='session')

@@ -38,14 +38,6 @@ class SafeNode(Node):
 
 
 @pytest.fixture()
-def context() -> Iterator[Any]:
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture()
 def executor(context: Any) -> Iterator[LeanExecutor]:
     made = LeanExecutor(context=context, intra_process=True)
     yield made

@@ -29,14 +29,6 @@ from mocap_ros.ros.lean_executor import (  # noqa: E402
 
 
 @pytest.fixture()
-def context() -> Iterator[Any]:
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture()
 def lean(context: Any) -> Iterator[Callable[..., tuple[Any, LeanExecutor]]]:
     """Factory of (node, LeanExecutor spinning it); both are shut down after the test."""
     made: list[tuple[Any, LeanExecutor]] = []
