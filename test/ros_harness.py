@@ -67,6 +67,15 @@ class NodeProcess:
         self.stop()
 
 
+def spin_executor_until(executor: Any, predicate: Callable[[], bool],
+                        timeout: float = 5.0) -> bool:
+    """Spin ``executor`` until ``predicate()`` holds or ``timeout`` seconds pass."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
 def spin_until(node: Any, predicate: Callable[[], bool], timeout: float) -> bool:
     """Spin ``node`` until ``predicate()`` holds or ``timeout`` seconds pass."""
     import rclpy

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from ros_harness import spin_executor_until
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -53,17 +54,9 @@ def _node(executor: LeanExecutor, name: str, cls: type[Node] = SafeNode) -> Node
     return node
 
 
-def _spin_until(executor: LeanExecutor, predicate: Callable[[], bool],
-                timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not predicate():
-        executor.spin_once(timeout_sec=0.02)
-    return predicate()
-
-
 def _matched(executor: LeanExecutor, publisher: Any, count: int) -> None:
     # Readers of the same participant match at once; a spin lets the bus route them.
-    assert _spin_until(executor, lambda: publisher.get_subscription_count() == count)
+    assert spin_executor_until(executor, lambda: publisher.get_subscription_count() == count)
     executor.spin_once(timeout_sec=0.0)
 
 
@@ -75,7 +68,7 @@ def test_a_local_reader_gets_the_published_object_itself(executor: LeanExecutor)
     sent = [Int32(data=value) for value in range(5)]
     for msg in sent:
         publisher.publish(msg)
-    assert _spin_until(executor, lambda: len(received) == 5)
+    assert spin_executor_until(executor, lambda: len(received) == 5)
     assert all(got is msg for got, msg in zip(received, sent, strict=True))
     bus = executor.bus
     assert bus is not None and bus_of(executor._context) is bus
@@ -97,7 +90,7 @@ def test_another_reader_makes_the_publisher_use_dds_and_each_reader_gets_each_me
     for msg in sent:
         publisher.publish(msg)
         executor.spin_once(timeout_sec=0.0)
-    assert _spin_until(executor, lambda: len(local) == len(outside) == 5)
+    assert spin_executor_until(executor, lambda: len(local) == len(outside) == 5)
     executor.spin_once(timeout_sec=0.1)  # nothing more may come
     assert [m.data for m in local] == [m.data for m in outside] == list(range(5))
     assert not any(got is msg for got, msg in zip(local, sent, strict=True))  # DDS copies
@@ -108,7 +101,7 @@ def test_another_reader_makes_the_publisher_use_dds_and_each_reader_gets_each_me
     _matched(executor, publisher, 1)
     msg = Int32(data=99)
     publisher.publish(msg)
-    assert _spin_until(executor, lambda: len(local) == 6)
+    assert spin_executor_until(executor, lambda: len(local) == 6)
     assert local[-1] is msg
     executor.spin_once(timeout_sec=0.1)
     assert len(local) == 6
@@ -129,7 +122,7 @@ def test_a_replaced_subscription_gets_the_messages(executor: LeanExecutor) -> No
     _matched(executor, publisher, 1)
     msg = Int32(data=5)
     publisher.publish(msg)
-    assert _spin_until(executor, lambda: len(new) == 1)
+    assert spin_executor_until(executor, lambda: len(new) == 1)
     assert new[0] is msg and not old
 
 
@@ -141,11 +134,11 @@ def test_a_latched_topic_stays_on_dds_for_late_readers(executor: LeanExecutor) -
     _matched(executor, publisher, 1)
     msg = Int32(data=7)
     publisher.publish(msg)
-    assert _spin_until(executor, lambda: len(local) == 1)
+    assert spin_executor_until(executor, lambda: len(local) == 1)
     assert local[0] is not msg and local[0].data == 7
     late: list[Any] = []
     _node(executor, 'late', Node).create_subscription(Int32, TOPIC, late.append, latched)
-    assert _spin_until(executor, lambda: len(late) == 1) and late[0].data == 7
+    assert spin_executor_until(executor, lambda: len(late) == 1) and late[0].data == 7
     assert executor.bus is not None and executor.bus.routes == {}
 
 
@@ -160,7 +153,7 @@ def test_an_inbox_keeps_the_subscription_depth_and_counts_as_queued(
     for value in range(5):
         publisher.publish(Int32(data=value))
     assert messages_queued([subscription], executor._context)
-    assert _spin_until(executor, lambda: len(received) == 3)
+    assert spin_executor_until(executor, lambda: len(received) == 3)
     executor.spin_once(timeout_sec=0.1)
     assert received == [2, 3, 4]  # the oldest two dropped, as DDS's keep-last history does
     assert not messages_queued([subscription], executor._context)
@@ -188,7 +181,7 @@ def test_publishers_of_nodes_without_the_promise_go_over_dds(executor: LeanExecu
     assert executor.bus is not None and executor.bus.routes == {}
     msg = Int32(data=3)
     plain.publish(msg)
-    assert _spin_until(executor, lambda: len(received) == 1)
+    assert spin_executor_until(executor, lambda: len(received) == 1)
     assert received[0] is not msg and received[0].data == 3
 
 

@@ -13,6 +13,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from ros_harness import spin_executor_until
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -46,14 +47,6 @@ def lean(context: Any) -> Iterator[Callable[..., tuple[Any, LeanExecutor]]]:
         node.destroy_node()
 
 
-def _spin_until(executor: LeanExecutor, predicate: Callable[[], bool],
-                timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not predicate():
-        executor.spin_once(timeout_sec=0.05)
-    return predicate()
-
-
 def _publish_until(executor: LeanExecutor, publisher: Any, received: list[Any],
                    count: int) -> bool:
     """Publish 0, 1, ... until ``received`` holds ``count`` items (discovery takes a moment)."""
@@ -78,7 +71,7 @@ def test_subscriptions_with_and_without_message_info(lean: Callable[..., Any]) -
     node.create_subscription(Int32, '/lean/a', on_info, qos.RESULT_QOS)
     pub = node.create_publisher(Int32, '/lean/a', qos.RESULT_QOS)
     assert _publish_until(executor, pub, plain, 5)
-    assert _spin_until(executor, lambda: len(with_info) >= 5)
+    assert spin_executor_until(executor, lambda: len(with_info) >= 5)
     assert plain == sorted(plain)  # in publish order, none twice
     assert all(stamp > 0 for _, stamp in with_info)
 
@@ -98,7 +91,7 @@ def test_timers_cancel_and_entities_made_in_callbacks(lean: Callable[..., Any]) 
             node.create_timer(0.01, lambda: ticks.append('second'))
 
     first = node.create_timer(0.01, on_first)
-    assert _spin_until(executor, lambda: ticks.count('second') >= 3)
+    assert spin_executor_until(executor, lambda: ticks.count('second') >= 3)
     assert ticks.count('first') == 3  # cancelled: never again
     pub = node.create_publisher(Int32, '/lean/late', qos.RESULT_QOS)
     assert _publish_until(executor, pub, late, 1)
@@ -136,7 +129,7 @@ def test_parameter_services_and_clients(context: Any) -> None:
     executor.add_node(server)
     executor.add_node(client_node)
     client = AsyncParameterClient(client_node, 'lean_params')
-    assert _spin_until(executor, lambda: client.services_are_ready())
+    assert spin_executor_until(executor, lambda: client.services_are_ready())
     future = client.set_parameters([Parameter('gain', value=2.5)])
     executor.spin_until_future_complete(future, timeout_sec=5.0)
     assert future.done(), 'set_parameters got no answer'
@@ -175,7 +168,7 @@ def test_a_callback_exception_leaves_spin_once(lean: Callable[..., Any]) -> None
 
     node.create_timer(0.01, fail)
     with pytest.raises(RuntimeError, match='from the timer'):
-        _spin_until(executor, lambda: False, timeout=2.0)
+        spin_executor_until(executor, lambda: False, timeout=2.0)
 
 
 def test_shutdown_from_a_callback_ends_spin(context: Any) -> None:
