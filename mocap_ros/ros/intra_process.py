@@ -102,7 +102,8 @@ class IntraProcessBus:
 
     Attributes:
         handed_over: publishes delivered as objects to local subscriptions.
-        sent_over_dds: publishes of the bus's publishers that went over DDS instead.
+        sent_over_dds: publishes of the bus's publishers that went over DDS (a reader outside
+            the bus, or no local reader); latched publishers are not the bus's.
 
     """
 

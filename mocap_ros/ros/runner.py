@@ -102,7 +102,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         if bus is not None and nodes:
             nodes[0].get_logger().info(
                 f'{bus.handed_over} messages handed over within the process, '
-                f'{bus.sent_over_dds} sent over DDS to other readers')
+                f'{bus.sent_over_dds} published over DDS')
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
