@@ -365,6 +365,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
     """
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UsageError(f'--domain-id must be within 0..232, got {args.domain_id}')
+    if args.no_intra_process and not args.container:
+        raise UsageError('--no-intra-process applies to --container only')
     for path in args.params_file:
         if not path.is_file():
             raise UsageError(f'parameter file {path} not found')
@@ -372,6 +374,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
     remaps = parse_remaps(args.remap)
     bag = _check_source(args, remaps)
     names = _select_nodes(args, bag)
+    params = {name: node_params(args, name) for name in names}
     notes: list[str] = []
     processes: list[ProcessSpec] = []
     bag_images = bag is not None and 'stereo_driver' in names
@@ -384,21 +387,19 @@ def plan_run(args: argparse.Namespace) -> Plan:
             wanted = gs.expected_subscribers(
                 name, names,
                 lambda topic: args.record is not None and matches(topic, _record_topics(args)),
-                params=lambda node: node_params(args, node))
+                params=params.__getitem__)
             if wanted:
                 # The nodes count the subscribers of their topics under the remapped names.
                 extra['wait_for_subscribers'] = format_wanted(
                     {remaps.get(topic, topic): count for topic, count in wanted.items()})
         processes.append(_node_process(args, name, extra, remaps))
-    if args.no_intra_process and not args.container:
-        raise UsageError('--no-intra-process applies to --container only')
     if args.container:
         processes = [container_process(processes, intra_process=not args.no_intra_process)]
     if bag is not None:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
         present = [t for t in bag if matches(t, replay)]
         if present:
-            processes.append(_player_process(args, present, names, remaps))
+            processes.append(_player_process(args, present, params, remaps))
     if args.record is not None:
         if args.record.suffix == '.mcap':
             # A rosbag2 is a directory; `OUT.mcap` means the bag whose MCAP file that is.
@@ -416,9 +417,12 @@ def plan_run(args: argparse.Namespace) -> Plan:
     return Plan(processes, env, notes, remaps)
 
 
-def _player_process(args: argparse.Namespace, topics: list[str], names: Sequence[str],
-                    remaps: dict[str, str]) -> ProcessSpec:
-    """The bag player of ``topics`` (graph names; played under their names in the bag)."""
+def _player_process(args: argparse.Namespace, topics: list[str],
+                    params: dict[str, dict[str, Any]], remaps: dict[str, str]) -> ProcessSpec:
+    """The bag player of ``topics`` (graph names; played under their names in the bag).
+
+    ``params``: each node of the graph with its parameters (:func:`node_params`).
+    """
     argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag),
             *(remaps.get(topic, topic) for topic in topics)]
     if args.rate is not None:
@@ -428,7 +432,7 @@ def _player_process(args: argparse.Namespace, topics: list[str], names: Sequence
     # Every subscriber must have matched before the first message, or the first frames are lost
     # to it (discovery takes a few hundred ms per pair).
     for topic in topics:
-        count = sum(topic in gs.subscribed_topics(n, node_params(args, n)) for n in names)
+        count = sum(topic in gs.subscribed_topics(n, p) for n, p in params.items())
         if args.record is not None and matches(topic, _record_topics(args)):
             count += 1
         if count:
