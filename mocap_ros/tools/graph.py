@@ -192,15 +192,19 @@ def _params_in_file(path: Path, name: str) -> dict[str, Any]:
     return merged
 
 
+def _config_file(args: argparse.Namespace, name: str) -> Path:
+    """Node ``name``'s parameter file: under ``--config-dir`` if given, else the package's."""
+    file_name = gs.node_spec(name).config_file
+    return args.config_dir / file_name if args.config_dir else config_path(file_name)
+
+
 def node_params(args: argparse.Namespace, name: str) -> dict[str, Any]:
     """Node ``name``'s parameters from its config file and the ``--params-file`` s, in order.
 
     What the node will run with but for what it is given on its own command line; used where
     the plan depends on a parameter (a topic it does not subscribe to).
     """
-    spec = gs.node_spec(name)
-    config = (args.config_dir / spec.config_file) if args.config_dir else \
-        config_path(spec.config_file)
+    config = _config_file(args, name)
     params = _params_in_file(config, name) if config.is_file() else {}
     for path in args.params_file:
         params.update(_params_in_file(path, name))
@@ -300,9 +304,7 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
     if importlib.util.find_spec(args.node_package) is None or \
             importlib.util.find_spec(module) is None:
         raise UsageError(f'node module {module} is not installed')
-    spec = gs.node_spec(name)
-    config = (args.config_dir / spec.config_file) if args.config_dir else \
-        config_path(spec.config_file)
+    config = _config_file(args, name)
     if not config.is_file():
         raise UsageError(f'{config} not found (parameters of {name})')
     declared = _read_node_params(config, name)
