@@ -42,6 +42,38 @@ def test_head_and_hands_in_3d(width: int) -> None:
     assert result.head_source in ('face', 'template')
 
 
+def test_the_head_search_apart_from_the_rest_gives_the_frames_of_process() -> None:
+    """find_head as each image comes, locate when its disparity does: what process gives."""
+    whole = AttentionProcessor(AttentionParams())
+    halves = AttentionProcessor(AttentionParams())
+    for k in range(8):
+        scene = make_scene(seed=k % 3)
+        expected = whole.process(scene.left, scene.disparity, scene.confidence, scene.camera)
+        observed = halves.find_head(scene.left)
+        assert observed.face == expected.head_box and observed.source == expected.head_source
+        got = halves.locate(observed, scene.disparity, scene.confidence, scene.camera)
+        for name in ('head', 'left_hand', 'right_hand'):
+            a, b = getattr(expected, name), getattr(got, name)
+            assert a is not None and b is not None, (k, name)
+            assert np.array_equal(a.as_array(), b.as_array()), (k, name)
+        assert set(got.timings_ms) == set(STAGES)
+        assert got.timings_ms['total'] >= got.timings_ms['face']
+
+
+def test_a_frame_refused_by_process_leaves_the_head_search_untouched() -> None:
+    processor = AttentionProcessor(AttentionParams())
+    scene = make_scene()
+    with pytest.raises(InputError, match='size mismatch'):
+        processor.process(scene.left, scene.disparity[:-1], scene.confidence, scene.camera)
+    assert not processor.head_track.active
+    observed = processor.find_head(scene.left)  # the image alone is fine
+    assert observed.face is not None and processor.head_track.active
+    with pytest.raises(InputError, match='size mismatch'):
+        processor.locate(observed, scene.disparity[:-1], scene.confidence, scene.camera)
+    with pytest.raises(InputError, match='mono8 or bgr8'):
+        processor.find_head(scene.left.astype(np.float32))  # type: ignore[arg-type]
+
+
 def test_the_paper_estimator_works_too_on_a_clean_region() -> None:
     params = AttentionParams(depth=RegionDepthParams(method='most_confident'))
     processor = AttentionProcessor(params)

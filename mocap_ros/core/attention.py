@@ -16,6 +16,10 @@ Per frame, in this order:
    tracked coarse-to-fine (:mod:`mocap_ros.core.hands`, :mod:`mocap_ros.core.tracking`);
 5. 3D: each region's disparity (:mod:`mocap_ros.core.region_depth`) and centroid,
    triangulated with the rectified calibration (:mod:`mocap_ros.core.triangulation`).
+
+Step 1 needs the image only: :meth:`AttentionProcessor.find_head` does it, and
+:meth:`AttentionProcessor.locate` the rest, so a node can search for the face while the
+frame's disparity is still being matched (:meth:`AttentionProcessor.process` does both).
 """
 
 from __future__ import annotations
@@ -141,7 +145,35 @@ class AttentionResult:
         return self.left_hand if side == 'left' else self.right_hand
 
 
+@dataclass(frozen=True)
+class HeadObservation:
+    """The head found in one rectified left image (:meth:`AttentionProcessor.find_head`).
+
+    Attributes:
+        image: the rectified left image, bgr8 or mono8.
+        grey: its grey version (the image itself when mono8).
+        face: the face box in pixels, or None.
+        source: ``'face'`` (cascade), ``'template'`` (followed) or ``'none'``.
+        timings_ms: milliseconds of the head search (key ``face``).
+
+    """
+
+    image: UInt8Image
+    grey: UInt8Image
+    face: Box | None
+    source: HeadSource
+    timings_ms: dict[str, float]
+
+
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def validate_image(left: npt.NDArray[np.generic]) -> None:
+    """Raise :class:`InputError` unless ``left`` is a uint8 grey or BGR image."""
+    if left.dtype != np.uint8 or not (
+        left.ndim == 2 or (left.ndim == 3 and left.shape[2] == 3)
+    ):
+        raise InputError(f'left image must be mono8 or bgr8, got {left.dtype}{list(left.shape)}')
 
 
 def validate_inputs(
@@ -155,10 +187,7 @@ def validate_inputs(
     ``left`` is uint8 grey or BGR, ``disparity`` float32, ``confidence`` uint8 (0..255) or
     float32 (0..1), all the same size, and some disparity is valid.
     """
-    if left.dtype != np.uint8 or not (
-        left.ndim == 2 or (left.ndim == 3 and left.shape[2] == 3)
-    ):
-        raise InputError(f'left image must be mono8 or bgr8, got {left.dtype}{list(left.shape)}')
+    validate_image(left)
     if disparity.dtype != np.float32 or disparity.ndim != 2:
         raise InputError(f'disparity must be 32FC1, got {disparity.dtype}{list(disparity.shape)}')
     if confidence.ndim != 2 or confidence.dtype not in (np.uint8, np.float32):
@@ -202,7 +231,7 @@ class AttentionProcessor:
         camera: StereoCamera,
         min_disparity: float | None = None,
     ) -> AttentionResult:
-        """Find head and hands in one rectified frame.
+        """Find head and hands in one rectified frame: :meth:`find_head`, then :meth:`locate`.
 
         Args:
             left_rect: rectified left image, bgr8 ``(h, w, 3)`` or mono8 ``(h, w)``; without
@@ -214,24 +243,74 @@ class AttentionProcessor:
                 ``min_disparity``), if stricter than ``params.depth.min_disparity``.
 
         Raises:
-            InputError: the images do not fit together (see :func:`validate_inputs`).
+            InputError: the images do not fit together (see :func:`validate_inputs`); the
+                head tracking is then left as it was.
 
         """
-        p = self.params
-        lowest = p.depth.min_disparity
-        if min_disparity is not None and np.isfinite(min_disparity):
-            lowest = max(lowest, float(min_disparity))
-        self._min_disparity = lowest
-        validate_inputs(left_rect, disparity, confidence, lowest)
-        result = AttentionResult()
-        clock = _Clock(result.timings_ms)
+        validate_inputs(left_rect, disparity, confidence, self._lowest_disparity(min_disparity))
+        return self.locate(self.find_head(left_rect), disparity, confidence, camera,
+                           min_disparity)
+
+    def find_head(self, left_rect: npt.NDArray[np.uint8]) -> HeadObservation:
+        """Look for the head in a rectified left image: the half of a frame that needs no depth.
+
+        A node can run it as soon as the image arrives, while the disparity of the same frame
+        is still being matched, and pass its result to :meth:`locate` with that disparity.
+        Frames must be observed in capture order, each before the next one is observed.
+
+        Raises:
+            InputError: the image is not mono8 or bgr8.
+
+        """
+        validate_image(left_rect)
+        timings: dict[str, float] = {}
+        clock = _Clock(timings)
         colour = left_rect if left_rect.ndim == 3 else None
         grey: UInt8Image = left_rect
         if colour is not None:
             grey = cv2.cvtColor(left_rect, cv2.COLOR_BGR2GRAY)  # type: ignore[assignment]
-
-        face = self._find_head(grey, colour, result)
+        face, source = self._find_head(grey, colour)
         clock.lap('face')
+        return HeadObservation(image=left_rect, grey=grey, face=face, source=source,
+                               timings_ms=timings)
+
+    def _lowest_disparity(self, min_disparity: float | None) -> float:
+        lowest = self.params.depth.min_disparity
+        if min_disparity is not None and np.isfinite(min_disparity):
+            lowest = max(lowest, float(min_disparity))
+        return lowest
+
+    def locate(
+        self,
+        observation: HeadObservation,
+        disparity: npt.NDArray[np.float32],
+        confidence: npt.NDArray[np.generic],
+        camera: StereoCamera,
+        min_disparity: float | None = None,
+    ) -> AttentionResult:
+        """Finish a frame :meth:`find_head` observed: silhouette, skin, hands and 3D points.
+
+        Args:
+            observation: the frame's head, from :meth:`find_head`.
+            disparity: float32 disparity in pixels (invalid: below the minimum or non-finite).
+            confidence: uint8 0..255 or float32 0..1 per pixel.
+            camera: rectified calibration of the left camera.
+            min_disparity: as in :meth:`process`.
+
+        Raises:
+            InputError: the images do not fit together (see :func:`validate_inputs`).
+
+        """
+        p = self.params
+        lowest = self._lowest_disparity(min_disparity)
+        self._min_disparity = lowest
+        left_rect = observation.image
+        validate_inputs(left_rect, disparity, confidence, lowest)
+        result = AttentionResult(head_box=observation.face, head_source=observation.source)
+        result.timings_ms.update(observation.timings_ms)
+        clock = _Clock(result.timings_ms)
+        colour = left_rect if left_rect.ndim == 3 else None
+        face = observation.face
 
         if face is not None:
             result.face_disparity = self._face_disparity(disparity, confidence, face)
@@ -263,12 +342,12 @@ class AttentionProcessor:
 
         self._locate_3d(result, disparity, confidence, camera)
         clock.lap('depth_3d')
-        result.timings_ms['total'] = clock.total()
+        result.timings_ms['total'] = clock.total() + observation.timings_ms.get('face', 0.0)
         return result
 
     def _find_head(
-        self, grey: UInt8Image, colour: UInt8Image | None, result: AttentionResult
-    ) -> Box | None:
+        self, grey: UInt8Image, colour: UInt8Image | None
+    ) -> tuple[Box | None, HeadSource]:
         p = self.params
         track = self.head_track
         predicted = track.predicted_box() if track.active else None
@@ -294,7 +373,7 @@ class AttentionProcessor:
                 self._head_depth.reset()
                 self.hand_tracker.reset()
                 self._template = None
-            return None
+            return None, 'none'
         if source == 'face':
             self._unconfirmed = 0
             self._template = _face_template(grey, face)
@@ -305,9 +384,7 @@ class AttentionProcessor:
         else:
             track.start(face.center, (face.w, face.h))
             self._head_depth.reset()
-        result.head_box = face
-        result.head_source = source
-        return face
+        return face, source
 
     def _face_disparity(
         self, disparity: npt.NDArray[np.float32], confidence: npt.NDArray[np.generic], face: Box

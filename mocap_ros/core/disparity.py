@@ -193,6 +193,26 @@ class DisparityResult:
         return self.disparity >= self.min_disparity
 
 
+@dataclass(frozen=True)
+class RectifiedPair:
+    """A stereo pair rectified by :meth:`DisparityProcessor.rectify`, not yet matched.
+
+    Attributes:
+        rect_left: rectified left image, same channels and dtype as the input.
+        gray_left: its grey version.
+        gray_right: the rectified right image in grey.
+        rectifier: the rectification used (the pair matches only with the same one).
+        started: ``time.monotonic()`` when rectification began.
+
+    """
+
+    rect_left: Image
+    gray_left: Image
+    gray_right: Image
+    rectifier: StereoRectifier
+    started: float
+
+
 def _make_matcher(params: DisparityParams) -> cv2.StereoMatcher:
     matcher = _make_bare_matcher(params)
     matcher.setDisp12MaxDiff(params.lr_max_diff if params.lr_check == 'internal' else -1)
@@ -353,7 +373,7 @@ class DisparityProcessor:
         return left * k, top * k, max(0, right - left) * k, max(0, bottom - top) * k
 
     def process(self, left: Image, right: Image, rgb: bool = False) -> DisparityResult:
-        """Rectify and match one pair.
+        """Rectify and match one pair: :meth:`match` of :meth:`rectify`.
 
         Args:
             left: raw left image, uint8 mono (h, w) or 3-channel (h, w, 3).
@@ -364,23 +384,23 @@ class DisparityProcessor:
             ValueError: the images are empty, not uint8, or do not match the calibration.
 
         """
+        return self.match(self.rectify(left, right, rgb))
+
+    def rectify(self, left: Image, right: Image, rgb: bool = False) -> RectifiedPair:
+        """Rectify one pair, ready for :meth:`match` (a node can publish the left image first).
+
+        Args:
+            left: raw left image, uint8 mono (h, w) or 3-channel (h, w, 3).
+            right: raw right image of the same shape.
+            rgb: 3-channel images are RGB rather than BGR.
+
+        Raises:
+            ValueError: the images are empty, not uint8, or do not match the calibration.
+
+        """
+        started = time.monotonic()
         size = self._rectifier.calibration.size
         _check_pair(left, right, size)
-        if self.params.match_threads:
-            return self._process(left, right, rgb, size, self.params.match_threads)
-        started = time.monotonic()  # auto: the chooser times only what it chooses for
-        try:
-            return self._process(left, right, rgb, size, self._threads.start(started))
-        finally:
-            self._threads.finish(time.monotonic() - started)
-
-    @property
-    def match_threads(self) -> int:
-        """Threads the last frame was matched with (``match_threads`` 0 chooses per frame)."""
-        return self.params.match_threads or self._threads.threads
-
-    def _process(self, left: Image, right: Image, rgb: bool, size: tuple[int, int],
-                 threads: int) -> DisparityResult:
         if left.ndim == 3 and left.shape[2] == 1:
             left = left[:, :, 0]
         if right.ndim == 3 and right.shape[2] == 1:
@@ -389,8 +409,34 @@ class DisparityProcessor:
         # Grey before remapping the right image: a third of the remap work.
         gray_left = _gray(rect_left, rgb)
         gray_right = self._rectifier.rectify_right(_gray(right, rgb))
+        return RectifiedPair(rect_left, gray_left, gray_right, self._rectifier, started)
+
+    def match(self, pair: RectifiedPair) -> DisparityResult:
+        """Match a pair that :meth:`rectify` rectified with the current calibration.
+
+        Raises:
+            ValueError: the calibration changed since the pair was rectified.
+
+        """
+        if pair.rectifier is not self._rectifier:
+            raise ValueError('the pair was rectified with another calibration')
+        if self.params.match_threads:
+            return self._match(pair, self.params.match_threads)
+        try:  # auto: the chooser times only what it chooses for, rectification included
+            return self._match(pair, self._threads.start(pair.started))
+        finally:
+            self._threads.finish(time.monotonic() - pair.started)
+
+    @property
+    def match_threads(self) -> int:
+        """Threads the last frame was matched with (``match_threads`` 0 chooses per frame)."""
+        return self.params.match_threads or self._threads.threads
+
+    def _match(self, pair: RectifiedPair, threads: int) -> DisparityResult:
+        gray_left, gray_right = pair.gray_left, pair.gray_right
         p = self._matching
         if self._downsample > 1:
+            size = self._rectifier.calibration.size
             shrunk = (size[0] // self._downsample, size[1] // self._downsample)
             gray_left = cv2.resize(gray_left, shrunk, interpolation=cv2.INTER_AREA)
             gray_right = cv2.resize(gray_right, shrunk, interpolation=cv2.INTER_AREA)
@@ -404,7 +450,7 @@ class DisparityProcessor:
         else:
             disp16 = self._match_left(gray_left, gray_right, threads)
             right_disp16 = None
-        return self._finish(rect_left, gray_left, disp16, right_disp16)
+        return self._finish(pair.rect_left, gray_left, disp16, right_disp16)
 
     def _match_left(self, gray_left: Image, gray_right: Image, threads: int) -> Disparity16:
         overlap = max(self.params.block_size, self.params.prefilter_size)
