@@ -5,7 +5,8 @@ with one capture stamp each) and checks that ``/mocap/head``, ``/mocap/left_hand
 ``/mocap/right_hand`` come back with the same stamp and frame, at the true 3D positions; that a
 missing hand is not published; that inputs which do not share a stamp are not paired; that bad
 input is skipped with a warning while the node keeps running; and that the attention image and
-the diagnostics are published.
+the diagnostics are published. One test, in this process, checks that the face search starts as
+soon as the image comes, before the frame's disparity.
 """
 
 from __future__ import annotations
@@ -317,3 +318,33 @@ def test_a_disparity_source_without_confidence_gives_the_same_points(ros) -> Non
             assert msg is not None, (name, stamp)
             measured = np.array([msg.point.x, msg.point.y, msg.point.z])
             assert np.linalg.norm(measured - point.as_array()) < 0.03, (name, measured, point)
+
+
+def test_the_face_is_searched_for_as_soon_as_the_image_comes(ros) -> None:  # type: ignore[no-untyped-def]
+    """In process: the image alone starts the frame's head search; its disparity ends it."""
+    from mocap_ros.nodes.attention import AttentionNode
+
+    node = AttentionNode()
+    try:
+        results: list = []  # type: ignore[type-arg]
+        node._publish = lambda image, result: results.append(result)  # type: ignore[method-assign]
+        image_in, *others = (node._callback(index) for index in range(4))
+        scene = make_scene()
+        image, disparity, confidence, info = messages(scene, START_NS)
+        image_in(image)
+        assert node._processor.head_track.active and not results
+        for callback, msg in zip(others, (disparity, confidence, info), strict=True):
+            callback(msg)
+        assert len(results) == 1 and results[0].head_source == 'face'
+        head = results[0].head
+        assert head is not None and np.linalg.norm(head.as_array() - scene.head.as_array()) < 0.02
+        # An image that cannot be searched is skipped with its frame, and counted once.
+        image, disparity, confidence, info = messages(scene, START_NS + PERIOD_NS)
+        image.encoding = 'mono16'
+        for callback, msg in zip((image_in, *others), (image, disparity, confidence, info),
+                                 strict=True):
+            callback(msg)
+        assert len(results) == 1 and node._skipped == 1
+        assert 'mono16' in node._last_error
+    finally:
+        node.destroy_node()

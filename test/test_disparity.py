@@ -19,7 +19,12 @@ import pytest
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.core.camera_info import StereoCalibration, ideal_stereo
-from mocap_ros.core.disparity import DisparityParams, DisparityProcessor, DisparityResult
+from mocap_ros.core.disparity import (
+    DisparityParams,
+    DisparityProcessor,
+    DisparityResult,
+    RectifiedPair,
+)
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.ros.params import load_defaults
 
@@ -156,6 +161,21 @@ def test_confidence_is_informative(aloe_quarter, mode) -> None:  # type: ignore[
     high_rate, low_rate = bad[high].mean(), bad[low].mean()
     print(f'{mode}: bad above median confidence {high_rate:.4f}, below {low_rate:.4f}')
     assert high_rate < 0.5 * low_rate
+
+
+def test_a_pair_rectified_first_and_matched_later_gives_what_process_gives() -> None:
+    left, right, _ = textured_pair()
+    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12), default_params())
+    pair = processor.rectify(left, right)
+    assert pair.rect_left is left  # an ideal pair needs no remapping
+    matched, whole = processor.match(pair), processor.process(left, right)
+    assert np.array_equal(matched.disparity, whole.disparity)
+    assert np.array_equal(matched.confidence, whole.confidence)
+    # A pair rectified before the calibration changed no longer fits the maps.
+    assert processor.set_calibration(ideal_stereo(320, 240, 310.0, 0.12))
+    with pytest.raises(ValueError, match='another calibration'):
+        processor.match(pair)
+    processor.close()
 
 
 def test_known_geometry_and_result_conventions() -> None:
@@ -347,7 +367,7 @@ def test_node_pairs_out_of_order_messages_in_process() -> None:
     try:
         node = DisparityNode()
         pairs: list[int] = []
-        node._publish = lambda result, msg, encoding: pairs.append(msg.header.stamp.nanosec)  # type: ignore[method-assign]
+        node._publish = lambda result, header: pairs.append(header.stamp.nanosec)  # type: ignore[method-assign]
 
         def messages(ns: int) -> list:  # type: ignore[type-arg]
             stamp = ns_to_stamp(ns)
@@ -368,6 +388,44 @@ def test_node_pairs_out_of_order_messages_in_process() -> None:
         for stream, msg in enumerate(bad):
             node._on_message(stream, msg)
         assert pairs == [1000, 2000] and node.skipped == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_node_publishes_the_rectified_image_before_it_matches(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """So attention can search the image for the face while the pair is matched."""
+    import rclpy
+
+    from mocap_ros.nodes.disparity import DisparityNode
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    events: list[str] = []
+    match = DisparityProcessor.match
+
+    def logged_match(self: DisparityProcessor, pair: RectifiedPair) -> DisparityResult:
+        events.append('match')
+        return match(self, pair)
+
+    monkeypatch.setattr(DisparityProcessor, 'match', logged_match)
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    rclpy.init()
+    try:
+        node = DisparityNode()
+        rect_publish = node._rect_pub.publish
+        node._rect_pub.publish = lambda msg: (events.append('image_rect'), rect_publish(msg))  # type: ignore[method-assign]
+        node._publish = lambda result, header: events.append(f'disparity {header.frame_id}')  # type: ignore[method-assign]
+        stamp = ns_to_stamp(1000)
+        for stream, msg in enumerate((array_to_image(left, 'mono8', stamp, 'l'),
+                                      array_to_image(right, 'mono8', stamp, 'r'),
+                                      calibration_to_msg(rig.left, stamp, 'l'),
+                                      calibration_to_msg(rig.right, stamp, 'r'))):
+            node._on_message(stream, msg)
+        assert events == ['image_rect', 'match', 'disparity l']
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -69,10 +69,13 @@ def _run(code: str) -> subprocess.CompletedProcess[str]:
                           text=True, timeout=120, check=False)
 
 
-#: The processor class each frozen module patches (the driver and the model scaler are real).
-_FROZEN_PROCESSORS = {'disparity': ('mocap_ros.core.disparity', 'DisparityProcessor'),
-                      'attention': ('mocap_ros.core.attention', 'AttentionProcessor'),
-                      'pose_generator': ('mocap_ros.core.pose_pipeline', 'PosePipeline')}
+#: The processor class and the methods each frozen module patches (the driver and the model
+#: scaler are real); the ones each node calls per frame.
+_FROZEN_PROCESSORS = {
+    'disparity': ('mocap_ros.core.disparity', 'DisparityProcessor', ('match',)),
+    'attention': ('mocap_ros.core.attention', 'AttentionProcessor', ('find_head', 'locate')),
+    'pose_generator': ('mocap_ros.core.pose_pipeline', 'PosePipeline', ('process',)),
+}
 
 
 @pytest.mark.parametrize('name', NODE_NAMES)
@@ -85,7 +88,8 @@ def test_each_frozen_module_is_the_real_node(name: str) -> None:
         processor = {_FROZEN_PROCESSORS.get(name)!r}
         if processor is not None:
             cls = getattr(importlib.import_module(processor[0]), processor[1])
-            assert getattr(cls.process, '_mocap_frozen', False), 'not frozen'
+            for method in processor[2]:
+                assert getattr(getattr(cls, method), '_mocap_frozen', False), method
         print('ok')
     """)
     assert result.returncode == 0, result.stderr

@@ -9,7 +9,10 @@ Publishes
 ``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped in the image's
 frame, the left rectified optical frame; a region not found is not published),
 ``/mocap/attention/image`` (only with subscribers, rate-limited) and ``/diagnostics``. All the
-work is done by :class:`mocap_ros.core.attention.AttentionProcessor`.
+work is done by :class:`mocap_ros.core.attention.AttentionProcessor`: the face is searched for
+as soon as the image comes (:meth:`~mocap_ros.core.attention.AttentionProcessor.find_head`),
+so on a second core it runs while the disparity node still matches the frame, whose image it
+publishes first; the rest waits for the frame's other inputs.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -30,6 +33,7 @@ from mocap_ros.core.attention import (
     AttentionParams,
     AttentionProcessor,
     AttentionResult,
+    HeadObservation,
     InputError,
     draw_attention,
     set_opencv_threads,
@@ -226,6 +230,14 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoC
         raise InputError(f'unusable calibration: {exc}') from exc
 
 
+class _ObservedImage(NamedTuple):
+    """An image_rect message and the head search on it, or why it could not be searched."""
+
+    msg: Image
+    head: HeadObservation | None
+    error: str = ''
+
+
 class AttentionNode(ValidatedNode):
     """Thin ROS wrapper around :class:`AttentionProcessor`."""
 
@@ -293,7 +305,9 @@ class AttentionNode(ValidatedNode):
 
     def _callback(self, index: int):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:
-            complete = self._sync.add(index, stamp_to_ns(msg.header.stamp), msg)
+            # The face is searched for as the image comes, while its disparity is matched.
+            entry = self._observe(msg) if index == 0 else msg
+            complete = self._sync.add(index, stamp_to_ns(msg.header.stamp), entry)
             if complete is None:
                 return
             if len(complete) == len(_INPUTS):
@@ -317,18 +331,28 @@ class AttentionNode(ValidatedNode):
             self._full_confidence = np.full(shape, 255, np.uint8)
         return self._full_confidence
 
-    def _on_frame(self, image: Image, disparity: DisparityImage, confidence: Image | None,
-                  info: CameraInfo) -> None:
+    def _observe(self, image: Image) -> _ObservedImage:
         try:
             left = image_to_array(image)
             if image.encoding not in ('bgr8', 'rgb8', 'mono8'):
                 raise InputError(f'image_rect encoding {image.encoding!r} is not bgr8/rgb8/mono8')
             if image.encoding == 'rgb8':
                 left = np.ascontiguousarray(left[:, :, ::-1])
+            observation = self._processor.find_head(left)  # type: ignore[arg-type]
+        except (InputError, ImageConversionError) as exc:
+            return _ObservedImage(image, None, str(exc))
+        return _ObservedImage(image, observation)
+
+    def _on_frame(self, observed: _ObservedImage, disparity: DisparityImage,
+                  confidence: Image | None, info: CameraInfo) -> None:
+        image = observed.msg
+        try:
+            if observed.head is None:
+                raise InputError(observed.error)
             if disparity.image.encoding != '32FC1':
                 raise InputError(f'disparity encoding {disparity.image.encoding!r} is not 32FC1')
-            result = self._processor.process(
-                left,  # type: ignore[arg-type]
+            result = self._processor.locate(
+                observed.head,
                 image_to_array(disparity.image),  # type: ignore[arg-type]
                 self._confidence_array(confidence, disparity),
                 camera_from_messages(disparity, info),
@@ -348,7 +372,7 @@ class AttentionNode(ValidatedNode):
                 'is found, never the hands (stereo cameras in colour are needed for them)')
         self._frames += 1
         self._publish(image, result)
-        self._publish_image(image, left, result)
+        self._publish_image(image, observed.head.image, result)
 
     def _publish(self, image: Image, result: AttentionResult) -> None:
         # The head closes the frame: published last, it tells the pose generator that the

@@ -14,7 +14,8 @@ image's stamp and frame id:
   ``delta_d`` = 1/16 px (x the matching downsampling), ``valid_window``; invalid pixels hold a
   value below ``min_disparity`` (``min_disparity - 1`` when matching at full size).
 * ``/stereo/left/image_rect``: mono8, bgr8 and rgb8 as they came, mono16 as mono8, every other
-  colour encoding as bgr8.
+  colour encoding as bgr8. It is published as soon as it is rectified, before the matching,
+  so that attention can search it for the face meanwhile.
 * ``/stereo/confidence`` (mono8): per-pixel confidence x 255, 0 where the disparity is invalid
   (see :mod:`mocap_ros.core.disparity` for what it measures).
 * ``/diagnostics``: pairs processed and skipped, processing time.
@@ -34,6 +35,7 @@ import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
+from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
 from mocap_ros.core.camera_encodings import decode_camera_image, decoded_encoding
@@ -225,16 +227,19 @@ class DisparityNode(ValidatedNode):
             encoding = decoded_encoding(left_msg.encoding)
             left = decode_camera_image(image_to_array(left_msg), left_msg.encoding)
             right = decode_camera_image(image_to_array(right_msg), right_msg.encoding)
-            result = processor.process(left, right, rgb=encoding == 'rgb8')
+            pair = processor.rectify(left, right, rgb=encoding == 'rgb8')
         except ValueError as exc:  # the images' ImageDataError, or the processor's checks
             self._skip(str(exc))
             return
-        self._publish(result, left_msg, encoding)
+        header = left_msg.header
+        # Before matching: attention looks for the face in it while this node matches.
+        self._rect_pub.publish(array_to_image(pair.rect_left, encoding, header.stamp,
+                                              header.frame_id))
+        self._publish(processor.match(pair), header)
         self.processed += 1
         self._last_ms = (time.perf_counter() - start) * 1e3
 
-    def _publish(self, result: DisparityResult, left_msg: Image, encoding: str) -> None:
-        header = left_msg.header
+    def _publish(self, result: DisparityResult, header: Header) -> None:
         disparity = DisparityImage()
         disparity.header = header
         disparity.image = array_to_image(result.disparity, '32FC1', header.stamp,
@@ -250,8 +255,6 @@ class DisparityNode(ValidatedNode):
         confidence = np.asarray(cv2.convertScaleAbs(result.confidence, alpha=255.0),
                                 dtype=np.uint8)
         self._disparity_pub.publish(disparity)
-        self._rect_pub.publish(array_to_image(result.rect_left, encoding, header.stamp,
-                                              header.frame_id))
         self._confidence_pub.publish(array_to_image(confidence, 'mono8', header.stamp,
                                                     header.frame_id))
 
