@@ -151,7 +151,6 @@ class HeadObservation:
 
     Attributes:
         image: the rectified left image, bgr8 or mono8.
-        grey: its grey version (the image itself when mono8).
         face: the face box in pixels, or None.
         source: ``'face'`` (cascade), ``'template'`` (followed) or ``'none'``.
         timings_ms: milliseconds of the head search (key ``face``).
@@ -159,7 +158,6 @@ class HeadObservation:
     """
 
     image: UInt8Image
-    grey: UInt8Image
     face: Box | None
     source: HeadSource
     timings_ms: dict[str, float]
@@ -271,8 +269,7 @@ class AttentionProcessor:
             grey = cv2.cvtColor(left_rect, cv2.COLOR_BGR2GRAY)  # type: ignore[assignment]
         face, source = self._find_head(grey, colour)
         clock.lap('face')
-        return HeadObservation(image=left_rect, grey=grey, face=face, source=source,
-                               timings_ms=timings)
+        return HeadObservation(image=left_rect, face=face, source=source, timings_ms=timings)
 
     def _lowest_disparity(self, min_disparity: float | None) -> float:
         lowest = self.params.depth.min_disparity
