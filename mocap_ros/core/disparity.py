@@ -373,12 +373,7 @@ class DisparityProcessor:
         return left * k, top * k, max(0, right - left) * k, max(0, bottom - top) * k
 
     def process(self, left: Image, right: Image, rgb: bool = False) -> DisparityResult:
-        """Rectify and match one pair: :meth:`match` of :meth:`rectify`.
-
-        Args:
-            left: raw left image, uint8 mono (h, w) or 3-channel (h, w, 3).
-            right: raw right image of the same shape.
-            rgb: 3-channel images are RGB rather than BGR.
+        """Rectify and match one pair: :meth:`match` of :meth:`rectify` (same arguments).
 
         Raises:
             ValueError: the images are empty, not uint8, or do not match the calibration.
