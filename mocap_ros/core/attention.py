@@ -245,9 +245,9 @@ class AttentionProcessor:
                 head tracking is then left as it was.
 
         """
-        validate_inputs(left_rect, disparity, confidence, self._lowest_disparity(min_disparity))
-        return self.locate(self.find_head(left_rect), disparity, confidence, camera,
-                           min_disparity)
+        lowest = self._lowest_disparity(min_disparity)
+        validate_inputs(left_rect, disparity, confidence, lowest)
+        return self._locate(self.find_head(left_rect), disparity, confidence, camera, lowest)
 
     def find_head(self, left_rect: npt.NDArray[np.uint8]) -> HeadObservation:
         """Look for the head in a rectified left image: the half of a frame that needs no depth.
@@ -298,11 +298,21 @@ class AttentionProcessor:
             InputError: the images do not fit together (see :func:`validate_inputs`).
 
         """
-        p = self.params
         lowest = self._lowest_disparity(min_disparity)
+        validate_inputs(observation.image, disparity, confidence, lowest)
+        return self._locate(observation, disparity, confidence, camera, lowest)
+
+    def _locate(
+        self,
+        observation: HeadObservation,
+        disparity: npt.NDArray[np.float32],
+        confidence: npt.NDArray[np.generic],
+        camera: StereoCamera,
+        lowest: float,
+    ) -> AttentionResult:
+        p = self.params
         self._min_disparity = lowest
         left_rect = observation.image
-        validate_inputs(left_rect, disparity, confidence, lowest)
         result = AttentionResult(head_box=observation.face, head_source=observation.source)
         result.timings_ms.update(observation.timings_ms)
         clock = _Clock(result.timings_ms)
