@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from test_disparity import default_params, textured_pair
 
 from mocap_ros.core.camera_info import ideal_stereo
 from mocap_ros.core.disparity import DisparityProcessor
-from mocap_ros.core.match_threads import MatchThreadChooser
+from mocap_ros.core.match_threads import DutyCycleSwitch, MatchThreadChooser
 
 
 def play(chooser: MatchThreadChooser, start: float, interval: float, duration: float,
@@ -62,3 +63,31 @@ def test_processor_on_auto_uses_two_threads_back_to_back() -> None:
         assert processor.match_threads == 2
     finally:
         processor.close()
+
+
+def test_the_switch_is_busy_while_the_work_fills_most_of_the_frame_time() -> None:
+    switch = DutyCycleSwitch(window=5, busy_above=0.4, idle_below=0.2)
+    busy = []
+    now = 0.0
+    for duration in [0.003] * 8 + [0.008] * 8 + [0.003] * 8:  # 30 %, 80 %, 30 % of 10 ms
+        busy.append(switch.start(now))
+        switch.finish(duration)
+        now += 0.010
+    assert not any(busy[:8]) and busy[15]
+    assert all(busy[16:])  # 30 % is above the way back
+
+
+def test_match_takes_one_or_two_threads_per_call() -> None:
+    left, right, _ = textured_pair(160, 120)
+    rig = ideal_stereo(160, 120, 200.0, 0.1)
+    processor = DisparityProcessor(rig, replace(default_params(), match_threads=2))
+    single = DisparityProcessor(rig, replace(default_params(), match_threads=1))
+    try:
+        pair = processor.rectify(left, right)
+        one = processor.match(pair, threads=1).disparity
+        assert np.array_equal(one, single.process(left, right).disparity)
+        with pytest.raises(ValueError, match='threads 3'):
+            processor.match(pair, threads=3)
+    finally:
+        processor.close()
+        single.close()

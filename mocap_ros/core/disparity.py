@@ -279,9 +279,10 @@ class DisparityProcessor:
 
     The rectification maps and matchers are built once; :meth:`set_calibration` rebuilds the
     maps only when the calibration really changed. One processor serves one caller at a time
-    (it reuses work buffers between frames). On two threads (``match_threads`` 2, or 0 while
-    frames come nearly back to back) the left and the mirrored right match run concurrently
-    (OpenCV releases the GIL), or two halves of the left match otherwise.
+    (it reuses work buffers between frames), except that :meth:`rectify` may run while another
+    thread matches an earlier pair: it only reads the maps. On two threads (``match_threads``
+    2, or 0 while frames come nearly back to back) the left and the mirrored right match run
+    concurrently (OpenCV releases the GIL), or two halves of the left match otherwise.
     """
 
     def __init__(self, calibration: StereoCalibration, params: DisparityParams) -> None:
@@ -406,15 +407,24 @@ class DisparityProcessor:
         gray_right = self._rectifier.rectify_right(_gray(right, rgb))
         return RectifiedPair(rect_left, gray_left, gray_right, self._rectifier, started)
 
-    def match(self, pair: RectifiedPair) -> DisparityResult:
+    def match(self, pair: RectifiedPair, threads: int | None = None) -> DisparityResult:
         """Match a pair that :meth:`rectify` rectified with the current calibration.
 
+        Args:
+            pair: the rectified pair.
+            threads: 1 or 2 match threads for this pair; None: as ``match_threads`` says.
+
         Raises:
-            ValueError: the calibration changed since the pair was rectified.
+            ValueError: the calibration changed since the pair was rectified, or ``threads``
+                is not 1, 2 or None.
 
         """
         if pair.rectifier is not self._rectifier:
             raise ValueError('the pair was rectified with another calibration')
+        if threads is not None:
+            if threads not in (1, 2):
+                raise ValueError(f'threads {threads} must be 1 or 2')
+            return self._match(pair, threads)
         if self.params.match_threads:
             return self._match(pair, self.params.match_threads)
         try:  # auto: the chooser times only what it chooses for, rectification included
