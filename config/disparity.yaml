@@ -25,6 +25,10 @@ disparity:
     match_threads: 0               # 0: auto, two threads only while frames come nearly back
                                    # to back; 1: the node's thread only, the least CPU at a
                                    # camera's rate; 2: always two halves at once
+    background_match: auto         # match on a worker thread so that the executor thread goes
+                                   # on with other work. auto: while the node shares its
+                                   # executor with other nodes (mocap_container) and frames
+                                   # come nearly back to back; always; never
     queue_size: 10                 # incomplete stamps kept while pairing
     approximate_sync: false        # true: pair the cameras by nearest stamp (cameras that stamp
                                    # their frames independently, as stereo_image_proc's option)

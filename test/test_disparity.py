@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from ros_harness import spin_executor_until
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.core.camera_info import StereoCalibration, ideal_stereo
@@ -406,9 +407,10 @@ def test_node_publishes_the_rectified_image_before_it_matches(
     events: list[str] = []
     match = DisparityProcessor.match
 
-    def logged_match(self: DisparityProcessor, pair: RectifiedPair) -> DisparityResult:
+    def logged_match(self: DisparityProcessor, pair: RectifiedPair,
+                     threads: int | None = None) -> DisparityResult:
         events.append('match')
-        return match(self, pair)
+        return match(self, pair, threads)
 
     monkeypatch.setattr(DisparityProcessor, 'match', logged_match)
     rig = ideal_stereo(320, 240, 300.0, 0.12)
@@ -427,6 +429,181 @@ def test_node_publishes_the_rectified_image_before_it_matches(
             node._on_message(stream, msg)
         assert events == ['image_rect', 'match', 'disparity l']
         node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def _feed_frames(node, rig: StereoCalibration, images: list[tuple[np.ndarray, np.ndarray]],  # type: ignore[no-untyped-def]
+                 first_ns: int = 1000, period_ns: int = 1000) -> list[int]:
+    """Hand the node each pair's four messages, back to back; return the stamps."""
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    stamps = []
+    for k, (left, right) in enumerate(images):
+        stamps.append(first_ns + k * period_ns)
+        stamp = ns_to_stamp(stamps[-1])
+        for stream, msg in enumerate((array_to_image(left, 'mono8', stamp, 'l'),
+                                      array_to_image(right, 'mono8', stamp, 'r'),
+                                      calibration_to_msg(rig.left, stamp, 'l'),
+                                      calibration_to_msg(rig.right, stamp, 'r'))):
+            node._on_message(stream, msg)
+    return stamps
+
+
+def test_node_matching_in_the_background_publishes_every_pair_in_order_as_inline() -> None:
+    """background_match always: the same disparities as the processor's, in frame order."""
+    import threading
+
+    import rclpy
+
+    from mocap_ros.nodes.disparity import DisparityNode
+    from mocap_ros.ros.stamps import stamp_to_ns
+
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    images = [textured_pair(background_d=12 + k % 3)[:2] for k in range(8)]
+    processor = DisparityProcessor(rig, replace(default_params(), match_threads=1))
+    try:
+        expected = [processor.process(left, right).disparity for left, right in images]
+    finally:
+        processor.close()
+    published: list[tuple[int, np.ndarray, int]] = []
+    rclpy.init()
+    try:
+        node = DisparityNode(['--ros-args', '-p', 'background_match:=always'])
+        node._publish = lambda result, header: published.append(  # type: ignore[method-assign]
+            (stamp_to_ns(header.stamp), result.disparity, threading.get_ident()))
+        stamps = _feed_frames(node, rig, images)
+        node.destroy_node()  # waits for the pairs still matching
+    finally:
+        rclpy.try_shutdown()
+    assert [stamp for stamp, _, _ in published] == stamps
+    assert all(thread != threading.get_ident() for _, _, thread in published)
+    for (_, disparity, _), truth in zip(published, expected, strict=True):
+        np.testing.assert_array_equal(disparity, truth)
+
+
+def test_node_matching_in_the_background_finishes_each_pair_with_its_own_calibration() -> None:
+    """A new camera_info waits for the pairs matching with the old one (none is skipped)."""
+    import rclpy
+
+    from mocap_ros.nodes.disparity import DisparityNode
+
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    # The right principal point 4 px further right: every disparity comes out 4 px smaller.
+    K, P = rig.right.K.copy(), rig.right.P.copy()
+    K[0, 2] += 4.0
+    P[0, 2] += 4.0
+    rigs = (rig, replace(rig, right=replace(rig.right, K=K, P=P)))
+    left, right, _ = textured_pair()
+    expected = []
+    for rig in rigs:
+        processor = DisparityProcessor(rig, replace(default_params(), match_threads=1))
+        try:
+            expected.append(processor.process(left, right).disparity)
+        finally:
+            processor.close()
+    assert not np.array_equal(*expected)  # the two calibrations give different maps
+    published: list[np.ndarray] = []
+    rclpy.init()
+    try:
+        node = DisparityNode(['--ros-args', '-p', 'background_match:=always'])
+        node._publish = lambda result, header: published.append(  # type: ignore[method-assign]
+            result.disparity)
+        _feed_frames(node, rigs[0], [(left, right)] * 3)
+        _feed_frames(node, rigs[1], [(left, right)] * 3, first_ns=10_000)
+        node.destroy_node()
+        assert node.processed == 6 and node.skipped == 0
+    finally:
+        rclpy.try_shutdown()
+    for k, disparity in enumerate(published):
+        np.testing.assert_array_equal(disparity, expected[k // 3])
+
+
+def test_node_matching_in_the_background_in_a_container_hands_over_every_pair_in_order() -> None:
+    """Published from the worker thread, the outputs wake the shared executor (the bus's path)."""
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import CameraInfo, Image
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.nodes.disparity import DisparityNode
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.lean_executor import LeanExecutor
+    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+
+    class LocalNode(Node):
+        INTRA_PROCESS_SAFE = True
+
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    rclpy.init()
+    try:
+        executor = LeanExecutor(intra_process=True)
+        node = DisparityNode(['--ros-args', '-p', 'background_match:=always'])
+        camera = LocalNode('camera')
+        pubs = [camera.create_publisher(kind, topic, qos.IMAGE_PUB_QOS) for kind, topic in (
+            (Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
+            (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'))]
+        received: list[int] = []
+        viewer = LocalNode('viewer')
+        viewer.create_subscription(DisparityImage, '/stereo/disparity',
+                                   lambda msg: received.append(stamp_to_ns(msg.header.stamp)),
+                                   qos.IMAGE_QOS)
+        for member in (node, camera, viewer):
+            executor.add_node(member)
+        assert spin_executor_until(executor, lambda: all(
+            pub.get_subscription_count() for pub in (*pubs, node._disparity_pub)), 10.0)
+        executor.spin_once(timeout_sec=0.0)  # the bus routes what matched
+        stamps = [1000 + 1000 * k for k in range(6)]
+        for stamp_ns in stamps:
+            stamp = ns_to_stamp(stamp_ns)
+            for pub, msg in zip(pubs, (array_to_image(left, 'mono8', stamp, 'l'),
+                                       array_to_image(right, 'mono8', stamp, 'r'),
+                                       calibration_to_msg(rig.left, stamp, 'l'),
+                                       calibration_to_msg(rig.right, stamp, 'r')), strict=True):
+                pub.publish(msg)
+            spin_executor_until(executor, lambda: False, 0.05)
+        assert spin_executor_until(executor, lambda: len(received) == len(stamps), 10.0)
+        assert received == stamps
+        assert node._in_background and executor.bus is not None and executor.bus.handed_over
+        executor.shutdown()
+        for member in (node, camera, viewer):
+            member.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+@pytest.mark.parametrize('shared', [True, False])
+def test_node_on_auto_matches_in_the_background_only_when_busy_on_a_shared_executor(
+        shared: bool) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from mocap_ros.nodes.disparity import DisparityNode
+
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    rclpy.init()
+    try:
+        executor = SingleThreadedExecutor()
+        node = DisparityNode()
+        executor.add_node(node)
+        other = Node('another_node_of_the_process')
+        if shared:
+            executor.add_node(other)
+        _feed_frames(node, rig, [(left, right)] * 3)
+        assert not node._in_background  # too few frames to call the node busy
+        _feed_frames(node, rig, [(left, right)] * 30, first_ns=10_000)  # back to back
+        assert node._in_background == shared
+        executor.shutdown()
+        node.destroy_node()  # waits for the pairs still matching
+        other.destroy_node()
+        assert node.processed == 33 and node.skipped == 0
     finally:
         rclpy.try_shutdown()
 

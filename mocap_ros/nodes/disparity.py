@@ -23,6 +23,14 @@ image's stamp and frame id:
 The work is :class:`mocap_ros.core.disparity.DisparityProcessor`; its rectification maps are
 rebuilt only when the camera_info content changes. A pair whose images or camera_info are
 unusable is skipped with a rate-limited warning.
+
+Where the node shares its executor thread with other nodes (``mocap_container``) and frames
+come nearly back to back, the match of a pair runs on a worker thread of its own
+(``background_match: auto``; :mod:`mocap_ros.core.ordered_worker`): the shared thread goes on
+with the other nodes' work, attention's face search in the image just published among it,
+while OpenCV matches with the GIL released. Outputs still leave in frame order, and the node
+takes the next pair only while at most two are matching. In a process of its own the node has
+nothing else to do meanwhile, and the hand-over would only add a thread wake-up per frame.
 """
 
 from __future__ import annotations
@@ -47,7 +55,10 @@ from mocap_ros.core.disparity import (
     DisparityParams,
     DisparityProcessor,
     DisparityResult,
+    RectifiedPair,
 )
+from mocap_ros.core.match_threads import DutyCycleSwitch
+from mocap_ros.core.ordered_worker import OrderedWorker
 from mocap_ros.core.stamp_sync import ApproximateStereoSynchronizer, ExactTimeSynchronizer
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
@@ -59,6 +70,9 @@ from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wan
 
 NODE_NAME = 'disparity'
 STREAMS = ('left image', 'right image', 'left camera_info', 'right camera_info')
+#: ``background_match`` values: auto (while sharing a thread and busy), always, never
+#: (not on/off, which YAML and ``-p`` read as booleans).
+BACKGROUND_MODES = ('auto', 'always', 'never')
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('algorithm', 'bm: block matching (as SVS); sgbm: semi-global', choices=ALGORITHMS),
@@ -87,6 +101,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               '(0 = always full size)', 0, 8192),
     ParamSpec('match_threads', 'threads of the match: 1 costs the least CPU at a camera\'s '
               'rate, 2 is faster back to back, 0 picks per frame from the node\'s load', 0, 2),
+    ParamSpec('background_match', 'match on a worker thread, so that the executor thread goes '
+              'on with other work: auto does while the node shares its executor with other '
+              'nodes and frames come nearly back to back', choices=BACKGROUND_MODES),
     ParamSpec('queue_size', 'incomplete stamps kept while pairing', 1, 100, read_only=True),
     ParamSpec('approximate_sync', 'pair the two cameras by nearest stamp, for cameras that '
               'stamp their frames independently (else identical stamps only)', read_only=True),
@@ -99,7 +116,9 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: Node parameters that are not the matcher's: the others, changed at run time, rebuild the
 #: matcher for the next pair.
 NODE_PARAMS = ('queue_size', 'approximate_sync', 'approximate_sync_tolerance_seconds',
-               'diagnostics_period_s')
+               'diagnostics_period_s', 'background_match')
+#: Pairs matching or waiting for the worker at most; the node waits before taking another.
+_BACKGROUND_DEPTH = 2
 
 _WARN_PERIOD_S = 2.0
 
@@ -138,6 +157,10 @@ class DisparityNode(ValidatedNode):
         self.processed = 0
         self.skipped = 0
         self._last_ms = 0.0
+        self._background_mode = str(p['background_match'])
+        self._worker = OrderedWorker(_BACKGROUND_DEPTH, name='disparity_match')
+        self._busy = DutyCycleSwitch()
+        self._in_background = False
         outputs = (self._disparity_pub, self._rect_pub, self._confidence_pub)
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(p['wait_for_subscribers']),
@@ -150,7 +173,7 @@ class DisparityNode(ValidatedNode):
         self.get_logger().info(
             f'disparity ready: {self._params.algorithm}, {range_text}, from '
             f'{self._params.min_disparity}, block {self._params.block_size}, left-right check '
-            f'{self._params.lr_check}')
+            f'{self._params.lr_check}, background match {self._background_mode}')
 
     def _subscribe_inputs(self) -> None:
         for index, (kind, topic) in enumerate((
@@ -163,9 +186,12 @@ class DisparityNode(ValidatedNode):
 
     def _apply_params(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
+        if 'background_match' in changed:
+            self._background_mode = str(values['background_match'])
         if any(name not in NODE_PARAMS for name in changed):
             params = DisparityParams.from_mapping(values)
             params.validate()
+            self._worker.drain()  # the pairs matching now finish with the processor they began
             self._params = params
             if self._processor is not None:
                 self._processor.close()
@@ -195,6 +221,7 @@ class DisparityNode(ValidatedNode):
         keys = (_info_key(left_info), _info_key(right_info))
         if self._processor is not None and keys == self._info_keys:
             return self._processor
+        self._worker.drain()  # a new calibration: the pairs matching now finish first
         try:
             stereo = msgs_to_stereo(left_info, right_info)
             if self._processor is None:
@@ -235,9 +262,48 @@ class DisparityNode(ValidatedNode):
         # Before matching: attention looks for the face in it while this node matches.
         self._rect_pub.publish(array_to_image(pair.rect_left, encoding, header.stamp,
                                               header.frame_id))
-        self._publish(processor.match(pair), header)
+        rectified_s = time.perf_counter() - start
+        self._set_background(self._busy.start(start))
+        if self._in_background:
+            # On auto (0) one thread: the executor thread is the other core's work meanwhile.
+            threads = 1 if self._params.match_threads == 0 else None
+            self._worker.submit(self._match_and_publish, processor, pair, header, rectified_s,
+                                threads)
+        else:
+            self._worker.drain()  # pairs still matching in the background leave first
+            self._match_and_publish(processor, pair, header, rectified_s, None)
+
+    def _set_background(self, busy: bool) -> None:
+        if self._background_mode == 'auto':
+            background = busy and self._shares_executor()
+        else:
+            background = self._background_mode == 'always'
+        if background != self._in_background and self._background_mode == 'auto':
+            self.get_logger().info(
+                'matching on a worker thread: this node shares its executor and frames come '
+                'nearly back to back' if background else
+                'matching on the executor thread again: frames no longer come back to back')
+        self._in_background = background
+
+    def _shares_executor(self) -> bool:
+        executor = self.executor
+        return executor is not None and len(executor.get_nodes()) > 1
+
+    def _match_and_publish(self, processor: DisparityProcessor, pair: RectifiedPair,
+                           header: Header, rectified_s: float, threads: int | None) -> None:
+        """Match and publish one pair (on the worker thread when matching in the background)."""
+        started = time.perf_counter()
+        try:
+            result = processor.match(pair, threads)
+        except ValueError as exc:  # a calibration change overtook the pair
+            self._skip(str(exc))
+            return
+        self._publish(result, header)
+        # The node's own work, not the time the pair waited for the worker.
+        work_s = rectified_s + time.perf_counter() - started
+        self._busy.finish(work_s)
         self.processed += 1
-        self._last_ms = (time.perf_counter() - start) * 1e3
+        self._last_ms = work_s * 1e3
 
     def _publish(self, result: DisparityResult, header: Header) -> None:
         disparity = DisparityImage()
@@ -273,13 +339,19 @@ class DisparityNode(ValidatedNode):
         if self._processor is not None:
             status.values.append(KeyValue(key='match_threads',
                                           value=str(self._processor.match_threads)))
+        status.values.append(KeyValue(key='background_match',
+                                      value=str(self._in_background).lower()))
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self._diag_pub.publish(array)
 
     def destroy_node(self) -> None:
-        """Stop the processor's worker threads with the node."""
+        """Stop the match worker and the processor's threads with the node."""
+        try:
+            self._worker.close()
+        except Exception as exc:  # e.g. a publish that the shutdown cut short
+            self.get_logger().warning(f'the last pairs matched in the background: {exc}')
         if self._processor is not None:
             self._processor.close()
         super().destroy_node()
