@@ -15,8 +15,8 @@ recorded timing divided by ``rate_factor``, and a replay that falls behind moves
 its schedule instead of catching up in a burst that subscribers' queues would drop. When a
 finite source (video, folder, bag without ``loop``) ends, the node logs it and stops
 publishing; it stays alive (as a camera driver that lost its camera would) unless
-``exit_at_end`` is true, in which case it shuts down cleanly (exit code 0; in a container, once
-the other nodes have had :data:`~mocap_ros.ros.runner.DRAIN_S` to pass the last frames on). A
+``exit_at_end`` is true, in which case it shuts down cleanly (exit code 0, once the last frames
+have had :data:`~mocap_ros.ros.runner.DRAIN_S` to reach their readers). A
 source that cannot be opened stops the node at start with one error line.
 """
 

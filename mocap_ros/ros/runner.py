@@ -24,11 +24,11 @@ from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
 RCLError = _rclpy.RCLError
 
-#: After a node asks the process to end, a process hosting other nodes keeps spinning this
-#: long so that the frames already published pass through them (a few tens of ms each).
+#: After a node asks the process to end, the process keeps spinning this long, so that the
+#: frames already published reach their readers: through the other nodes it hosts (a few tens
+#: of ms each), and out of its shared-memory segments, which go with the process; a reader that
+#: was descheduled had not taken them yet.
 DRAIN_S = 1.0
-
-_hosted_nodes = 0
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
@@ -57,7 +57,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         0 after Ctrl-C, SIGTERM or an external shutdown; 1 when a node cannot start (one line
         on stderr names it and why) or ``MOCAP_EXECUTOR`` is wrong.
     """
-    global _hosted_nodes
     apply_default_profile()
     keep_freed_memory()
     _dump_stacks_on_signal()
@@ -73,7 +72,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         return 1
     nodes: list[Node] = []
     executor = None
-    _hosted_nodes = len(factories)
     try:
         for index, factory in enumerate(factories):
             try:
@@ -106,7 +104,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
-        _hosted_nodes = 0
     return 0
 
 
@@ -122,13 +119,11 @@ def _dump_stacks_on_signal() -> None:
 def request_exit(node: Node) -> None:
     """End this process cleanly because ``node`` is done (a finite source ended).
 
-    Alone in its process the node shuts rclpy down at once. Hosted with other nodes (a
-    container), the process first keeps spinning for :data:`DRAIN_S`, so the frames the node
-    published last still reach the end of the graph.
+    The process first keeps spinning for :data:`DRAIN_S`, so that the frames the node published
+    last still reach the end of the graph. Alone in its process, a node that shut down at once
+    took its last frame with it whenever its reader was descheduled at that moment (the
+    shared-memory segment holding the frame is the process's).
     """
-    if _hosted_nodes <= 1:
-        rclpy.try_shutdown()
-        return
     timer = None
 
     def shut_down() -> None:
