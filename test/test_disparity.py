@@ -352,15 +352,24 @@ def test_pairing_by_stamp_when_streams_arrive_out_of_order() -> None:
     assert complete == [tuple(f'{s}@{t}' for s in range(4)) for t in (100, 200, 300)]
 
 
+def _pair_messages(rig: StereoCalibration, left: np.ndarray, right: np.ndarray,
+                   stamp_ns: int) -> list:  # type: ignore[type-arg]
+    """The node's four inputs for one mono pair: left, right image, left, right camera_info."""
+    from mocap_ros.ros.camera_info_msg import calibration_to_msg
+    from mocap_ros.ros.image_conversion import array_to_image
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    stamp = ns_to_stamp(stamp_ns)
+    return [array_to_image(left, 'mono8', stamp, 'l'), array_to_image(right, 'mono8', stamp, 'r'),
+            calibration_to_msg(rig.left, stamp, 'l'), calibration_to_msg(rig.right, stamp, 'r')]
+
+
 def test_node_pairs_out_of_order_messages_in_process() -> None:
     """DisparityNode's subscription callbacks, called directly in a shuffled order."""
     import rclpy
     from sensor_msgs.msg import Image
 
     from mocap_ros.nodes.disparity import DisparityNode
-    from mocap_ros.ros.camera_info_msg import calibration_to_msg
-    from mocap_ros.ros.image_conversion import array_to_image
-    from mocap_ros.ros.stamps import ns_to_stamp
 
     rig = ideal_stereo(320, 240, 300.0, 0.12)
     left, right, _ = textured_pair()
@@ -370,20 +379,13 @@ def test_node_pairs_out_of_order_messages_in_process() -> None:
         pairs: list[int] = []
         node._publish = lambda result, header: pairs.append(header.stamp.nanosec)  # type: ignore[method-assign]
 
-        def messages(ns: int) -> list:  # type: ignore[type-arg]
-            stamp = ns_to_stamp(ns)
-            return [array_to_image(left, 'mono8', stamp, 'l'),
-                    array_to_image(right, 'mono8', stamp, 'r'),
-                    calibration_to_msg(rig.left, stamp, 'l'),
-                    calibration_to_msg(rig.right, stamp, 'r')]
-
-        a, b = messages(1000), messages(2000)
+        a, b = (_pair_messages(rig, left, right, ns) for ns in (1000, 2000))
         for stream, msg in [(1, b[1]), (1, a[1]), (3, a[3]), (2, b[2]), (0, a[0]), (2, a[2]),
                             (3, b[3]), (0, b[0])]:
             node._on_message(stream, msg)
         assert pairs == [1000, 2000]
         # Bad input is skipped and counted, not published.
-        bad = messages(3000)
+        bad = _pair_messages(rig, left, right, 3000)
         bad[1] = Image(header=bad[1].header, encoding='bgr8', width=320, height=240, step=960,
                        data=bytes(10))
         for stream, msg in enumerate(bad):
@@ -400,9 +402,6 @@ def test_node_publishes_the_rectified_image_before_it_matches(
     import rclpy
 
     from mocap_ros.nodes.disparity import DisparityNode
-    from mocap_ros.ros.camera_info_msg import calibration_to_msg
-    from mocap_ros.ros.image_conversion import array_to_image
-    from mocap_ros.ros.stamps import ns_to_stamp
 
     events: list[str] = []
     match = DisparityProcessor.match
@@ -421,11 +420,7 @@ def test_node_publishes_the_rectified_image_before_it_matches(
         rect_publish = node._rect_pub.publish
         node._rect_pub.publish = lambda msg: (events.append('image_rect'), rect_publish(msg))  # type: ignore[method-assign]
         node._publish = lambda result, header: events.append(f'disparity {header.frame_id}')  # type: ignore[method-assign]
-        stamp = ns_to_stamp(1000)
-        for stream, msg in enumerate((array_to_image(left, 'mono8', stamp, 'l'),
-                                      array_to_image(right, 'mono8', stamp, 'r'),
-                                      calibration_to_msg(rig.left, stamp, 'l'),
-                                      calibration_to_msg(rig.right, stamp, 'r'))):
+        for stream, msg in enumerate(_pair_messages(rig, left, right, 1000)):
             node._on_message(stream, msg)
         assert events == ['image_rect', 'match', 'disparity l']
         node.destroy_node()
@@ -436,18 +431,10 @@ def test_node_publishes_the_rectified_image_before_it_matches(
 def _feed_frames(node, rig: StereoCalibration, images: list[tuple[np.ndarray, np.ndarray]],  # type: ignore[no-untyped-def]
                  first_ns: int = 1000, period_ns: int = 1000) -> list[int]:
     """Hand the node each pair's four messages, back to back; return the stamps."""
-    from mocap_ros.ros.camera_info_msg import calibration_to_msg
-    from mocap_ros.ros.image_conversion import array_to_image
-    from mocap_ros.ros.stamps import ns_to_stamp
-
     stamps = []
     for k, (left, right) in enumerate(images):
         stamps.append(first_ns + k * period_ns)
-        stamp = ns_to_stamp(stamps[-1])
-        for stream, msg in enumerate((array_to_image(left, 'mono8', stamp, 'l'),
-                                      array_to_image(right, 'mono8', stamp, 'r'),
-                                      calibration_to_msg(rig.left, stamp, 'l'),
-                                      calibration_to_msg(rig.right, stamp, 'r'))):
+        for stream, msg in enumerate(_pair_messages(rig, left, right, stamps[-1])):
             node._on_message(stream, msg)
     return stamps
 
@@ -530,10 +517,8 @@ def test_node_matching_in_the_background_in_a_container_hands_over_every_pair_in
 
     from mocap_ros.nodes.disparity import DisparityNode
     from mocap_ros.ros import qos
-    from mocap_ros.ros.camera_info_msg import calibration_to_msg
-    from mocap_ros.ros.image_conversion import array_to_image
     from mocap_ros.ros.lean_executor import LeanExecutor
-    from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+    from mocap_ros.ros.stamps import stamp_to_ns
 
     class LocalNode(Node):
         INTRA_PROCESS_SAFE = True
@@ -560,11 +545,7 @@ def test_node_matching_in_the_background_in_a_container_hands_over_every_pair_in
         executor.spin_once(timeout_sec=0.0)  # the bus routes what matched
         stamps = [1000 + 1000 * k for k in range(6)]
         for stamp_ns in stamps:
-            stamp = ns_to_stamp(stamp_ns)
-            for pub, msg in zip(pubs, (array_to_image(left, 'mono8', stamp, 'l'),
-                                       array_to_image(right, 'mono8', stamp, 'r'),
-                                       calibration_to_msg(rig.left, stamp, 'l'),
-                                       calibration_to_msg(rig.right, stamp, 'r')), strict=True):
+            for pub, msg in zip(pubs, _pair_messages(rig, left, right, stamp_ns), strict=True):
                 pub.publish(msg)
             spin_executor_until(executor, lambda: False, 0.05)
         assert spin_executor_until(executor, lambda: len(received) == len(stamps), 10.0)
