@@ -6,8 +6,11 @@ disparity:
     algorithm: bm                  # bm (block matching, as the paper's SVS) | sgbm
     min_disparity: 0
     num_disparities: 64            # used only when min_depth_m is 0
-    min_depth_m: 1.0               # nearest depth matched: the range becomes f*T/1.0 m,
-                                   # 48 px at 320x240 and 80 px at 640x480 for the default rig
+    min_depth_m: 1.0               # nearest depth matched: the range reaches f*T/1.0 m
+    max_depth_m: 6.0               # farthest depth matched (a person 5 m away, plus arm reach;
+                                   # farther pixels are invalid): the range starts at f*T/6 m.
+                                   # The default rig (f 300 px, T 0.12 m at 320x240) searches
+                                   # 32 disparities from 6 px; 48 from 0 with max_depth_m 0
     block_size: 9
     texture_threshold: 10          # bm only
     uniqueness_ratio: 10           # %

@@ -181,14 +181,15 @@ def test_a_pair_rectified_first_and_matched_later_gives_what_process_gives() -> 
 
 def test_known_geometry_and_result_conventions() -> None:
     left, right, truth = textured_pair()
-    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12), default_params())
+    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
+                                   replace(default_params(), max_depth_m=0.0))
     assert processor.downsample == 1
     result = processor.process(left, right)
     assert result.delta_d == pytest.approx(1 / 16)
     assert result.disparity.dtype == np.float32 and result.confidence.dtype == np.float32
     assert result.focal_px == 300.0 and result.baseline_m == pytest.approx(0.12)
-    # min_depth_m 1.0 m: f T / 1 m = 36 px, rounded up to 48 disparities.
-    assert processor.num_disparities == 48
+    # min_depth_m 1.0 m, no far limit: f T / 1 m = 36 px, 37 values rounded up to 48.
+    assert processor.num_disparities == 48 and processor.min_disparity == 0
     assert result.min_disparity == 0.0 and result.max_disparity == 47.0
     x, y, w, h = result.valid_window
     assert (x, y) == (47 + 4, 4) and x + w <= 320 and y + h <= 240
@@ -226,7 +227,8 @@ def test_sgbm_and_color_inputs() -> None:
 def test_downsampled_matching_returns_full_size_disparity() -> None:
     left, right, truth = textured_pair(640, 480, background_d=24, foreground_d=60)
     processor = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
-                                   replace(default_params(), max_match_width=320))
+                                   replace(default_params(), max_match_width=320,
+                                           max_depth_m=0.0))
     assert processor.downsample == 2
     assert processor.num_disparities == 48  # 72 px at 1 m, in half-size pixels: 36 -> 48
     result = processor.process(left, right)
@@ -238,7 +240,7 @@ def test_downsampled_matching_returns_full_size_disparity() -> None:
     assert np.median(np.abs(result.disparity - truth)[valid]) < 0.5
     assert np.all(result.confidence[~valid] == 0.0)
     full = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
-                              replace(default_params(), max_match_width=0))
+                              replace(default_params(), max_match_width=0, max_depth_m=0.0))
     assert full.downsample == 1 and full.num_disparities == 80
     assert np.median(np.abs(full.process(left, right).disparity - truth)[valid]) < 0.25
 
@@ -257,13 +259,66 @@ def test_downsample_factor() -> None:
 def test_disparity_range_follows_min_depth_and_calibration() -> None:
     processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
                                    replace(default_params(), min_depth_m=0.5,
-                                           max_match_width=0))
+                                           max_depth_m=0.0, max_match_width=0))
     assert processor.num_disparities == 80  # 72 px at 0.5 m
     assert processor.set_calibration(ideal_stereo(640, 480, 600.0, 0.12))
     assert processor.num_disparities == 160  # 144 px at 0.5 m needs 145 values
     fixed = DisparityProcessor(ideal_stereo(640, 480, 600.0, 0.12),
                                replace(default_params(), min_depth_m=0.0, num_disparities=32))
-    assert fixed.num_disparities == 32
+    assert fixed.num_disparities == 32 and fixed.min_disparity == 0
+
+
+@pytest.mark.parametrize(('size', 'focal_px', 'max_match_width', 'expected'), [
+    # f T = 36 px: 1 m is 36 px, 6 m 6 px; 31 values fit 32 (48 from 0).
+    ((320, 240), 300.0, 320, (6, 32)),
+    # Matched at half size: the same pixels as at 320x240.
+    ((640, 480), 600.0, 320, (6, 32)),
+    # At full size: 72 px at 1 m, 12 px at 6 m: 61 values fit 64 (80 from 0).
+    ((640, 480), 600.0, 0, (12, 64)),
+])
+def test_far_limit_starts_the_range_at_the_farthest_depths_disparity(
+        size: tuple[int, int], focal_px: float, max_match_width: int,
+        expected: tuple[int, int]) -> None:
+    processor = DisparityProcessor(ideal_stereo(*size, focal_px, 0.12),
+                                   replace(default_params(), max_match_width=max_match_width))
+    assert (processor.min_disparity, processor.num_disparities) == expected
+    k = processor.downsample
+    result = processor.process(*textured_pair(*size, background_d=12 * k, foreground_d=30 * k)[:2])
+    assert result.min_disparity == expected[0] * k
+    assert result.max_disparity == (expected[0] + expected[1] - 1) * k
+
+
+def test_min_disparity_is_a_floor_under_the_far_limit() -> None:
+    # f T / 6 m = 6 px, but the range never starts below min_disparity.
+    processor = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
+                                   replace(default_params(), min_disparity=10))
+    assert (processor.min_disparity, processor.num_disparities) == (10, 32)
+
+
+@pytest.mark.parametrize('lr_check', ['internal', 'mirrored'])
+def test_pixels_beyond_the_far_limit_are_invalid_and_nearer_ones_kept(lr_check: str) -> None:
+    # A wall at 12 m (3 px) behind a box at 1.2 m (30 px), matched up to 6 m (6 px on).
+    left, right, truth = textured_pair(background_d=3, foreground_d=30)
+    params = replace(default_params(), lr_check=lr_check)
+    limited = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12), params).process(left, right)
+    unlimited = DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
+                                   replace(params, max_depth_m=0.0)).process(left, right)
+    box = truth == 30
+    wall = (truth == 3) & (np.arange(320) >= 64)[None, :]  # where both can match
+    for result in (limited, unlimited):
+        found = result.valid & box
+        assert found.sum() > 0.8 * box.sum()
+        assert np.median(np.abs(result.disparity[found] - 30.0)) < 0.25
+        assert np.all(result.confidence[~result.valid] == 0.0)
+    assert unlimited.valid[wall].mean() > 0.8
+    assert np.median(np.abs(unlimited.disparity[wall & unlimited.valid] - 3.0)) < 0.25
+    # Beyond the limit the matcher finds no minimum inside its range, and the uniqueness and
+    # left-right checks drop the wall (3.2 % kept, internal; 1.7 %, mirrored). What they keep
+    # has a wrong disparity, and some of it the box's (0.9 and 0.7 % of the wall).
+    assert limited.valid[wall].mean() < 0.1
+    at_box_depth = limited.valid & wall & (np.abs(limited.disparity - 30.0) < 2.0)
+    assert at_box_depth.sum() < 0.02 * wall.sum()
+    assert np.all(limited.disparity[~limited.valid] == limited.min_disparity - 1)
 
 
 def test_rectification_maps_built_once_per_calibration() -> None:
@@ -324,6 +379,9 @@ def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ig
     ({'uniqueness_ratio': -1}, 'uniqueness_ratio'),
     ({'max_match_width': -1}, 'max_match_width'),
     ({'min_depth_m': -1.0}, 'min_depth_m'),
+    ({'max_depth_m': -1.0}, 'max_depth_m'),
+    ({'max_depth_m': 1.0}, 'beyond min_depth_m'),
+    ({'min_depth_m': 8.0}, 'beyond min_depth_m'),
     ({'match_threads': 3}, 'match_threads'),
 ])
 def test_bad_params_raise_value_error(change, message) -> None:  # type: ignore[no-untyped-def]

@@ -54,6 +54,7 @@ BAD_VALUES: dict[str, list[tuple[str, Any, list[str]]]] = {
         ('algorithm', 3, ["'algorithm'", 'a string (one of: bm, sgbm)']),
         ('lr_check', 'both', ["'lr_check'", 'off, internal, mirrored']),
         ('min_depth_m', -1.0, ['min_depth_m', 'Min: 0.0', 'Max: 100.0']),
+        ('max_depth_m', 0.5, ['max_depth_m', 'must be beyond min_depth_m']),
         ('queue_size', 20, ['queue_size', 'read-only']),
     ],
     'stereo_driver': [  # a source is opened at start: every parameter is read-only

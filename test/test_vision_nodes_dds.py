@@ -103,12 +103,13 @@ def test_driver_and_disparity_pipeline(ros, pair_folder: Path) -> None:  # type:
         for stamp in seen_everywhere():
             msg = probe.received['/stereo/disparity'][stamp]
             assert msg.f == pytest.approx(300.0) and msg.t == pytest.approx(0.12)
-            assert msg.min_disparity == 0.0 and msg.max_disparity == 47.0
+            # Depths 1 to 6 m: 36 px down to 6 px, 32 disparities.
+            assert msg.min_disparity == 6.0 and msg.max_disparity == 37.0
             assert msg.delta_d == pytest.approx(1 / 16)
             assert msg.header.frame_id == 'stereo_left_optical_frame'
             assert msg.image.encoding == '32FC1'
             assert (msg.image.width, msg.image.height) == (320, 240)
-            assert msg.valid_window.x_offset == 51 and msg.valid_window.width > 200
+            assert msg.valid_window.x_offset == 41 and msg.valid_window.width > 200
             disparity_px = image_to_array(msg.image)
             box = disparity_px[BOX]
             assert np.median(box[box >= 0]) == pytest.approx(30.0, abs=0.5)

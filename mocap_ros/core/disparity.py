@@ -67,8 +67,12 @@ class DisparityParams:
         num_disparities: disparity range searched, px (positive multiple of 16); used as is
             when ``min_depth_m`` is 0.
         min_depth_m: nearest depth to match, metres; when positive the disparity range is
-            derived from it and the calibration (``f * T / min_depth_m`` rounded up to a
-            multiple of 16), so one setting fits every image size.
+            derived from it and the calibration (up to ``f * T / min_depth_m``, the count
+            rounded up to a multiple of 16), so one setting fits every image size.
+        max_depth_m: with ``min_depth_m``: farthest depth to match, metres; the range then
+            starts at that depth's disparity (``f * T / max_depth_m``, rounded down) instead
+            of ``min_disparity``, if that is larger. Matching costs time in proportion to
+            the range, and farther pixels are marked invalid. 0 = no far limit.
         block_size: matching window side, px (odd, 5..255 for bm, 1..11 for sgbm).
         texture_threshold: bm only: minimum window texture for a match (0 = off).
         uniqueness_ratio: best cost must beat the second best by this percentage (0 = off).
@@ -103,6 +107,7 @@ class DisparityParams:
     min_disparity: int = 0
     num_disparities: int = 64
     min_depth_m: float = 1.0
+    max_depth_m: float = 6.0
     block_size: int = 9
     texture_threshold: int = 10
     uniqueness_ratio: int = 10
@@ -150,6 +155,11 @@ class DisparityParams:
             raise ValueError(f'match_threads {self.match_threads} must be 0 (auto), 1 or 2')
         if self.min_depth_m < 0:
             raise ValueError('min_depth_m must not be negative (0 = use num_disparities)')
+        if self.max_depth_m < 0:
+            raise ValueError('max_depth_m must not be negative (0 = no far limit)')
+        if 0 < self.max_depth_m <= self.min_depth_m:
+            raise ValueError(f'max_depth_m {self.max_depth_m} must be beyond min_depth_m '
+                             f'{self.min_depth_m} (or 0: no far limit)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
             raise ValueError('confidence_texture and confidence_disparity_std must be positive')
 
@@ -335,15 +345,22 @@ class DisparityProcessor:
         return downsample_factor(*calibration.size, self.params.max_match_width)
 
     def _matching_params(self, calibration: StereoCalibration) -> DisparityParams:
-        """Return the parameters with the disparity range that ``min_depth_m`` asks for."""
+        """Return the parameters with the range that ``min_depth_m`` and ``max_depth_m`` set."""
         p = self.params
         if p.min_depth_m <= 0:
             return p
-        # In matching-size pixels.
-        farthest = (calibration.focal_px * calibration.baseline_m / p.min_depth_m
-                    + calibration.cx_offset_px) / self._factor(calibration)
-        needed = max(16, int(np.ceil((farthest - p.min_disparity + 1) / 16.0)) * 16)
-        return replace(p, num_disparities=needed)
+        k = self._factor(calibration)
+        focal_baseline = calibration.focal_px * calibration.baseline_m
+
+        def disparity_at(depth_m: float) -> float:  # in matching-size pixels
+            return (focal_baseline / depth_m + calibration.cx_offset_px) / k
+
+        smallest = p.min_disparity
+        if p.max_depth_m > 0:
+            smallest = max(smallest, int(np.floor(disparity_at(p.max_depth_m))))
+        largest = disparity_at(p.min_depth_m)
+        needed = max(16, int(np.ceil((largest - smallest + 1) / 16.0)) * 16)
+        return replace(p, min_disparity=smallest, num_disparities=needed)
 
     @property
     def downsample(self) -> int:
@@ -354,6 +371,11 @@ class DisparityProcessor:
     def num_disparities(self) -> int:
         """The disparity range searched with the current calibration."""
         return self._matching.num_disparities
+
+    @property
+    def min_disparity(self) -> int:
+        """The smallest disparity searched with the current calibration, matching-size px."""
+        return self._matching.min_disparity
 
     def close(self) -> None:
         """Stop the worker threads."""
@@ -525,7 +547,7 @@ class DisparityProcessor:
 
     def _agreement(self, matched: FloatImage, right_disp16: Disparity16) -> FloatImage:
         """1 where the right image confirms the left disparity, falling to 0 at max diff + 1."""
-        p = self.params
+        p = self._matching
         # Invalid right pixels get a disparity no left one can agree with.
         right = np.multiply(right_disp16, np.float32(1.0 / 16.0), dtype=np.float32)
         right[right_disp16 < p.min_disparity * 16] = -1e6

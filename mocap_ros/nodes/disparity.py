@@ -80,6 +80,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('num_disparities', 'disparity range searched, px (multiple of 16)', 16, 512),
     ParamSpec('min_depth_m', 'nearest depth matched, m: sets the disparity range from the '
               'calibration (0 = use num_disparities)', 0.0, 100.0),
+    ParamSpec('max_depth_m', 'with min_depth_m: farthest depth matched, m; farther pixels are '
+              'invalid and the range, whose cost grows with it, starts at this depth\'s '
+              'disparity (0 = no far limit)', 0.0, 1000.0),
     ParamSpec('block_size', 'matching window, px (odd; bm 5..255, sgbm 1..11)', 1, 255),
     ParamSpec('texture_threshold', 'bm: minimum window texture (0 = off)', 0, 10000),
     ParamSpec('uniqueness_ratio', 'best match must beat the second by this % (0 = off)', 0,
@@ -167,13 +170,14 @@ class DisparityNode(ValidatedNode):
                                     float(p['wait_timeout_s']), self._subscribe_inputs)
         self._diagnostics_timer = self.create_timer(float(p['diagnostics_period_s']),
                                                     self._publish_diagnostics)
-        range_text = (f'disparities for depths from {self._params.min_depth_m} m'
-                      if self._params.min_depth_m > 0
-                      else f'{self._params.num_disparities} disparities')
+        params = self._params
+        range_text = f'{params.num_disparities} disparities from {params.min_disparity}'
+        if params.min_depth_m > 0:
+            far = f'to {params.max_depth_m} m' if params.max_depth_m > 0 else 'on'
+            range_text = f'disparities for depths from {params.min_depth_m} m {far}'
         self.get_logger().info(
-            f'disparity ready: {self._params.algorithm}, {range_text}, from '
-            f'{self._params.min_disparity}, block {self._params.block_size}, left-right check '
-            f'{self._params.lr_check}, background match {self._background_mode}')
+            f'disparity ready: {params.algorithm}, {range_text}, block {params.block_size}, '
+            f'left-right check {params.lr_check}, background match {self._background_mode}')
 
     def _subscribe_inputs(self) -> None:
         for index, (kind, topic) in enumerate((
@@ -234,7 +238,8 @@ class DisparityNode(ValidatedNode):
             self.get_logger().info(
                 f'calibration {stereo.size[0]}x{stereo.size[1]}, f {stereo.focal_px:.1f} px, '
                 f'baseline {stereo.baseline_m:.4f} m: {self._processor.num_disparities} '
-                f'disparities, matched at 1/{self._processor.downsample} size')
+                f'disparities from {self._processor.min_disparity}, matched at '
+                f'1/{self._processor.downsample} size')
         except ValueError as exc:
             self._skip(f'bad camera_info: {exc}')
             return None

@@ -10,7 +10,9 @@ Examples::
 The pair is rectified with the camera_info YAML files of ``--calibration``; without them it is
 taken as already rectified and searched over ``--num-disparities`` (at matching size: images
 wider than ``max_match_width`` are matched at 1/2 or 1/4 of their size, as in the node).
-Parameters come from ``config/disparity.yaml``, each ``--param NAME=VALUE`` overriding one.
+Parameters come from ``config/disparity.yaml``, each ``--param NAME=VALUE`` overriding one;
+with ``--calibration`` the node's depth range applies, ``min_depth_m`` to ``max_depth_m``
+(``--param max_depth_m=0`` scores a deep scene without the far limit).
 With ``--truth`` (a PNG or PFM of true disparities; 0 or infinite = unknown; ``--truth-scale``
 px per file unit, e.g. 1/256 for KITTI) it prints Middlebury's bad-pixel rates, the density,
 and the 2 px rate on the more and the less confident half of the pixels. ``--out PREFIX``
@@ -149,7 +151,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         elapsed_ms = (time.perf_counter() - started) * 1e3
         figures: dict[str, Any] = {
             'size': [width, height], 'matched_at': f'1/{processor.downsample}',
-            'disparities': processor.num_disparities, 'ms_per_pair': round(elapsed_ms, 2),
+            'disparities': processor.num_disparities,
+            'min_disparity': processor.min_disparity, 'ms_per_pair': round(elapsed_ms, 2),
             'valid_fraction': float(result.valid.mean()),
         }
     finally:
@@ -172,7 +175,8 @@ def report(figures: dict[str, Any]) -> None:
     """Print the figures as a few lines."""
     width, height = figures['size']
     print(f'{width}x{height}, matched at {figures["matched_at"]} size over '
-          f'{figures["disparities"]} disparities: {figures["ms_per_pair"]:.1f} ms per pair, '
+          f'{figures["disparities"]} disparities from {figures["min_disparity"]}: '
+          f'{figures["ms_per_pair"]:.1f} ms per pair, '
           f'{100 * figures["valid_fraction"]:.1f} % of the pixels valid')
     scores = figures.get('truth')
     if scores:

@@ -49,8 +49,8 @@ class ScenePlacement:
         camera_pitch: downward tilt of the camera, radians.
         lateral_offset: the person's hips along the camera's x axis, metres. The default
             0.2 m centres the person in the part of the left image where block matching gives
-            disparities (it leaves the first ``num_disparities`` = 64 columns empty), so a
-            hand stretched out to the person's right still has depth.
+            disparities (it leaves as many columns empty as the largest disparity searched),
+            so a hand stretched out to the person's right still has depth.
         yaw: the person's turn about the vertical (positive turns the person's front to
             their left, i.e. to the camera's right), radians.
 
