@@ -13,7 +13,8 @@ pose_generator:
     swivel_gravity_weight: 1.0
     # The paper jumps to the nearest valid alternative however far round the elbow circle it
     # is; a robot that imitates must not see its elbow swing 100 degrees in one frame. Faster
-    # swings (over the time between stamps) are only taken to re-acquire an arm held this long.
+    # swings (over the time between stamps) are only taken to re-acquire an arm held this long,
+    # or an arm with no valid pose yet (it holds the rest pose, which was never seen).
     max_elbow_swing_rate_rad_s: 15.0
     reacquire_after_s: 0.25
     camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)

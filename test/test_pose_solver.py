@@ -50,6 +50,14 @@ def valid_pose_targets(count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(angles), np.array(hands)
 
 
+def settle_at_rest(solver: UpperBodySolver, dt: float = 1.0 / 30.0) -> None:
+    """Reset, then solve the rest pose's own hands: the arms then have a pose to stay near."""
+    solver.reset()
+    rest = solver.solve(None, None, dt)
+    settled = solver.solve(rest.left.pose.hand, rest.right.pose.hand, dt)
+    assert settled.left.status != 'held' and settled.right.status != 'held'
+
+
 def assert_valid(solver: UpperBodySolver, result: UpperBodyResult) -> None:
     """Every returned pose: finite, within limits, FK-consistent, collision-free."""
     dims = solver.dimensions
@@ -355,6 +363,8 @@ def test_max_elbow_swing_limits_the_alternatives_tried() -> None:
     _, hands = valid_pose_targets(200, seed=18)
     beyond = 0
     for left, right in hands:
+        settle_at_rest(limited)  # the bound applies to an arm that has a pose to stay near
+        full.reset()
         a, b = limited.solve(left, right), full.solve(left, right)
         for arm in (a.left, a.right):
             if arm.alternative_index is not None:
@@ -362,8 +372,6 @@ def test_max_elbow_swing_limits_the_alternatives_tried() -> None:
         for arm in (b.left, b.right):
             if arm.alternative_index is not None and abs(everything[arm.alternative_index]) > 0.2:
                 beyond += 1
-        limited.reset()
-        full.reset()
     assert beyond > 0  # the full search did use wider swings on the same frames
     for bad in (0.0, -1.0, math.nan):
         with pytest.raises(ValueError):
@@ -390,6 +398,10 @@ def test_swing_rate_bounds_alternatives_and_a_held_arm_reacquires() -> None:
         MODEL, prefer_lower_elbow=False, max_elbow_swing_rate=0.5 * swing / dt,
         reacquire_after_s=2.5 * dt,
     )
+    # An arm with no valid pose yet has no elbow to stay near: it searches the whole circle.
+    first = bounded.solve(left, right, dt).left
+    assert first.status == 'alternative' and first.alternative_index == index
+    settle_at_rest(bounded, dt)
     statuses = [bounded.solve(left, right, dt).left.status for _ in range(5)]
     # Too wide a swing for one frame: held until 2.5 frames of hold have passed, then taken.
     assert statuses == ['held', 'held', 'held', 'alternative', 'direct']

@@ -152,7 +152,9 @@ class UpperBodySolver:
             paper assumes bounded human motion); the tighter of the two applies.
         reacquire_after_s: once an arm has been held this long, it searches all of equation
             (1) again (inf = never): a held arm re-acquires its target instead of staying
-            frozen while the nearest valid elbow lies beyond the swing bound.
+            frozen while the nearest valid elbow lies beyond the swing bound. An arm with no
+            valid pose yet (after :meth:`reset`) searches all of it from the first frame: the
+            rest pose it holds was never seen, so there is no elbow to stay near.
         elbow_prior: ``'none'`` (the paper) or ``'head'``: each frame the elbow turns on its
             circle towards the swivel that points the flexing hand at the head
             (:func:`swivel.natural_elbow_direction`); ``prefer_lower_elbow`` then does not
@@ -206,7 +208,7 @@ class UpperBodySolver:
         self._max_swing = swing
         self._swing_rate = float(max_elbow_swing_rate)
         self._reacquire_after = float(reacquire_after_s)
-        self._held_time: dict[Side, float] = dict.fromkeys(SIDES, 0.0)
+        self._held_time: dict[Side, float] = dict.fromkeys(SIDES, math.inf)
         self._dt = 1.0 / 30.0
         self._swing_bound = swing
         self._model = model
@@ -275,7 +277,9 @@ class UpperBodySolver:
         rest = rest_angles()
         self._states = {side: self._state_from_angles(side, rest) for side in SIDES}
         self._fcl_dirty = {side: True for side in SIDES}
-        self._held_time = dict.fromkeys(SIDES, 0.0)
+        # Held "for ever": the rest pose is no observation, so the first search is the whole
+        # circle (reacquire_after_s, even when inf).
+        self._held_time = dict.fromkeys(SIDES, math.inf)
 
     def _set_dimensions(self, dimensions: BodyDimensions) -> None:
         checker = CollisionChecker(dimensions)
