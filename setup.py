@@ -74,6 +74,7 @@ setup(
             'mocap_calibrate = mocap_ros.tools.calibrate:main',
             'mocap_disparity = mocap_ros.tools.disparity_tool:main',
             'mocap_soak = mocap_ros.tools.soak:main',
+            'mocap_urdf = mocap_ros.tools.urdf_tool:main',
         ],
     },
 )

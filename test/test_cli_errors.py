@@ -146,6 +146,18 @@ def test_disparity_tool_errors(tmp_path: Path) -> None:
     assert_one_line_error(result, 'cannot read the image')
 
 
+@pytest.mark.parametrize('args, fragment, usage', [
+    (['--scale', '9'], 'model scale of 9, outside the range', False),
+    (['--height', '0.2'], 'outside the range the pose generator accepts', False),
+    (['--scale', '1.1', '--height', '1.8'], 'not allowed with argument', True),
+    (['--body-model', '/nonexistent.yaml'], 'cannot read body model', False),
+    (['-o', '/nonexistent_dir/u.urdf'], 'No such file or directory', False),
+])
+def test_urdf_tool_errors(args, fragment, usage) -> None:  # type: ignore[no-untyped-def]
+    result = run('mocap_urdf', 'mocap_ros.tools.urdf_tool', args)
+    assert_one_line_error(result, fragment, usage)
+
+
 @pytest.mark.parametrize('args, fragment', [
     (['solver', '--frames', 'many'], "invalid int value: 'many'"),
     (['--only', 'nosuch'], 'unknown benchmark nosuch'),

@@ -7,6 +7,7 @@ axis-angle written here, not imported from the generator); the DDS node test imp
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -171,3 +172,35 @@ def test_scaled_geometry() -> None:
     np.testing.assert_allclose(poses['l_hand'][1], d.shoulder - [0, 0, d.reach], atol=1e-9)
     with pytest.raises(ValueError):
         urdf_from_model(MODEL, float('nan'))
+
+
+@pytest.mark.parametrize('args, ratio', [([], 1.0), (['--scale', '1.1'], 1.1),
+                                         (['--height', '1.53'], 0.9)])
+def test_mocap_urdf_prints_what_the_pose_generator_publishes(
+        args: list[str], ratio: float, capsys: pytest.CaptureFixture[str]) -> None:
+    from mocap_ros.core.pose_pipeline import PosePipeline
+    from mocap_ros.tools.urdf_tool import main
+
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    pipeline = PosePipeline(MODEL)
+    pipeline.set_scale(ratio)
+    assert printed == pipeline.urdf()
+    robot = ET.fromstring(printed)
+    revolute = {j.attrib['name'] for j in robot.findall('joint') if j.attrib['type'] == 'revolute'}
+    assert revolute == set(JOINT_NAMES)
+    # The hand hangs at the scaled arm's length below the shoulder when every angle is zero.
+    poses = urdf_forward_kinematics(printed, dict.fromkeys(JOINT_NAMES, 0.0))
+    arm = (MODEL.dimensions.upper_arm_length + MODEL.dimensions.forearm_length) * ratio
+    drop = poses['l_shoulder_pitch_link'][1] - poses['l_hand'][1]
+    np.testing.assert_allclose(drop, [0.0, 0.0, arm], atol=1e-9)
+
+
+def test_mocap_urdf_writes_a_file(tmp_path: Path) -> None:
+    from mocap_ros.tools.urdf_tool import main
+
+    out = tmp_path / 'upper_body.urdf'
+    assert main(['--height', '1.87', '--name', 'person', '-o', str(out)]) == 0
+    robot = ET.fromstring(out.read_text(encoding='utf-8'))
+    assert robot.attrib['name'] == 'person'
+    assert robot.find('link').attrib['name'] == 'body'
