@@ -19,7 +19,7 @@ disparity:
     prefilter_type: xsobel         # bm only: xsobel | normalized_response
     prefilter_size: 9              # bm normalized_response window
     prefilter_cap: 31
-    lr_check: internal             # off | internal (cheap gate) | mirrored (2x work, graded)
+    lr_check: internal             # none | internal (cheap gate) | mirrored (2x work, graded)
     lr_max_diff: 1                 # px
     confidence_texture: 0.5        # RMS gradient, grey levels/px, at texture confidence 0.5
     confidence_disparity_std: 0.5  # local disparity std, px, at smoothness confidence 0.5

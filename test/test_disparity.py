@@ -123,11 +123,11 @@ def test_aloe_bad_pixel_rate_and_density(aloe_quarter) -> None:  # type: ignore[
 
 def test_aloe_left_right_checks_improve_quality(aloe_quarter) -> None:  # type: ignore[no-untyped-def]
     rates = {}
-    for mode in ('off', 'internal', 'mirrored'):
+    for mode in ('none', 'internal', 'mirrored'):
         rates[mode], density, _, _ = aloe_scores(
             run_aloe(aloe_quarter, replace(default_params(), lr_check=mode)), aloe_quarter[2])
         print(f'Aloe 1/4 lr_check={mode}: bad {rates[mode]:.4f}, density {density:.3f}')
-    assert rates['mirrored'] < rates['internal'] < rates['off']
+    assert rates['mirrored'] < rates['internal'] < rates['none']
     assert rates['mirrored'] < 0.035
 
 
@@ -383,11 +383,33 @@ def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ig
     ({'max_depth_m': 1.0}, 'beyond min_depth_m'),
     ({'min_depth_m': 8.0}, 'beyond min_depth_m'),
     ({'match_threads': 3}, 'match_threads'),
+    ({'block_size': 9.0}, 'block_size must be an integer, got 9.0'),
+    ({'speckle_range': True}, 'speckle_range must be an integer'),
+    ({'min_depth_m': float('nan')}, 'min_depth_m must be a finite number'),
+    ({'lr_check': False}, 'lr_check must be a string'),
 ])
 def test_bad_params_raise_value_error(change, message) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=message):
         DisparityProcessor(ideal_stereo(320, 240, 300.0, 0.12),
                            replace(default_params(), **change))
+
+
+def test_images_the_matcher_cannot_work_on_are_refused_with_the_reason() -> None:
+    with pytest.raises(ValueError, match='8x8 images are smaller than the 9 px matching window'):
+        DisparityProcessor(ideal_stereo(8, 8, 300.0, 0.12), default_params())
+    # 1 to 6 m at f 300 px and T 0.12 m: 32 disparities from 6 px. The window's first column
+    # is 6 + 32 + 4 - 1 = 41 and its last is 10 from the right edge, so 52 px leave none.
+    with pytest.raises(ValueError, match=r'disparities 6\.\.37 .* need them wider than 52 px'):
+        DisparityProcessor(ideal_stereo(52, 40, 300.0, 0.12), default_params())
+    processor = DisparityProcessor(ideal_stereo(56, 40, 300.0, 0.12), default_params())
+    try:
+        assert processor.valid_window()[2] > 0
+        # A switch to an unusable calibration is refused, and the old one stays in use.
+        with pytest.raises(ValueError, match='no column to match'):
+            processor.set_calibration(ideal_stereo(52, 40, 300.0, 0.12))
+        assert processor.calibration.size == (56, 40)
+    finally:
+        processor.close()
 
 
 def test_uncalibrated_camera_is_rejected() -> None:

@@ -80,7 +80,19 @@ def test_a_calibrated_pair_with_known_disparities(tmp_path: Path,
     (['--calibration', 'stereo_left.yaml', 'stereo_right.yaml'], 'the calibration is for'),
     (['--truth', 'wrong_size.png'], 'the truth is 8x8'),
     (['--truth', 'colour.png'], 'ground truth must be one channel'),
-    (['--truth', 'truth.png', '--truth-scale', '0'], 'truth scale must be positive'),
+    (['--truth', 'truth.png', '--truth-scale', '0'], 'truth scale must be a positive'),
+    (['--truth', 'truth.png', '--truth-scale', 'inf'], 'positive finite number, got inf'),
+    # A KITTI-style truth (px x 256) read without its scale.
+    (['--truth', 'truth256.png'], 'give the px per file unit with --truth-scale'),
+    # Settings OpenCV takes as integers, and YAML values of the wrong kind.
+    (['--param', 'block_size=9.0'], 'block_size must be an integer, got 9.0'),
+    (['--param', 'num_disparities=abc'], "num_disparities must be an integer, got 'abc'"),
+    (['--param', 'speckle_window_size='], 'speckle_window_size must be an integer, got None'),
+    (['--param', 'confidence_texture=high'], 'confidence_texture must be a finite number'),
+    (['--param', 'min_depth_m=2'], '--param min_depth_m needs --calibration'),
+    # Too wide a range for a 160 px image, and a swapped pair.
+    (['--param', 'num_disparities=256'], 'leave no column to match: disparities 0..255'),
+    (['--swapped'], 'no pixel was matched over disparities 0..63'),
 ])
 def test_unusable_files_and_options_are_one_line(tmp_path: Path, extra: list[str],
                                                  message: str,
@@ -91,9 +103,13 @@ def test_unusable_files_and_options_are_one_line(tmp_path: Path, extra: list[str
     cv2.imwrite(str(tmp_path / 'truth.png'), truth.astype(np.uint8))
     cv2.imwrite(str(tmp_path / 'wrong_size.png'), np.zeros((8, 8), np.uint8))
     cv2.imwrite(str(tmp_path / 'colour.png'), np.zeros((120, 160, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / 'truth256.png'), truth.astype(np.uint16) * 256)
+    pair = [str(tmp_path / 'l.png'), str(tmp_path / 'r.png')]
+    if extra == ['--swapped']:
+        pair, extra = pair[::-1], []
     resolved = [str(config_path(a)) if a.endswith('.yaml') else
                 str(tmp_path / a) if a.endswith('.png') else a for a in extra]
-    assert main([str(tmp_path / 'l.png'), str(tmp_path / 'r.png'), *resolved]) == 1
+    assert main([*pair, *resolved]) == 1
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1, err
 
@@ -116,3 +132,29 @@ def test_scores_of_a_small_map_by_hand() -> None:
         score_disparity(disparity, valid, truth, np.zeros_like(known))
     with pytest.raises(ValueError, match='differ in size'):
         score_disparity(disparity[:1], valid, truth, known)
+
+
+def test_strings_are_read_as_text_and_numbers_in_any_yaml_form(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``lr_check=none`` and ``confidence_texture=1e1`` (a string to YAML 1.1) are taken."""
+    from mocap_ros.tools.disparity_tool import disparity_params
+
+    params = disparity_params(['lr_check=none', 'confidence_texture=1e1', 'prefilter_type=xsobel'],
+                              calibrated=False, num_disparities=None)
+    assert (params.lr_check, params.confidence_texture) == ('none', 10.0)
+    with pytest.raises(ValueError, match="lr_check 'off' is not one of"):
+        disparity_params(['lr_check=off'], calibrated=False, num_disparities=None)
+
+
+def test_maps_go_into_a_folder_given_as_out(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    left, right, _ = textured_pair(160, 120)
+    cv2.imwrite(str(tmp_path / 'l.png'), left)
+    cv2.imwrite(str(tmp_path / 'r.png'), right)
+    (tmp_path / 'maps').mkdir()
+    assert main([str(tmp_path / 'l.png'), str(tmp_path / 'r.png'), '--out',
+                 str(tmp_path / 'maps'), '--json', str(tmp_path / 'f.json')]) == 0
+    assert sorted(p.name for p in (tmp_path / 'maps').iterdir()) == [
+        'confidence.png', 'disparity.pfm', 'disparity.png']
+    # Strict JSON: no NaN even where a figure is undefined.
+    json.loads((tmp_path / 'f.json').read_text(), parse_constant=pytest.fail)

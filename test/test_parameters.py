@@ -52,7 +52,7 @@ BAD_VALUES: dict[str, list[tuple[str, Any, list[str]]]] = {
         ('block_size', 300, ['block_size', 'Min: 1', 'Max: 255']),
         ('block_size', 8, ['block_size', 'must be odd']),
         ('algorithm', 3, ["'algorithm'", 'a string (one of: bm, sgbm)']),
-        ('lr_check', 'both', ["'lr_check'", 'off, internal, mirrored']),
+        ('lr_check', 'both', ["'lr_check'", 'none, internal, mirrored']),
         ('min_depth_m', -1.0, ['min_depth_m', 'Min: 0.0', 'Max: 100.0']),
         ('max_depth_m', 0.5, ['max_depth_m', 'must be beyond min_depth_m']),
         ('queue_size', 20, ['queue_size', 'read-only']),

@@ -21,7 +21,7 @@ product of three terms in [0, 1], and 0 where the matcher found no disparity:
   ambiguous match (repetitive texture, occlusion) is rarely found again from the other side.
   This doubles the matching work. ``internal`` uses the matcher's own left-right test
   (OpenCV's ``disp12MaxDiff``, derived from the same cost volume at a small extra cost): it
-  only gates pixels, so the term is 1 for those kept. ``off`` skips the check. The matcher's
+  only gates pixels, so the term is 1 for those kept. ``none`` skips the check. The matcher's
   uniqueness ratio and texture threshold gate pixels in every mode.
 
 Disparity convention (that of stereo_msgs/DisparityImage): float32 pixels, ``d = x_left -
@@ -33,6 +33,7 @@ The processor is not meant for concurrent calls (it reuses work buffers between 
 
 from __future__ import annotations
 
+import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
@@ -54,7 +55,8 @@ Disparity16 = npt.NDArray[Any]
 ALGORITHMS = ('bm', 'sgbm')
 _SMOOTHNESS_WINDOW = 5
 PREFILTERS = ('xsobel', 'normalized_response')
-LR_CHECKS = ('off', 'internal', 'mirrored')
+# Not 'off': YAML (PyYAML, and rcl's parameter files) reads a bare off as false.
+LR_CHECKS = ('none', 'internal', 'mirrored')
 
 
 @dataclass(frozen=True)
@@ -82,8 +84,8 @@ class DisparityParams:
         prefilter_type: bm only: ``xsobel`` or ``normalized_response``.
         prefilter_size: bm only: normalized-response window (odd, 5..255).
         prefilter_cap: clip of the prefiltered image (1..63).
-        lr_check: left-right consistency check: ``off``, ``internal`` or ``mirrored`` (see the
-            module docstring).
+        lr_check: left-right consistency check: ``none``, ``internal`` or ``mirrored`` (see
+            the module docstring).
         lr_max_diff: largest left-right disagreement kept, px.
         confidence_texture: RMS horizontal gradient (grey levels/px) at which the texture
             term of the confidence is 0.5.
@@ -125,6 +127,7 @@ class DisparityParams:
 
     def validate(self) -> None:
         """Raise ValueError naming the first setting OpenCV would reject."""
+        self._validate_types()
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f'algorithm {self.algorithm!r} is not one of {ALGORITHMS}')
         if self.num_disparities <= 0 or self.num_disparities % 16:
@@ -162,6 +165,20 @@ class DisparityParams:
                              f'{self.min_depth_m} (or 0: no far limit)')
         if self.confidence_texture <= 0 or self.confidence_disparity_std <= 0:
             raise ValueError('confidence_texture and confidence_disparity_std must be positive')
+
+    def _validate_types(self) -> None:
+        """Each setting has its default's type: OpenCV refuses a float where it takes an int."""
+        for field in fields(self):
+            value = getattr(self, field.name)
+            if isinstance(field.default, str):
+                if not isinstance(value, str):
+                    raise ValueError(f'{field.name} must be a string, got {value!r}')
+            elif isinstance(field.default, int):
+                if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                    raise ValueError(f'{field.name} must be an integer, got {value!r}')
+            elif (isinstance(value, bool) or not isinstance(value, (int, float, np.number))
+                  or not math.isfinite(value)):
+                raise ValueError(f'{field.name} must be a finite number, got {value!r}')
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> DisparityParams:
@@ -271,6 +288,34 @@ def _check_pair(left: Image, right: Image, size: tuple[int, int]) -> None:
                              f'{size[0]}x{size[1]}')
 
 
+def matchable_columns(width: int, matching: DisparityParams) -> tuple[int, int]:
+    """First and last column (matching size) the matcher can fill in an image this wide."""
+    border = matching.block_size // 2
+    first = matching.min_disparity + matching.num_disparities + border - 1
+    margin = (border + matching.min_disparity if matching.min_disparity >= 0
+              else max(border, -matching.min_disparity))
+    return first, width - 1 - margin
+
+
+def _check_fits(size: tuple[int, int], matching: DisparityParams, factor: int) -> None:
+    """Raise ValueError if images of ``size`` leave the matcher nothing to match."""
+    width, height = size[0] // factor, size[1] // factor
+    window = matching.block_size
+    if matching.algorithm == 'bm' and matching.prefilter_type == 'normalized_response':
+        window = max(window, matching.prefilter_size)
+    at = f' at 1/{factor} size' if factor > 1 else ''
+    if min(width, height) < window:
+        matched = f' ({width}x{height}{at})' if factor > 1 else ''
+        raise ValueError(f'{size[0]}x{size[1]} images{matched} are smaller than the {window} px '
+                         'matching window')
+    first, last = matchable_columns(width, matching)
+    if first >= last:
+        highest = matching.min_disparity + matching.num_disparities - 1
+        raise ValueError(f'{size[0]}x{size[1]} images leave no column to match: disparities '
+                         f'{matching.min_disparity}..{highest} and the {window} px window '
+                         f'need them wider than {first + width - last} px{at}')
+
+
 def downsample_factor(width: int, height: int, max_match_width: int) -> int:
     """Smallest factor in (1, 2, 4) bringing ``width`` within ``max_match_width`` (0 = 1).
 
@@ -307,6 +352,7 @@ class DisparityProcessor:
         self._rectifier = StereoRectifier(calibration)
         self._matching = self._matching_params(calibration)
         self._downsample = self._factor(calibration)
+        _check_fits(calibration.size, self._matching, self._downsample)
         self._left_matcher = _make_matcher(self._matching)
         self._right_matcher = _make_matcher(self._matching)
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix='disparity')
@@ -333,6 +379,7 @@ class DisparityProcessor:
             return False
         rectifier = StereoRectifier(calibration)
         matching = self._matching_params(calibration)
+        _check_fits(calibration.size, matching, self._factor(calibration))
         if matching != self._matching or self._downsample != self._factor(calibration):
             self._left_matcher = _make_matcher(matching)
             self._right_matcher = _make_matcher(matching)
@@ -388,10 +435,7 @@ class DisparityProcessor:
         width, height = self._rectifier.calibration.size
         width, height = width // k, height // k
         border = p.block_size // 2
-        left = p.min_disparity + p.num_disparities + border - 1
-        margin = border + p.min_disparity if p.min_disparity >= 0 else max(border,
-                                                                             -p.min_disparity)
-        right = width - 1 - margin
+        left, right = matchable_columns(width, p)
         top, bottom = border, height - 1 - border
         return left * k, top * k, max(0, right - left) * k, max(0, bottom - top) * k
 

@@ -63,13 +63,13 @@ def truth_from_image(values: FloatImage, scale: float) -> tuple[FloatImage, Mask
     Unknown pixels are 0 or not finite, as both conventions mark them.
 
     Raises:
-        ValueError: not a single-channel image, or a scale that is not positive.
+        ValueError: not a single-channel image, or a scale that is not positive and finite.
 
     """
     if values.ndim != 2:
         raise ValueError(f'ground truth must be one channel, got shape {values.shape}')
-    if not scale > 0:
-        raise ValueError(f'the truth scale must be positive, got {scale}')
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f'the truth scale must be a positive finite number, got {scale}')
     truth = values.astype(np.float32) * np.float32(scale)
     known = np.isfinite(truth) & (truth > 0)
     return np.where(known, truth, 0.0).astype(np.float32), known

@@ -93,7 +93,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('prefilter_type', 'bm prefilter', choices=PREFILTERS),
     ParamSpec('prefilter_size', 'bm normalized-response window (odd)', 5, 255),
     ParamSpec('prefilter_cap', 'prefilter clip', 1, 63),
-    ParamSpec('lr_check', 'left-right check: off, internal (matcher, cheap) or mirrored '
+    ParamSpec('lr_check', 'left-right check: none, internal (matcher, cheap) or mirrored '
               '(second match, graded confidence)', choices=LR_CHECKS),
     ParamSpec('lr_max_diff', 'largest left-right disagreement kept, px', 0, 64),
     ParamSpec('confidence_texture', 'RMS gradient (grey levels/px) giving texture confidence '

@@ -28,6 +28,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,9 @@ from mocap_ros.ros.params import load_defaults
 #: only convert disparities to depths, which this tool does not report.
 _ASSUMED_FOCAL_PX = 500.0
 _ASSUMED_BASELINE_M = 0.1
+
+#: Settings in metres, which only a calibrated pair gives a meaning.
+_DEPTH_PARAMS = ('min_depth_m', 'max_depth_m')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,7 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--truth', type=Path, help='true disparities (PNG or PFM)')
     parser.add_argument('--truth-scale', type=float, default=1.0,
                         help='px per unit of the truth file (default 1)')
-    parser.add_argument('--out', type=Path, metavar='PREFIX', help='write the maps here')
+    parser.add_argument('--out', type=Path, metavar='PREFIX',
+                        help='write the maps as PREFIX_disparity.pfm and so on (into PREFIX '
+                        'when it is a folder or ends with /)')
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures here')
     return parser
 
@@ -86,23 +92,43 @@ def disparity_params(overrides: Sequence[str], calibrated: bool,
 
     """
     values = dict(load_defaults('disparity'))
-    known = set(DisparityParams.__dataclass_fields__)
+    defaults = {f.name: f.default for f in fields(DisparityParams)}
     if not calibrated:
         values['min_depth_m'] = 0.0  # no metric rig: the range is num_disparities
         if num_disparities is not None:
             values['num_disparities'] = num_disparities
     for item in overrides:
         name, sep, text = item.partition('=')
-        if not sep or name not in known:
+        if not sep or name not in defaults:
             raise ValueError(f'--param {item!r}: expected NAME=VALUE with NAME one of '
-                             f'{", ".join(sorted(known))}')
-        values[name] = yaml.safe_load(text)
+                             f'{", ".join(sorted(defaults))}')
+        if not calibrated and name in _DEPTH_PARAMS:
+            raise ValueError(f'--param {name} needs --calibration: without it the pair has no '
+                             'metric rig, and --num-disparities sets the range')
+        values[name] = _param_value(text, defaults[name])
     params = DisparityParams.from_mapping(values)
     try:
         params.validate()
     except (TypeError, ValueError) as exc:
         raise ValueError(f'disparity parameters: {exc}') from exc
     return params
+
+
+def _param_value(text: str, default: object) -> object:
+    """``text`` as YAML, read the way the setting's type needs.
+
+    A string setting takes the text itself (YAML reads ``off`` or ``no`` as false), and a
+    number setting also takes what YAML 1.1 leaves a string, such as ``1e3``.
+    """
+    if isinstance(default, str):
+        return text
+    value = yaml.safe_load(text)
+    if isinstance(value, str) and isinstance(default, float):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
 
 
 def _calibration(args: argparse.Namespace, width: int, height: int) -> StereoCalibration:
@@ -116,7 +142,10 @@ def _calibration(args: argparse.Namespace, width: int, height: int) -> StereoCal
 
 
 def write_maps(prefix: Path, result: DisparityResult) -> list[Path]:
-    """Write the disparity (PFM, px, inf where invalid; PNG in colour) and the confidence."""
+    """Write the disparity (PFM, px, inf where invalid; PNG in colour) and the confidence.
+
+    ``prefix`` names the files (``PREFIX_disparity.pfm``), or holds them if it is a folder.
+    """
     prefix.parent.mkdir(parents=True, exist_ok=True)
     disparity = np.where(result.valid, result.disparity, np.inf).astype(np.float32)
     shown = np.zeros(disparity.shape, np.uint8)
@@ -126,8 +155,11 @@ def write_maps(prefix: Path, result: DisparityResult) -> list[Path]:
         shown = np.clip(scaled, 0, 255).astype(np.uint8)
     colour = cv2.applyColorMap(shown, cv2.COLORMAP_JET)
     colour[~result.valid] = 0
-    paths = [prefix.with_name(f'{prefix.name}_{kind}') for kind in
-             ('disparity.pfm', 'disparity.png', 'confidence.png')]
+    kinds = ('disparity.pfm', 'disparity.png', 'confidence.png')
+    if prefix.is_dir():
+        paths = [prefix / kind for kind in kinds]
+    else:
+        paths = [prefix.with_name(f'{prefix.name}_{kind}') for kind in kinds]
     images = (disparity, colour, np.round(result.confidence * 255.0).astype(np.uint8))
     for path, image in zip(paths, images, strict=True):
         if not cv2.imwrite(str(path), image):
@@ -157,18 +189,42 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         }
     finally:
         processor.close()
+    if not result.valid.any():
+        highest = processor.min_disparity + processor.num_disparities - 1
+        raise ValueError(f'no pixel was matched over disparities {processor.min_disparity}..'
+                         f'{highest}{_matching_size(processor.downsample)}: are the images left '
+                         'and right in that order, rectified, and of a textured scene?')
     if args.truth is not None:
         values = _read_image(args.truth, cv2.IMREAD_UNCHANGED)
         truth, known = truth_from_image(values, args.truth_scale)
         if truth.shape != result.disparity.shape:
             raise ValueError(f'the truth is {truth.shape[1]}x{truth.shape[0]}, the pair '
                              f'{width}x{height}')
+        if known.any() and float(truth[known].max()) >= width:
+            raise ValueError(f'the truth holds disparities up to {truth[known].max():.0f} px '
+                             f'in {width} px wide images: give the px per file unit with '
+                             '--truth-scale (e.g. 0.00390625 for KITTI\'s 1/256)')
         scores: DisparityScores = score_disparity(result.disparity, result.valid, truth, known,
                                                   result.confidence)
         figures['truth'] = scores.as_dict()
     if args.out is not None:
         figures['written'] = [str(p) for p in write_maps(args.out, result)]
     return figures
+
+
+def _matching_size(factor: int) -> str:
+    return f' at 1/{factor} size' if factor > 1 else ''
+
+
+def _json_ready(value: Any) -> Any:
+    """``value`` with NaN as null: JSON has no NaN, and strict parsers refuse Python's."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {key: _json_ready(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_ready(item) for item in value]
+    return value
 
 
 def report(figures: dict[str, Any]) -> None:
@@ -198,7 +254,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         figures = run(args)
         if args.json is not None:
-            args.json.write_text(json.dumps(figures, indent=2) + '\n', encoding='utf-8')
+            args.json.write_text(json.dumps(_json_ready(figures), indent=2, allow_nan=False)
+                                 + '\n', encoding='utf-8')
     except (ValueError, OSError) as exc:
         print(f'mocap_disparity: error: {exc}', file=sys.stderr)
         return 1
