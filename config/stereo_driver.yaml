@@ -28,7 +28,8 @@ stereo_driver:
     right_video: ''                # empty: left_video is side by side
     # images
     image_folder: ''
-    left_pattern: 'left*'          # globs inside image_folder, e.g. left/*.png
+    left_pattern: 'left*'          # globs inside image_folder, e.g. left/*.png; image files only,
+                                   # paired by what the wildcards match (left07 with right07)
     right_pattern: 'right*'
     # bag (rosbag2, sqlite3 or MCAP)
     bag_path: ''

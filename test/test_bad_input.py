@@ -380,7 +380,24 @@ def test_driver_skips_a_truncated_frame_of_a_bag(tmp_path: Path) -> None:
     assert code == 0, driver.output
     assert lines_with(driver.output, 'frame skipped') == 1, driver.output
     assert 'truncated' in driver.output
-    assert 'source ended after 5 pairs' in driver.output
+    assert 'source ended after 5 pairs, 1 skipped' in driver.output
+
+
+@pytest.mark.dds
+def test_driver_says_so_when_no_pair_of_a_folder_was_usable(tmp_path: Path) -> None:
+    import cv2
+
+    # 641x479: the 320x240 calibration cannot be scaled to it (the aspect ratio changes).
+    for i in range(3):
+        for side in ('left', 'right'):
+            cv2.imwrite(str(tmp_path / f'{side}{i}.png'), np.full((479, 641), 100, np.uint8))
+    args = ['-p', 'source:=images', '-p', f'image_folder:={tmp_path}', '-p', 'fps:=30.0',
+            '-p', 'exit_at_end:=true']
+    with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
+        code = driver.wait_for_exit(20.0)
+    assert code == 0, driver.output
+    assert 'source ended without a usable pair: all 3 were skipped' in driver.output
+    assert 'aspect ratio' in driver.output and 'Traceback' not in driver.output
 
 
 def _bag_source(path: Path):  # type: ignore[no-untyped-def]

@@ -98,6 +98,8 @@ def test_tool_writes_yaml_that_round_trips(tmp_path: Path, capsys) -> None:  # t
     (['--images', str(DATA), '--left-pattern', 'nothing*'], 'no images match'),
     (['--images', str(DATA), '--board', '7x5'], 'board was found'),
     (['--images', str(DATA), '--square', '-1'], 'square'),
+    (['--images', str(DATA), '--square', 'nan'], '--square must be a size in metres'),
+    (['--images', str(DATA), '--square', 'inf'], 'at most 1, got inf'),
 ])
 def test_tool_user_mistakes_exit_1_with_one_line(tmp_path: Path, capsys, args, message) -> None:  # type: ignore[no-untyped-def]
     rc = calibrate_main([*args, '--out', str(tmp_path)])
@@ -139,3 +141,47 @@ def test_tool_live_source_collects_pairs_with_the_board(tmp_path: Path, monkeypa
     assert 'kept pair 8/8' in out and 'pairs used: 8/8' in out
     stereo = load_stereo_calibration(tmp_path / 'stereo_left.yaml', tmp_path / 'stereo_right.yaml')
     assert 0.07 < stereo.baseline_m < 0.1
+
+
+def test_default_patterns_take_the_image_files_of_opencvs_folder(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``left*`` / ``right*`` as shipped: the folder also holds ``left_intrinsics.yml``."""
+    folder = tmp_path / 'boards'
+    folder.mkdir()
+    for n in NAMES[:4]:
+        for side in ('left', 'right'):
+            (folder / f'{side}{n}.jpg').write_bytes((DATA / f'{side}{n}.jpg').read_bytes())
+    (folder / 'left_intrinsics.yml').write_text('%YAML:1.0\n')
+    assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 0
+    assert capsys.readouterr().out.count('-> ok') == 4
+
+
+def test_a_pair_with_a_partner_missing_is_refused_not_shifted(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    folder = tmp_path / 'boards'
+    folder.mkdir()
+    for n in NAMES[:5]:
+        for side in ('left', 'right'):
+            (folder / f'{side}{n}.jpg').write_bytes((DATA / f'{side}{n}.jpg').read_bytes())
+    (folder / 'left03.jpg').unlink()
+    (folder / 'right04.jpg').unlink()
+    assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert 'left images without a right one: left04.jpg' in err
+    assert 'right images without a left one: right03.jpg' in err
+    assert not (tmp_path / 'stereo_left.yaml').exists()
+
+
+def test_warnings_for_a_suspect_fit(result) -> None:  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    from mocap_ros.tools.calibrate import calibration_warnings
+
+    assert calibration_warnings(result) == []
+    shifted = replace(result, rms_stereo=8.6)  # what pairs shifted by one gave
+    assert 'stereo RMS 8.60 px is high' in calibration_warnings(shifted)[0]
+    # A rectified focal length 3x the fit's (0.97x the cameras'), as runaway distortion gave.
+    zoom = np.array([[3.0], [3.0], [1.0]])
+    rig = result.calibration
+    zoomed = replace(result, calibration=replace(rig, left=replace(rig.left, P=rig.left.P * zoom),
+                                                 right=replace(rig.right, P=rig.right.P * zoom)))
+    assert zoomed.calibration.focal_px == pytest.approx(3.0 * rig.focal_px)
+    assert 'the rectified image is zoomed 2.90x' in calibration_warnings(zoomed)[0]

@@ -77,7 +77,7 @@ def test_image_folder_loop_and_errors(tmp_path: Path) -> None:
     with pytest.raises(SourceError, match='no images match'):
         ImageFolderSource(tmp_path, 'x*', 'y*', 10.0)
     (tmp_path / 'left99.png').write_bytes(b'not a png')
-    with pytest.raises(SourceError, match='3 left images'):
+    with pytest.raises(SourceError, match=r'left images without a right one: left99\.png'):
         ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
     (tmp_path / 'right99.png').write_bytes(b'not a png either')
     source = ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
@@ -85,6 +85,58 @@ def test_image_folder_loop_and_errors(tmp_path: Path) -> None:
     with pytest.raises(FrameError, match='cannot decode'):
         source.read()
     assert len(list(ImageFolderSource(tmp_path, 'left*', 'right*', 10.0))) == 2  # skips it
+
+
+def test_image_folder_pairs_files_by_name_not_by_position(tmp_path: Path) -> None:
+    # Pair 2 lost its right image and pair 3 its left one: in sorted order, left04 would go
+    # with right03 and so on, a wrong pairing that a calibration cannot tell.
+    write_folder(tmp_path, 5)
+    (tmp_path / 'right02.png').unlink()
+    (tmp_path / 'left03.png').unlink()
+    with pytest.raises(SourceError, match=r'left images without a right one: left02\.png; '
+                       r'right images without a left one: right03\.png'):
+        ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
+    (tmp_path / 'left02.png').unlink()
+    (tmp_path / 'right03.png').unlink()
+    # Not images, so not counted: the calibration files beside OpenCV's chessboard pairs.
+    (tmp_path / 'left_intrinsics.yml').write_text('%YAML:1.0\n')
+    (tmp_path / 'right_notes.txt').write_text('notes\n')
+    # The key is what the wildcards matched, without the extension: 04.png pairs with 04.jpg.
+    left04, right04 = pair_images(4)
+    (tmp_path / 'right04.png').unlink()
+    cv2.imwrite(str(tmp_path / 'right04.jpg'), right04)
+    source = ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
+    assert source.paired_by_name
+    assert [Path(p).name for p in source.right_files] == ['right00.png', 'right01.png',
+                                                          'right04.jpg']
+    frames = list(source)
+    np.testing.assert_array_equal(frames[1].right, pair_images(1)[1])
+    np.testing.assert_array_equal(frames[2].left, left04)
+
+
+def test_image_folder_with_no_name_in_common_pairs_equal_lists_in_order(tmp_path: Path) -> None:
+    for i in range(3):
+        left, right = pair_images(i)
+        cv2.imwrite(str(tmp_path / f'cam0_{1000 + i}.png'), left)
+        cv2.imwrite(str(tmp_path / f'cam1_{2000 + i}.png'), right)
+    source = ImageFolderSource(tmp_path, 'cam0_*', 'cam1_*', 10.0)
+    assert not source.paired_by_name
+    np.testing.assert_array_equal(list(source)[2].right, pair_images(2)[1])
+    cv2.imwrite(str(tmp_path / 'cam1_2999.png'), pair_images(0)[1])
+    with pytest.raises(SourceError, match=r'3 left images .* but 4 right ones .* no name in'):
+        ImageFolderSource(tmp_path, 'cam0_*', 'cam1_*', 10.0)
+
+
+def test_image_pairs_wildcards_and_ambiguous_names(tmp_path: Path) -> None:
+    from mocap_ros.core.image_pairs import pair_image_files
+
+    for name in ('L_a1.png', 'L_b2.png', 'R_a1.png', 'R_b2.png', 'R_c3.png'):
+        cv2.imwrite(str(tmp_path / name), np.zeros((4, 4), np.uint8))
+    pairs = pair_image_files(tmp_path, 'L_??.png', 'R_[ab]?.png')
+    assert [Path(p).name for p in pairs.right] == ['R_a1.png', 'R_b2.png'] and pairs.by_name
+    cv2.imwrite(str(tmp_path / 'L_a1.jpg'), np.zeros((4, 4), np.uint8))
+    with pytest.raises(ValueError, match=r"L_a1\.jpg and L_a1\.png both match 'L_\*' with 'a1'"):
+        pair_image_files(tmp_path, 'L_*', 'R_*')
 
 
 def test_image_folder_rejects_pairs_of_different_sizes(tmp_path: Path) -> None:
@@ -128,6 +180,11 @@ def test_video_two_files_and_side_by_side(tmp_path: Path) -> None:
     for frame, (left, right) in zip(frames, pairs, strict=True):
         assert np.abs(frame.left.astype(int) - left).mean() < 4
         assert np.abs(frame.right.astype(int) - right).mean() < 4
+    assert two.end_note == ''
+    write_video(tmp_path / 'r_short.avi', [p[1] for p in pairs[:2]])
+    short = VideoSource(str(tmp_path / 'l.avi'), str(tmp_path / 'r_short.avi'), loop=False)
+    assert len(list(short)) == 2
+    assert short.end_note == 'the right video ended after 2 frames, before the left one'
     sbs = VideoSource(str(tmp_path / 'sbs.avi'), '', loop=True, rate_hz=5.0)
     assert sbs.rate_hz == 5.0
     looped = [sbs.read() for _ in range(9)]

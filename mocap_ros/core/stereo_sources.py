@@ -14,7 +14,6 @@ frame at the chosen rate.
 
 from __future__ import annotations
 
-import glob
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
@@ -33,6 +32,7 @@ from mocap_ros.core.camera_encodings import (
     pixel_array,
 )
 from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields, roi_of
+from mocap_ros.core.image_pairs import pair_image_files
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 
 # OpenCV's stubs type every result as a generic array.
@@ -101,12 +101,15 @@ class StereoSource(ABC):
         finite: whether the source ends (files, folders, bags without looping).
         calibration: calibration carried by the source itself (bag camera_info, synthetic
             rig), or None when it must come from camera_info files.
+        end_note: once ``read`` returned None, anything the user should know of the end
+            (two video files of different lengths), else empty.
 
     """
 
     rate_hz: float = 30.0
     finite: bool = False
     calibration: StereoCalibration | None = None
+    end_note: str = ''
 
     @abstractmethod
     def read(self) -> StereoFrame | None:
@@ -225,6 +228,7 @@ class VideoSource(StereoSource):
             if not Path(path).is_file():
                 raise SourceError(f'video file not found: {path!r}')
         self._captures = [_open_capture(path, 'video file') for path in paths]
+        self._frames_read = 0
         file_rate = float(self._captures[0].get(cv2.CAP_PROP_FPS) or 0.0)
         self.rate_hz = rate_hz if rate_hz > 0 else (file_rate if file_rate > 0 else 30.0)
 
@@ -245,13 +249,17 @@ class VideoSource(StereoSource):
         return StereoFrame(left, right, time.time_ns())
 
     def _read_frames(self) -> list[Image] | None:
-        frames = []
-        for capture in self._captures:
-            ok, frame = capture.read()
-            if not ok:
-                return None
-            frames.append(frame)
-        return frames
+        frames = [capture.read() for capture in self._captures]
+        ended = [side for side, (ok, _) in zip(('left', 'right'), frames, strict=False) if not ok]
+        if len(ended) == 1 and not self.loop:
+            other = 'right' if ended[0] == 'left' else 'left'
+            self.end_note = (f'the {ended[0]} video ended after {self._frames_read} frames, '
+                             f'before the {other} one')
+        if ended:
+            self._frames_read = 0
+            return None
+        self._frames_read += 1
+        return [frame for _, frame in frames]
 
     def close(self) -> None:
         """Release the files."""
@@ -260,10 +268,12 @@ class VideoSource(StereoSource):
 
 
 class ImageFolderSource(StereoSource):
-    """Pairs of image files in a folder: the n-th left file (sorted) with the n-th right one.
+    """Pairs of image files in a folder, paired by name (:mod:`mocap_ros.core.image_pairs`).
 
     Patterns are globs relative to the folder, e.g. ``left*.png`` / ``right*.png`` or
-    ``left/*.png`` / ``right/*.png``. Images are read as they are stored (grey or BGR).
+    ``left/*.png`` / ``right/*.png``; ``left07.png`` pairs with ``right07.png``. Two lists with
+    no name in common but of equal length are paired in sorted order (``paired_by_name`` is
+    then False). Images are read as they are stored (grey or BGR).
     Decoded pairs are kept in memory up to ``cache_bytes`` so that a looping folder is decoded
     once (decoding two PNGs takes milliseconds, more than the rest of the pipeline).
     """
@@ -273,20 +283,18 @@ class ImageFolderSource(StereoSource):
         """List the pairs.
 
         Raises:
-            SourceError: the folder is missing, holds no match, or unequal numbers of images.
+            SourceError: the folder is missing, holds no match, or images without a partner.
 
         """
         folder = Path(folder)
         if not folder.is_dir():
             raise SourceError(f'image folder not found: {str(folder)!r}')
-        self.left_files = sorted(glob.glob(str(folder / left_pattern)))
-        self.right_files = sorted(glob.glob(str(folder / right_pattern)))
-        if not self.left_files or not self.right_files:
-            raise SourceError(f'no images match {left_pattern!r} / {right_pattern!r} in '
-                              f'{str(folder)!r}')
-        if len(self.left_files) != len(self.right_files):
-            raise SourceError(f'{len(self.left_files)} left images ({left_pattern}) but '
-                              f'{len(self.right_files)} right ones ({right_pattern}) in {folder}')
+        try:
+            pairs = pair_image_files(folder, left_pattern, right_pattern)
+        except ValueError as exc:
+            raise SourceError(str(exc)) from exc
+        self.left_files, self.right_files = pairs.left, pairs.right
+        self.paired_by_name = pairs.by_name
         if rate_hz <= 0:
             raise SourceError(f'rate must be positive, not {rate_hz}')
         self.rate_hz = rate_hz

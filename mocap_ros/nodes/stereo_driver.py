@@ -133,6 +133,10 @@ class StereoDriverNode(ValidatedNode):
         self._exit_at_end = bool(p['exit_at_end'])
         wanted = parse_wanted(p['wait_for_subscribers'])
         self._source = open_source(p)
+        if isinstance(self._source, ImageFolderSource) and not self._source.paired_by_name:
+            self.get_logger().warning(
+                f'no left and right image names in common ({p["left_pattern"]} / '
+                f'{p["right_pattern"]}): pairing the files in sorted order')
         try:
             calibration = self._source.calibration or load_stereo_calibration(
                 resolve_url(p['left_camera_info_url'], 'stereo_left.yaml'),
@@ -162,6 +166,8 @@ class StereoDriverNode(ValidatedNode):
         self._replay_clock = ReplayClock()
         self._pending: StereoFrame | None = None
         self.published = 0
+        self.skipped = 0
+        self._last_skip = ''
         self._timer = self.create_timer(period, self._on_timer)
         self.get_logger().info(
             f'stereo_driver: {p["source"]} source, '
@@ -174,9 +180,13 @@ class StereoDriverNode(ValidatedNode):
         try:
             return self._source.read(), False
         except FrameError as exc:
-            self.get_logger().warning(f'frame skipped: {exc}',
-                                      throttle_duration_sec=_WARN_PERIOD_S)
+            self._skip(str(exc))
             return None, True
+
+    def _skip(self, reason: str) -> None:
+        self.skipped += 1
+        self._last_skip = reason
+        self.get_logger().warning(f'frame skipped: {reason}', throttle_duration_sec=_WARN_PERIOD_S)
 
     def _read_good(self) -> StereoFrame | None:
         """Read past bad frames (a replay keeps its schedule from the next good one)."""
@@ -230,8 +240,7 @@ class StereoDriverNode(ValidatedNode):
             try:
                 self._calibrations[size] = base.scaled(width, height)
             except ValueError as exc:
-                self.get_logger().warning(f'frame skipped: {exc}',
-                                          throttle_duration_sec=_WARN_PERIOD_S)
+                self._skip(str(exc))
                 return None
             self.get_logger().info(f'frames are {width}x{height}: calibration of '
                                    f'{base.size[0]}x{base.size[1]} scaled to them')
@@ -259,9 +268,16 @@ class StereoDriverNode(ValidatedNode):
 
     def _finish(self) -> None:
         self._timer.cancel()
-        self.get_logger().info(f'source ended after {self.published} pairs; '
-                               + ('shutting down' if self._exit_at_end
-                                  else 'no more frames will be published'))
+        then = 'shutting down' if self._exit_at_end else 'no more frames will be published'
+        if self._source.end_note:
+            self.get_logger().warning(self._source.end_note)
+        if self.published == 0 and self.skipped:
+            self.get_logger().error(
+                f'source ended without a usable pair: all {self.skipped} were skipped (the last: '
+                f'{self._last_skip}); {then}')
+        else:
+            skipped = f', {self.skipped} skipped' if self.skipped else ''
+            self.get_logger().info(f'source ended after {self.published} pairs{skipped}; {then}')
         if self._exit_at_end:
             request_exit(self)
 

@@ -15,6 +15,7 @@ stereo_driver's ``left_camera_info_url`` / ``right_camera_info_url``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -84,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
 def folder_pairs(args: argparse.Namespace) -> list[tuple[str, Image, Image]]:
     """Every pair of the image folder."""
     source = ImageFolderSource(args.images, args.left_pattern, args.right_pattern, rate_hz=1.0)
+    if not source.paired_by_name:
+        print(f'warning: no left and right image names in common ({args.left_pattern} / '
+              f'{args.right_pattern}): pairing the files in sorted order', file=sys.stderr)
     pairs = []
     for name in source.pair_names:
         frame = source.read()
@@ -131,6 +135,32 @@ def report(result: StereoCalibrationResult) -> None:
     t = result.translation_m
     print(f'baseline {result.baseline_m:.4f} m (T = [{t[0]:.4f}, {t[1]:.4f}, {t[2]:.4f}] m), '
           f'rectified f = {result.calibration.focal_px:.1f} px')
+    for warning in calibration_warnings(result):
+        print(f'warning: {warning}', file=sys.stderr)
+
+
+#: Largest chessboard square taken, metres (a printed board's squares are centimetres).
+_LARGEST_SQUARE_M = 1.0
+#: Stereo reprojection RMS above which the fit is suspect, px (a good one is well below 1).
+_SUSPECT_RMS_PX = 1.0
+#: Rectified focal length over the cameras' beyond which the rectification zooms suspiciously.
+_SUSPECT_ZOOM = 1.5
+
+
+def calibration_warnings(result: StereoCalibrationResult) -> list[str]:
+    """What in a finished fit suggests bad pairs or a poorly constrained lens model."""
+    warnings = []
+    if result.rms_stereo > _SUSPECT_RMS_PX:
+        warnings.append(f'stereo RMS {result.rms_stereo:.2f} px is high: are the left and right '
+                        'images of each pair taken at the same moment, and paired right?')
+    camera_f = float(np.mean([result.calibration.left.K[0, 0], result.calibration.right.K[0, 0]]))
+    zoom = result.calibration.focal_px / camera_f
+    if not 1.0 / _SUSPECT_ZOOM <= zoom <= _SUSPECT_ZOOM:
+        warnings.append(f'the rectified image is zoomed {zoom:.2f}x against the cameras (f '
+                        f'{result.calibration.focal_px:.0f} against {camera_f:.0f} px): the '
+                        'distortion is poorly constrained; use views whose board reaches the '
+                        'image corners')
+    return warnings
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -138,8 +168,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     board = Board(args.board[0], args.board[1], args.square)
     try:
-        if args.square <= 0:
-            raise ValueError('--square must be positive')
+        if not (math.isfinite(args.square) and 0 < args.square <= _LARGEST_SQUARE_M):
+            raise ValueError(f'--square must be a size in metres, above 0 and at most '
+                             f'{_LARGEST_SQUARE_M:g}, got {args.square:g}')
         pairs = folder_pairs(args) if args.images is not None else live_pairs(args, board)
         result = calibrate_stereo(pairs, board, fix_intrinsics=not args.estimate_intrinsics,
                                   names=(args.left_name, args.right_name))
