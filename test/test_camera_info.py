@@ -91,6 +91,18 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
     bad.write_text('- just a list\n')
     with pytest.raises(ValueError, match='not a mapping'):
         load_camera_info(bad)
+    # One line, naming the file, for an image given in place of the YAML and for the
+    # FileStorage files OpenCV's own calibration samples write.
+    bad.write_bytes(b'\xff\xd8\xff\xe0 a JPEG')
+    with pytest.raises(ValueError, match=r'bad\.yaml: not a YAML text file'):
+        load_camera_info(bad)
+    bad.write_text('%YAML:1.0\n---\nM1: !!opencv-matrix\n   rows: 3\n')
+    with pytest.raises(ValueError, match='an OpenCV FileStorage file'):
+        load_camera_info(bad)
+    bad.write_text('image_width: [1, 2\n')
+    with pytest.raises(ValueError) as raised:
+        load_camera_info(bad)
+    assert '\n' not in str(raised.value)
 
 
 def test_inconsistent_stereo_pairs() -> None:

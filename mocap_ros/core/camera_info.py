@@ -273,8 +273,16 @@ def load_camera_info(path: str | Path) -> CameraCalibration:
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f'cannot read camera_info {path}: not a YAML text file') from exc
     except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f'cannot read camera_info {path}: {exc}') from exc
+        # PyYAML's messages span several lines (a caret under the place); one line is enough.
+        detail = ' '.join(str(exc).split())
+        if isinstance(exc, yaml.YAMLError) and path.read_text(encoding='utf-8').startswith(
+                '%YAML:1.0'):
+            detail = ('an OpenCV FileStorage file, not a camera_info YAML: write one with '
+                      'mocap_calibrate, or as camera_calibration_parsers does')
+        raise ValueError(f'cannot read camera_info {path}: {detail}') from exc
     try:
         calibration = calibration_from_dict(data)
         calibration.validate()
