@@ -92,9 +92,11 @@ def test_repeated_and_out_of_order_stamps_are_dropped() -> None:
     assert frames == [] and 'repeated' in (reason or '')
     frames, reason = pairer.add('head', 10, P, 'cam', 0.1)
     assert frames == [] and 'out of order' in (reason or '')
-    _, reason = pairer.add('left', 15, P, 'cam', 0.1)  # late hand
-    assert reason is not None
-    assert pairer.dropped == 3
+    _, reason = pairer.add('left', 20, P, 'cam', 0.1)  # its frame went without it
+    assert 'came after its frame was posed' in (reason or '')
+    _, reason = pairer.add('left', 15, P, 'cam', 0.1)  # older still
+    assert 'came after its frame was posed' in (reason or '')
+    assert pairer.dropped == 4
 
 
 def test_headless_stamps_do_not_block_or_emit() -> None:

@@ -100,6 +100,9 @@ class PointFramePairer:
         self._drop_stale_headless(now_s)
         if self._last_emitted is not None and stamp_ns <= self._last_emitted:
             self.dropped += 1
+            if stream != 'head':  # its head came first and the wait for hands ran out
+                return [], (f'{stream} point stamp {stamp_ns} came after its frame was posed '
+                            '(later than pairing_timeout_s after its head); dropped')
             kind = 'repeated' if stamp_ns == self._last_emitted else 'out of order'
             return [], f'{stream} point stamp {stamp_ns} is {kind}; dropped'
         frame = self._pending.get(stamp_ns)
