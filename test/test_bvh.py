@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bvh_samples import ARM_NAMES, MINIMAL_BVH, arm_skeleton
 
 from mocap_ros.core.bvh import hand_centre_positions, load_bvh, parse_bvh
 
@@ -180,57 +181,6 @@ def test_truncated_real_file(shared_mocap_dir: Path, tmp_path: Path) -> None:
         load_bvh(cut)
 
 
-def _arm_skeleton(names: dict[str, str]) -> str:
-    """A BVH of hips, head and two arms named by ``names`` (role -> joint name)."""
-    def arm(side: str, sign: int) -> str:
-        return f"""  JOINT {names[f'{side}_shoulder']}
-  {{
-    OFFSET {sign * 15} 45 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    JOINT {names[f'{side}_elbow']}
-    {{
-      OFFSET {sign * 28} 0 0
-      CHANNELS 3 Zrotation Xrotation Yrotation
-      JOINT {names[f'{side}_wrist']}
-      {{
-        OFFSET {sign * 25} 0 0
-        CHANNELS 3 Zrotation Xrotation Yrotation
-        JOINT {names[f'{side}_finger_base']}
-        {{
-          OFFSET {sign * 9} 0 0
-          CHANNELS 3 Zrotation Xrotation Yrotation
-          End Site
-          {{
-            OFFSET {sign * 3} 0 0
-          }}
-        }}
-      }}
-    }}
-  }}
-"""
-    channels = 6 + 3 + 4 * 2 * 3
-    return f"""HIERARCHY
-ROOT {names['hips']}
-{{
-  OFFSET 0 95 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT {names['head']}
-  {{
-    OFFSET 0 60 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {{
-      OFFSET 0 15 0
-    }}
-  }}
-{arm('left', 1)}{arm('right', -1)}}}
-MOTION
-Frames: 1
-Frame Time: 0.0333333
-{' '.join(['0'] * channels)}
-"""
-
-
 SKELETON_DIALECTS = {
     '3ds Max Biped': {
         'hips': 'Bip01_Pelvis', 'head': 'Bip01_Head', 'left_shoulder': 'Bip01_L_UpperArm',
@@ -254,12 +204,132 @@ SKELETON_DIALECTS = {
         'left_finger_base': 'mixamorig:LeftHandMiddle1',
         'right_shoulder': 'mixamorig:RightArm', 'right_elbow': 'mixamorig:RightForeArm',
         'right_wrist': 'mixamorig:RightHand', 'right_finger_base': 'mixamorig:RightHandMiddle1'},
+    # The names 3ds Max itself writes: spaces inside, so a name is the rest of its line.
+    '3ds Max Biped, names with spaces': {
+        'hips': 'Bip01 Pelvis', 'head': 'Bip01 Head', 'left_shoulder': 'Bip01 L UpperArm',
+        'left_elbow': 'Bip01 L Forearm', 'left_wrist': 'Bip01 L Hand',
+        'left_finger_base': 'Bip01 L Finger2', 'right_shoulder': 'Bip01 R UpperArm',
+        'right_elbow': 'Bip01 R Forearm', 'right_wrist': 'Bip01 R Hand',
+        'right_finger_base': 'Bip01 R Finger2'},
+    # Blender's BVH export turns Mixamo's "mixamorig:" namespace into "mixamorig_".
+    'Mixamo via Blender': {role: f'mixamorig_{name}' for role, name in ARM_NAMES.items()},
+    'Mixamo via Blender, second character': {
+        role: f'mixamorig1_{name}' for role, name in ARM_NAMES.items()},
+    'Rigify deform bones': {
+        'hips': 'DEF-hips', 'head': 'DEF-head', 'left_shoulder': 'DEF-upper_arm.L',
+        'left_elbow': 'DEF-forearm.L', 'left_wrist': 'DEF-hand.L',
+        'left_finger_base': 'DEF-f_middle.01.L', 'right_shoulder': 'DEF-upper_arm.R',
+        'right_elbow': 'DEF-forearm.R', 'right_wrist': 'DEF-hand.R',
+        'right_finger_base': 'DEF-f_middle.01.R'},
 }
 
 
 @pytest.mark.parametrize('dialect', sorted(SKELETON_DIALECTS))
 def test_the_joint_roles_of_other_exporters_resolve(dialect: str) -> None:
     names = SKELETON_DIALECTS[dialect]
-    clip = parse_bvh(_arm_skeleton(names), dialect)
+    clip = parse_bvh(arm_skeleton(names), dialect)
     for role, name in names.items():
         assert clip.joint_names[clip.role(role)] == name, (dialect, role)
+
+
+def test_a_joint_name_is_the_rest_of_its_line() -> None:
+    text = MINIMAL_BVH.replace('ROOT Hips\n{', 'ROOT Bip01  Pelvis \t\n{')
+    text = text.replace('JOINT Chest\n  {', 'JOINT Bip01 Spine1 {')
+    clip = parse_bvh(text)
+    assert clip.joint_names == ['Bip01  Pelvis', 'Bip01 Spine1', 'Bip01 Spine1_end']
+    assert clip.joint_names[clip.role('hips')] == 'Bip01  Pelvis'
+    with pytest.raises(ValueError, match='line 7: expected a joint name on the same line'):
+        parse_bvh(MINIMAL_BVH.replace('JOINT Chest', 'JOINT\nChest'), 'bad.bvh')
+
+
+def test_a_biped_clip_with_spaces_in_names_reads_like_the_original(
+    shared_mocap_dir: Path,
+) -> None:
+    text = (shared_mocap_dir / 'cmu_141_16_wave_hello.bvh').read_text(encoding='utf-8')
+    renamed = text.replace('JOINT LeftArm\n', 'JOINT Bip01 L UpperArm\n')
+    assert renamed != text
+    clip = parse_bvh(renamed)
+    assert clip.joint_names[clip.role('left_shoulder')] == 'Bip01 L UpperArm'
+    np.testing.assert_array_equal(clip.positions(), parse_bvh(text).positions())
+
+
+@pytest.mark.parametrize('frame_time', ['120', '30', '8.333', '1e300', '1e-300', '0.00001'])
+def test_a_frame_time_no_mocap_records_at_is_refused(frame_time: str) -> None:
+    text = SMALL.replace('Frame Time: 0.5', f'Frame Time: {frame_time}')
+    with pytest.raises(ValueError, match=r'^bad.bvh: Frame Time .* s per frame is .*--bvh-fps$'):
+        parse_bvh(text, 'bad.bvh')
+
+
+@pytest.mark.parametrize('frame_time', ['1', '0.0001', '0.00833333'])
+def test_frame_times_within_1_hz_to_10_khz_are_accepted(frame_time: str) -> None:
+    text = SMALL.replace('Frame Time: 0.5', f'Frame Time: {frame_time}')
+    assert parse_bvh(text).frame_time == float(frame_time)
+
+
+@pytest.mark.parametrize('frame_time', ['0', '-1', '120', 'nan', 'unknown'])
+def test_a_frame_time_override_replaces_the_file_value_unchecked(
+    tmp_path: Path, frame_time: str
+) -> None:
+    text = SMALL.replace('Frame Time: 0.5', f'Frame Time: {frame_time}')
+    assert parse_bvh(text, frame_time=1 / 60).frame_time == 1 / 60
+    path = tmp_path / 'rate.bvh'
+    path.write_text(text, encoding='utf-8')
+    assert load_bvh(path, frame_time=0.01).frame_time == 0.01
+    with pytest.raises(ValueError, match=r'frame time override 0\.0 is not a positive number'):
+        parse_bvh(text, 'bad.bvh', frame_time=0.0)
+
+
+def test_windows_byte_order_mark_and_end_of_file_character(tmp_path: Path) -> None:
+    expected = parse_bvh(SMALL).positions(scale=1.0)
+    path = tmp_path / 'notepad.bvh'
+    path.write_text(SMALL.replace('\n', '\r\n') + '\x1a', encoding='utf-8-sig')
+    assert path.read_bytes().startswith(b'\xef\xbb\xbf')
+    np.testing.assert_array_equal(load_bvh(path).positions(scale=1.0), expected)
+    for text in ('\ufeff' + SMALL, SMALL + '\x1a', SMALL + '\x1a\n', SMALL.rstrip() + '\x1a'):
+        clip = parse_bvh(text)
+        assert clip.frame_count == 2
+        np.testing.assert_array_equal(clip.positions(scale=1.0), expected)
+    # Ctrl-Z only ends the file: anywhere else it is still an error.
+    with pytest.raises(ValueError, match='not a number'):
+        parse_bvh(SMALL.replace('1 2 3 90', '1 2 3 \x1a'))
+
+
+UNITS = {'cm': 1.0, 'inch': 1 / 2.54, 'metre': 0.01, 'mm': 10.0, 'cgspeed': 0.45 / 2.54}
+
+
+@pytest.mark.parametrize('legs', [True, False], ids=['whole body', 'upper body'])
+@pytest.mark.parametrize('unit', sorted(UNITS))
+def test_the_unit_guess_of_an_upper_body_goes_by_the_arms(unit: str, legs: bool) -> None:
+    """Head over lowest joint is the stature only down to the feet: without legs the arms
+    (shoulder to wrist about a third of the stature) tell the unit."""
+    clip = parse_bvh(arm_skeleton(scale=UNITS[unit], legs=legs))
+    assert clip.unit_scale() == pytest.approx(0.01 / UNITS[unit])
+
+
+@pytest.mark.parametrize(('name', 'unit'), [('cmu_141_16_wave_hello.bvh', 0.0254 / 0.45),
+                                            ('cmu_13_14_laugh_dazskel.bvh', 0.01)])
+def test_the_unit_of_a_real_clip_without_its_legs(
+    shared_mocap_dir: Path, name: str, unit: float
+) -> None:
+    clip = load_bvh(shared_mocap_dir / name)
+    keep = [k for k, joint in enumerate(clip.joints)
+            if not any(part in joint.name.lower() for part in ('leg', 'hip', 'thigh', 'shin',
+                                                               'foot', 'toe', 'buttock'))
+            or k == clip.role('hips')]
+    legless = _without_joints(clip, keep)
+    assert min(legless.rest_positions()[:, 1]) >= legless.rest_positions()[0, 1] - 1e-9
+    assert legless.unit_scale() == pytest.approx(unit)
+
+
+def _without_joints(clip, keep: list[int]):  # type: ignore[no-untyped-def]
+    """The clip's skeleton reduced to the joints ``keep`` (whose parents are all kept)."""
+    from mocap_ros.core.bvh import BvhClip, BvhJoint
+
+    new_index = {old: new for new, old in enumerate(keep)}
+    joints = []
+    for old in keep:
+        joint = clip.joints[old]
+        assert joint.parent < 0 or joint.parent in new_index, joint.name
+        joints.append(BvhJoint(joint.name, new_index.get(joint.parent, -1), joint.offset,
+                               joint.channels, joint.channel_start, joint.end_site))
+    return BvhClip(tuple(joints), clip.frame_time, clip.motion)

@@ -96,16 +96,41 @@ def test_graph_errors(files, args, fragment, usage) -> None:  # type: ignore[no-
     assert_one_line_error(result, fragment, usage)
 
 
+#: BVH clips of test_synth_errors (arguments of bvh_samples.arm_skeleton), written on demand.
+SYNTH_CLIPS: dict[str, dict[str, object]] = {
+    'rate_as_frame_time.bvh': {'frames': 3, 'frame_time': '120'},
+    'one_frame.bvh': {'frames': 1},
+    'zero_upper_arm.bvh': {'frames': 2, 'upper_arm': 0.0},
+    'zero_forearm.bvh': {'frames': 2, 'forearm': 0.0},
+    'shoulders_coincide.bvh': {'frames': 2, 'half_shoulders': 0.0},
+}
+
+
 @pytest.mark.parametrize('args, fragment, usage', [
     (['--bvh', '/nonexistent.bvh'], 'cannot read BVH file', False),
     (['--bvh', '{bad.bvh}'], 'no MOTION section', False),
     (['--frames', '-3'], '--frames must be positive', False),
     (['--gesture', 'nosuch'], "unknown gesture 'nosuch'", False),
     (['--fps', 'x'], "invalid float value: 'x'", False),  # one line, with '(see --help)'
+    (['--bvh', '{rate_as_frame_time.bvh}'], 'looks like a frame rate', False),
+    (['--bvh', '{one_frame.bvh}'], 'single frame, so no duration', False),
+    (['--bvh', '{zero_upper_arm.bvh}'], 'left upper arm (LeftArm -> LeftForeArm) has zero',
+     False),
+    (['--bvh', '{zero_forearm.bvh}'], 'left forearm (LeftForeArm -> LeftHand) has zero', False),
+    (['--bvh', '{shoulders_coincide.bvh}'], 'the shoulders (LeftArm and RightArm) coincide',
+     False),
 ])
 def test_synth_errors(files, args, fragment, usage) -> None:  # type: ignore[no-untyped-def]
+    from bvh_samples import arm_skeleton
+
     out = files['root'] / 'synth_out'
-    result = run('mocap_synth', 'mocap_ros.tools.synth', [*_fill(args, files), '-o', str(out)])
+    clips = {}
+    for name, options in SYNTH_CLIPS.items():
+        if any(f'{{{name}}}' in arg for arg in args):
+            clips[name] = files['root'] / name
+            clips[name].write_text(arm_skeleton(**options), encoding='utf-8')  # type: ignore
+    result = run('mocap_synth', 'mocap_ros.tools.synth',
+                 [*_fill(args, {**files, **clips}), '-o', str(out)])
     assert_one_line_error(result, fragment, usage)
     assert not (out / 'metadata.yaml').exists()
 

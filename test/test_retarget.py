@@ -146,3 +146,52 @@ def test_bad_frame_time_is_rejected(shared_mocap_dir: Path) -> None:
     clip = load_bvh(shared_mocap_dir / CLIPS[0])
     with pytest.raises(ValueError, match='frame time'):
         retarget_clip(clip, LIMITS, frame_time=0.0)
+
+
+@pytest.mark.parametrize(('bones', 'message'), [
+    ({'upper_arm': 0.0}, r'^the left upper arm \(LeftArm -> LeftForeArm\) has zero length'),
+    ({'upper_arm': 0.2}, r'^the left upper arm \(LeftArm -> LeftForeArm\) has almost zero\b'),
+    ({'forearm': 0.0}, r'^the left forearm \(LeftForeArm -> LeftHand\) has zero length'),
+    ({'upper_arm': 0.0, 'forearm': 0.0}, 'the left upper arm .* and both arms have zero length'),
+    ({'half_shoulders': 0.0}, r'^the shoulders \(LeftArm and RightArm\) coincide'),
+    ({'shoulder_height': 0.0}, r'^the hips \(Hips\) and the middle of the shoulders coincide'),
+])
+def test_a_degenerate_skeleton_is_refused(bones: dict[str, float], message: str) -> None:
+    """Zero-length bones or coinciding shoulders would give angles of exactly 0: garbage."""
+    from bvh_samples import arm_skeleton
+
+    from mocap_ros.core.bvh import parse_bvh
+
+    clip = parse_bvh(arm_skeleton(**bones))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=message):
+        retarget_clip(clip, LIMITS)
+
+
+def test_a_short_but_real_bone_is_accepted() -> None:
+    from bvh_samples import arm_skeleton
+
+    from mocap_ros.core.bvh import parse_bvh
+
+    # 1 % of the 53 cm shoulder-to-wrist length is 5.3 mm: a 1 cm forearm still has a direction.
+    motion = retarget_clip(parse_bvh(arm_skeleton(forearm=1.0, half_shoulders=1.0)), LIMITS)
+    assert np.all(np.isfinite(motion.left)) and np.all(np.isfinite(motion.right))
+
+
+def test_joints_moved_onto_each_other_by_translation_channels_are_refused() -> None:
+    from bvh_samples import arm_skeleton
+
+    from mocap_ros.core.bvh import BvhClip, BvhJoint, parse_bvh
+
+    clip = parse_bvh(arm_skeleton(frames=3))
+    channels = clip.motion.shape[1]
+    elbow = clip.role('left_elbow')
+    joints = list(clip.joints)
+    # The elbow gets translation channels of its own, after every other joint's columns.
+    joints[elbow] = BvhJoint(joints[elbow].name, joints[elbow].parent, joints[elbow].offset,
+                             ('Xposition', 'Yposition', 'Zposition'), channels)
+    motion = np.zeros((3, channels + 3))
+    motion[1, channels:] = [-28.0, 0.0, 0.0]  # frame 1: the elbow on the shoulder
+    moved = BvhClip(tuple(joints), clip.frame_time, motion)
+    retarget_clip(BvhClip(tuple(joints), clip.frame_time, np.zeros((3, channels + 3))), LIMITS)
+    with pytest.raises(ValueError, match=r'left upper arm .* has zero length in frame 1'):
+        retarget_clip(moved, LIMITS)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -208,3 +209,101 @@ def test_scene_set_up_is_recorded_in_the_bag_metadata(bag: Path) -> None:
     assert float(custom['mocap_synth.person_height_m']) == pytest.approx(1.87)
     assert custom['mocap_synth.motion'] == 'reach' and custom['mocap_synth.seed'] == '7'
     assert custom['mocap_synth.command'].startswith('mocap_synth --gesture reach')
+
+
+def _write_clip(tmp_path: Path, **kwargs: Any) -> Path:
+    """``clip.bvh`` in ``tmp_path``: :func:`bvh_samples.arm_skeleton` of ``kwargs``."""
+    from bvh_samples import arm_skeleton
+
+    path = tmp_path / 'clip.bvh'
+    path.write_text(arm_skeleton(**kwargs), encoding='utf-8')
+    return path
+
+
+FAST = ['--keep-collisions', '--compact', '--width', '32', '--height', '24']
+
+
+def test_a_frame_time_that_looks_like_a_rate_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``Frame Time: 120`` would make the whole clip last 120 s per frame (a million frames)."""
+    clip = _write_clip(tmp_path, frames=3, frame_time='120')
+    assert synth.main(['--bvh', str(clip), '-o', str(tmp_path / 'out')]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('mocap_synth: error:')
+    assert 'looks like a frame rate' in err and '--bvh-fps' in err
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('frame_time', ['0', '120', '-1'])
+def test_bvh_fps_overrides_a_wrong_frame_time(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], frame_time: str
+) -> None:
+    clip = _write_clip(tmp_path, frames=5, frame_time=frame_time)
+    out = tmp_path / 'out'
+    assert synth.main(['--bvh', str(clip), '--bvh-fps', '60', *FAST, '-o', str(out)]) == 0
+    err = capsys.readouterr().err
+    # 5 frames at 60 fps: 1/15 s, so 2 frames at 30 fps, none held.
+    assert 'rendering 2 frames at 30 fps' in err and '60 fps from --bvh-fps' in err
+    assert 'warning' not in err
+    assert len(_read_all(out)['/ground_truth/right_hand']) == 2
+
+
+def test_the_frame_count_is_printed_before_rendering(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    clip = _write_clip(tmp_path, frames=11, frame_time='0.05')
+    assert synth.main(['--bvh', str(clip), *FAST, '-o', str(tmp_path / 'out')]) == 0
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == ('mocap_synth: rendering 15 frames at 30 fps (0.500 s) of the clip '
+                        'clip.bvh (11 frames at 20 fps from its Frame Time: 0.500 s)')
+    assert all('frames (' in line for line in lines[1:-1]) and 'wrote 15 frames' in lines[-1]
+
+
+def test_quiet_prints_nothing_for_a_clip_within_its_length(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    clip = _write_clip(tmp_path, frames=11, frame_time='0.05')
+    assert synth.main(['--bvh', str(clip), '--frames', '16', '--quiet', *FAST, '-o',
+                       str(tmp_path / 'out')]) == 0
+    assert capsys.readouterr().err == ''
+
+
+@pytest.mark.parametrize('quiet', [[], ['--quiet']])
+def test_a_pose_held_past_the_clip_end_is_reported(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], quiet: list[str]
+) -> None:
+    clip = _write_clip(tmp_path, frames=3, frame_time='0.05')  # ends at t = 0.1 s
+    assert synth.main(['--bvh', str(clip), '--frames', '6', *quiet, *FAST, '-o',
+                       str(tmp_path / 'out')]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if 'warning' in line]
+    # Frames 4 and 5 (t = 0.133 and 0.167 s) show the last pose.
+    assert warnings == ['mocap_synth: warning: the clip ends at t = 0.100 s: its last pose is '
+                        'held for the last 2 of the 6 frames (0.067 s)']
+
+
+def test_a_single_frame_clip_needs_frames_or_duration(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    clip = _write_clip(tmp_path, frames=1)
+    assert synth.main(['--bvh', str(clip), *FAST, '-o', str(tmp_path / 'out')]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('mocap_synth: error:')
+    assert 'single frame' in err and '--frames' in err and 'must be positive' not in err
+    assert synth.main(['--bvh', str(clip), '--frames', '2', *FAST, '-o',
+                       str(tmp_path / 'held')]) == 0
+    assert 'its pose is held for the last 1 of the 2 frames' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(('bones', 'message'), [
+    ({'upper_arm': 0.0}, 'the left upper arm (LeftArm -> LeftForeArm) has zero length'),
+    ({'forearm': 0.0}, 'the left forearm (LeftForeArm -> LeftHand) has zero length'),
+    ({'half_shoulders': 0.0}, 'the shoulders (LeftArm and RightArm) coincide'),
+])
+def test_a_degenerate_skeleton_gives_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], bones: dict[str, float], message: str
+) -> None:
+    clip = _write_clip(tmp_path, frames=3, **bones)
+    assert synth.main(['--bvh', str(clip), *FAST, '-o', str(tmp_path / 'out')]) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith(f'mocap_synth: error: {message}')

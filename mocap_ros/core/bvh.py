@@ -9,7 +9,9 @@ Two dialects of the CMU database are known to work: the MotionBuilder (cgspeed) 
 (``RightArm/RightForeArm/RightHand/Head``, ``Zrot Yrot Xrot``, units of about 0.0564 m) and the
 DAZ skeleton (``rShldr/rForeArm/rHand/head``, ``Zrot Xrot Yrot``, centimetres). Joint roles
 (head, shoulders, elbows, wrists, finger base) are looked up by name patterns, so both read the
-same way. Every malformed file raises :class:`ValueError` with a message naming the problem.
+same way, as do the names of Mixamo, 3ds Max Biped, Unreal and Rigify. A joint's name is the
+rest of its ``ROOT``/``JOINT`` line, so Biped's ``Bip01 L UpperArm`` keeps its spaces. Every
+malformed file raises :class:`ValueError` with a message naming the problem.
 """
 
 from __future__ import annotations
@@ -32,6 +34,18 @@ UNIT_CANDIDATES_M: tuple[float, ...] = (1.0, 0.01, 0.0254, 0.001, 0.0254 / 0.45)
 
 #: Head-joint (top of the neck) height over stature of an adult, for the unit guess only.
 _HEAD_JOINT_OVER_STATURE = 0.87
+#: Shoulder-to-wrist length (upper arm plus forearm) over stature of an adult: the unit guess
+#: of a skeleton without legs, whose lowest joint says nothing about the stature.
+_ARM_OVER_STATURE = 0.33
+#: A skeleton has legs when a joint outside the arms lies this far below the hips, in units of
+#: the head's height above the hips (about 1.3-2.2 with legs, at most 0 without).
+_LEGS_BELOW_HIPS = 0.5
+
+#: Longest ``Frame Time`` accepted, seconds: no motion capture records slower than 1 Hz, and a
+#: larger value is usually the frame rate written where seconds per frame belong.
+MAX_FRAME_TIME_S = 1.0
+#: Shortest ``Frame Time`` accepted, seconds (10 kHz, beyond any motion capture system).
+MIN_FRAME_TIME_S = 1e-4
 
 #: Name patterns of each joint role after normalisation (see :func:`_normalise`), tried in
 #: order: CMU's two dialects (cgspeed, Daz), Mixamo, 3ds Max Biped (``Bip01 L UpperArm``),
@@ -58,6 +72,9 @@ _ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
 
 # 3ds Max Biped names every bone after its biped ("Bip01 L UpperArm").
 _BIPED_PREFIX = re.compile(r'^bip0*1')
+# Blender re-exports Mixamo's "mixamorig:" namespace as "mixamorig_" (or "mixamorig1_" for a
+# second character); Rigify's deform bones are "DEF-upper_arm.L".
+_EXPORTER_PREFIX = re.compile(r'^(?:mixamorig\d*[_:]?|DEF[-_.])', re.IGNORECASE)
 
 #: Roles :meth:`BvhClip.role` resolves.
 ROLES: tuple[str, ...] = tuple(_ROLE_PATTERNS)
@@ -86,9 +103,13 @@ class BvhJoint:
 
 
 def _normalise(name: str) -> str:
-    """Lower case, without a ``namespace:`` prefix, separators (``_ .-``) or Biped's ``Bip01``."""
-    plain = re.sub(r'[_.\s-]', '', name.split(':')[-1]).lower()
-    return _BIPED_PREFIX.sub('', plain)
+    """Lower case, without separators (``_ .-``) or prefixes.
+
+    The prefixes dropped are a ``namespace:``, Blender's ``mixamorig_``, Rigify's ``DEF-`` and
+    Biped's ``Bip01``.
+    """
+    plain = _EXPORTER_PREFIX.sub('', name.split(':')[-1])
+    return _BIPED_PREFIX.sub('', re.sub(r'[_.\s-]', '', plain).lower())
 
 
 class BvhClip:
@@ -96,7 +117,7 @@ class BvhClip:
 
     Attributes:
         joints: the hierarchy in file order (parents before children), end sites included.
-        frame_time: seconds per frame, from ``Frame Time``.
+        frame_time: seconds per frame, from ``Frame Time`` or the loader's override.
         motion: ``(F, C)`` channel values in file units and degrees.
 
     """
@@ -171,29 +192,63 @@ class BvhClip:
         return positions
 
     def unit_scale(self) -> float:
-        """Guess metres per file unit from the rest skeleton's height.
+        """Guess metres per file unit from the rest skeleton's size.
 
-        The height is measured along the rest skeleton's own hips-to-head direction, so a file
-        written Z-up (or with its rest pose along any axis) gives the same guess. The head
-        joint sits at about 0.87 of the stature; of the usual units
-        (:data:`UNIT_CANDIDATES_M`) the one giving a stature closest to 1.70 m (in ratio) wins.
+        The stature is estimated from the head's height above the lowest joint, measured along
+        the rest skeleton's own hips-to-head direction, so a file written Z-up (or with its
+        rest pose along any axis) gives the same guess; the head joint sits at about 0.87 of
+        the stature. A skeleton without legs (no joint outside the arms well below the hips)
+        is measured by its arms instead: shoulder to wrist is about 0.33 of the stature. Of the
+        usual units (:data:`UNIT_CANDIDATES_M`) the one giving a stature closest to 1.70 m (in
+        ratio) wins.
 
         Raises:
             ValueError: the skeleton has no head or no vertical extent.
 
         """
         rest = self.rest_positions()
-        up = rest[self.role('head')] - rest[self.role('hips')]
+        head, hips = self.role('head'), self.role('hips')
+        up = rest[head] - rest[hips]
         length = float(np.linalg.norm(up))
         if not np.isfinite(length) or length <= 0.0:
             raise ValueError('cannot guess the BVH unit: the head is not above the hips')
         heights = rest @ (up / length)
-        extent = heights[self.role('head')] - float(np.min(heights))
+        extent = heights[head] - float(np.min(heights))
         if not np.isfinite(extent) or extent <= 0.0:
             raise ValueError('cannot guess the BVH unit: the head is not above the lowest joint')
         stature_units = extent / _HEAD_JOINT_OVER_STATURE
+        arm = self._rest_arm_length(rest)
+        if arm is not None:
+            trunk = np.ones(len(self.joints), dtype=bool)
+            for side in ('left', 'right'):
+                trunk[self._subtree(self.role(f'{side}_shoulder'))] = False
+            lowest = float(np.min(heights[trunk])) - heights[hips]
+            # Head over the lowest joint is the stature only down to the feet: an upper body
+            # alone would read as a child-sized subject (centimetres taken for inches).
+            if lowest > -_LEGS_BELOW_HIPS * length:
+                stature_units = arm / _ARM_OVER_STATURE
         errors = [abs(np.log(stature_units * unit / 1.70)) for unit in UNIT_CANDIDATES_M]
         return UNIT_CANDIDATES_M[int(np.argmin(errors))]
+
+    def _rest_arm_length(self, rest: FloatArray) -> float | None:
+        """Mean shoulder-to-wrist length of the rest skeleton, None without both whole arms."""
+        lengths = []
+        for side in ('left', 'right'):
+            roles = (f'{side}_shoulder', f'{side}_elbow', f'{side}_wrist')
+            if not all(self.has_role(role) for role in roles):
+                return None
+            shoulder, elbow, wrist = (rest[self.role(role)] for role in roles)
+            lengths.append(np.linalg.norm(elbow - shoulder) + np.linalg.norm(wrist - elbow))
+        arm = float(np.mean(lengths))
+        return arm if np.isfinite(arm) and arm > 0.0 else None
+
+    def _subtree(self, root: int) -> list[int]:
+        """Indices of joint ``root`` and all its descendants."""
+        inside = {root}
+        for k, joint in enumerate(self.joints):
+            if joint.parent in inside:
+                inside.add(k)
+        return sorted(inside)
 
     def world_transforms(self) -> tuple[FloatArray, FloatArray]:
         """Forward kinematics in file units and axes.
@@ -264,10 +319,12 @@ class _Tokens:
     """Whitespace tokens of the hierarchy with a cursor and line numbers for messages."""
 
     def __init__(self, text: str, source: str) -> None:
-        self.items: list[tuple[str, int]] = [
-            (token, number)
-            for number, line in enumerate(text.splitlines(), start=1)
-            for token in line.split()
+        self.lines = text.splitlines()
+        # (token, line number, start column, end column)
+        self.items: list[tuple[str, int, int, int]] = [
+            (match.group(), number, match.start(), match.end())
+            for number, line in enumerate(self.lines, start=1)
+            for match in re.finditer(r'\S+', line)
         ]
         self.pos = 0
         self.source = source
@@ -285,6 +342,23 @@ class _Tokens:
 
     def peek(self) -> str | None:
         return self.items[self.pos][0] if self.pos < len(self.items) else None
+
+    def rest_of_line(self, what: str) -> str:
+        """The text after the last token on its line (stripped), e.g. ``Bip01 L UpperArm``.
+
+        A ``{`` ending the line stays a token of its own.
+        """
+        _, number, _, start = self.items[self.pos - 1]
+        end = self.pos
+        while end < len(self.items) and self.items[end][1] == number:
+            end += 1
+        if end > self.pos and self.items[end - 1][0] == '{':
+            end -= 1
+        if end == self.pos:
+            raise self.error(f'expected {what} on the same line')
+        text = self.lines[number - 1][start : self.items[end - 1][3]].strip()
+        self.pos = end
+        return text
 
     def expect(self, word: str) -> None:
         token = self.next(repr(word))
@@ -346,7 +420,8 @@ def _parse_joint(
         if keyword == '}':
             return
         if keyword == 'JOINT':
-            _parse_joint(tokens, tokens.next('joint name'), index, joints, channel_count)
+            _parse_joint(tokens, tokens.rest_of_line('a joint name'), index, joints,
+                         channel_count)
         elif keyword == 'END':
             tokens.expect('Site')
             tokens.expect('{')
@@ -359,27 +434,34 @@ def _parse_joint(
             raise tokens.error(f'unexpected {token!r} in joint {name}')
 
 
-def parse_bvh(text: str, source: str = '<bvh>') -> BvhClip:
+def parse_bvh(text: str, source: str = '<bvh>', frame_time: float | None = None) -> BvhClip:
     """Parse the text of a BVH file.
 
     Args:
         text: file contents.
         source: name used in error messages.
+        frame_time: seconds per frame overriding the file's ``Frame Time``, which is then
+            not checked (the user knows the rate of a file that gets it wrong).
 
     Raises:
-        ValueError: the file is malformed (the message names the line and the problem).
+        ValueError: the file is malformed (the message names the line and the problem), or
+            its ``Frame Time`` is not within :data:`MIN_FRAME_TIME_S`..:data:`MAX_FRAME_TIME_S`
+            (without an override).
 
     """
+    # Windows editors start the file with a byte order mark and may end it with a DOS
+    # end-of-file (Ctrl-Z) character.
+    text = re.sub(r'[\s\x1a]+\Z', '\n', text.removeprefix('\ufeff'))
     head, motion_text = _split_motion(text, source)
     tokens = _Tokens(head, source)
     tokens.expect('HIERARCHY')
     tokens.expect('ROOT')
     joints: list[BvhJoint] = []
     channel_count = [0]
-    _parse_joint(tokens, tokens.next('root name'), -1, joints, channel_count)
+    _parse_joint(tokens, tokens.rest_of_line('the root name'), -1, joints, channel_count)
     if tokens.peek() is not None:
         raise tokens.error(f'unexpected {tokens.peek()!r} after the hierarchy (one ROOT only)')
-    frame_time, motion = _parse_motion(motion_text, source, channel_count[0])
+    frame_time, motion = _parse_motion(motion_text, source, channel_count[0], frame_time)
     names = [joint.name for joint in joints]
     if len(set(names)) != len(names):
         raise ValueError(f'{source}: joint names are not unique')
@@ -393,7 +475,9 @@ def _split_motion(text: str, source: str) -> tuple[str, str]:
     return text[: match.start()], text[match.end() :]
 
 
-def _parse_motion(text: str, source: str, channels: int) -> tuple[float, FloatArray]:
+def _parse_motion(
+    text: str, source: str, channels: int, override: float | None
+) -> tuple[float, FloatArray]:
     match = re.match(
         r'\s*Frames:\s*(\S+)\s*\n\s*Frame\s+Time:\s*(\S+)\s*(?:\n|$)', text, flags=re.I
     )
@@ -401,7 +485,7 @@ def _parse_motion(text: str, source: str, channels: int) -> tuple[float, FloatAr
         raise ValueError(f'{source}: MOTION must start with "Frames: <n>" and "Frame Time: <s>"')
     try:
         frames = int(match.group(1))
-        frame_time = float(match.group(2))
+        frame_time = float(match.group(2)) if override is None else float(override)
     except ValueError:
         raise ValueError(
             f'{source}: bad frame count {match.group(1)!r} or frame time {match.group(2)!r}'
@@ -409,7 +493,10 @@ def _parse_motion(text: str, source: str, channels: int) -> tuple[float, FloatAr
     if frames < 1:
         raise ValueError(f'{source}: frame count {frames} is not positive')
     if not np.isfinite(frame_time) or frame_time <= 0.0:
-        raise ValueError(f'{source}: frame time {frame_time} is not a positive number')
+        what = 'frame time' if override is None else 'the frame time override'
+        raise ValueError(f'{source}: {what} {frame_time} is not a positive number')
+    if override is None:
+        _check_frame_time(frame_time, source)
     rows = [line.split() for line in text[match.end() :].splitlines() if line.strip()]
     if len(rows) < frames:
         raise ValueError(
@@ -434,6 +521,23 @@ def _parse_motion(text: str, source: str, channels: int) -> tuple[float, FloatAr
     return frame_time, motion
 
 
+def _check_frame_time(frame_time: float, source: str) -> None:
+    """Refuse a ``Frame Time`` no motion capture records at (a wrong unit, or a rate)."""
+    if frame_time > MAX_FRAME_TIME_S:
+        raise ValueError(
+            f'{source}: Frame Time {frame_time:g} s per frame is longer than '
+            f'{MAX_FRAME_TIME_S:g} s (slower than any motion capture records); it looks like a '
+            'frame rate or milliseconds rather than seconds per frame: give the real rate '
+            'with --bvh-fps'
+        )
+    if frame_time < MIN_FRAME_TIME_S:
+        raise ValueError(
+            f'{source}: Frame Time {frame_time:g} s per frame is shorter than '
+            f'{MIN_FRAME_TIME_S:g} s (faster than any motion capture records): give the real '
+            'rate with --bvh-fps'
+        )
+
+
 def _is_number(token: str) -> bool:
     try:
         float(token)
@@ -442,18 +546,23 @@ def _is_number(token: str) -> bool:
     return True
 
 
-def load_bvh(path: str | Path) -> BvhClip:
+def load_bvh(path: str | Path, frame_time: float | None = None) -> BvhClip:
     """Read and parse a BVH file.
+
+    Args:
+        path: the file.
+        frame_time: seconds per frame overriding the file's ``Frame Time`` (see
+            :func:`parse_bvh`).
 
     Raises:
         ValueError: the file cannot be read or is malformed.
 
     """
     try:
-        text = Path(path).read_text(encoding='utf-8', errors='replace')
+        text = Path(path).read_text(encoding='utf-8-sig', errors='replace')
     except OSError as exc:
         raise ValueError(f'cannot read BVH file {path}: {exc}') from exc
-    return parse_bvh(text, str(path))
+    return parse_bvh(text, str(path), frame_time)
 
 
 def hand_centre_positions(clip: BvhClip, side: str, positions: FloatArray) -> FloatArray:

@@ -235,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
         '--bvh-fps',
         type=float,
         default=None,
-        help="the clip's real frame rate (default: its Frame Time)",
+        help="the clip's real frame rate (default: its Frame Time, which must be within "
+        '1 s and 0.1 ms); replaces a wrong Frame Time',
     )
     parser.add_argument(
         '--keep-collisions',
@@ -314,26 +315,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _motion(args: argparse.Namespace) -> tuple[Motion, float]:
-    """Return the motion to render and its natural length in seconds."""
+def _motion(args: argparse.Namespace) -> tuple[Motion, float, str]:
+    """Return the motion to render, its natural length in seconds and a description of it."""
     if args.bvh is not None:
         from mocap_ros.core.bvh import load_bvh
         from mocap_ros.core.synth.retarget import retarget_clip
 
         if args.bvh_fps is not None and not (math.isfinite(args.bvh_fps) and args.bvh_fps > 0):
             raise ValueError(f'--bvh-fps must be positive, got {args.bvh_fps}')
-        clip = load_bvh(args.bvh)
-        frame_time = None if args.bvh_fps is None else 1.0 / args.bvh_fps
+        # The user's rate replaces the file's Frame Time before the loader checks it, so a
+        # file with a wrong one (0, or its rate) still plays.
+        clip = load_bvh(args.bvh, None if args.bvh_fps is None else 1.0 / args.bvh_fps)
         model = load_body_model().scaled(args.person_height / 1.70)
         query = None
         if not args.keep_collisions:
             from mocap_ros.core.collision import CollisionChecker
 
             query = CollisionChecker(model.dimensions).colliding_pairs
-        motion = retarget_clip(clip, model.limits, frame_time, query)
-        return motion, motion.duration
+        motion = retarget_clip(clip, model.limits, colliding_pairs=query)
+        rate = 'from --bvh-fps' if args.bvh_fps is not None else 'from its Frame Time'
+        count = f'{clip.frame_count} frame{"s" if clip.frame_count != 1 else ""}'
+        description = (f'the clip {args.bvh.name} ({count} at {1.0 / clip.frame_time:.4g} fps '
+                       f'{rate}: {motion.duration:.3f} s)')
+        return motion, motion.duration, description
     gesture = get_gesture(args.gesture or 'slow_wave')
-    return gesture, gesture.period
+    return gesture, gesture.period, f'the gesture {gesture.name} ({gesture.period:.3g} s period)'
 
 
 def _frame_count(args: argparse.Namespace, natural_s: float) -> int:
@@ -343,11 +349,39 @@ def _frame_count(args: argparse.Namespace, natural_s: float) -> int:
         if args.frames <= 0:
             raise ValueError(f'--frames must be positive, got {args.frames}')
         return int(args.frames)
-    seconds = natural_s if args.duration is None else args.duration
-    if not (math.isfinite(seconds) and seconds > 0):
-        raise ValueError(f'--duration must be positive, got {seconds}')
+    if args.duration is None:
+        if not (math.isfinite(natural_s) and natural_s > 0):
+            if args.bvh is not None:
+                raise ValueError('the BVH clip has a single frame, so no duration to render: '
+                                 'give --frames N or --duration SECONDS')
+            raise ValueError(f'the motion has no duration ({natural_s}): give --frames N or '
+                             '--duration SECONDS')
+        seconds = natural_s
+    else:
+        seconds = args.duration
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise ValueError(f'--duration must be positive, got {seconds}')
     frames: int = round(seconds * args.fps)
     return max(1, frames)
+
+
+def _announce(
+    args: argparse.Namespace, frames: int, natural_s: float, description: str
+) -> None:
+    """Say what is rendered before the (maybe long) render starts, and if a clip runs out."""
+    if not args.quiet:
+        count = f'{frames} frame{"s" if frames != 1 else ""}'
+        print(f'mocap_synth: rendering {count} at {args.fps:g} fps '
+              f'({frames / args.fps:.3f} s) of {description}', file=sys.stderr, flush=True)
+    if args.bvh is None:
+        return
+    # Frame k shows the motion at k / fps; past the clip's end the retarget holds its last pose.
+    held = max(0, frames - (math.floor(natural_s * args.fps + 1e-9) + 1))
+    if held:
+        pose = ('the clip has a single frame: its pose' if natural_s <= 0.0
+                else f'the clip ends at t = {natural_s:.3f} s: its last pose')
+        print(f'mocap_synth: warning: {pose} is held for the last {held} of the {frames} '
+              f'frames ({held / args.fps:.3f} s)', file=sys.stderr, flush=True)
 
 
 class _Progress:
@@ -401,7 +435,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.width < 16 or args.height < 16:
             raise ValueError(f'image size must be at least 16x16, got {args.width}x{args.height}')
-        motion, natural_s = _motion(args)
+        motion, natural_s, description = _motion(args)
         frames = _frame_count(args, natural_s)
         placement = ScenePlacement(
             person_height=args.person_height,
@@ -428,10 +462,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             start_ns=round(args.start_time * 1e9),
         )
         if args.benchmark:
+            _announce(args, frames, natural_s, description)
             _benchmark(source, frames, args)
             return 0
         writer = BagWriter(args.output, source.intrinsics, args.compression == 'zstd')
         writer.describe_scene(placement, args, argv)
+        _announce(args, frames, natural_s, description)
         progress = _Progress(frames, args.quiet)
         for k in range(frames):
             left, right, stamp = source.next_frame()

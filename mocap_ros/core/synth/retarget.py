@@ -44,6 +44,9 @@ FloatArray = npt.NDArray[np.float64]
 _STRAIGHT_ELBOW_SIN = 0.15
 #: Below this ``|cos(theta2)|`` the shoulder is near gimbal lock and theta1 holds its last value.
 _GIMBAL_COS = 0.15
+#: A bone (or the shoulder width, or the spine) shorter than this fraction of the subject's
+#: shoulder-to-wrist length makes the skeleton degenerate: its directions are undefined.
+_DEGENERATE_FRACTION = 0.01
 
 
 def _unit(vectors: FloatArray) -> FloatArray:
@@ -234,16 +237,81 @@ def avoid_collisions(
     return left, right, adjusted
 
 
+def check_subject_skeleton(clip: BvhClip, positions: FloatArray) -> None:
+    """Refuse a skeleton whose arm bones, shoulders or spine collapse to a point.
+
+    A zero-length upper arm or forearm has no direction, coinciding shoulders give no body
+    frame: the retarget would turn them into angles of exactly 0, silently wrong ground truth.
+    A length counts as zero below 1 % of the longer arm's shoulder-to-wrist length, in any
+    frame (translation channels may move joints).
+
+    Args:
+        clip: the clip the positions come from.
+        positions: ``(F, J, 3)`` from :meth:`BvhClip.positions`.
+
+    Raises:
+        ValueError: the skeleton lacks a joint role, or is degenerate (the message names the
+            bone).
+
+    """
+    names = clip.joint_names
+    index = {role: clip.role(role) for role in (
+        'hips', 'left_shoulder', 'right_shoulder', 'left_elbow', 'right_elbow', 'left_wrist',
+        'right_wrist')}
+
+    def lengths(a: str, b: str) -> FloatArray:
+        return np.asarray(np.linalg.norm(positions[:, index[b]] - positions[:, index[a]], axis=1))
+
+    bones = {
+        f'{side} {what}': (a, b, lengths(a, b))
+        for side in ('left', 'right')
+        for what, a, b in (('upper arm', f'{side}_shoulder', f'{side}_elbow'),
+                           ('forearm', f'{side}_elbow', f'{side}_wrist'))
+    }
+    arm = max(
+        float(np.median(bones[f'{side} upper arm'][2] + bones[f'{side} forearm'][2]))
+        for side in ('left', 'right')
+    )
+    limit = _DEGENERATE_FRACTION * arm
+
+    def refuse(subject: str, zero: str, almost: str, values: FloatArray) -> None:
+        shortest = float(np.min(values))
+        if shortest > limit:
+            return
+        when = f' in frame {int(np.argmin(values))}' if np.ptp(values) > limit else ''
+        if arm <= 0.0:
+            state = f'{zero}{when}, and both arms have zero length'
+        elif shortest <= 1e-9 * arm:
+            state = f'{zero}{when}'
+        else:
+            state = (f'{almost}{when} ({100.0 * shortest / arm:.2g} % of the shoulder-to-wrist '
+                     'length)')
+        raise ValueError(f'{subject} {state}: the skeleton is degenerate')
+
+    for what, (a, b, values) in bones.items():
+        refuse(f'the {what} ({names[index[a]]} -> {names[index[b]]})', 'has zero length',
+               'has almost zero length', values)
+    shoulders = ' and '.join(names[index[f'{side}_shoulder']] for side in ('left', 'right'))
+    refuse(f'the shoulders ({shoulders})', 'coincide', 'almost coincide',
+           lengths('left_shoulder', 'right_shoulder'))
+    middle = 0.5 * (positions[:, index['left_shoulder']] + positions[:, index['right_shoulder']])
+    refuse(f'the hips ({names[index["hips"]]}) and the middle of the shoulders', 'coincide',
+           'almost coincide',
+           np.asarray(np.linalg.norm(middle - positions[:, index['hips']], axis=1)))
+
+
 def subject_arms_from_clip(clip: BvhClip) -> SubjectArms:
     """Extract the retarget's joints from a BVH clip (z-up metres, hand centres).
 
     Raises:
-        ValueError: the skeleton lacks one of the joint roles.
+        ValueError: the skeleton lacks one of the joint roles, or is degenerate (see
+            :func:`check_subject_skeleton`).
 
     """
     from mocap_ros.core.bvh import hand_centre_positions
 
     positions = clip.positions(z_up=True)
+    check_subject_skeleton(clip, positions)
 
     def joint(role: str) -> FloatArray:
         return np.asarray(positions[:, clip.role(role)])
@@ -274,7 +342,8 @@ def retarget_clip(
         colliding_pairs: if given, colliding frames are corrected by :func:`avoid_collisions`.
 
     Raises:
-        ValueError: the skeleton lacks a needed joint, or the clip has no frames.
+        ValueError: the skeleton lacks a needed joint or is degenerate, or the clip has no
+            frames.
 
     """
     if clip.frame_count == 0:
