@@ -121,6 +121,31 @@ def test_forward_kinematics_and_channel_order() -> None:
     np.testing.assert_allclose(clip.positions(scale=1.0, z_up=True), p[..., [2, 0, 1]])
 
 
+@pytest.mark.parametrize('turn', ['z_up', 'facing_minus_z'])
+def test_z_up_positions_follow_the_skeleton_not_the_file_axes(turn: str) -> None:
+    """A Z-up file, or one whose subject faces -Z, gives what CMU's Y-up, +Z-facing one does."""
+    import re
+
+    text = arm_skeleton(legs=True)
+
+    def rotate(match: re.Match[str]) -> str:
+        x, y, z = (float(v) for v in match.group(2).split())
+        # A quarter turn about x (y -> z), or a half turn about y.
+        turned = (x, -z, y) if turn == 'z_up' else (-x, y, -z)
+        return match.group(1) + ' '.join(str(v) for v in turned)
+
+    rotated = re.sub(r'(OFFSET\s+)([-\d.eE+]+\s+[-\d.eE+]+\s+[-\d.eE+]+)', rotate, text)
+    assert rotated != text
+    original = parse_bvh(text)
+    expected = original.positions(scale=0.01, z_up=True)
+    np.testing.assert_allclose(parse_bvh(rotated).positions(scale=0.01, z_up=True), expected,
+                               atol=1e-12)
+    # Up is +z, the subject's left +y.
+    head, hips = expected[0, original.role('head')], expected[0, original.role('hips')]
+    left, right = (expected[0, original.role(f'{side}_shoulder')] for side in ('left', 'right'))
+    assert head[2] > hips[2] + 0.3 and left[1] > right[1] + 0.2
+
+
 def test_rotation_channels_apply_in_file_order() -> None:
     # Arm rotated Z 90 then X 90 (file order Z, Y, X: R = Rz Rx) vs the X-first order.
     zyx = SMALL.replace('1 2 3 90 0 0 0 0 0 0 0 90', '0 0 0 0 0 0 0 0 0 90 0 90')

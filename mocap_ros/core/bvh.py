@@ -289,8 +289,9 @@ class BvhClip:
 
         Args:
             scale: metres per file unit; None uses :meth:`unit_scale`.
-            z_up: convert the CMU Y-up axes ``(X, Y, Z)`` to z-up ``(Z, X, Y)`` (a rotation, so
-                still right-handed): a subject facing +Z then faces +x with its left at +y.
+            z_up: rotate to z up, with the rest pose facing +x and its left at +y, whatever
+                the file's axes (see :meth:`z_up_rotation`); for CMU's Y-up files facing +Z
+                that is ``(X, Y, Z) -> (Z, X, Y)``.
 
         Returns:
             Joint positions, end sites included, in :attr:`joint_names` order.
@@ -298,8 +299,41 @@ class BvhClip:
         """
         metres = self.world_transforms()[1] * (self.unit_scale() if scale is None else scale)
         if z_up:
-            metres = metres[..., [2, 0, 1]]
+            metres = metres @ self.z_up_rotation().T
         return np.ascontiguousarray(metres)
+
+    def z_up_rotation(self) -> FloatArray:
+        """Rotation from the file's axes to z up, x forward, y left (right-handed).
+
+        Up is the file axis nearest the rest skeleton's hips-to-head direction, left the one
+        nearest its right-to-left shoulder direction, so a Z-up file, or one facing -Z, reads
+        the same as CMU's Y-up files facing +Z. Axes are snapped rather than taken exactly so
+        that a rest pose leaning a little does not tilt the whole clip. A skeleton without a
+        head, hips or shoulders gets CMU's convention.
+        """
+        cmu = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        try:
+            rest = self.rest_positions()
+            up = rest[self.role('head')] - rest[self.role('hips')]
+            left = rest[self.role('left_shoulder')] - rest[self.role('right_shoulder')]
+        except ValueError:
+            return cmu
+        if not (np.all(np.isfinite(up)) and np.all(np.isfinite(left))) or not up.any():
+            return cmu
+        up_axis = _nearest_axis(up)
+        across = left - (left @ up_axis) * up_axis
+        if not np.linalg.norm(across) > 1e-9 * np.linalg.norm(left):
+            return cmu
+        left_axis = _nearest_axis(across)
+        return np.vstack([np.cross(left_axis, up_axis), left_axis, up_axis])
+
+
+def _nearest_axis(vector: FloatArray) -> FloatArray:
+    """The signed unit axis closest in direction to ``vector``."""
+    axis = np.zeros(3)
+    largest = int(np.argmax(np.abs(vector)))
+    axis[largest] = np.sign(vector[largest])
+    return axis
 
 
 def _axis_rotations(axis: int, angles: FloatArray) -> FloatArray:
