@@ -111,3 +111,35 @@ def wait_until(condition, timeout_s: float = 10.0) -> bool:  # type: ignore[no-u
             return True
         time.sleep(0.01)
     return False
+
+
+def test_diagnostics_warn_while_points_come_and_no_frame_is_posed() -> None:
+    """Stamps that went back half a second: every point dropped, and the report says so."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
+        second = 1_000_000_000
+        for stream in ('left', 'right', 'head'):
+            feed[stream](point(100 * second, HANDS.get(stream, HEAD)))
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        for k in range(1, 6):  # older than the frame posed, by less than a jump back
+            for stream in ('left', 'right', 'head'):
+                feed[stream](point(100 * second - k * second // 10, HANDS.get(stream, HEAD)))
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert 'no frame posed since the last report: 15 points dropped' in reports[-1].message
+        # Twenty seconds back is a restart of the source's clock: frames are posed again.
+        for stream in ('left', 'right', 'head'):
+            feed[stream](point(80 * second, HANDS.get(stream, HEAD)))
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        assert node._frames == 2
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -99,6 +99,25 @@ def test_repeated_and_out_of_order_stamps_are_dropped() -> None:
     assert pairer.dropped == 4
 
 
+def test_a_jump_back_of_the_stamps_restarts_the_pairing() -> None:
+    """A bag replayed with its own stamps: frames are posed again at once, not dropped until
+    the clock passes the old stamps."""
+    second = 1_000_000_000
+    pairer = PointFramePairer(timeout_s=0.0)
+    frames, _ = pairer.add('head', 100 * second, P, 'cam', 0.0)
+    assert len(frames) == 1
+    # Half a second back: a late point, dropped.
+    frames, reason = pairer.add('head', 100 * second - second // 2, P, 'cam', 0.1)
+    assert frames == [] and 'out of order' in (reason or '') and pairer.restarts == 0
+    # Twenty seconds back: the hands come first and restart the pairing; the head completes.
+    _, reason = pairer.add('left', 80 * second, P, 'cam', 0.2)
+    assert 'the stamps jumped back' in (reason or '') and pairer.restarts == 1
+    pairer.add('right', 80 * second, P, 'cam', 0.2)
+    frames, reason = pairer.add('head', 80 * second, P, 'cam', 0.2)
+    assert [f.stamp_ns for f in frames] == [80 * second] and frames[0].complete()
+    assert reason is None
+
+
 def test_headless_stamps_do_not_block_or_emit() -> None:
     pairer = PointFramePairer(timeout_s=0.05)
     pairer.add('left', 5, P, 'cam', 0.0)

@@ -110,3 +110,41 @@ def test_an_image_without_its_camera_info_and_a_repeated_stamp_are_counted() -> 
     assert sync.dropped == 5
     with pytest.raises(ValueError, match='stream index 4'):
         sync.add(4, 600, 'x')
+
+
+def test_a_jump_back_in_time_restarts_the_pairing() -> None:
+    """A bag played again with its own stamps, or a restarted driver: pairs resume at once."""
+    first = camera_events(7 * MS, frames=20)
+    # The same capture replayed: stamps 20 frames (0.67 s) and 30 s back, arriving later.
+    later = first[-1][0] + PERIOD_NS
+    again = [(later + arrival - first[0][0], stream, stamp - 30_000_000_000, label + 'b')
+             for arrival, stream, stamp, label in first]
+    sync: ApproximateStereoSynchronizer[str] = ApproximateStereoSynchronizer()
+    pairs = run(sync, first + again)
+    assert sync.restarts == 1
+    replayed = [pair for _, pair in pairs if pair[0].endswith('b')]
+    # All but the last frame of each run (it waits for a right frame that never comes).
+    assert len(replayed) >= 19 and len(pairs) >= 38
+    assert all(frame_indices(tuple(p[:-1] for p in pair)) == (int(pair[0][2:-1]),) * 4
+               for pair in replayed)
+
+
+def test_out_of_order_frames_within_a_second_are_dropped_not_restarted() -> None:
+    events = camera_events(0, frames=10)
+    late = [(events[-1][0] + MS, stream, stamp, label + 'late')
+            for _, stream, stamp, label in camera_events(0, frames=3)]
+    sync: ApproximateStereoSynchronizer[str] = ApproximateStereoSynchronizer()
+    run(sync, events + late)
+    assert sync.restarts == 0 and sync.dropped >= 3
+
+
+def test_missing_streams_of_the_exact_pairing() -> None:
+    from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
+
+    sync: ExactTimeSynchronizer[str] = ExactTimeSynchronizer(4)
+    assert sync.missing_streams() == [0, 1, 2, 3]
+    for stamp in (100, 200):
+        sync.add(0, stamp, 'left')
+        sync.add(1, stamp + 5, 'right')  # never the left's stamp
+        sync.add(2, stamp, 'left info')
+    assert sync.missing_streams() == [3]

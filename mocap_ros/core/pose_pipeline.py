@@ -24,6 +24,7 @@ from mocap_ros.core.body_model import SIDES, BodyDimensions, BodyModel, Side
 from mocap_ros.core.meshes import link_meshes, link_transforms
 from mocap_ros.core.pose_solver import UpperBodyResult, UpperBodySolver
 from mocap_ros.core.root_estimator import RootEstimator, RootPose
+from mocap_ros.core.stamp_sync import JUMP_BACK_NS
 from mocap_ros.core.urdf import urdf_from_dimensions
 
 FloatArray = npt.NDArray[np.float64]
@@ -76,7 +77,9 @@ class PointFramePairer:
     Attention publishes a frame's hands before its head, so a hand that is not in when the
     head comes was most likely not found: the wait after the head only has to cover points of
     one frame overtaking each other on the way. Points for an already emitted (or older) stamp
-    are dropped, and so is a repeated or older head stamp; :meth:`add` says why.
+    are dropped, and so is a repeated or older head stamp; :meth:`add` says why. A point more
+    than :data:`~mocap_ros.core.stamp_sync.JUMP_BACK_NS` older than the last frame emitted
+    means the source's clock restarted: the pairing starts afresh from it.
 
     Args:
         timeout_s: how long a frame's head waits for the hands.
@@ -92,12 +95,22 @@ class PointFramePairer:
         self._pending: OrderedDict[int, PointFrame] = OrderedDict()
         self._last_emitted: int | None = None
         self.dropped = 0
+        #: Times the stamps jumped back by more than :data:`JUMP_BACK_NS` and pairing restarted.
+        self.restarts = 0
 
     def add(
         self, stream: Stream, stamp_ns: int, point: FloatArray, frame_id: str, now_s: float
     ) -> tuple[list[PointFrame], str | None]:
         """Add one point; return the frames now ready and a reason if the point was dropped."""
         self._drop_stale_headless(now_s)
+        restarted = None
+        if self._last_emitted is not None and self._last_emitted - stamp_ns > JUMP_BACK_NS:
+            back_s = (self._last_emitted - stamp_ns) * 1e-9
+            restarted = (f'{stream} point stamp {stamp_ns} is {back_s:.3g} s older than the last '
+                         'frame posed: the stamps jumped back, so the pairing starts afresh')
+            self._pending.clear()
+            self._last_emitted = None
+            self.restarts += 1
         if self._last_emitted is not None and stamp_ns <= self._last_emitted:
             self.dropped += 1
             if stream != 'head':  # its head came first and the wait for hands ran out
@@ -135,7 +148,7 @@ class PointFramePairer:
         if stamp_ns in self._pending and (frame.complete() or no_wait):
             ready += self._emit_older_than(stamp_ns)
             ready.append(self._pop(stamp_ns))
-        return ready, reason
+        return ready, restarted or reason
 
     @property
     def waiting(self) -> bool:

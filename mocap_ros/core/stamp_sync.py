@@ -8,6 +8,12 @@ from typing import Generic, TypeVar
 
 T = TypeVar('T')
 
+#: A stamp this much older than the newest one is a restart of the source's clock (a bag
+#: played again without shifting its stamps, a camera or driver restarted, a clock reset),
+#: not a late message: the pairing starts afresh from it instead of dropping everything until
+#: the clock passes the old stamps again, as tf2 buffers clear on a jump back in time.
+JUMP_BACK_NS = 1_000_000_000
+
 
 class ExactTimeSynchronizer(Generic[T]):
     """Collect messages from ``n`` streams and emit a tuple once all share one stamp.
@@ -49,6 +55,11 @@ class ExactTimeSynchronizer(Generic[T]):
         """Stamps still waiting for a stream, oldest first."""
         return list(self._pending)
 
+    def missing_streams(self) -> list[int]:
+        """Streams that none of the waiting stamps has (every stream when none waits)."""
+        return [stream for stream in range(self._streams)
+                if all(slots[stream] is None for slots in self._pending.values())]
+
 
 class ApproximateStereoSynchronizer(Generic[T]):
     """Pair two cameras that stamp their frames independently (as ``approximate_sync``).
@@ -63,7 +74,8 @@ class ApproximateStereoSynchronizer(Generic[T]):
     (the next right frame would be farther). Frames are paired oldest first; a right frame
     passed over is dropped, and so is a left frame whose nearest right frame is farther than
     ``tolerance_ns`` (when positive). :attr:`dropped` counts the left frames (whose stamps the
-    outputs carry) that were not paired.
+    outputs carry) that were not paired. A frame more than :data:`JUMP_BACK_NS` older than its
+    camera's newest restarts the pairing (:attr:`restarts` counts it).
 
     Args:
         queue_size: frames of either camera kept while unpaired, and image/camera_info stamps
@@ -87,6 +99,8 @@ class ApproximateStereoSynchronizer(Generic[T]):
         self._right_intervals: list[int] = []
         self._last_stamp: list[int | None] = [None, None]
         self._unpaired_left = 0
+        #: Times the stamps jumped back by more than :data:`JUMP_BACK_NS` and pairing restarted.
+        self.restarts = 0
 
     @property
     def dropped(self) -> int:
@@ -110,6 +124,9 @@ class ApproximateStereoSynchronizer(Generic[T]):
 
     def _add_frame(self, camera: int, stamp_ns: int, frame: tuple[T, ...]) -> None:
         last = self._last_stamp[camera]
+        if last is not None and last - stamp_ns > JUMP_BACK_NS:
+            self._restart()
+            last = None
         if last is not None and stamp_ns <= last:
             # Out of order or repeated: the pairing needs stamp order.
             self._unpaired_left += camera == 0
@@ -123,6 +140,15 @@ class ApproximateStereoSynchronizer(Generic[T]):
         while len(frames) > self._queue_size:
             frames.popitem(last=False)
             self._unpaired_left += camera == 0
+
+    def _restart(self) -> None:
+        """Forget both cameras' frames and stamps (their clock jumped back)."""
+        self.restarts += 1
+        self._unpaired_left += len(self._frames[0])
+        for frames in self._frames:
+            frames.clear()
+        self._right_intervals.clear()
+        self._last_stamp = [None, None]
 
     def _right_half_period(self) -> int | None:
         intervals = sorted(self._right_intervals)

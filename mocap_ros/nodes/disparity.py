@@ -59,7 +59,11 @@ from mocap_ros.core.disparity import (
 )
 from mocap_ros.core.match_threads import DutyCycleSwitch
 from mocap_ros.core.ordered_worker import OrderedWorker
-from mocap_ros.core.stamp_sync import ApproximateStereoSynchronizer, ExactTimeSynchronizer
+from mocap_ros.core.stamp_sync import (
+    JUMP_BACK_NS,
+    ApproximateStereoSynchronizer,
+    ExactTimeSynchronizer,
+)
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
@@ -159,6 +163,8 @@ class DisparityNode(ValidatedNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         self.processed = 0
         self.skipped = 0
+        self._last_skip = ''
+        self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
         self._last_ms = 0.0
         self._background_mode = str(p['background_match'])
         self._worker = OrderedWorker(_BACKGROUND_DEPTH, name='disparity_match')
@@ -209,7 +215,13 @@ class DisparityNode(ValidatedNode):
     def _on_message(self, stream: int, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         if isinstance(self._sync, ApproximateStereoSynchronizer):
-            for group in self._sync.add(stream, stamp, msg):
+            restarts = self._sync.restarts
+            groups = self._sync.add(stream, stamp, msg)
+            if self._sync.restarts != restarts:
+                self.get_logger().warning(
+                    f'{STREAMS[stream]} stamp {stamp} is more than {JUMP_BACK_NS * 1e-9:g} s '
+                    'older than the newest: the stamps jumped back, so the pairing starts afresh')
+            for group in groups:
                 self._on_pair(*group)
             return
         group = self._sync.add(stream, stamp, msg)
@@ -218,7 +230,31 @@ class DisparityNode(ValidatedNode):
 
     def _skip(self, reason: str) -> None:
         self.skipped += 1
+        self._last_skip = reason
         self.get_logger().warning(f'pair skipped: {reason}', throttle_duration_sec=_WARN_PERIOD_S)
+
+    def _stall(self) -> str | None:
+        """Why no pair was matched since the last report though input came (None: fine)."""
+        counts = (self.processed, self.skipped, self._sync.dropped)
+        (processed, skipped, dropped), self._reported = self._reported, counts
+        if counts[0] > processed:
+            return None
+        if counts[1] > skipped:
+            return f'every pair skipped since the last report (the last: {self._last_skip})'
+        if counts[2] > dropped:
+            if isinstance(self._sync, ApproximateStereoSynchronizer):
+                return (f'{counts[2] - dropped} left frames found no right frame to pair with '
+                        'since the last report (see approximate_sync_tolerance_seconds)')
+            lost = counts[2] - dropped
+            missing = [STREAMS[i] for i in self._sync.missing_streams()]
+            if missing:
+                return (f'{lost} stamps dropped since the last report without a complete pair: '
+                        f'no {" or ".join(missing)} came with any of them')
+            return (f'{lost} stamps dropped since the last report without a complete pair: '
+                    'the left and right images and their camera_info must carry the same '
+                    'stamp, or set approximate_sync for cameras that stamp their frames '
+                    'independently')
+        return None
 
     def _processor_for(self, left_info: CameraInfo,
                        right_info: CameraInfo) -> DisparityProcessor | None:
@@ -335,6 +371,11 @@ class DisparityNode(ValidatedNode):
         status.hardware_id = 'stereo'
         status.level = DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE
         status.message = 'matching' if self.processed else 'no stereo pair yet'
+        stall = self._stall()
+        if stall is not None:
+            status.level = DiagnosticStatus.WARN
+            status.message = stall
+            self.get_logger().warning(stall, throttle_duration_sec=_WARN_PERIOD_S)
         status.values = [
             KeyValue(key='pairs_processed', value=str(self.processed)),
             KeyValue(key='pairs_skipped', value=str(self.skipped)),

@@ -132,6 +132,7 @@ class PoseGeneratorNode(ValidatedNode):
         self._times_ms: list[float] = []
         self._frames = 0
         self._skipped = 0
+        self._reported = (0, 0)  # frames and dropped points at the last diagnostics
 
         self._joint_pub = self.create_publisher(
             JointState, '/upper_body/joint_states', qos.RESULT_QOS
@@ -196,11 +197,14 @@ class PoseGeneratorNode(ValidatedNode):
     def _point_callback(self, stream: Stream):  # type: ignore[no-untyped-def]
         def callback(msg: PointStamped) -> None:
             point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
+            restarts = self._pairer.restarts
             frames, reason = self._pairer.add(
                 stream, stamp_to_ns(msg.header.stamp), point, msg.header.frame_id,
                 time.monotonic(),
             )
-            if reason is not None:
+            if self._pairer.restarts != restarts:  # rare, and what the drops before it meant
+                self.get_logger().warning(str(reason))
+            elif reason is not None:
                 self.get_logger().warning(reason, throttle_duration_sec=_WARN_PERIOD_S)
             self._handle(frames)
             self._arm_poll_timer()
@@ -328,6 +332,11 @@ class PoseGeneratorNode(ValidatedNode):
         status.name = f'{self.get_name()}: pose'
         status.hardware_id = 'upper_body'
         status.level = DiagnosticStatus.WARN if held else DiagnosticStatus.OK
+        # Counts since the last report: points arriving while no frame is posed is a fault
+        # (stamps out of order, frames mismatched) that the last frame's status would hide.
+        frames_now, dropped_now = self._frames, self._pairer.dropped
+        frames_before, dropped_before = self._reported
+        self._reported = (frames_now, dropped_now)
         if self._frames == 0:
             status.level = DiagnosticStatus.STALE
             status.message = 'no frames'
@@ -335,6 +344,10 @@ class PoseGeneratorNode(ValidatedNode):
             status.message = (
                 f'left {self._last_status["left"]}, right {self._last_status["right"]}'
             )
+        if frames_now == frames_before and dropped_now > dropped_before:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'no frame posed since the last report: '
+                              f'{dropped_now - dropped_before} points dropped (see the log)')
         values = [
             KeyValue(key='frames', value=str(self._frames)),
             KeyValue(key='skipped_frames', value=str(self._skipped)),
