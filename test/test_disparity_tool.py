@@ -156,5 +156,9 @@ def test_maps_go_into_a_folder_given_as_out(tmp_path: Path,
                  str(tmp_path / 'maps'), '--json', str(tmp_path / 'f.json')]) == 0
     assert sorted(p.name for p in (tmp_path / 'maps').iterdir()) == [
         'confidence.png', 'disparity.pfm', 'disparity.png']
+    # A folder not there yet, named with a trailing slash, is made.
+    assert main([str(tmp_path / 'l.png'), str(tmp_path / 'r.png'), '--out',
+                 f'{tmp_path / "new"}/']) == 0
+    assert (tmp_path / 'new' / 'disparity.pfm').is_file()
     # Strict JSON: no NaN even where a figure is undefined.
     json.loads((tmp_path / 'f.json').read_text(), parse_constant=pytest.fail)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -67,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--truth', type=Path, help='true disparities (PNG or PFM)')
     parser.add_argument('--truth-scale', type=float, default=1.0,
                         help='px per unit of the truth file (default 1)')
-    parser.add_argument('--out', type=Path, metavar='PREFIX',
+    parser.add_argument('--out', metavar='PREFIX',
                         help='write the maps as PREFIX_disparity.pfm and so on (into PREFIX '
                         'when it is a folder or ends with /)')
     parser.add_argument('--json', type=Path, metavar='PATH', help='write the figures here')
@@ -141,12 +142,15 @@ def _calibration(args: argparse.Namespace, width: int, height: int) -> StereoCal
     return calibration
 
 
-def write_maps(prefix: Path, result: DisparityResult) -> list[Path]:
+def write_maps(out: str, result: DisparityResult) -> list[Path]:
     """Write the disparity (PFM, px, inf where invalid; PNG in colour) and the confidence.
 
-    ``prefix`` names the files (``PREFIX_disparity.pfm``), or holds them if it is a folder.
+    ``out`` is the files' prefix (``PREFIX_disparity.pfm``), or their folder if it is one or
+    ends with a slash.
     """
-    prefix.parent.mkdir(parents=True, exist_ok=True)
+    prefix = Path(out)
+    into_folder = out.endswith(('/', os.sep)) or prefix.is_dir()
+    (prefix if into_folder else prefix.parent).mkdir(parents=True, exist_ok=True)
     disparity = np.where(result.valid, result.disparity, np.inf).astype(np.float32)
     shown = np.zeros(disparity.shape, np.uint8)
     if result.valid.any():
@@ -156,7 +160,7 @@ def write_maps(prefix: Path, result: DisparityResult) -> list[Path]:
     colour = cv2.applyColorMap(shown, cv2.COLORMAP_JET)
     colour[~result.valid] = 0
     kinds = ('disparity.pfm', 'disparity.png', 'confidence.png')
-    if prefix.is_dir():
+    if into_folder:
         paths = [prefix / kind for kind in kinds]
     else:
         paths = [prefix.with_name(f'{prefix.name}_{kind}') for kind in kinds]
