@@ -343,8 +343,9 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
                           START_NS, 100)
             point('head', head, stamp)
             assert spin_until(probe, lambda: len(joints) == 1, 5.0), node.output
-            # 100 head points older than the last frame, and 100 left hands in another frame.
-            burst(probe, lambda s: point('head', head, s - 10**9), stamp, 100)
+            # 25 head points older than the last frame (by 0.2-1 s: farther back is a jump back
+            # in time, which restarts the pairing), and 100 left hands in another frame.
+            burst(probe, lambda s: point('head', head, s - 10**9), stamp, 25)
             stamp += PERIOD_NS
             for k in range(100):
                 point('head', head, stamp + k * PERIOD_NS)
