@@ -143,24 +143,26 @@ def test_tool_live_source_collects_pairs_with_the_board(tmp_path: Path, monkeypa
     assert 0.07 < stereo.baseline_m < 0.1
 
 
-def test_default_patterns_take_the_image_files_of_opencvs_folder(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
-    """``left*`` / ``right*`` as shipped: the folder also holds ``left_intrinsics.yml``."""
+def _board_folder(tmp_path: Path, pairs: int) -> Path:
+    """The first ``pairs`` of OpenCV's pairs, copied into a folder of their own."""
     folder = tmp_path / 'boards'
     folder.mkdir()
-    for n in NAMES[:4]:
+    for n in NAMES[:pairs]:
         for side in ('left', 'right'):
             (folder / f'{side}{n}.jpg').write_bytes((DATA / f'{side}{n}.jpg').read_bytes())
+    return folder
+
+
+def test_default_patterns_take_the_image_files_of_opencvs_folder(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``left*`` / ``right*`` as shipped: the folder also holds ``left_intrinsics.yml``."""
+    folder = _board_folder(tmp_path, 4)
     (folder / 'left_intrinsics.yml').write_text('%YAML:1.0\n')
     assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 0
     assert capsys.readouterr().out.count('-> ok') == 4
 
 
 def test_a_pair_with_a_partner_missing_is_refused_not_shifted(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
-    folder = tmp_path / 'boards'
-    folder.mkdir()
-    for n in NAMES[:5]:
-        for side in ('left', 'right'):
-            (folder / f'{side}{n}.jpg').write_bytes((DATA / f'{side}{n}.jpg').read_bytes())
+    folder = _board_folder(tmp_path, 5)
     (folder / 'left03.jpg').unlink()
     (folder / 'right04.jpg').unlink()
     assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 1
