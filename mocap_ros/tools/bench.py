@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import os
 import platform
 import sys
@@ -49,6 +48,7 @@ from mocap_ros.core.body_model import (
     arm_forward_kinematics,
     load_body_model,
 )
+from mocap_ros.tools.json_text import json_text
 
 #: Shift of the speed reference's right image, px (any value inside its disparity range).
 REFERENCE_SHIFT_PX = 10
@@ -158,7 +158,7 @@ def finish_run(args: argparse.Namespace, results: dict[str, Any]) -> int:
     path = getattr(args, 'json', None)
     if path is not None:
         payload = {'machine': info, **results}
-        Path(path).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
+        Path(path).write_text(json_text(payload), encoding='utf-8')
         print(f'wrote {path}')
     return 0
 
@@ -417,7 +417,7 @@ def run_all(parser: argparse.ArgumentParser, names: Sequence[str], extra: Sequen
           f'; speed reference {info_after["stereo_bm_reference_ms"]} ms')
     if json_path is not None:
         payload = {'machine': info, 'machine_at_end': info_after, 'figures': figures, **results}
-        Path(json_path).write_text(json.dumps(payload, indent=2) + '\n', encoding='utf-8')
+        Path(json_path).write_text(json_text(payload), encoding='utf-8')
         print(f'wrote {json_path}')
     return status
 

@@ -27,7 +27,6 @@ Also ``python -m mocap_ros.tools.demo OUTDIR [--bag BAG] [--golden OUT.json]``
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import shutil
 import subprocess
@@ -41,6 +40,7 @@ import numpy as np
 import yaml
 
 from mocap_ros.config_paths import share_dir
+from mocap_ros.tools.json_text import json_text
 
 #: Frames per second the replay plays at (the bag's own rate is scaled to it).
 REPLAY_FPS = 10.0
@@ -501,10 +501,10 @@ def run_demo(outdir: Path, bag: Path | None = None, fps: float = REPLAY_FPS,
         print(f'mocap demo: error: {exc}', file=sys.stderr)
         return 1
     print(metrics.pop('table'), flush=True)
-    (outdir / 'metrics.json').write_text(json.dumps(metrics, indent=2) + '\n', encoding='utf-8')
+    (outdir / 'metrics.json').write_text(json_text(metrics), encoding='utf-8')
     if golden is not None:
         golden.parent.mkdir(parents=True, exist_ok=True)
-        golden.write_text(json.dumps(golden_record(Path(bag), run, metrics)) + '\n',
+        golden.write_text(json_text(golden_record(Path(bag), run, metrics), indent=None),
                           encoding='utf-8')
     if figures:
         try:

@@ -24,7 +24,6 @@ that cannot be used.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -41,6 +40,7 @@ from mocap_ros.core.camera_info import StereoCalibration, ideal_stereo, load_ste
 from mocap_ros.core.disparity import DisparityParams, DisparityProcessor, DisparityResult
 from mocap_ros.core.disparity_scores import DisparityScores, score_disparity, truth_from_image
 from mocap_ros.ros.params import load_defaults
+from mocap_ros.tools.json_text import json_text
 
 #: Focal length and baseline of the rig assumed for an uncalibrated (rectified) pair: they
 #: only convert disparities to depths, which this tool does not report.
@@ -220,17 +220,6 @@ def _matching_size(factor: int) -> str:
     return f' at 1/{factor} size' if factor > 1 else ''
 
 
-def _json_ready(value: Any) -> Any:
-    """``value`` with NaN as null: JSON has no NaN, and strict parsers refuse Python's."""
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {key: _json_ready(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(item) for item in value]
-    return value
-
-
 def report(figures: dict[str, Any]) -> None:
     """Print the figures as a few lines."""
     width, height = figures['size']
@@ -258,8 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         figures = run(args)
         if args.json is not None:
-            args.json.write_text(json.dumps(_json_ready(figures), indent=2, allow_nan=False)
-                                 + '\n', encoding='utf-8')
+            args.json.write_text(json_text(figures), encoding='utf-8')
     except (ValueError, OSError) as exc:
         print(f'mocap_disparity: error: {exc}', file=sys.stderr)
         return 1

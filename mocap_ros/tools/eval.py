@@ -9,7 +9,6 @@ JSON. A user mistake (missing or corrupt bag, no ground truth) gives one line an
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 from mocap_ros.core.body_model import JOINT_NAMES, load_body_model
 from mocap_ros.core.evaluation import ELBOWS, REGIONS, Report, Stats, Stream, evaluate
 from mocap_ros.tools.graph_spec import parse_remaps
+from mocap_ros.tools.json_text import json_text
 
 OUTPUT_TOPICS: dict[str, str] = {
     'camera_info': '/stereo/left/camera_info',
@@ -202,7 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if scale_data:
             data['model_scale'] = scale_data
         try:
-            args.json.write_text(json.dumps(data, indent=2) + '\n', encoding='utf-8')
+            args.json.write_text(json_text(data), encoding='utf-8')
         except OSError as exc:
             print(f'mocap_eval: error: cannot write {args.json}: {exc}', file=sys.stderr)
             return 2

@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import bisect
 import contextlib
-import json
 import os
 import re
 import signal
@@ -45,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from mocap_ros.tools.graph_spec import CONTAINER_MODULE, CONTAINER_NAME, NODE_NAMES
+from mocap_ros.tools.json_text import json_text
 
 IN_FLIGHT_S = 1.0  # heads this close to the end may still be on their way
 
@@ -604,7 +604,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(format_report(report))
     print(f'graph log: {args.log}')
     if args.json is not None:
-        args.json.write_text(json.dumps(asdict(report), indent=2) + '\n', encoding='utf-8')
+        args.json.write_text(json_text(asdict(report)), encoding='utf-8')
     if report.frames is None and report.failures:
         return 2
     return 1 if report.failures else 0
