@@ -379,13 +379,14 @@ class DisparityProcessor:
             return False
         rectifier = StereoRectifier(calibration)
         matching = self._matching_params(calibration)
-        _check_fits(calibration.size, matching, self._factor(calibration))
-        if matching != self._matching or self._downsample != self._factor(calibration):
+        factor = self._factor(calibration)
+        _check_fits(calibration.size, matching, factor)
+        if matching != self._matching or self._downsample != factor:
             self._left_matcher = _make_matcher(matching)
             self._right_matcher = _make_matcher(matching)
             self._matching = matching
         self._rectifier = rectifier
-        self._downsample = self._factor(calibration)
+        self._downsample = factor
         return True
 
     def _factor(self, calibration: StereoCalibration) -> int:
