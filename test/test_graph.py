@@ -270,16 +270,30 @@ def test_a_bag_of_a_cameras_own_topics_is_read_under_the_remapped_names(tmp_path
     for key, topic in (('left_topic', '/cam/left/image_raw'),
                        ('right_info_topic', '/cam/right/camera_info')):
         assert f'{key}:={topic}' in driver.argv, driver.argv
+    # Recorded as image_transport's compressed topics: the remapped names still find them.
+    write_bag(tmp_path / 'jpeg', 3, namespace='/cam', compressed='bgr8; jpeg compressed bgr8')
+    jpeg_options = ['--source', 'bag', '--bag', str(tmp_path / 'jpeg'), '--nodes',
+                    'stereo_driver,disparity']
+    assert graph_main(jpeg_options) == 2
+    assert 'holds neither' in capsys.readouterr().err
+    plan = plan_run(build_parser().parse_args(
+        [*jpeg_options, *(token for rule in CAMERA_REMAPS for token in ('--remap', rule))]))
+    assert any(p.name == 'stereo_driver' for p in plan.processes)
 
 
 @pytest.mark.dds
 @pytest.mark.skipif(bool(REAL_NODES_MISSING), reason='needs the real nodes')
-def test_a_remapped_bag_replays_through_the_real_driver_and_disparity(graph_factory,
-                                                                      tmp_path) -> None:
+@pytest.mark.parametrize('recording', ['raw', 'compressed, stamped one by one'])
+def test_a_remapped_bag_replays_through_the_real_driver_and_disparity(graph_factory, tmp_path,
+                                                                      recording: str) -> None:
     from rosbags.highlevel import AnyReader
     from test_stereo_sources import write_bag
 
-    write_bag(tmp_path / 'cam', 12, namespace='/cam')
+    if recording == 'raw':
+        write_bag(tmp_path / 'cam', 12, namespace='/cam')
+    else:  # what two webcam drivers recorded through image_transport give
+        write_bag(tmp_path / 'cam', 12, namespace='/cam', compressed='bgr8; jpeg compressed '
+                  'bgr8', right_offset_ns=4_000_000)
     out = tmp_path / 'run'
     graph = graph_factory('--source', 'bag', '--bag', str(tmp_path / 'cam'), '--nodes',
                           'stereo_driver,disparity', '--record', str(out), '--record-images',

@@ -148,3 +148,29 @@ def test_missing_streams_of_the_exact_pairing() -> None:
         sync.add(1, stamp + 5, 'right')  # never the left's stamp
         sync.add(2, stamp, 'left info')
     assert sync.missing_streams() == [3]
+
+
+def test_recorded_stamps_pair_with_their_mutual_nearest() -> None:
+    from mocap_ros.core.stamp_pairing import nearest_pairs, pair_stamps
+
+    ms = 1_000_000
+    left = [0, 33 * ms, 66 * ms, 100 * ms, 133 * ms]
+    right = [5 * ms, 38 * ms, 105 * ms, 138 * ms]  # the right camera lost its third frame
+    # Left 66 ms is nearest to right 38 ms and 105 ms alike, but neither has it as nearest.
+    assert nearest_pairs(left, right, 20 * ms) == {
+        5 * ms: 0, 38 * ms: 33 * ms, 105 * ms: 100 * ms, 138 * ms: 133 * ms}
+    assert nearest_pairs(left, right, 4 * ms) == {}
+    assert nearest_pairs([], right, ms) == {} and nearest_pairs([7], [9], 2) == {9: 7}
+    pairing = pair_stamps(left, right)  # auto: no stamp in common, so by nearest
+    assert pairing.approximate and pairing.median_offset_ns == 5 * ms
+    assert pairing.tolerance_ns == 33 * ms // 2  # half the median left period
+    assert len(pairing.right_to_left) == 4
+    exact = pair_stamps(left, [0, 33 * ms, 66 * ms, 101 * ms])  # 3 of 4 equal: exact
+    assert not exact.approximate and exact.right_to_left == {0: 0, 33 * ms: 33 * ms,
+                                                             66 * ms: 66 * ms}
+    assert pair_stamps(left, right, 'exact').right_to_left == {}
+    assert pair_stamps(left, right, 'approximate', 2 * ms).right_to_left == {}
+    with pytest.raises(ValueError, match="pairing mode 'nearest'"):
+        pair_stamps(left, right, 'nearest')
+    with pytest.raises(ValueError, match='must not be negative'):
+        pair_stamps(left, right, 'approximate', -1)

@@ -245,12 +245,17 @@ def test_two_cameras_are_asked_for_the_pixel_format_before_the_size(
 
 def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = True,
               truncate: int | None = None, shuffle_right: bool = False,
-              namespace: str = '/stereo') -> None:
+              namespace: str = '/stereo', compressed: str = '', right_offset_ns: int = 0,
+              drop_right: frozenset[int] = frozenset()) -> None:
+    """Write a stereo bag; ``compressed``: a CompressedImage format, its topics' images."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     Image = ts.types['sensor_msgs/msg/Image']
+    Compressed = ts.types['sensor_msgs/msg/CompressedImage']
+    image_type = Compressed if compressed else Image
+    suffix = '/compressed' if compressed else ''
     CameraInfo = ts.types['sensor_msgs/msg/CameraInfo']
     Header = ts.types['std_msgs/msg/Header']
     Time = ts.types['builtin_interfaces/msg/Time']
@@ -260,7 +265,8 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
     with Writer(path, version=9, storage_plugin=plugin) as writer:
         conns = {topic: writer.add_connection(f'{namespace}{topic}', kind.__msgtype__,
                                               typestore=ts)
-                 for topic, kind in (('/left/image_raw', Image), ('/right/image_raw', Image),
+                 for topic, kind in ((f'/left/image_raw{suffix}', image_type),
+                                     (f'/right/image_raw{suffix}', image_type),
                                      ('/left/camera_info', CameraInfo),
                                      ('/right/camera_info', CameraInfo))}
         for i in range(count):
@@ -270,14 +276,24 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
             images = pair_images(i)
             order = ['right', 'left'] if shuffle_right and i % 2 else ['left', 'right']
             for side in order:
+                if side == 'right' and i in drop_right:
+                    continue
                 image = images[0] if side == 'left' else images[1]
-                data = image.reshape(-1)
+                side_ns = stamp_ns + (right_offset_ns if side == 'right' else 0)
+                side_header = Header(stamp=Time(sec=side_ns // 10**9, nanosec=side_ns % 10**9),
+                                     frame_id='cam')
+                if compressed:
+                    codec = '.jpg' if 'jpeg' in compressed else '.png'
+                    data = np.frombuffer(cv2.imencode(codec, image)[1].tobytes(), np.uint8)
+                    msg = Compressed(header=side_header, format=compressed, data=data)
+                else:
+                    data = image.reshape(-1)
+                    msg = Image(header=side_header, height=HEIGHT, width=WIDTH,
+                                encoding='bgr8', is_bigendian=0, step=WIDTH * 3, data=data)
                 if truncate is not None and i == truncate:
-                    data = data[:100]
-                msg = Image(header=header, height=HEIGHT, width=WIDTH, encoding='bgr8',
-                            is_bigendian=0, step=WIDTH * 3, data=data)
-                writer.write(conns[f'/{side}/image_raw'], stamp_ns + 1000,
-                             ts.serialize_cdr(msg, Image.__msgtype__))
+                    msg.data = data[:100]
+                writer.write(conns[f'/{side}/image_raw{suffix}'], side_ns + 1000,
+                             ts.serialize_cdr(msg, image_type.__msgtype__))
             if with_info:
                 for side, camera in (('left', rig.left), ('right', rig.right)):
                     info = CameraInfo(
@@ -328,8 +344,8 @@ def test_bag_errors(tmp_path: Path) -> None:
     with pytest.raises(SourceError, match='bag not found'):
         BagSource(tmp_path / 'none', *TOPICS)
     write_bag(tmp_path / 'bag', 2)
-    with pytest.raises(SourceError, match=r"no sensor_msgs/msg/Image topic '/cam/left'.*"
-                                          r'/stereo/left/image_raw'):
+    with pytest.raises(SourceError, match=r"no image topic '/cam/left'.*CompressedImage; "
+                                          r'image topics: /stereo/left/image_raw'):
         BagSource(tmp_path / 'bag', '/cam/left', *TOPICS[1:])
     corrupt = tmp_path / 'corrupt'
     corrupt.mkdir()
@@ -350,6 +366,63 @@ def test_bag_truncated_frame_is_skipped(tmp_path: Path) -> None:
         source.read()
     rest = list(source)
     assert [f.stamp_ns for f in rest] == [START_NS + 2 * PERIOD_NS, START_NS + 3 * PERIOD_NS]
+
+
+def test_bag_of_compressed_images_is_read_from_the_compressed_topics(tmp_path: Path) -> None:
+    # image_transport records image_raw/compressed; the driver's default topics find them.
+    write_bag(tmp_path / 'bag', 3, compressed='bgr8; png compressed bgr8', shuffle_right=True)
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    assert source.topics == ('/stereo/left/image_raw/compressed',
+                             '/stereo/right/image_raw/compressed')
+    assert any("image_transport's compressed topics /stereo/left/image_raw/compressed and " in note
+               for note in source.notes), source.notes
+    assert source.calibration is not None and not source.pairing.approximate
+    frames = list(source)
+    assert [f.stamp_ns for f in frames] == [START_NS + i * PERIOD_NS for i in range(3)]
+    for i, frame in enumerate(frames):  # PNG is lossless
+        np.testing.assert_array_equal(frame.left, pair_images(i)[0])
+        np.testing.assert_array_equal(frame.right, pair_images(i)[1])
+    named = BagSource(tmp_path / 'bag', '/stereo/left/image_raw/compressed',
+                      '/stereo/right/image_raw/compressed', *TOPICS[2:])
+    assert not named.notes and len(list(named)) == 3
+
+
+def test_bag_of_a_damaged_compressed_frame_skips_that_frame(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', 3, compressed='rgb8; jpeg compressed bgr8', truncate=1)
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    first = source.read()
+    assert first is not None and first.left.shape == (HEIGHT, WIDTH, 3)
+    with pytest.raises(FrameError, match='compressed image: cannot decode the jpeg data'):
+        source.read()
+    assert [f.stamp_ns for f in source] == [START_NS + 2 * PERIOD_NS]
+
+
+def test_bag_of_cameras_stamped_one_by_one_pairs_by_nearest_stamp(tmp_path: Path) -> None:
+    # Two drivers stamp their frames 7 ms apart; the right camera lost frame 2.
+    bag = tmp_path / 'bag'
+    write_bag(bag, 6, right_offset_ns=7_000_000, drop_right=frozenset({2}))
+    source = BagSource(bag, *TOPICS)
+    assert source.pairing.approximate and source.pairing.tolerance_ns == PERIOD_NS // 2
+    assert source.pairing.median_offset_ns == 7_000_000
+    assert any('nearest stamp within 25.0 ms, right +7.0 ms' in note and '5 pairs of 6' in note
+               for note in source.notes), source.notes
+    frames = list(source)
+    kept = [0, 1, 3, 4, 5]  # frame 2 has no right image: not paired with frame 1's or 3's
+    assert [f.stamp_ns for f in frames] == [START_NS + i * PERIOD_NS for i in kept]
+    for i, frame in zip(kept, frames, strict=True):
+        np.testing.assert_array_equal(frame.left, pair_images(i)[0])
+        np.testing.assert_array_equal(frame.right, pair_images(i)[1])
+    with pytest.raises(SourceError, match=r'no left and right frames of the bag pair \(6 left, '
+                       r'5 right.*differ by \+7\.0 ms \(median\): pair them with bag_pairing '
+                       r'approximate'):
+        BagSource(bag, *TOPICS, pairing='exact')
+    with pytest.raises(SourceError, match=r'none is within 5\.0 ms'):
+        BagSource(bag, *TOPICS, pairing='approximate', pairing_tolerance_s=0.005)
+    with pytest.raises(SourceError, match="bag pairing 'nearest' is not one of auto, exact"):
+        BagSource(bag, *TOPICS, pairing='nearest')
+    write_bag(tmp_path / 'exact', 3)
+    nearest = BagSource(tmp_path / 'exact', *TOPICS, pairing='approximate')
+    assert nearest.pairing.median_offset_ns == 0 and len(list(nearest)) == 3
 
 
 def test_bag_image_decoding() -> None:

@@ -14,9 +14,10 @@ frame at the chosen rate.
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -32,7 +33,9 @@ from mocap_ros.core.camera_encodings import (
     pixel_array,
 )
 from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields, roi_of
+from mocap_ros.core.compressed_images import decode_compressed
 from mocap_ros.core.image_pairs import pair_image_files
+from mocap_ros.core.stamp_pairing import PAIRING_MODES, StampPairing, pair_stamps
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 
 # OpenCV's stubs type every result as a generic array.
@@ -103,6 +106,8 @@ class StereoSource(ABC):
             rig), or None when it must come from camera_info files.
         end_note: once ``read`` returned None, anything the user should know of the end
             (two video files of different lengths), else empty.
+        notes: what the user should know of how the source was opened (a bag's compressed
+            topics, pairing by nearest stamp), for the log.
 
     """
 
@@ -110,6 +115,7 @@ class StereoSource(ABC):
     finite: bool = False
     calibration: StereoCalibration | None = None
     end_note: str = ''
+    notes: Sequence[str] = ()
 
     @abstractmethod
     def read(self) -> StereoFrame | None:
@@ -345,19 +351,27 @@ def _to_mono_or_bgr(image: Image) -> Image:
 
 
 _IMAGE_TYPE = 'sensor_msgs/msg/Image'
+_COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
+_CAMERA_IMAGE_TYPES = (_IMAGE_TYPE, _COMPRESSED_TYPE)
 _INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 
 
 def bag_image_to_array(msg: Any) -> Image:
-    """Decode a (rosbags) sensor_msgs/Image as mono or BGR uint8.
+    """Decode a (rosbags) sensor_msgs/Image or CompressedImage as mono or BGR uint8.
 
     Every camera encoding of :mod:`mocap_ros.core.camera_encodings` is read: Bayer and YUV
-    4:2:2 come out in colour, mono16 as mono8.
+    4:2:2 come out in colour, mono16 as mono8. Compressed images are read as
+    :mod:`mocap_ros.core.compressed_images` says.
 
     Raises:
-        FrameError: unsupported encoding, empty, or truncated data.
+        FrameError: unsupported encoding or format, empty, truncated or undecodable data.
 
     """
+    if hasattr(msg, 'format') and not hasattr(msg, 'encoding'):
+        try:
+            return decode_compressed(msg.data, str(msg.format))
+        except ImageDataError as exc:
+            raise FrameError(f'compressed image: {exc}') from exc
     layout = PIXEL_LAYOUTS.get(msg.encoding)
     if layout is None:
         raise FrameError(f'unsupported encoding {msg.encoding!r} '
@@ -379,19 +393,43 @@ def _stamp_ns(msg: Any) -> int:
 
 
 class BagSource(StereoSource):
-    """Left/right image topics of a rosbag2 (sqlite3 or MCAP), paired by header stamp.
+    """Left/right image topics of a rosbag2 (sqlite3 or MCAP) or ROS 1 bag, paired by stamp.
 
+    An image topic holds sensor_msgs/Image or CompressedImage; a topic the bag lacks is
+    looked for with ``/compressed`` appended (image_transport's name for it). Left and right
+    pair by equal header stamp, or by nearest stamp for cameras stamped one by one (see
+    :mod:`mocap_ros.core.stamp_pairing`; ``pairing``), and a pair carries the left stamp.
     Frames play with the recorded timing divided by ``rate_factor``. The first camera_info
     message of each info topic, when the bag has both, becomes :attr:`calibration`.
+
+    Attributes:
+        topics: the (left, right) image topics read.
+        pairing: how the stamps paired (:class:`~mocap_ros.core.stamp_pairing.StampPairing`).
+
     """
 
     def __init__(self, path: str | Path, left_topic: str, right_topic: str,
                  left_info_topic: str, right_info_topic: str, rate_factor: float = 1.0,
-                 loop: bool = False) -> None:
-        """Open the bag and check its topics.
+                 loop: bool = False, pairing: str = 'auto', pairing_tolerance_s: float = 0.0
+                 ) -> None:
+        """Open the bag, check its topics and pair the stamps.
+
+        Args:
+            path: bag folder or file.
+            left_topic: left image topic.
+            right_topic: right image topic.
+            left_info_topic: left camera_info topic (used when both are present).
+            right_info_topic: right camera_info topic.
+            rate_factor: playback speed relative to the recording.
+            loop: start again at the end.
+            pairing: ``auto``, ``exact`` or ``approximate``
+                (:func:`~mocap_ros.core.stamp_pairing.pair_stamps`).
+            pairing_tolerance_s: approximate: largest stamp difference paired, s (0: half the
+                left camera's frame period).
 
         Raises:
-            SourceError: the bag is missing or unreadable, or lacks an image topic.
+            SourceError: the bag is missing or unreadable, lacks an image topic, or no left
+                and right frames pair.
 
         """
         from rosbags.highlevel import AnyReader
@@ -402,16 +440,23 @@ class BagSource(StereoSource):
             raise SourceError(f'bag not found: {str(path)!r}')
         if rate_factor <= 0:
             raise SourceError(f'rate_factor must be positive, not {rate_factor}')
+        if pairing not in PAIRING_MODES:
+            raise SourceError(f'bag pairing {pairing!r} is not one of {", ".join(PAIRING_MODES)}')
+        if not (pairing_tolerance_s >= 0 and math.isfinite(pairing_tolerance_s)):
+            raise SourceError('bag pairing tolerance must be a finite number of seconds >= 0, '
+                              f'not {pairing_tolerance_s}')
         self.rate_factor = rate_factor
         self.loop = loop
         self.finite = not loop
+        self.notes: list[str] = []
         try:
             self._reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
             self._reader.open()
         except Exception as exc:  # rosbags raises many kinds for damaged files
             raise SourceError(f'cannot open bag {str(path)!r}: {exc}') from exc
         try:
-            self._setup(left_topic, right_topic, left_info_topic, right_info_topic)
+            self._setup(left_topic, right_topic, left_info_topic, right_info_topic, pairing,
+                        round(pairing_tolerance_s * 1e9))
         except SourceError:
             self._reader.close()
             raise
@@ -419,26 +464,44 @@ class BagSource(StereoSource):
             self._reader.close()
             raise SourceError(f'cannot read bag {str(path)!r}: {exc}') from exc
 
+    def _image_topic(self, topics: dict[str, list[Any]], topic: str) -> str:
+        """Return ``topic``, or its ``/compressed`` topic when only that is in the bag."""
+        for name in (topic, topic.rstrip('/') + '/compressed'):
+            if any(c.msgtype in _CAMERA_IMAGE_TYPES for c in topics.get(name, ())):
+                return name
+        images = sorted(t for t, conns in topics.items()
+                        if any(c.msgtype in _CAMERA_IMAGE_TYPES for c in conns))
+        raise SourceError(f'bag has no image topic {topic!r} ({_IMAGE_TYPE} or '
+                          f'{_COMPRESSED_TYPE}; image topics: {", ".join(images) or "none"})')
+
     def _setup(self, left_topic: str, right_topic: str, left_info_topic: str,
-               right_info_topic: str) -> None:
-        topics = {c.topic: c for c in self._reader.connections}
-        images = sorted(t for t, c in topics.items() if c.msgtype == _IMAGE_TYPE)
-        for topic in (left_topic, right_topic):
-            connection = topics.get(topic)
-            if connection is None or connection.msgtype != _IMAGE_TYPE:
-                raise SourceError(f'bag has no {_IMAGE_TYPE} topic {topic!r} (image topics: '
-                                  f'{", ".join(images) or "none"})')
-        self._image_connections = [topics[left_topic], topics[right_topic]]
-        self._left_topic = left_topic
+               right_info_topic: str, pairing: str, tolerance_ns: int) -> None:
+        topics: dict[str, list[Any]] = {}
+        for connection in self._reader.connections:
+            topics.setdefault(connection.topic, []).append(connection)
+        self.topics = (self._image_topic(topics, left_topic),
+                       self._image_topic(topics, right_topic))
+        if self.topics != (left_topic, right_topic):
+            fallbacks = [t for t, given in zip(self.topics, (left_topic, right_topic),
+                                               strict=True) if t != given]
+            self.notes.append(f'reading image_transport\'s compressed topics '
+                              f'{" and ".join(fallbacks)} (the bag has no raw ones of those '
+                              'names)')
+        self._left_topic = self.topics[0]
+        self._image_connections = [c for topic in self.topics for c in topics[topic]
+                                   if c.msgtype in _CAMERA_IMAGE_TYPES]
         self.calibration = self._read_calibration(topics, left_info_topic, right_info_topic)
-        first, last, count = None, None, 0
-        for connection, _, raw in self._reader.messages(connections=[topics[left_topic]]):
-            stamp = _stamp_ns(self._reader.deserialize(raw, connection.msgtype))
-            first = stamp if first is None else first
-            last = stamp
-            count += 1
-        if first is None or last is None:
-            raise SourceError(f'bag topic {left_topic!r} holds no messages')
+        stamps: tuple[list[int], list[int]] = ([], [])
+        for connection, _, raw in self._reader.messages(connections=self._image_connections):
+            msg = self._reader.deserialize(raw, connection.msgtype)
+            stamps[connection.topic != self._left_topic].append(_stamp_ns(msg))
+        for topic, side_stamps in zip(self.topics, stamps, strict=True):
+            if not side_stamps:
+                raise SourceError(f'bag topic {topic!r} holds no messages')
+        self.pairing: StampPairing = pair_stamps(stamps[0], stamps[1], pairing, tolerance_ns)
+        self._check_pairing(stamps[0], stamps[1])
+        lefts = sorted(set(self.pairing.right_to_left.values()))
+        first, last, count = lefts[0], lefts[-1], len(lefts)
         self._first_ns = first
         period_ns = (last - first) / (count - 1) if count > 1 else 1e9 / 30
         self._loop_ns = int(last - first + period_ns)
@@ -446,14 +509,34 @@ class BagSource(StereoSource):
         self._loop_index = 0
         self._messages = self._pairs()
 
-    def _read_calibration(self, topics: dict[str, Any], left_topic: str,
+    def _check_pairing(self, left: list[int], right: list[int]) -> None:
+        pairing = self.pairing
+        paired = len(pairing.right_to_left)
+        nearest = pair_stamps(left, right, 'approximate') if not pairing.approximate else pairing
+        offset_ms = nearest.median_offset_ns / 1e6
+        if not paired:
+            hint = (f'their nearest stamps differ by {offset_ms:+.1f} ms (median): pair them '
+                    'with bag_pairing approximate' if not pairing.approximate else
+                    f'none is within {pairing.tolerance_ns / 1e6:.1f} ms of the other camera\'s '
+                    'nearest frame (bag_pairing_tolerance_seconds)')
+            raise SourceError(f'no left and right frames of the bag pair ({len(left)} left, '
+                              f'{len(right)} right on {self.topics[0]!r} and {self.topics[1]!r}):'
+                              f' {hint}')
+        if pairing.approximate:
+            self.notes.append(
+                f'left and right stamps differ (cameras stamped one by one): paired by nearest '
+                f'stamp within {pairing.tolerance_ns / 1e6:.1f} ms, right {offset_ms:+.1f} ms '
+                f'from left (median); {paired} pairs of {len(set(left))} left frames, each '
+                'pair with the left stamp')
+
+    def _read_calibration(self, topics: dict[str, list[Any]], left_topic: str,
                           right_topic: str) -> StereoCalibration | None:
         cameras = []
         for topic in (left_topic, right_topic):
-            connection = topics.get(topic)
-            if connection is None or connection.msgtype != _INFO_TYPE:
+            connections = [c for c in topics.get(topic, ()) if c.msgtype == _INFO_TYPE]
+            if not connections:
                 return None
-            for conn, _, raw in self._reader.messages(connections=[connection]):
+            for conn, _, raw in self._reader.messages(connections=connections):
                 msg: Any = self._reader.deserialize(raw, conn.msgtype)
                 try:
                     cameras.append(calibration_from_fields(
@@ -473,10 +556,16 @@ class BagSource(StereoSource):
 
     def _pairs(self) -> Iterator[tuple[Any, Any]]:
         sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(2, queue_size=10)
+        partner = self.pairing.right_to_left
         for connection, _, raw in self._reader.messages(connections=self._image_connections):
             msg = self._reader.deserialize(raw, connection.msgtype)
+            stamp: int | None = _stamp_ns(msg)
             stream = 0 if connection.topic == self._left_topic else 1
-            pair = sync.add(stream, _stamp_ns(msg), msg)
+            if stream == 1:
+                stamp = partner.get(_stamp_ns(msg))  # keyed by its left partner's stamp
+            if stamp is None:
+                continue
+            pair = sync.add(stream, stamp, msg)
             if pair is not None:
                 yield pair[0], pair[1]
 

@@ -31,6 +31,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from mocap_ros.config_paths import resolve_url
 from mocap_ros.core.camera_info import StereoCalibration, load_stereo_calibration
 from mocap_ros.core.replay_clock import ReplayClock
+from mocap_ros.core.stamp_pairing import PAIRING_MODES
 from mocap_ros.core.stereo_sources import (
     BagSource,
     CameraSource,
@@ -79,8 +80,15 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('left_pattern', 'images: glob of left images in the folder', read_only=True),
     ParamSpec('right_pattern', 'images: glob of right images in the folder', read_only=True),
     ParamSpec('bag_path', 'bag: rosbag2 folder or file (sqlite3 or MCAP)', read_only=True),
-    ParamSpec('left_topic', 'bag: left image topic', read_only=True),
-    ParamSpec('right_topic', 'bag: right image topic', read_only=True),
+    ParamSpec('left_topic', 'bag: left image topic, sensor_msgs/Image or CompressedImage (a '
+              'topic the bag lacks is read from its /compressed topic when it has that)',
+              read_only=True),
+    ParamSpec('right_topic', 'bag: right image topic (as left_topic)', read_only=True),
+    ParamSpec('bag_pairing', 'bag: pair left and right by equal stamp (exact), by nearest '
+              'stamp (approximate: cameras stamped one by one), or auto: exact when at least '
+              'half the frames have an equal stamp', choices=PAIRING_MODES, read_only=True),
+    ParamSpec('bag_pairing_tolerance_seconds', 'bag, approximate pairing: largest stamp '
+              'difference paired (0 = half the frame period)', 0.0, 10.0, read_only=True),
     ParamSpec('left_info_topic', 'bag: left camera_info topic (used when present)',
               read_only=True),
     ParamSpec('right_info_topic', 'bag: right camera_info topic', read_only=True),
@@ -115,7 +123,8 @@ def open_source(p: dict[str, Any]) -> StereoSource:
     if kind == 'bag':
         return BagSource(p['bag_path'], p['left_topic'], p['right_topic'],
                          p['left_info_topic'], p['right_info_topic'], float(p['rate_factor']),
-                         bool(p['loop']))
+                         bool(p['loop']), p['bag_pairing'],
+                         float(p['bag_pairing_tolerance_seconds']))
     return SyntheticSource(int(p['width']), int(p['height']), p['synthetic_gesture'],
                            int(p['synthetic_seed']), float(p['fps']))
 
@@ -133,6 +142,8 @@ class StereoDriverNode(ValidatedNode):
         self._exit_at_end = bool(p['exit_at_end'])
         wanted = parse_wanted(p['wait_for_subscribers'])
         self._source = open_source(p)
+        for note in self._source.notes:
+            self.get_logger().info(note)
         if isinstance(self._source, ImageFolderSource) and not self._source.paired_by_name:
             self.get_logger().warning(
                 f'no left and right image names in common ({p["left_pattern"]} / '

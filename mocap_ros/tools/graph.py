@@ -284,6 +284,9 @@ def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str,
     except BagError as exc:
         raise UsageError(str(exc)) from exc
     graph_names = {wire: graph for graph, wire in remaps.items()}
+    # image_transport's compressed topic follows its image topic's name.
+    graph_names.update({f'{wire}/compressed': f'{graph}/compressed'
+                        for wire, graph in list(graph_names.items())})
     topics = {graph_names.get(topic, topic): kind for topic, kind in recorded.items()}
     if not (gs.bag_holds_points(topics) or gs.bag_holds_images(topics)):
         raise UsageError(f'bag {args.bag} holds neither /mocap/* points nor stereo images')

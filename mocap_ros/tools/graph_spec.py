@@ -170,9 +170,10 @@ def bag_holds_points(topics: Iterable[str]) -> bool:
 
 
 def bag_holds_images(topics: Iterable[str]) -> bool:
-    """Whether a bag's topics include both raw stereo image streams."""
+    """Whether a bag's topics include both stereo image streams, raw or ``/compressed``."""
     have = set(topics)
-    return {'/stereo/left/image_raw', '/stereo/right/image_raw'} <= have
+    return all(topic in have or f'{topic}/compressed' in have
+               for topic in ('/stereo/left/image_raw', '/stereo/right/image_raw'))
 
 
 def subscribed_topics(name: str, params: Mapping[str, Any] | None = None) -> tuple[str, ...]:
