@@ -382,6 +382,7 @@ def test_driver_skips_a_truncated_frame_of_a_bag(tmp_path: Path) -> None:
     assert lines_with(driver.output, 'frame skipped') == 1, driver.output
     assert 'truncated' in driver.output
     assert 'source ended after 5 pairs, 1 skipped' in driver.output
+    assert 'calibration of the synthetic rig' not in driver.output  # the bag's camera_info
 
 
 @pytest.mark.dds
@@ -399,6 +400,8 @@ def test_driver_says_so_when_no_pair_of_a_folder_was_usable(tmp_path: Path) -> N
     assert code == 0, driver.output
     assert 'source ended without a usable pair: all 3 were skipped' in driver.output
     assert 'aspect ratio' in driver.output and 'Traceback' not in driver.output
+    assert lines_with(driver.output, 'no camera_info URL given: using the package\'s '
+                      'calibration of the synthetic rig') == 1, driver.output
 
 
 def _bag_source(path: Path):  # type: ignore[no-untyped-def]

@@ -155,6 +155,16 @@ class StereoDriverNode(ValidatedNode):
         except ValueError:
             self._source.close()
             raise
+        if self._source.calibration is None and p['source'] != 'synthetic' and not (
+                p['left_camera_info_url'] or p['right_camera_info_url']):
+            given = (f'the bag has no camera_info on {p["left_info_topic"]} and '
+                     f'{p["right_info_topic"]}' if p['source'] == 'bag' else
+                     'no camera_info URL given')
+            self.get_logger().warning(
+                f'{given}: using the package\'s calibration of the synthetic rig '
+                '(config/stereo_left.yaml, stereo_right.yaml), so 3D positions are only right '
+                'for a camera of that geometry; set left_camera_info_url and '
+                'right_camera_info_url (mocap_calibrate writes both)')
         self._calibrations: dict[tuple[int, int], StereoCalibration] = {
             calibration.size: calibration}
         self._info_msgs: dict[tuple[int, int], tuple[CameraInfo, CameraInfo]] = {}
