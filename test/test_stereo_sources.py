@@ -127,6 +127,18 @@ def test_image_folder_with_no_name_in_common_pairs_equal_lists_in_order(tmp_path
         ImageFolderSource(tmp_path, 'cam0_*', 'cam1_*', 10.0)
 
 
+def test_image_folder_refuses_16_bit_images_of_every_channel_count(tmp_path: Path) -> None:
+    # A 16-bit BGRA image used to be cast to 8 bits modulo 256: noise, not a refusal.
+    deep = np.full((HEIGHT, WIDTH), 40_000, np.uint16)
+    for name, image in (('mono', deep), ('bgra', np.dstack([deep] * 4))):
+        for side in ('left', 'right'):
+            cv2.imwrite(str(tmp_path / f'{side}_{name}.png'), image)
+    source = ImageFolderSource(tmp_path, 'left_*', 'right_*', 10.0)
+    for _ in range(2):
+        with pytest.raises(FrameError, match='image depth uint16 is not 8-bit'):
+            source.read()
+
+
 def test_image_pairs_wildcards_and_ambiguous_names(tmp_path: Path) -> None:
     from mocap_ros.core.image_pairs import pair_image_files
 

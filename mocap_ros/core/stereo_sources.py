@@ -341,12 +341,12 @@ class ImageFolderSource(StereoSource):
 
 
 def _to_mono_or_bgr(image: Image) -> Image:
-    if image.ndim == 3 and image.shape[2] == 4:
-        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGRA2BGR), dtype=np.uint8)
-    if image.ndim == 3 and image.shape[2] == 1:
-        return image[:, :, 0]
     if image.dtype != np.uint8:
         raise FrameError(f'image depth {image.dtype} is not 8-bit')
+    if image.ndim == 3 and image.shape[2] == 4:
+        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGRA2BGR))
+    if image.ndim == 3 and image.shape[2] == 1:
+        return image[:, :, 0]
     return image
 
 
