@@ -235,7 +235,8 @@ def test_lowered_elbow_is_lower_than_the_direct_one() -> None:
 
 
 def _left_candidates_valid(
-    target: np.ndarray, previous_left: np.ndarray, right: np.ndarray, phis: np.ndarray
+    target: np.ndarray, previous_left: np.ndarray, right: np.ndarray, phis: np.ndarray,
+    continuous: bool,
 ) -> tuple[list[bool], np.ndarray]:
     """Recompute the left arm's candidates from scratch: validity and body-frame elbows."""
     checker = CollisionChecker(DIMS)
@@ -246,7 +247,8 @@ def _left_candidates_valid(
     frames = circle_frames(circle, axis, L1, np.cos(phis), np.sin(phis))
     valid = []
     for k in range(len(phis)):
-        angles = angles_within_limits(frames.rotation(k), frames.theta4, LIMITS, previous_left)
+        angles = angles_within_limits(frames.rotation(k), frames.theta4, LIMITS, previous_left,
+                                      continuous)
         valid.append(angles is not None and not checker.collides(angles, right))
     elbows = DIMS.shoulder[:, None] + R_BODY_SHOULDER @ frames.elbow
     return valid, elbows.T
@@ -259,11 +261,12 @@ def test_alternative_is_the_nearest_valid_one_of_equation_1() -> None:
     seen = held = 0
     for left, right in hands:
         before = solver.solve(None, None)
+        tracking = solver.tracking('left')
         result = solver.solve(left, right).left
         if result.status not in ('alternative', 'held'):
             continue
         valid, elbows = _left_candidates_valid(
-            left, before.left.pose.angles, before.right.pose.angles, phis
+            left, before.left.pose.angles, before.right.pose.angles, phis, tracking
         )
         if result.status == 'held':
             held += 1
@@ -406,3 +409,16 @@ def test_swing_rate_bounds_alternatives_and_a_held_arm_reacquires() -> None:
     # Too wide a swing for one frame: held until 2.5 frames of hold have passed, then taken.
     assert statuses == ['held', 'held', 'held', 'alternative', 'direct']
     np.testing.assert_allclose(bounded.solve(left, right, dt).left.pose.hand, left, atol=MM)
+
+
+def test_an_arm_tracks_once_posed_and_stops_tracking_when_held_long_enough() -> None:
+    solver = UpperBodySolver(MODEL, reacquire_after_s=0.25)
+    assert not solver.tracking('left')  # the rest pose was never seen
+    _, hands = valid_pose_targets(1, seed=3)
+    left, right = hands[0]
+    assert solver.solve(left, right).left.status in ('direct', 'lowered')
+    assert solver.tracking('left') and solver.tracking('right')
+    inside_torso = np.array([0.0, 0.0, 0.3])  # every elbow position collides
+    statuses = [solver.solve(inside_torso, right, dt=0.1).left.status for _ in range(3)]
+    assert statuses == ['held'] * 3
+    assert not solver.tracking('left') and solver.tracking('right')

@@ -27,7 +27,10 @@ moves. Per frame, the elbow's displacement relative to the shoulder must stay be
 rotation's geodesic change below ``FLIP_ROTATION_FLOOR_RAD + FLIP_ROTATION_GAIN * (hand
 displacement / reach)``. A frame that follows a held frame is a re-acquisition (the arm
 stood still while its target moved on; the pose generator's ``reacquire_after_s``): its
-jump is counted apart, as ``reacquisitions``, and is not a flip of a tracking arm.
+jump is counted apart, as ``reacquisitions``, and is not a flip of a tracking arm. Joint-angle
+flips: the shoulder angles jump to another representation of nearly the same arm, so that a
+robot moving its joints linearly from one frame's angles to the next swings its arm round
+(``test_joint_continuity.joint_path_sweep`` over ``SWEEP_M``; not after a held frame).
 
 Run ``.venv/bin/python test/test_real_motion.py`` to print the figures.
 """
@@ -43,6 +46,7 @@ import fcl
 import numpy as np
 import pytest
 import yaml
+from test_joint_continuity import SWEEP_M, joint_path_sweep
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.core.arm_ik import reach_limits
@@ -88,6 +92,8 @@ class ClipReport:
     limit_violations: int
     collisions: int
     flip_frames: dict[str, list[int]]
+    angle_flip_frames: dict[str, list[int]]  # joints moved linearly swing the arm round
+    max_joint_sweep: dict[str, float]
     reacquisition_frames: dict[str, list[int]]
     max_elbow_step: dict[str, float]
     max_rotation_step: dict[str, float]
@@ -207,6 +213,7 @@ def run_clip(path: str) -> ClipReport:
         shoulder_offset={s: np.zeros(frames) for s in SIDES},
         statuses={s: [] for s in SIDES}, limit_violations=0, collisions=0,
         flip_frames={s: [] for s in SIDES}, reacquisition_frames={s: [] for s in SIDES},
+        angle_flip_frames={s: [] for s in SIDES}, max_joint_sweep=dict.fromkeys(SIDES, 0.0),
         max_elbow_step=dict.fromkeys(SIDES, 0.0),
         max_rotation_step=dict.fromkeys(SIDES, 0.0),
     )
@@ -242,7 +249,7 @@ def run_clip(path: str) -> ClipReport:
             hand_rel = arm.pose.hand - arm.pose.shoulder
             upper = R_BODY_SHOULDER @ shoulder_rotation(*arm.pose.angles[:3])
             if side in previous:
-                prev_elbow, prev_hand, prev_upper = previous[side]
+                prev_elbow, prev_hand, prev_upper, prev_angles = previous[side]
                 hand_step = float(np.linalg.norm(hand_rel - prev_hand))
                 elbow_step = float(np.linalg.norm(elbow_rel - prev_elbow))
                 rotation_step = _rotation_angle(prev_upper, upper)
@@ -255,7 +262,13 @@ def run_clip(path: str) -> ClipReport:
                     after_hold = report.statuses[side][f - 1] == 'held'
                     jumps = report.reacquisition_frames if after_hold else report.flip_frames
                     jumps[side].append(f)
-            previous[side] = (elbow_rel, hand_rel, upper)
+                sweep = joint_path_sweep(dims, side, prev_angles, arm.pose.angles)
+                report.max_joint_sweep[side] = max(report.max_joint_sweep[side], sweep)
+                # From frame 0 the DAZ laugh clip's hands move 20-50 times faster than later
+                # (its first frames blend from the skeleton's rest pose): not tracking.
+                if sweep > SWEEP_M and report.statuses[side][f - 1] != 'held' and f > 1:
+                    report.angle_flip_frames[side].append(f)
+            previous[side] = (elbow_rel, hand_rel, upper, arm.pose.angles)
         if collider.collides(arms['left'].pose.angles, arms['right'].pose.angles):
             report.collisions += 1
     return report
@@ -281,10 +294,12 @@ def summary(report: ClipReport) -> str:
             f'{1e2 * np.nanmedian(report.elbow_floor[side]):.1f} cm; '
             f'shoulder offset median {1e2 * np.median(report.shoulder_offset[side]):.1f} cm; '
             f'max step elbow {1e2 * report.max_elbow_step[side]:.2f} cm, shoulder rotation '
-            f'{np.degrees(report.max_rotation_step[side]):.2f} deg; statuses {statuses}'
+            f'{np.degrees(report.max_rotation_step[side]):.2f} deg, joint path sweep '
+            f'{1e2 * report.max_joint_sweep[side]:.1f} cm; statuses {statuses}'
         )
     lines.append(f'  limit violations {report.limit_violations}, self-collisions '
                  f'{report.collisions}, flips {sum(len(v) for v in report.flip_frames.values())}, '
+                 f'joint-angle flips {sum(len(v) for v in report.angle_flip_frames.values())}, '
                  f're-acquisitions after a hold '
                  f'{sum(len(v) for v in report.reacquisition_frames.values())}')
     return '\n'.join(lines)
@@ -312,6 +327,7 @@ def test_no_limit_violation_or_collision(report: ClipReport) -> None:
 
 def test_no_elbow_flips(report: ClipReport) -> None:
     assert report.flip_frames == {'left': [], 'right': []}
+    assert report.angle_flip_frames == {'left': [], 'right': []}
 
 
 def test_elbow_follows_the_real_elbow(report: ClipReport) -> None:

@@ -10,6 +10,7 @@ import pytest
 
 from mocap_ros.core.body_model import load_body_model, shoulder_rotation
 from mocap_ros.core.shoulder_angles import (
+    angle_jump,
     angles_within_limits,
     batch_angles_within_limits,
     euler_xyz,
@@ -115,17 +116,50 @@ def test_gimbal_lock_keeps_previous_theta1() -> None:
     assert found[2] == pytest.approx(HIGH[2])
 
 
-def test_batch_agrees_with_scalar() -> None:
+@pytest.mark.parametrize('continuous', [False, True])
+def test_batch_agrees_with_scalar(continuous: bool) -> None:
     rng = np.random.default_rng(6)
-    rotations = [shoulder_rotation(*t) for t in rng.uniform(-4, 4, size=(300, 3))]
-    rotations.append(shoulder_rotation(0.2, math.pi / 2, -0.5))
     previous = np.array([0.2, 0.5, -0.1, 1.0])
+    rotations = [shoulder_rotation(*t) for t in rng.uniform(-4, 4, size=(300, 3))]
+    # Near the previous angles too, where the continuity test decides.
+    rotations += [shoulder_rotation(*t) for t in previous[:3] + rng.normal(0, 0.4, (300, 3))]
+    rotations.append(shoulder_rotation(0.2, math.pi / 2, -0.5))
     stack = np.array(rotations)
     angles, within = batch_angles_within_limits(
-        stack[:, :, 0].T, stack[:, :, 1].T, stack[:, :, 2].T, 1.0, LIMITS, previous
+        stack[:, :, 0].T, stack[:, :, 1].T, stack[:, :, 2].T, 1.0, LIMITS, previous, continuous
     )
     for k, R in enumerate(rotations):
-        found = angles_within_limits(R, 1.0, LIMITS, previous)
+        found = angles_within_limits(R, 1.0, LIMITS, previous, continuous)
         assert within[k] == (found is not None)
         if found is not None:
             np.testing.assert_allclose(angles[k], found, atol=1e-12)
+
+
+def test_a_tracking_arm_does_not_flip_to_the_other_branch_at_a_limit() -> None:
+    # theta3 just beyond its lower limit: the other branch (t1 + pi, pi - t2, t3 + pi) is
+    # within the limits, the same arm, but every joint turns by about pi to reach it.
+    previous = np.array([0.35, 1.15, LOW[2] + 0.02, 1.0])
+    beyond = (0.36, 1.13, LOW[2] - 0.03)
+    R = shoulder_rotation(*beyond)
+    flipped = angles_within_limits(R, 1.0, LIMITS, previous)
+    assert flipped is not None
+    np.testing.assert_allclose(flipped[:3], [beyond[0] - math.pi, math.pi - beyond[1],
+                                             beyond[2] + math.pi], atol=1e-9)
+    assert angle_jump(tuple(flipped[:3]), tuple(previous)) > 1.0
+    assert angles_within_limits(R, 1.0, LIMITS, previous, continuous=True) is None
+    # Inside the limits the continuous angles are returned as before.
+    inside = (0.36, 1.13, LOW[2] + 0.01)
+    np.testing.assert_allclose(
+        angles_within_limits(shoulder_rotation(*inside), 1.0, LIMITS, previous,
+                             continuous=True)[:3], inside, atol=1e-9)
+
+
+def test_angle_jump_is_small_through_the_singularity_and_large_for_a_flip() -> None:
+    # Through theta2 = pi/2, theta1 and theta3 turn fast and in opposite directions while the
+    # arm moves little: theta1 + theta3 is what the rotation fixes there.
+    before = (0.2, math.pi / 2 - 0.02, -0.3)
+    after = (0.9, math.pi / 2 + 0.01, -1.0)
+    assert angle_jump(after, before) < 0.05
+    t1, t2, t3 = 0.3, 1.0, -1.5
+    assert angle_jump((t1 - math.pi, math.pi - t2, t3 + math.pi), (t1, t2, t3)) == (
+        pytest.approx(math.pi * math.cos(1.0)))

@@ -73,6 +73,11 @@ STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target')
 #: Elbow placement priors: ``'none'`` (the paper: continuity only) or ``'head'`` (the swivel
 #: that points the flexing hand at the head, :mod:`swivel`).
 ELBOW_PRIORS = ('none', 'head')
+
+#: An arm held this long (or ``reacquire_after_s``, if shorter) may take any representation of
+#: its angles again, not only the one continuous with its last pose: one whose continuous
+#: angles stay outside the limits on every elbow position must not be held for ever.
+CONTINUITY_HOLD_S = 0.5
 #: Up in the shoulder frame ``w`` (``z_w`` points down).
 _UP_W = np.array([0.0, 0.0, -1.0])
 _LINKS = ('upper_arm', 'forearm')
@@ -370,6 +375,15 @@ class UpperBodySolver:
             right = self._solve_arm('right', right_hand)
         return UpperBodyResult(left=left, right=right)
 
+    def tracking(self, side: Side) -> bool:
+        """Whether the next pose of ``side`` must be continuous with its last one.
+
+        True unless the arm has been held for ``reacquire_after_s`` or
+        :data:`CONTINUITY_HOLD_S`, or has no pose seen yet (after :meth:`reset`): such an arm
+        may take any representation of its angles within the limits.
+        """
+        return self._held_time[side] < min(self._reacquire_after, CONTINUITY_HOLD_S)
+
     def _count_within(self, swing: float) -> int:
         """How many alternatives of equation (1) swing the elbow by at most ``swing``."""
         return int(np.count_nonzero(self._abs_alternatives <= swing + 1e-12))
@@ -411,7 +425,10 @@ class UpperBodySolver:
         turned = 0.0
         if self._head_prior:
             axis, turned = self._toward_natural_swivel(p, circle, axis)
-        search = _CandidateSearch(self, side, p, circle, axis)
+        # A tracking arm takes only angles continuous with its last ones; one held for a while
+        # (re-acquiring, or with no pose seen yet) any representation of its pose.
+        reacquire = self._held_time[side] >= self._reacquire_after
+        search = _CandidateSearch(self, side, p, circle, axis, continuous=self.tracking(side))
         chosen: _Candidate | None = None
         status = 'held'
         first = search.candidate(0)
@@ -424,7 +441,6 @@ class UpperBodySolver:
                         chosen, status = candidate, 'lowered'
                         break
         else:
-            reacquire = self._held_time[side] >= self._reacquire_after
             for k in self._alternatives_to_search(reacquire, turned):
                 candidate = search.candidate(k)
                 if candidate.valid:
@@ -546,8 +562,11 @@ class _CandidateSearch:
         target_w: FloatArray,
         circle: ElbowCircle,
         elbow_axis: FloatArray,
+        continuous: bool,
     ) -> None:
         self._solver = solver
+        #: Only angles continuous with the previous frame's count (shoulder_angles).
+        self.continuous = continuous
         self._side = side
         self._circle = circle
         self._other = solver._states[_OTHER[side]]
@@ -621,7 +640,7 @@ class _CandidateSearch:
         if not lower[3] - LIMIT_TOLERANCE <= theta4 <= upper[3] + LIMIT_TOLERANCE:
             return self._invalid(k)
         shoulder_angles = shoulder_angles_from_columns(
-            x2, y1, z1, lower, upper, self._previous_tuple
+            x2, y1, z1, lower, upper, self._previous_tuple, self.continuous
         )
         if shoulder_angles is None:
             return self._invalid(k)
@@ -756,7 +775,8 @@ class _Batch:
         frames = circle_frames(circle, search._elbow_axis, solver._l1, solver._cos, solver._sin)
         self.frames = frames
         self.angles, within = batch_angles_within_limits(
-            frames.x1, frames.y1, frames.z1, frames.theta4, solver._limits, search._previous
+            frames.x1, frames.y1, frames.z1, frames.theta4, solver._limits, search._previous,
+            search.continuous,
         )
         # Body frame (side-correct): body = shoulder + R_BS @ w, R_BS swaps x, y and negates z.
         sx, sy, sz = search._shoulder

@@ -11,6 +11,14 @@ ANY equivalent representation is; the one returned is the closest to the previou
 angles, which keeps the published angles continuous. At the singularity ``cos theta2 = 0``
 only ``theta1 + sign(theta2) theta3`` is defined: ``theta1`` is kept from the previous frame
 (or moved the least the limits require) and ``theta3`` solved.
+
+Continuity: when the representation continuous with the previous frame leaves the limits, the
+other branch (or a ``2 pi`` shift) may still lie within them, but reaching it means turning
+the joints by about ``pi`` while the arm itself hardly moves: a robot that follows the angles
+would swing its arm half a turn. With ``continuous=True`` such a representation does not count:
+one within limits must be at most :data:`BRANCH_JUMP_MARGIN` farther from the previous angles
+(by :func:`angle_jump`) than the nearest representation regardless of limits, else the rotation
+is not within limits, and the solver looks for another elbow position (the paper's search).
 """
 
 from __future__ import annotations
@@ -29,6 +37,12 @@ TWO_PI = 2.0 * math.pi
 LIMIT_TOLERANCE = 1e-9
 #: Below this ``|cos theta2|`` the rotation is treated as gimbal-locked.
 GIMBAL_COS = 1e-9
+
+#: How much farther than the continuous representation (by :func:`angle_jump`, rad) one within
+#: limits may be from the previous angles. A branch flip costs ``pi |cos theta2|`` or
+#: ``|pi - 2 theta2|``: over 0.35 rad unless within 6 degrees of the singularity, where the
+#: flip barely moves the arm.
+BRANCH_JUMP_MARGIN = 0.35
 
 # t1 + pi, (pi - t2 is negated after the shift: -(t2 - pi)), t3 + pi
 _BRANCH_SHIFT = np.array([[math.pi], [-math.pi], [math.pi]])
@@ -57,6 +71,30 @@ def wrap_into_limits(
     k = np.minimum(np.maximum(np.rint((reference - angle) / TWO_PI), k_low), k_high)
     values = np.minimum(np.maximum(angle + TWO_PI * k, lower), upper)
     return values, k_low <= k_high
+
+
+def angle_jump(
+    angles: tuple[float, float, float], previous: tuple[float, ...]
+) -> float:
+    """How far the arm moves turning the shoulder joints from ``previous`` to ``angles``, rad.
+
+    The largest of ``|d theta2|``, ``c |d theta1|``, ``c |d theta3|`` and
+    ``|d theta1 + sign(theta2) d theta3|``, with ``c`` the smaller ``|cos theta2|`` of the two:
+    ``theta1`` moves the upper arm by ``|cos theta2|`` per radian, and near the singularity
+    only the sum turns the arm. Large for a branch flip, small for motion through the
+    singularity, where ``theta1`` and ``theta3`` turn fast in opposite directions.
+    """
+    d1 = angles[0] - previous[0]
+    d2 = angles[1] - previous[1]
+    d3 = angles[2] - previous[2]
+    c = min(abs(math.cos(angles[1])), abs(math.cos(previous[1])))
+    sign = 1.0 if previous[1] >= 0.0 else -1.0
+    return max(abs(d2), c * abs(d1), c * abs(d3), abs(d1 + sign * d3))
+
+
+def _nearest_turn(angle: float, reference: float) -> float:
+    """``angle`` shifted by a multiple of ``2 pi`` nearest ``reference``."""
+    return angle + TWO_PI * round((reference - angle) / TWO_PI)
 
 
 def euler_xyz(rotation: FloatArray) -> tuple[float, float, float]:
@@ -120,6 +158,7 @@ def batch_angles_within_limits(
     theta4: float,
     limits: JointLimits,
     previous: FloatArray,
+    continuous: bool = False,
 ) -> tuple[FloatArray, BoolArray]:
     """Vectorised :func:`angles_within_limits` for ``K`` shoulder rotations.
 
@@ -130,6 +169,8 @@ def batch_angles_within_limits(
         theta4: elbow flexion shared by all.
         limits: joint limits.
         previous: ``(4,)`` angles of the previous frame.
+        continuous: only representations continuous with ``previous`` count (module
+            docstring).
 
     Returns:
         ``(angles (K, 4), within limits (K,))``; rows that are not within limits hold
@@ -157,6 +198,12 @@ def batch_angles_within_limits(
     cost_b = distance[3] + distance[4] + distance[5]
     ok_a = ok[0] & ok[1] & ok[2]
     ok_b = ok[3] & ok[4] & ok[5]
+    if continuous:
+        free = raw + TWO_PI * np.rint((ref6 - raw) / TWO_PI)
+        allowed = BRANCH_JUMP_MARGIN + np.minimum(_batch_jump(free[:3], previous),
+                                                  _batch_jump(free[3:], previous))
+        ok_a &= _batch_jump(values[:3], previous) <= allowed
+        ok_b &= _batch_jump(values[3:], previous) <= allowed
     use_b = ok_b & (~ok_a | (cost_b < cost_a))
     angles = np.empty((count, 4))
     angles[:, :3] = np.where(use_b, values[3:], values[:3]).T
@@ -173,6 +220,17 @@ def batch_angles_within_limits(
             if shoulder is not None:
                 angles[k, :3] = shoulder
     return angles, within
+
+
+def _batch_jump(angles: FloatArray, previous: FloatArray) -> FloatArray:
+    """:func:`angle_jump` of ``(3, K)`` shoulder angles from ``previous``."""
+    d1 = angles[0] - previous[0]
+    d3 = angles[2] - previous[2]
+    c = np.minimum(np.abs(np.cos(angles[1])), abs(math.cos(float(previous[1]))))
+    sign = 1.0 if previous[1] >= 0.0 else -1.0
+    jump = np.maximum(np.abs(angles[1] - previous[1]), c * np.abs(d1))
+    np.maximum(jump, c * np.abs(d3), out=jump)
+    return np.asarray(np.maximum(jump, np.abs(d1 + sign * d3)))
 
 
 def _wrap_scalar(angle: float, lower: float, upper: float, reference: float) -> float | None:
@@ -194,6 +252,7 @@ def shoulder_angles_from_columns(
     lower: tuple[float, ...],
     upper: tuple[float, ...],
     previous: tuple[float, ...],
+    continuous: bool = False,
 ) -> tuple[float, float, float] | None:
     """Pure-Python ``(theta1, theta2, theta3)`` within limits nearest ``previous``, or ``None``.
 
@@ -207,6 +266,8 @@ def shoulder_angles_from_columns(
         lower: lower limits (at least theta1..theta3).
         upper: upper limits.
         previous: previous angles (at least theta1..theta3).
+        continuous: only a representation continuous with ``previous`` counts (module
+            docstring).
 
     """
     r00, r01, r02 = x_axis[0], y_axis[0], z_axis[0]
@@ -220,9 +281,16 @@ def shoulder_angles_from_columns(
     t2 = math.atan2(r02, cos2)
     t3 = math.atan2(-r01, r00)
     p1, p2, p3 = previous[0], previous[1], previous[2]
+    branches = ((t1, t2, t3), (t1 + math.pi, math.pi - t2, t3 + math.pi))
+    allowed = math.inf
+    if continuous:
+        allowed = BRANCH_JUMP_MARGIN + min(
+            angle_jump((_nearest_turn(a1, p1), _nearest_turn(a2, p2), _nearest_turn(a3, p3)),
+                       previous)
+            for a1, a2, a3 in branches)
     best: tuple[float, float, float] | None = None
     best_cost = math.inf
-    for a1, a2, a3 in ((t1, t2, t3), (t1 + math.pi, math.pi - t2, t3 + math.pi)):
+    for a1, a2, a3 in branches:
         v1 = _wrap_scalar(a1, lower[0], upper[0], p1)
         if v1 is None:
             continue
@@ -230,7 +298,7 @@ def shoulder_angles_from_columns(
         if v2 is None:
             continue
         v3 = _wrap_scalar(a3, lower[2], upper[2], p3)
-        if v3 is None:
+        if v3 is None or (continuous and angle_jump((v1, v2, v3), previous) > allowed):
             continue
         cost = abs(v1 - p1) + abs(v2 - p2) + abs(v3 - p3)
         if cost < best_cost:
@@ -239,7 +307,11 @@ def shoulder_angles_from_columns(
 
 
 def angles_within_limits(
-    rotation: FloatArray, theta4: float, limits: JointLimits, previous: FloatArray
+    rotation: FloatArray,
+    theta4: float,
+    limits: JointLimits,
+    previous: FloatArray,
+    continuous: bool = False,
 ) -> FloatArray | None:
     """Return ``(theta1..theta4)`` of ``wR1`` and ``theta4`` within ``limits``, or ``None``.
 
@@ -249,6 +321,8 @@ def angles_within_limits(
         limits: joint limits (canonical, left arm).
         previous: ``(4,)`` angles of the previous frame; of the equivalent representations
             within limits, the one closest to these is returned.
+        continuous: only a representation continuous with ``previous`` counts (module
+            docstring).
 
     Returns:
         The angles, or ``None`` when no representation lies within the limits.
@@ -267,6 +341,7 @@ def angles_within_limits(
         lower,
         upper,
         tuple(float(v) for v in np.asarray(previous, dtype=np.float64)),
+        continuous,
     )
     if shoulder is None:
         return None
