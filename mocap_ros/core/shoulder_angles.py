@@ -282,12 +282,7 @@ def shoulder_angles_from_columns(
     t3 = math.atan2(-r01, r00)
     p1, p2, p3 = previous[0], previous[1], previous[2]
     branches = ((t1, t2, t3), (t1 + math.pi, math.pi - t2, t3 + math.pi))
-    allowed = math.inf
-    if continuous:
-        allowed = BRANCH_JUMP_MARGIN + min(
-            angle_jump((_nearest_turn(a1, p1), _nearest_turn(a2, p2), _nearest_turn(a3, p3)),
-                       previous)
-            for a1, a2, a3 in branches)
+    allowed: float | None = None  # computed when a jump exceeds the margin (seldom)
     best: tuple[float, float, float] | None = None
     best_cost = math.inf
     for a1, a2, a3 in branches:
@@ -298,8 +293,18 @@ def shoulder_angles_from_columns(
         if v2 is None:
             continue
         v3 = _wrap_scalar(a3, lower[2], upper[2], p3)
-        if v3 is None or (continuous and angle_jump((v1, v2, v3), previous) > allowed):
+        if v3 is None:
             continue
+        if continuous:
+            jump = angle_jump((v1, v2, v3), previous)
+            if jump > BRANCH_JUMP_MARGIN:
+                if allowed is None:
+                    allowed = BRANCH_JUMP_MARGIN + min(
+                        angle_jump((_nearest_turn(a1, p1), _nearest_turn(a2, p2),
+                                    _nearest_turn(a3, p3)), previous)
+                        for a1, a2, a3 in branches)
+                if jump > allowed:
+                    continue
         cost = abs(v1 - p1) + abs(v2 - p2) + abs(v3 - p3)
         if cost < best_cost:
             best, best_cost = (v1, v2, v3), cost
