@@ -53,7 +53,7 @@ def ros():  # type: ignore[no-untyped-def]
 
 
 def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untyped-def]
-    from diagnostic_msgs.msg import DiagnosticArray
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import PointStamped, PoseStamped
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64, String
@@ -80,8 +80,11 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
             scales: list[float] = []
             markers: list[MarkerArray] = []
             diagnostics: list[DiagnosticArray] = []
+            arm_status: list[DiagnosticArray] = []
             node.create_subscription(MarkerArray, '/upper_body/markers', markers.append,
                                      qos.RESULT_QOS)
+            node.create_subscription(DiagnosticArray, '/upper_body/arm_status',
+                                     arm_status.append, qos.RESULT_QOS)
             node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append,
                                      qos.RESULT_QOS)
             node.create_subscription(JointState, '/upper_body/joint_states', joints.append,
@@ -147,6 +150,11 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
                 pytest.fail(f'{len(joints)} joint states for {len(sent_heads)} head frames; '
                             f'pose_generator log:\n{generator.output}')
             spin_until(node, lambda: False, 0.3)  # nothing extra may arrive
+            # No head any more (nobody in view): the diagnostics say so within two reports.
+            quiet_from = len(diagnostics)
+            assert spin_until(node, lambda: any(
+                s.message.startswith('no frame posed for') for a in diagnostics[quiet_from:]
+                for s in a.status if s.name == 'pose_generator: pose'), 3.0), generator.output
         finally:
             node.destroy_node()
 
@@ -159,6 +167,31 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
         assert msg.header.frame_id == ''
         assert len(msg.position) == 8 and np.all(np.isfinite(msg.position))
     assert all(m.header.frame_id == FRAME for m in roots)
+    # Per frame, with its stamp: was each arm measured, or held, and since when.
+    assert [stamp_to_ns(a.header.stamp) for a in arm_status] == sent_heads
+    arms = {stamp_to_ns(a.header.stamp): {s.name.split(': ')[1]: s for s in a.status}
+            for a in arm_status}
+
+    def value(status: DiagnosticStatus, key: str) -> str:
+        return next(kv.value for kv in status.values if kv.key == key)
+
+    for k, stamp_ns in enumerate(sent_heads):
+        left_arm, right_arm = arms[stamp_ns]['left arm'], arms[stamp_ns]['right arm']
+        if k < 10:  # head only: the rest pose, never measured
+            for arm in (left_arm, right_arm):
+                assert arm.level == DiagnosticStatus.WARN and value(arm, 'measured') == 'false'
+                assert value(arm, 'held_for_s') == 'never measured', arm
+            continue
+        assert left_arm.level == DiagnosticStatus.OK and value(left_arm, 'measured') == 'true'
+        assert value(left_arm, 'model_scale_source') == 'model_scaler'
+        if inputs[stamp_ns][1] is None:
+            assert right_arm.level == DiagnosticStatus.WARN
+            assert value(right_arm, 'status') == 'no_target'
+            held = float(value(right_arm, 'held_for_s'))
+            assert held == pytest.approx(PERIOD_NS / 1e9, abs=1e-6)
+            assert right_arm.message.startswith('hand not found: last pose held for')
+        else:
+            assert value(right_arm, 'measured') == 'true'
     assert markers, 'no /upper_body/markers'
     for marker in markers[-1].markers:
         assert marker.type == Marker.TRIANGLE_LIST and marker.header.frame_id == FRAME

@@ -3,7 +3,9 @@
 Subscribes ``/mocap/head``, ``/mocap/left_hand``, ``/mocap/right_hand`` (PointStamped, camera
 optical frame) and ``/mocap/model_scale`` (Float64, latched); publishes
 ``/upper_body/joint_states``, ``/upper_body/root_pose``, ``/upper_body/robot_description``
-(latched), ``/upper_body/markers`` (while subscribed) and ``/diagnostics``. All the work is done by
+(latched), ``/upper_body/markers`` (while subscribed), ``/upper_body/arm_status`` (while
+subscribed: per frame, with its stamp, whether each arm was measured or is held, and for how
+long; :mod:`mocap_ros.core.arm_tracking`) and ``/diagnostics``. All the work is done by
 :class:`mocap_ros.core.pose_pipeline.PosePipeline`.
 """
 
@@ -24,7 +26,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from mocap_ros.core.body_model import JOINT_NAMES, SIDES, load_body_model
+from mocap_ros.core.arm_tracking import ArmTracking, ArmTrackingState
+from mocap_ros.core.body_model import JOINT_NAMES, SIDES, Side, load_body_model
 from mocap_ros.core.pose_pipeline import (
     PipelineResult,
     PointFrame,
@@ -145,7 +148,13 @@ class PoseGeneratorNode(ValidatedNode):
         self._marker_pub = self.create_publisher(MarkerArray, '/upper_body/markers',
                                                  qos.RESULT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
-        outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub)
+        self._arm_status_pub = self.create_publisher(DiagnosticArray, '/upper_body/arm_status',
+                                                     qos.RESULT_QOS)
+        self._tracking = ArmTracking()
+        self._scale_received = False
+        self._last_posed_s: float | None = None  # monotonic time of the last frame posed
+        outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub,
+                   self._arm_status_pub)
         self._point_subscriptions: list[Subscription] = []  # set when the gate opens
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
@@ -245,6 +254,7 @@ class PoseGeneratorNode(ValidatedNode):
             self.get_logger().warning(f'/mocap/model_scale ignored: {exc}',
                                       throttle_duration_sec=_WARN_PERIOD_S)
             return
+        self._scale_received = True
         if changed:
             self.get_logger().info(f'model scale now {self._pipeline.scale:.3f}')
             self._publish_urdf()
@@ -295,10 +305,15 @@ class PoseGeneratorNode(ValidatedNode):
         self._root_pub.publish(pose)
 
         self._frames += 1
+        self._last_posed_s = time.monotonic()
         arms = {'left': result.solution.left, 'right': result.solution.right}
         for side in SIDES:
             self._statuses[side][arms[side].status] += 1
             self._last_status[side] = arms[side].status
+        tracking = self._tracking.update(result.stamp_ns,
+                                         {side: arms[side].status for side in SIDES})
+        if self._arm_status_pub.get_subscription_count():
+            self._publish_arm_status(stamp, tracking, {s: arms[s].target_clamped for s in SIDES})
 
         if self._marker_period is None or self._marker_pub.get_subscription_count() == 0:
             return  # building the meshes' message costs ~3 ms: only for a viewer
@@ -326,6 +341,41 @@ class PoseGeneratorNode(ValidatedNode):
             markers.markers.append(marker)
         self._marker_pub.publish(markers)
 
+    def _publish_arm_status(self, stamp: Any, tracking: dict[Side, ArmTrackingState],
+                            clamped: dict[Side, bool]) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = stamp  # the frame's capture stamp, as its joint states'
+        scale = KeyValue(key='model_scale', value=f'{self._pipeline.scale:.4f}')
+        source = KeyValue(key='model_scale_source',
+                          value='model_scaler' if self._scale_received else 'initial_scale')
+        for side in SIDES:
+            state = tracking[side]
+            status = DiagnosticStatus()
+            status.name = f'{self.get_name()}: {side} arm'
+            status.hardware_id = 'upper_body'
+            held = ('never measured' if state.held_for_s is None
+                    else f'{state.held_for_s:.6f}')
+            if state.measured:
+                status.level = DiagnosticStatus.OK
+                status.message = f'measured ({state.status})'
+            else:
+                status.level = DiagnosticStatus.WARN
+                reason = ('hand not found' if state.status == 'no_target'
+                          else 'no valid pose for the hand')
+                status.message = (f'{reason}: rest pose, never measured'
+                                  if state.held_for_s is None
+                                  else f'{reason}: last pose held for '
+                                       f'{state.held_for_s:.3f} s')
+            status.values = [
+                KeyValue(key='status', value=state.status),
+                KeyValue(key='measured', value='true' if state.measured else 'false'),
+                KeyValue(key='held_for_s', value=held),
+                KeyValue(key='target_clamped', value='true' if clamped[side] else 'false'),
+                scale, source,
+            ]
+            array.status.append(status)
+        self._arm_status_pub.publish(array)
+
     def _publish_diagnostics(self) -> None:
         held = any(self._last_status[s] in ('held', 'no_target') for s in SIDES)
         status = DiagnosticStatus()
@@ -348,6 +398,12 @@ class PoseGeneratorNode(ValidatedNode):
             status.level = DiagnosticStatus.WARN
             status.message = (f'no frame posed since the last report: '
                               f'{dropped_now - dropped_before} points dropped (see the log)')
+        elif frames_now == frames_before and self._last_posed_s is not None:
+            # No head point at all: nobody in view, or attention stopped.
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'no frame posed for {time.monotonic() - self._last_posed_s:.1f}'
+                              ' s: no head point came (nobody in view?); joint states resume '
+                              'with the next head')
         values = [
             KeyValue(key='frames', value=str(self._frames)),
             KeyValue(key='skipped_frames', value=str(self._skipped)),

@@ -80,6 +80,7 @@ NODES: tuple[NodeSpec, ...] = (
             '/upper_body/root_pose',
             '/upper_body/robot_description',
             '/upper_body/markers',
+            '/upper_body/arm_status',
         ),
     ),
 )
@@ -111,6 +112,7 @@ RECORD_TOPICS: tuple[str, ...] = (
     '/upper_body/joint_states',
     '/upper_body/root_pose',
     '/upper_body/robot_description',
+    '/upper_body/arm_status',
     '/ground_truth/*',
     '/diagnostics',
 )
@@ -239,6 +241,7 @@ TOPIC_TYPES: dict[str, str] = {
     '/upper_body/joint_states': 'sensor_msgs/msg/JointState',
     '/upper_body/root_pose': 'geometry_msgs/msg/PoseStamped',
     '/upper_body/robot_description': 'std_msgs/msg/String',
+    '/upper_body/arm_status': 'diagnostic_msgs/msg/DiagnosticArray',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 
