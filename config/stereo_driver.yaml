@@ -44,8 +44,9 @@ stereo_driver:
     # synthetic
     synthetic_gesture: slow_wave
     synthetic_seed: 0
-    # calibration (empty = config/stereo_left.yaml, config/stereo_right.yaml); bag and
-    # synthetic sources use their own calibration when they carry one
+    # calibration (empty = config/stereo_left.yaml, config/stereo_right.yaml, the synthetic
+    # rig's); a bag's camera_info is used unless these are given; the synthetic scene always
+    # uses its own rig
     left_camera_info_url: ''
     right_camera_info_url: ''
     left_frame_id: stereo_left_optical_frame

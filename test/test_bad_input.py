@@ -397,11 +397,40 @@ def test_driver_says_so_when_no_pair_of_a_folder_was_usable(tmp_path: Path) -> N
             '-p', 'exit_at_end:=true']
     with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
         code = driver.wait_for_exit(20.0)
-    assert code == 0, driver.output
+    assert code == 1, driver.output  # a replay that gave nothing failed
     assert 'source ended without a usable pair: all 3 were skipped' in driver.output
     assert 'aspect ratio' in driver.output and 'Traceback' not in driver.output
     assert lines_with(driver.output, 'no camera_info URL given: using the package\'s '
                       'calibration of the synthetic rig') == 1, driver.output
+
+
+@pytest.mark.dds
+def test_driver_takes_the_users_calibration_over_the_bags(tmp_path: Path) -> None:
+    from test_stereo_sources import write_bag
+
+    from mocap_ros.config_paths import config_path
+
+    write_bag(tmp_path / 'uncalibrated', 3, zero_k=True)
+    write_bag(tmp_path / 'left_info_only', 3, info_sides=('left',))
+    base = ['-p', 'source:=bag', '-p', 'rate_factor:=4.0', '-p', 'exit_at_end:=true']
+    files = ['-p', f'left_camera_info_url:={config_path("stereo_left.yaml")}',
+             '-p', f'right_camera_info_url:={config_path("stereo_right.yaml")}']
+    runs = {
+        'refused': [*base, '-p', f'bag_path:={tmp_path / "uncalibrated"}'],
+        'own files': [*base, '-p', f'bag_path:={tmp_path / "uncalibrated"}', *files],
+        'one side': [*base, '-p', f'bag_path:={tmp_path / "left_info_only"}'],
+    }
+    outputs = {}
+    for name, args in runs.items():
+        with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
+            outputs[name] = (driver.wait_for_exit(20.0), driver.output)
+    code, text = outputs['refused']
+    assert code == 1 and 'uncalibrated' in text and 'left_camera_info_url' in text, text
+    code, text = outputs['own files']
+    assert code == 0 and 'source ended after 3 pairs' in text, text
+    code, text = outputs['one side']
+    assert code == 0 and ('the bag has no camera_info on /stereo/right/camera_info: using the '
+                          "package's calibration") in text, text
 
 
 def _bag_source(path: Path):  # type: ignore[no-untyped-def]

@@ -203,6 +203,22 @@ def test_plumb_bob_takes_every_coefficient_count_opencv_reads() -> None:
             replace(default_rig().left, distortion_model=model, D=np.zeros(count)).validate()
 
 
+def test_fisheye_is_read_as_equidistant(tmp_path: Path) -> None:
+    """Kalibr and some camera SDKs write ``fisheye`` for the model ROS calls equidistant."""
+    from mocap_ros.core.camera_info import calibration_from_fields
+
+    left = default_rig().left
+    data = calibration_to_dict(left)
+    data['distortion_model'] = 'fisheye'
+    data['distortion_coefficients'].update(data=[0.01, -0.02, 0.0, 0.0], cols=4)
+    loaded = load_camera_info(_write(tmp_path, 'fisheye.yaml', data))
+    assert loaded.distortion_model == 'equidistant'
+    fields = calibration_from_fields(left.width, left.height, 'cam', 'fisheye', [0.0] * 4,
+                                     left.K.reshape(-1), left.R.reshape(-1), left.P.reshape(-1))
+    fields.validate()
+    assert fields.distortion_model == 'equidistant'
+
+
 def test_a_yaml_file_with_no_distortion_coefficients_loads(tmp_path: Path) -> None:
     data = calibration_to_dict(default_rig().left)
     data['distortion_coefficients'].update(data=[], cols=0)

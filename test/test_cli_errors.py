@@ -68,8 +68,8 @@ GRAPH_CASES = [
     (['--domain-id', '999'], '--domain-id must be within 0..232', False),
     (['--source', 'bag'], '--source bag needs --bag PATH', False),
     (['--source', 'bag', '--bag', '/nonexistent_bag'], 'does not exist', False),
-    (['--source', 'bag', '--bag', '{empty}'], 'cannot read bag', False),
-    (['--source', 'bag', '--bag', '{cut}'], 'cannot read bag', False),
+    (['--source', 'bag', '--bag', '{empty}'], 'no metadata.yaml; give the .mcap', False),
+    (['--source', 'bag', '--bag', '{cut}'], 'mcap recover FILE', False),
     (['--params-file', '/nonexistent.yaml'], 'not found', False),
     (['--params-file', '{bad.yaml}'], 'is not valid YAML', False),
     (['--params-file', '{list.yaml}'], 'is not a mapping', False),
@@ -137,9 +137,9 @@ def test_synth_errors(files, args, fragment, usage) -> None:  # type: ignore[no-
 
 @pytest.mark.parametrize('args, fragment, usage', [
     (['/nonexistent_bag'], 'does not exist', False),
-    (['{empty}'], 'cannot read bag', False),
-    (['{junk.mcap}'], 'give the rosbag2 directory', False),
-    (['{cut}'], 'cannot read bag', False),
+    (['{empty}'], 'cannot open bag', False),
+    (['{junk.mcap}'], 'File magic is invalid.; not an MCAP file', False),
+    (['{cut}'], 'cannot open bag', False),
     (['{stereo_only}'], 'has no /ground_truth/* topic', False),
     ([], 'the following arguments are required: bag', True),
 ])
@@ -206,7 +206,7 @@ NODE_CASES = [
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={junk.mcap}'], 'cannot open bag'),
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={cut}'], 'cannot open bag'),
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={stereo_only}',
-                       '-p', 'left_topic:=/camera/left'], "no sensor_msgs/msg/Image topic"),
+                       '-p', 'left_topic:=/camera/left'], "no image topic '/camera/left'"),
     ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
                        '-p', 'left_camera_info_url:={bad.yaml}'], 'cannot read camera_info'),
     ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',

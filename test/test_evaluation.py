@@ -353,7 +353,7 @@ def test_mocap_eval_corrupt_bag(tmp_path: Path, damage: str) -> None:
         mcap.write_bytes(b'\x89MCAP0\r\n' + bytes(range(256)) * 40)
     else:
         (bag / 'metadata.yaml').unlink()
-    _assert_one_line_error(_run_cli(str(bag)), 'cannot read bag')
+    _assert_one_line_error(_run_cli(str(bag)), 'cannot open bag')
 
 
 def test_replayed_stamps_give_latency_from_the_first_recorded_stage() -> None:

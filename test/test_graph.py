@@ -279,6 +279,13 @@ def test_a_bag_of_a_cameras_own_topics_is_read_under_the_remapped_names(tmp_path
     plan = plan_run(build_parser().parse_args(
         [*jpeg_options, *(token for rule in CAMERA_REMAPS for token in ('--remap', rule))]))
     assert any(p.name == 'stereo_driver' for p in plan.processes)
+    # A bag file alone (an MCAP without its metadata.yaml) is a bag too.
+    alone = tmp_path / 'alone.mcap'
+    alone.write_bytes(next((tmp_path / 'jpeg').glob('*.mcap')).read_bytes())
+    plan = plan_run(build_parser().parse_args(
+        ['--source', 'bag', '--bag', str(alone), '--nodes', 'stereo_driver,disparity',
+         *(token for rule in CAMERA_REMAPS for token in ('--remap', rule))]))
+    assert any(p.name == 'stereo_driver' for p in plan.processes)
 
 
 @pytest.mark.dds

@@ -258,7 +258,8 @@ def test_two_cameras_are_asked_for_the_pixel_format_before_the_size(
 def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = True,
               truncate: int | None = None, shuffle_right: bool = False,
               namespace: str = '/stereo', compressed: str = '', right_offset_ns: int = 0,
-              drop_right: frozenset[int] = frozenset()) -> None:
+              drop_right: frozenset[int] = frozenset(), unstamped: frozenset[int] = frozenset(),
+              info_sides: tuple[str, ...] = ('left', 'right'), zero_k: bool = False) -> None:
     """Write a stereo bag; ``compressed``: a CompressedImage format, its topics' images."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -292,8 +293,9 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                     continue
                 image = images[0] if side == 'left' else images[1]
                 side_ns = stamp_ns + (right_offset_ns if side == 'right' else 0)
-                side_header = Header(stamp=Time(sec=side_ns // 10**9, nanosec=side_ns % 10**9),
-                                     frame_id='cam')
+                header_ns = 0 if i in unstamped else side_ns
+                side_header = Header(stamp=Time(sec=header_ns // 10**9,
+                                                nanosec=header_ns % 10**9), frame_id='cam')
                 if compressed:
                     codec = '.jpg' if 'jpeg' in compressed else '.png'
                     data = np.frombuffer(cv2.imencode(codec, image)[1].tobytes(), np.uint8)
@@ -308,9 +310,12 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                              ts.serialize_cdr(msg, image_type.__msgtype__))
             if with_info:
                 for side, camera in (('left', rig.left), ('right', rig.right)):
+                    if side not in info_sides:
+                        continue
+                    k = camera.K.reshape(-1) * (0.0 if zero_k else 1.0)
                     info = CameraInfo(
                         header=header, height=HEIGHT, width=WIDTH, distortion_model='plumb_bob',
-                        d=camera.D.copy(), k=camera.K.reshape(-1).copy(),
+                        d=camera.D.copy(), k=k.copy(),
                         r=camera.R.reshape(-1).copy(), p=camera.P.reshape(-1).copy(),
                         binning_x=0, binning_y=0,
                         roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0,
@@ -435,6 +440,78 @@ def test_bag_of_cameras_stamped_one_by_one_pairs_by_nearest_stamp(tmp_path: Path
     write_bag(tmp_path / 'exact', 3)
     nearest = BagSource(tmp_path / 'exact', *TOPICS, pairing='approximate')
     assert nearest.pairing.median_offset_ns == 0 and len(list(nearest)) == 3
+
+
+def test_bag_images_stamped_0_take_their_recording_time(tmp_path: Path) -> None:
+    # A driver that does not stamp: header stamp 0 (before, the replay waited for ever).
+    write_bag(tmp_path / 'bag', 4, unstamped=frozenset({0, 2}))
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    assert any('4 images are stamped 0' in note for note in source.notes), source.notes
+    frames = list(source)
+    recorded = [START_NS + i * PERIOD_NS + 1000 for i in range(4)]  # write_bag's log times
+    assert [f.stamp_ns for f in frames] == [recorded[0], START_NS + PERIOD_NS, recorded[2],
+                                            START_NS + 3 * PERIOD_NS]
+    # Played at recording time, whatever the stamps.
+    assert [f.play_offset_s for f in frames] == pytest.approx(
+        [i * PERIOD_NS / 1e9 for i in range(4)])
+
+
+def test_bag_with_camera_info_on_one_side_or_unused(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'left_only', 2, info_sides=('left',))
+    source = BagSource(tmp_path / 'left_only', *TOPICS)
+    assert source.calibration is None
+    assert source.missing_info_topics == ['/stereo/right/camera_info']
+    write_bag(tmp_path / 'both', 2)
+    assert BagSource(tmp_path / 'both', *TOPICS, use_camera_info=False).calibration is None
+    write_bag(tmp_path / 'uncalibrated', 2, zero_k=True)
+    with pytest.raises(SourceError, match='give left_camera_info_url and right_camera_info_url'):
+        BagSource(tmp_path / 'uncalibrated', *TOPICS)
+    assert len(list(BagSource(tmp_path / 'uncalibrated', *TOPICS, use_camera_info=False))) == 2
+
+
+def test_bag_says_how_many_left_frames_had_no_right_one(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', 5, drop_right=frozenset({1, 3}))
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    assert not source.pairing.approximate
+    assert '2 of 5 left frames have no right frame with their stamp: they are skipped' in (
+        source.notes)
+    assert len(list(source)) == 3
+
+
+def test_ros1_bag_with_its_camera_info(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    Image, Info = ts.types['sensor_msgs/msg/Image'], ts.types['sensor_msgs/msg/CameraInfo']
+    Header, Time = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']
+    Roi = ts.types['sensor_msgs/msg/RegionOfInterest']
+    rig = ideal_stereo(WIDTH, HEIGHT, 60.0, 0.1)
+    path = tmp_path / 'cam.bag'
+    with Writer(path) as writer:
+        conns = {topic: writer.add_connection(topic, kind.__msgtype__, typestore=ts)
+                 for topic, kind in zip(TOPICS, (Image, Image, Info, Info), strict=True)}
+        for i in range(3):
+            stamp_ns = START_NS + i * PERIOD_NS
+            header = Header(seq=i, stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+                            frame_id='cam')
+            for topic, image in zip(TOPICS[:2], pair_images(i), strict=True):
+                msg = Image(header=header, height=HEIGHT, width=WIDTH, encoding='bgr8',
+                            is_bigendian=0, step=WIDTH * 3, data=image.reshape(-1))
+                writer.write(conns[topic], stamp_ns, ts.serialize_ros1(msg, Image.__msgtype__))
+            for topic, camera in zip(TOPICS[2:], (rig.left, rig.right), strict=True):
+                info = Info(header=header, height=HEIGHT, width=WIDTH,
+                            distortion_model='plumb_bob', D=camera.D.copy(),
+                            K=camera.K.reshape(-1).copy(), R=camera.R.reshape(-1).copy(),
+                            P=camera.P.reshape(-1).copy(), binning_x=0, binning_y=0,
+                            roi=Roi(x_offset=0, y_offset=0, height=0, width=0,
+                                    do_rectify=False))
+                writer.write(conns[topic], stamp_ns, ts.serialize_ros1(info, Info.__msgtype__))
+    source = BagSource(path, *TOPICS)
+    assert source.calibration == rig
+    frames = list(source)
+    assert len(frames) == 3
+    np.testing.assert_array_equal(frames[2].right, pair_images(2)[1])
 
 
 def test_bag_image_decoding() -> None:

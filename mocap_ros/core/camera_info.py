@@ -39,6 +39,15 @@ DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
     'equidistant': (0, 4),
 }
 
+#: Other names drivers write for a model above (Kalibr and some camera SDKs: ``fisheye``).
+DISTORTION_ALIASES: dict[str, str] = {'fisheye': 'equidistant'}
+
+
+def distortion_model_name(name: str) -> str:
+    """The model's name as in :data:`DISTORTION_MODELS` (empty: ``plumb_bob``)."""
+    return DISTORTION_ALIASES.get(name, name) or 'plumb_bob'
+
+
 # Relative tolerance for "the two rectified cameras share fx', fy', cy'".
 _RECTIFIED_TOLERANCE = 1e-3
 
@@ -239,7 +248,7 @@ def calibration_from_dict(data: Mapping[str, Any]) -> CameraCalibration:
         camera_name=str(data.get('camera_name', '')),
         K=_matrix(data, 'camera_matrix', 3, 3),
         D=_matrix(data, 'distortion_coefficients', 1, None),
-        distortion_model=str(data.get('distortion_model', 'plumb_bob')),
+        distortion_model=distortion_model_name(str(data.get('distortion_model', 'plumb_bob'))),
         R=_matrix(data, 'rectification_matrix', 3, 3),
         P=_matrix(data, 'projection_matrix', 3, 4),
     )
@@ -387,4 +396,4 @@ def calibration_from_fields(width: int, height: int, camera_name: str, distortio
         width, height = roi_width // bx, roi_height // by
     return CameraCalibration(width, height, camera_name, K,
                              np.asarray(d, dtype=np.float64).reshape(-1),
-                             distortion_model or 'plumb_bob', matrix(r, 3, 3, 'r'), P)
+                             distortion_model_name(distortion_model), matrix(r, 3, 3, 'r'), P)

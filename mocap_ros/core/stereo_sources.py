@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from mocap_ros.core.bag_errors import bag_open_error
 from mocap_ros.core.camera_encodings import (
     CAMERA_ENCODINGS,
     PIXEL_LAYOUTS,
@@ -392,15 +393,28 @@ def _stamp_ns(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
+def _frame_stamp(msg: Any, log_ns: int) -> int:
+    """The image's header stamp, or its recording time when it is stamped 0."""
+    return _stamp_ns(msg) or int(log_ns)
+
+
+def _info_field(msg: Any, name: str) -> Any:
+    """A CameraInfo matrix field: ``d k r p`` in ROS 2, ``D K R P`` in ROS 1 bags."""
+    value = getattr(msg, name, None)
+    return getattr(msg, name.upper()) if value is None else value
+
+
 class BagSource(StereoSource):
     """Left/right image topics of a rosbag2 (sqlite3 or MCAP) or ROS 1 bag, paired by stamp.
 
     An image topic holds sensor_msgs/Image or CompressedImage; a topic the bag lacks is
     looked for with ``/compressed`` appended (image_transport's name for it). Left and right
     pair by equal header stamp, or by nearest stamp for cameras stamped one by one (see
-    :mod:`mocap_ros.core.stamp_pairing`; ``pairing``), and a pair carries the left stamp.
-    Frames play with the recorded timing divided by ``rate_factor``. The first camera_info
-    message of each info topic, when the bag has both, becomes :attr:`calibration`.
+    :mod:`mocap_ros.core.stamp_pairing`; ``pairing``), and a pair carries the left stamp. An
+    image stamped 0 (a driver that does not stamp) takes its recording time as its stamp.
+    Frames play at the times they were recorded (as ``ros2 bag play``; the left image's), the
+    intervals divided by ``rate_factor``. The first camera_info message of each info topic,
+    when the bag has both, becomes :attr:`calibration`.
 
     Attributes:
         topics: the (left, right) image topics read.
@@ -410,8 +424,8 @@ class BagSource(StereoSource):
 
     def __init__(self, path: str | Path, left_topic: str, right_topic: str,
                  left_info_topic: str, right_info_topic: str, rate_factor: float = 1.0,
-                 loop: bool = False, pairing: str = 'auto', pairing_tolerance_s: float = 0.0
-                 ) -> None:
+                 loop: bool = False, pairing: str = 'auto', pairing_tolerance_s: float = 0.0,
+                 use_camera_info: bool = True) -> None:
         """Open the bag, check its topics and pair the stamps.
 
         Args:
@@ -426,6 +440,8 @@ class BagSource(StereoSource):
                 (:func:`~mocap_ros.core.stamp_pairing.pair_stamps`).
             pairing_tolerance_s: approximate: largest stamp difference paired, s (0: half the
                 left camera's frame period).
+            use_camera_info: read the calibration from the info topics (False: the caller
+                has one of its own, e.g. the user's calibration files).
 
         Raises:
             SourceError: the bag is missing or unreadable, lacks an image topic, or no left
@@ -449,11 +465,14 @@ class BagSource(StereoSource):
         self.loop = loop
         self.finite = not loop
         self.notes: list[str] = []
+        #: Info topics the bag lacks, when it has camera_info on neither or only one of them.
+        self.missing_info_topics: list[str] = []
+        self._use_camera_info = use_camera_info
         try:
             self._reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
             self._reader.open()
         except Exception as exc:  # rosbags raises many kinds for damaged files
-            raise SourceError(f'cannot open bag {str(path)!r}: {exc}') from exc
+            raise SourceError(bag_open_error(path, exc)) from exc
         try:
             self._setup(left_topic, right_topic, left_info_topic, right_info_topic, pairing,
                         round(pairing_tolerance_s * 1e9))
@@ -490,22 +509,38 @@ class BagSource(StereoSource):
         self._left_topic = self.topics[0]
         self._image_connections = [c for topic in self.topics for c in topics[topic]
                                    if c.msgtype in _CAMERA_IMAGE_TYPES]
-        self.calibration = self._read_calibration(topics, left_info_topic, right_info_topic)
+        if self._use_camera_info:
+            self.calibration = self._read_calibration(topics, left_info_topic,
+                                                      right_info_topic)
         stamps: tuple[list[int], list[int]] = ([], [])
-        for connection, _, raw in self._reader.messages(connections=self._image_connections):
+        left_log_ns: dict[int, int] = {}
+        unstamped = 0
+        for connection, log_ns, raw in self._reader.messages(
+                connections=self._image_connections):
             msg = self._reader.deserialize(raw, connection.msgtype)
-            stamps[connection.topic != self._left_topic].append(_stamp_ns(msg))
+            stamp = _frame_stamp(msg, log_ns)
+            unstamped += stamp != _stamp_ns(msg)
+            is_right = connection.topic != self._left_topic
+            stamps[is_right].append(stamp)
+            if not is_right:
+                left_log_ns.setdefault(stamp, log_ns)
         for topic, side_stamps in zip(self.topics, stamps, strict=True):
             if not side_stamps:
                 raise SourceError(f'bag topic {topic!r} holds no messages')
+        if unstamped:
+            self.notes.append(f'{unstamped} images are stamped 0 (their driver did not stamp '
+                              'them): their recording time is their stamp')
         self.pairing: StampPairing = pair_stamps(stamps[0], stamps[1], pairing, tolerance_ns)
         self._check_pairing(stamps[0], stamps[1])
         lefts = sorted(set(self.pairing.right_to_left.values()))
-        first, last, count = lefts[0], lefts[-1], len(lefts)
-        self._first_ns = first
-        period_ns = (last - first) / (count - 1) if count > 1 else 1e9 / 30
-        self._loop_ns = int(last - first + period_ns)
-        self.rate_hz = 1e9 / period_ns * self.rate_factor if period_ns > 0 else 30.0
+        count = len(lefts)
+        stamp_period = (lefts[-1] - lefts[0]) / (count - 1) if count > 1 else 1e9 / 30
+        self._loop_ns = int(lefts[-1] - lefts[0] + stamp_period)
+        logged = sorted(left_log_ns[stamp] for stamp in lefts)
+        self._first_log_ns = logged[0]
+        log_period = (logged[-1] - logged[0]) / (count - 1) if count > 1 else 1e9 / 30
+        self._loop_log_ns = logged[-1] - logged[0] + log_period
+        self.rate_hz = 1e9 / log_period * self.rate_factor if log_period > 0 else 30.0
         self._loop_index = 0
         self._messages = self._pairs()
 
@@ -522,6 +557,10 @@ class BagSource(StereoSource):
             raise SourceError(f'no left and right frames of the bag pair ({len(left)} left, '
                               f'{len(right)} right on {self.topics[0]!r} and {self.topics[1]!r}):'
                               f' {hint}')
+        unpaired = len(set(left)) - len(set(pairing.right_to_left.values()))
+        if unpaired and not pairing.approximate:
+            self.notes.append(f'{unpaired} of {len(set(left))} left frames have no right frame '
+                              'with their stamp: they are skipped')
         if pairing.approximate:
             self.notes.append(
                 f'left and right stamps differ (cameras stamped one by one): paired by nearest '
@@ -534,38 +573,43 @@ class BagSource(StereoSource):
         cameras = []
         for topic in (left_topic, right_topic):
             connections = [c for c in topics.get(topic, ()) if c.msgtype == _INFO_TYPE]
-            if not connections:
-                return None
             for conn, _, raw in self._reader.messages(connections=connections):
                 msg: Any = self._reader.deserialize(raw, conn.msgtype)
                 try:
                     cameras.append(calibration_from_fields(
-                        msg.width, msg.height, topic, msg.distortion_model, msg.d, msg.k, msg.r,
-                        msg.p, msg.binning_x, msg.binning_y, roi_of(msg)))
+                        msg.width, msg.height, topic, msg.distortion_model,
+                        _info_field(msg, 'd'), _info_field(msg, 'k'), _info_field(msg, 'r'),
+                        _info_field(msg, 'p'), msg.binning_x, msg.binning_y, roi_of(msg)))
                 except ValueError as exc:
                     raise SourceError(f'bag camera_info {topic!r}: {exc}') from exc
                 break
             else:
-                return None
+                self.missing_info_topics.append(topic)
+        if self.missing_info_topics:
+            return None
         stereo = StereoCalibration(cameras[0], cameras[1])
         try:
             stereo.validate()
         except ValueError as exc:
-            raise SourceError(f'bag camera_info: {exc}') from exc
+            raise SourceError(f'bag camera_info: {exc} (give left_camera_info_url and '
+                              'right_camera_info_url to use calibration files instead)') from exc
         return stereo
 
-    def _pairs(self) -> Iterator[tuple[Any, Any]]:
-        sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(2, queue_size=10)
+    def _pairs(self) -> Iterator[tuple[tuple[Any, int, int], tuple[Any, int, int]]]:
+        """Yield ((left msg, stamp, log time), (right ...)) pairs in recorded order."""
+        sync: ExactTimeSynchronizer[tuple[Any, int, int]] = ExactTimeSynchronizer(
+            2, queue_size=10)
         partner = self.pairing.right_to_left
-        for connection, _, raw in self._reader.messages(connections=self._image_connections):
+        for connection, log_ns, raw in self._reader.messages(
+                connections=self._image_connections):
             msg = self._reader.deserialize(raw, connection.msgtype)
-            stamp: int | None = _stamp_ns(msg)
+            stamp: int | None = _frame_stamp(msg, log_ns)
             stream = 0 if connection.topic == self._left_topic else 1
-            if stream == 1:
-                stamp = partner.get(_stamp_ns(msg))  # keyed by its left partner's stamp
+            if stream == 1 and stamp is not None:
+                stamp = partner.get(stamp)  # keyed by its left partner's stamp
             if stamp is None:
                 continue
-            pair = sync.add(stream, stamp, msg)
+            pair = sync.add(stream, stamp, (msg, stamp, log_ns))
             if pair is not None:
                 yield pair[0], pair[1]
 
@@ -584,13 +628,12 @@ class BagSource(StereoSource):
             pair = next(self._messages, None)
             if pair is None:
                 return None
-        left_msg, right_msg = pair
-        stamp = _stamp_ns(left_msg)
+        (left_msg, stamp, log_ns), (right_msg, _, _) = pair
         left, right = bag_image_to_array(left_msg), bag_image_to_array(right_msg)
         check_pair(left, right)
         shifted = stamp + self._loop_index * self._loop_ns
-        offset = (shifted - self._first_ns) / 1e9 / self.rate_factor
-        return StereoFrame(left, right, shifted, offset)
+        played_ns = log_ns - self._first_log_ns + self._loop_index * self._loop_log_ns
+        return StereoFrame(left, right, shifted, played_ns / 1e9 / self.rate_factor)
 
     def close(self) -> None:
         """Close the bag."""

@@ -98,7 +98,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('synthetic_seed', 'synthetic: seed of textures and noise', 0, 2**31 - 1,
               read_only=True),
     ParamSpec('left_camera_info_url', 'left camera_info YAML: path, file:// or package:// URL '
-              '(empty = package default)', read_only=True),
+              '(empty = package default; given, it replaces a bag\'s camera_info)',
+              read_only=True),
     ParamSpec('right_camera_info_url', 'right camera_info YAML: path, file:// or package:// '
               'URL (empty = package default)', read_only=True),
     ParamSpec('left_frame_id', 'frame id of the left images', read_only=True),
@@ -121,10 +122,12 @@ def open_source(p: dict[str, Any]) -> StereoSource:
         return ImageFolderSource(p['image_folder'], p['left_pattern'], p['right_pattern'],
                                  float(p['fps']), bool(p['loop']))
     if kind == 'bag':
+        # Calibration files given on purpose replace the bag's camera_info.
+        own_files = bool(p['left_camera_info_url'] or p['right_camera_info_url'])
         return BagSource(p['bag_path'], p['left_topic'], p['right_topic'],
                          p['left_info_topic'], p['right_info_topic'], float(p['rate_factor']),
                          bool(p['loop']), p['bag_pairing'],
-                         float(p['bag_pairing_tolerance_seconds']))
+                         float(p['bag_pairing_tolerance_seconds']), use_camera_info=not own_files)
     return SyntheticSource(int(p['width']), int(p['height']), p['synthetic_gesture'],
                            int(p['synthetic_seed']), float(p['fps']))
 
@@ -157,9 +160,9 @@ class StereoDriverNode(ValidatedNode):
             raise
         if self._source.calibration is None and p['source'] != 'synthetic' and not (
                 p['left_camera_info_url'] or p['right_camera_info_url']):
-            given = (f'the bag has no camera_info on {p["left_info_topic"]} and '
-                     f'{p["right_info_topic"]}' if p['source'] == 'bag' else
-                     'no camera_info URL given')
+            missing = getattr(self._source, 'missing_info_topics', [])
+            given = (f'the bag has no camera_info on {" and ".join(missing)}'
+                     if p['source'] == 'bag' else 'no camera_info URL given')
             self.get_logger().warning(
                 f'{given}: using the package\'s calibration of the synthetic rig '
                 '(config/stereo_left.yaml, stereo_right.yaml), so 3D positions are only right '
@@ -188,6 +191,8 @@ class StereoDriverNode(ValidatedNode):
         self._pending: StereoFrame | None = None
         self.published = 0
         self.skipped = 0
+        #: The source gave no usable pair at all (the process then exits 1).
+        self.failed = False
         self._last_skip = ''
         self._timer = self.create_timer(period, self._on_timer)
         self.get_logger().info(
@@ -263,8 +268,10 @@ class StereoDriverNode(ValidatedNode):
             except ValueError as exc:
                 self._skip(str(exc))
                 return None
-            self.get_logger().info(f'frames are {width}x{height}: calibration of '
-                                   f'{base.size[0]}x{base.size[1]} scaled to them')
+            self.get_logger().warning(
+                f'frames are {width}x{height}: the calibration of {base.size[0]}x{base.size[1]} '
+                'is scaled to them; right only if the camera was calibrated at another '
+                'resolution of the same field of view (else give its own calibration)')
         return self._calibrations[size]
 
     def _publish(self, frame: StereoFrame) -> None:
@@ -293,6 +300,7 @@ class StereoDriverNode(ValidatedNode):
         if self._source.end_note:
             self.get_logger().warning(self._source.end_note)
         if self.published == 0 and self.skipped:
+            self.failed = True  # the process exits 1 (mocap_ros.ros.runner)
             self.get_logger().error(
                 f'source ended without a usable pair: all {self.skipped} were skipped (the last: '
                 f'{self._last_skip}); {then}')

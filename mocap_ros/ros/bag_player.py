@@ -31,6 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, QosDurability
 
+from mocap_ros.core.bag_errors import bag_open_error
 from mocap_ros.core.replay_clock import ReplayClock
 from mocap_ros.ros.params import load_defaults
 from mocap_ros.ros.recorder import matches, message_class
@@ -57,10 +58,12 @@ class BagError(ValueError):
 
 
 def open_bag(path: Path) -> AnyReader:
-    """Open a rosbag2 directory (or the ``.mcap`` file inside one) for reading.
+    """Open a bag for reading: a rosbag2 directory, a file inside one, or a bag file alone.
+
+    A file alone is an MCAP or sqlite3 file without its ``metadata.yaml``, or a ROS 1 bag.
 
     Raises:
-        BagError: missing, not a rosbag2, or corrupt; the message is one line.
+        BagError: missing, not a bag, or corrupt; the message is one line.
 
     """
     path = Path(path)
@@ -68,14 +71,11 @@ def open_bag(path: Path) -> AnyReader:
         path = path.parent
     if not path.exists():
         raise BagError(f'bag {path} does not exist')
-    if path.is_file():
-        raise BagError(f'{path} is a file; give the rosbag2 directory (with metadata.yaml)')
     try:
         reader = AnyReader([path])
         reader.open()
     except Exception as exc:  # rosbags raises several unrelated types for a bad bag
-        first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise BagError(f'cannot read bag {path}: {first_line}') from exc
+        raise BagError(bag_open_error(path, exc)) from exc
     return reader
 
 

@@ -55,7 +55,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
 
     Returns:
         0 after Ctrl-C, SIGTERM or an external shutdown; 1 when a node cannot start (one line
-        on stderr names it and why) or ``MOCAP_EXECUTOR`` is wrong.
+        on stderr names it and why) or ``MOCAP_EXECUTOR`` is wrong, or when a node that ended
+        itself set ``failed`` (a replay without one usable frame).
     """
     apply_default_profile()
     keep_freed_memory()
@@ -104,7 +105,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if any(getattr(node, 'failed', False) for node in nodes) else 0
 
 
 def _dump_stacks_on_signal() -> None:
