@@ -6,6 +6,8 @@ attention:
     face_scale_factor: 1.1          # cascade pyramid step
     face_min_neighbors: 4           # detections needed to accept a face
     face_min_width_frac: 0.075      # smallest face searched while lost / image width
+    face_max_distance_m: 4.0        # ... or the size of a face this far, if smaller (the
+                                    # fraction is 144 px at 1920 wide; a face 2 m away ~100)
     face_max_width_frac: 0.5        # largest face searched while lost / image width
     face_full_search_every: 10      # while lost, whole-image search every N frames
     face_skin_candidates: 3         # while lost, skin blobs searched for a face each frame

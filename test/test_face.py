@@ -73,7 +73,7 @@ def test_pasted_face_found_in_generated_scene(width: int) -> None:
 def test_whole_search_only_every_k_frames_while_lost(monkeypatch: pytest.MonkeyPatch) -> None:
     detector = FaceDetector(FaceParams(full_search_every=3))
     calls: list[int] = []
-    monkeypatch.setattr(detector, 'detect_full', lambda image: calls.append(1))
+    monkeypatch.setattr(detector, 'detect_full', lambda image, focal_px: calls.append(1))
     image = np.zeros((240, 320), np.uint8)
     for _ in range(9):
         assert detector.find(image, None) is None
@@ -82,7 +82,8 @@ def test_whole_search_only_every_k_frames_while_lost(monkeypatch: pytest.MonkeyP
 
 def test_find_uses_the_prediction_when_tracked(monkeypatch: pytest.MonkeyPatch) -> None:
     detector = FaceDetector(FaceParams())
-    monkeypatch.setattr(detector, 'detect_full', lambda image: pytest.fail('full search'))
+    monkeypatch.setattr(detector, 'detect_full',
+                        lambda image, focal_px: pytest.fail('full search'))
     image = grey('skimage_astronaut.png')
     face = detector.find(image, EXPECTED['skimage_astronaut.png'])
     assert face is not None and face.iou(EXPECTED['skimage_astronaut.png']) > 0.6
@@ -110,7 +111,8 @@ def test_lost_face_found_on_skin_blobs_without_whole_image_search(
     candidates = skin_face_candidates(skin, 24.0, 3)
     assert any(box.iou(scene.face_box) > 0.3 for box in candidates)
     detector = FaceDetector(FaceParams())
-    monkeypatch.setattr(detector, 'detect_full', lambda image: pytest.fail('full search'))
+    monkeypatch.setattr(detector, 'detect_full',
+                        lambda image, focal_px: pytest.fail('full search'))
     detector._lost_frames = 1  # not the first lost frame: the whole-image search is not due
     face = detector.find(image, None, skin)
     assert face is not None and face.iou(scene.face_box) > 0.6
@@ -123,3 +125,23 @@ def test_skin_candidates_skip_blobs_narrower_than_a_face() -> None:
     boxes = skin_face_candidates(skin, 24.0, 3)
     assert len(boxes) == 1
     assert boxes[0].x == pytest.approx(150, abs=2) and boxes[0].w == pytest.approx(40, abs=3)
+
+
+def test_a_face_2_m_from_a_1080p_camera_is_found_with_the_focal_length() -> None:
+    # About 100 px wide (fx 1400 px, 2 m): below face_min_width_frac of 1920 (144 px), so the
+    # fraction alone misses it; with the focal length the search goes down to a face 4 m away.
+    face = EXPECTED['skimage_astronaut.png']
+    crop = grey('skimage_astronaut.png')[int(face.y) - 60:int(face.y + face.h) + 60,
+                                         int(face.x) - 60:int(face.x + face.w) + 60]
+    scale = 100.0 / face.w
+    crop = cv2.resize(crop, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    canvas = np.random.default_rng(0).integers(90, 140, (1080, 1920), np.uint8)
+    canvas[400:400 + crop.shape[0], 900:900 + crop.shape[1]] = crop
+    truth = Box(900 + 60 * scale, 400 + 60 * scale, face.w * scale, face.h * scale)
+    detector = FaceDetector(FaceParams())
+    assert detector.smallest_face_px(1920) == pytest.approx(144.0)
+    assert detector.smallest_face_px(1920, focal_px=1400.0) == pytest.approx(52.5)
+    assert detector.smallest_face_px(320, focal_px=300.0) == 24.0  # the cascade's window
+    assert detector.detect_full(canvas) is None
+    found = detector.detect_full(canvas, focal_px=1400.0)
+    assert found is not None and found.iou(truth) > 0.6

@@ -220,6 +220,9 @@ class AttentionProcessor:
         self._template: UInt8Image | None = None
         self._unconfirmed = 0
         self._min_disparity = params.depth.min_disparity
+        # The last frame's rectified fx: the head search of the next image runs before its
+        # camera_info is paired with it, and sizes the smallest face from it.
+        self._focal_px: float | None = None
 
     def process(
         self,
@@ -312,6 +315,7 @@ class AttentionProcessor:
     ) -> AttentionResult:
         p = self.params
         self._min_disparity = lowest
+        self._focal_px = float(camera.fx)
         left_rect = observation.image
         result = AttentionResult(head_box=observation.face, head_source=observation.source)
         result.timings_ms.update(observation.timings_ms)
@@ -366,7 +370,7 @@ class AttentionProcessor:
             skin = None
             if predicted is None and colour is not None and p.face.skin_candidates > 0:
                 skin = self.skin.segment(to_ycrcb(colour))
-            face = self.face_detector.find(grey, predicted, skin)
+            face = self.face_detector.find(grey, predicted, skin, self._focal_px)
             source = 'face'
         template = self._template if self._unconfirmed < p.head_max_unconfirmed else None
         if face is None and predicted is not None and template is not None:

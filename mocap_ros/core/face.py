@@ -6,8 +6,11 @@ fraction of a whole-image search. When the head is lost, every frame the cascade
 few biggest skin-coloured blobs at least a face wide (:func:`skin_face_candidates`), which
 finds a face that comes into view within a frame or two at the cost of a tracked search per
 blob; and every ``full_search_every`` frames it searches the whole image, resized so the
-smallest face of interest (``min_face_frac`` of the image width) maps to the cascade's 24-pixel
-window, in case the skin model misses the face. The whole-image search costs tens of
+smallest face of interest maps to the cascade's 24-pixel window, in case the skin model misses
+the face. The smallest face of interest is ``min_face_frac`` of the image width, or, when the
+camera's focal length is known, the face at ``max_distance_m`` if that is smaller: at 320x240
+the fraction gives the cascade's 24 pixels, but at 1920x1080 it would be 144 pixels, and a
+face 2 m from a 1080p camera is about 100. The whole-image search costs tens of
 milliseconds on a textured 320x240 scene, hence its low rate.
 """
 
@@ -23,6 +26,8 @@ import numpy.typing as npt
 CASCADE_FILE = 'haarcascade_frontalface_default.xml'
 #: The cascade's training window (pixels): no smaller face can be found.
 CASCADE_WINDOW_PX = 24
+#: Width of the cascade's face box on an adult head, metres (brow to chin, cheek to cheek).
+FACE_BOX_WIDTH_M = 0.15
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,9 @@ class FaceParams:
         scale_factor: cascade pyramid step.
         min_neighbors: cascade detections needed to accept a face.
         min_face_frac: smallest face searched while lost, as a fraction of the image width.
+        max_distance_m: with a known focal length, faces down to the size of one this far
+            away are searched while lost, if smaller than ``min_face_frac`` (0: the fraction
+            alone).
         max_face_frac: largest face searched while lost, as a fraction of the image width.
         full_search_every: while lost, search the whole image only every this many frames.
         skin_candidates: while lost, skin blobs searched for a face per frame (0: none).
@@ -93,6 +101,7 @@ class FaceParams:
     scale_factor: float = 1.1
     min_neighbors: int = 4
     min_face_frac: float = 0.075
+    max_distance_m: float = 4.0
     max_face_frac: float = 0.5
     full_search_every: int = 10
     skin_candidates: int = 3
@@ -133,11 +142,24 @@ class FaceDetector:
         self._cascade = load_cascade()
         self._lost_frames = 0
 
-    def detect_full(self, grey: npt.NDArray[np.uint8]) -> Box | None:
-        """Search the whole image; return the largest face or None."""
+    def smallest_face_px(self, width: int, focal_px: float | None = None) -> float:
+        """The smallest face width searched while lost in an image ``width`` wide, px."""
+        p = self.params
+        smallest = p.min_face_frac * width
+        if focal_px is not None and focal_px > 0.0 and p.max_distance_m > 0.0:
+            smallest = min(smallest, focal_px * FACE_BOX_WIDTH_M / p.max_distance_m)
+        return max(float(CASCADE_WINDOW_PX), smallest)
+
+    def detect_full(self, grey: npt.NDArray[np.uint8], focal_px: float | None = None
+                    ) -> Box | None:
+        """Search the whole image; return the largest face or None.
+
+        ``focal_px`` (the rectified camera's fx) sets the smallest face searched with
+        ``max_distance_m``.
+        """
         p = self.params
         height, width = grey.shape[:2]
-        scale = min(1.0, CASCADE_WINDOW_PX / max(1.0, p.min_face_frac * width))
+        scale = min(1.0, CASCADE_WINDOW_PX / self.smallest_face_px(width, focal_px))
         image: cv2.typing.MatLike = grey
         if scale < 1.0:
             size = (max(1, round(width * scale)), max(1, round(height * scale)))
@@ -188,12 +210,13 @@ class FaceDetector:
         grey: npt.NDArray[np.uint8],
         predicted: Box | None,
         skin: npt.NDArray[np.uint8] | None = None,
+        focal_px: float | None = None,
     ) -> Box | None:
         """Return the face for this frame: near ``predicted`` if given, else by a lost search.
 
         While lost, the face is looked for around the skin blobs of ``skin`` (a 0/255 mask, if
         given) every frame, and over the whole image on the first lost frame and then every
-        ``full_search_every`` frames.
+        ``full_search_every`` frames; ``focal_px`` as for :meth:`detect_full`.
         """
         p = self.params
         if predicted is not None:
@@ -203,13 +226,13 @@ class FaceDetector:
         self._lost_frames += 1
         face = None
         if skin is not None and p.skin_candidates > 0:
-            min_px = max(CASCADE_WINDOW_PX, p.min_face_frac * grey.shape[1])
+            min_px = self.smallest_face_px(grey.shape[1], focal_px)
             for box in skin_face_candidates(skin, min_px, p.skin_candidates):
                 face = self.detect_near(grey, box, p.candidate_tolerance)
                 if face is not None:
                     break
         if face is None and due:
-            face = self.detect_full(grey)
+            face = self.detect_full(grey, focal_px)
         if face is not None:
             self._lost_frames = 0
         return face

@@ -67,6 +67,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('face_min_neighbors', 'cascade detections needed to accept a face', 1, 20),
     _spec('face_min_width_frac', 'smallest face searched while lost, fraction of the image '
           'width', 0.01, 1.0),
+    _spec('face_max_distance_m', 'while lost, faces down to the size of one this far away '
+          'are searched too, if smaller than face_min_width_frac (needs the focal length of '
+          'camera_info; 0: the fraction alone)', 0.0, 50.0),
     _spec('face_max_width_frac', 'largest face searched while lost, fraction of the image '
           'width', 0.05, 1.0),
     _spec('face_skin_candidates', 'while lost, skin blobs searched for a face each frame '
@@ -168,6 +171,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
             scale_factor=float(p['face_scale_factor']),
             min_neighbors=int(p['face_min_neighbors']),
             min_face_frac=float(p['face_min_width_frac']),
+            max_distance_m=float(p['face_max_distance_m']),
             max_face_frac=float(p['face_max_width_frac']),
             full_search_every=int(p['face_full_search_every']),
             skin_candidates=int(p['face_skin_candidates']),
