@@ -259,7 +259,8 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
               truncate: int | None = None, shuffle_right: bool = False,
               namespace: str = '/stereo', compressed: str = '', right_offset_ns: int = 0,
               drop_right: frozenset[int] = frozenset(), unstamped: frozenset[int] = frozenset(),
-              info_sides: tuple[str, ...] = ('left', 'right'), zero_k: bool = False) -> None:
+              info_sides: tuple[str, ...] = ('left', 'right'), zero_k: bool = False,
+              recalibrated_from: int | None = None) -> None:
     """Write a stereo bag; ``compressed``: a CompressedImage format, its topics' images."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -275,6 +276,7 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
     RegionOfInterest = ts.types['sensor_msgs/msg/RegionOfInterest']
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     rig = ideal_stereo(WIDTH, HEIGHT, 60.0, 0.1)
+    other_rig = ideal_stereo(WIDTH, HEIGHT, 90.0, 0.12)
     with Writer(path, version=9, storage_plugin=plugin) as writer:
         conns = {topic: writer.add_connection(f'{namespace}{topic}', kind.__msgtype__,
                                               typestore=ts)
@@ -309,7 +311,9 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                 writer.write(conns[f'/{side}/image_raw{suffix}'], side_ns + 1000,
                              ts.serialize_cdr(msg, image_type.__msgtype__))
             if with_info:
-                for side, camera in (('left', rig.left), ('right', rig.right)):
+                cameras = other_rig if recalibrated_from is not None and i >= recalibrated_from \
+                    else rig
+                for side, camera in (('left', cameras.left), ('right', cameras.right)):
                     if side not in info_sides:
                         continue
                     k = camera.K.reshape(-1) * (0.0 if zero_k else 1.0)
@@ -446,7 +450,7 @@ def test_bag_images_stamped_0_take_their_recording_time(tmp_path: Path) -> None:
     # A driver that does not stamp: header stamp 0 (before, the replay waited for ever).
     write_bag(tmp_path / 'bag', 4, unstamped=frozenset({0, 2}))
     source = BagSource(tmp_path / 'bag', *TOPICS)
-    assert any('4 images are stamped 0' in note for note in source.notes), source.notes
+    assert any('4 images are stamped 0' in note for note in source.warnings), source.warnings
     frames = list(source)
     recorded = [START_NS + i * PERIOD_NS + 1000 for i in range(4)]  # write_bag's log times
     assert [f.stamp_ns for f in frames] == [recorded[0], START_NS + PERIOD_NS, recorded[2],
@@ -469,12 +473,21 @@ def test_bag_with_camera_info_on_one_side_or_unused(tmp_path: Path) -> None:
     assert len(list(BagSource(tmp_path / 'uncalibrated', *TOPICS, use_camera_info=False))) == 2
 
 
+def test_bag_whose_camera_info_changes_part_way_says_so(tmp_path: Path) -> None:
+    write_bag(tmp_path / 'bag', 4, recalibrated_from=2)
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    assert source.calibration == ideal_stereo(WIDTH, HEIGHT, 60.0, 0.1)
+    change = START_NS + 2 * PERIOD_NS
+    assert any(f'camera_info on /stereo/left/camera_info changes at stamp {change} ns: the '
+               'first one is used' in note for note in source.warnings), source.warnings
+
+
 def test_bag_says_how_many_left_frames_had_no_right_one(tmp_path: Path) -> None:
     write_bag(tmp_path / 'bag', 5, drop_right=frozenset({1, 3}))
     source = BagSource(tmp_path / 'bag', *TOPICS)
     assert not source.pairing.approximate
     assert '2 of 5 left frames have no right frame with their stamp: they are skipped' in (
-        source.notes)
+        source.warnings)
     assert len(list(source)) == 3
 
 

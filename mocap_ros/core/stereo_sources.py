@@ -33,7 +33,12 @@ from mocap_ros.core.camera_encodings import (
     decode_camera_image,
     pixel_array,
 )
-from mocap_ros.core.camera_info import StereoCalibration, calibration_from_fields, roi_of
+from mocap_ros.core.camera_info import (
+    CameraCalibration,
+    StereoCalibration,
+    calibration_from_fields,
+    roi_of,
+)
 from mocap_ros.core.compressed_images import decode_compressed
 from mocap_ros.core.image_pairs import pair_image_files
 from mocap_ros.core.stamp_pairing import PAIRING_MODES, StampPairing, pair_stamps
@@ -109,6 +114,8 @@ class StereoSource(ABC):
             (two video files of different lengths), else empty.
         notes: what the user should know of how the source was opened (a bag's compressed
             topics, pairing by nearest stamp), for the log.
+        warnings: what in the source looks wrong and was worked round (a bag's unstamped
+            images, left frames without a right one, a calibration that changes), for the log.
 
     """
 
@@ -117,6 +124,7 @@ class StereoSource(ABC):
     calibration: StereoCalibration | None = None
     end_note: str = ''
     notes: Sequence[str] = ()
+    warnings: Sequence[str] = ()
 
     @abstractmethod
     def read(self) -> StereoFrame | None:
@@ -465,6 +473,7 @@ class BagSource(StereoSource):
         self.loop = loop
         self.finite = not loop
         self.notes: list[str] = []
+        self.warnings: list[str] = []
         #: Info topics the bag lacks, when it has camera_info on neither or only one of them.
         self.missing_info_topics: list[str] = []
         self._use_camera_info = use_camera_info
@@ -528,7 +537,7 @@ class BagSource(StereoSource):
             if not side_stamps:
                 raise SourceError(f'bag topic {topic!r} holds no messages')
         if unstamped:
-            self.notes.append(f'{unstamped} images are stamped 0 (their driver did not stamp '
+            self.warnings.append(f'{unstamped} images are stamped 0 (their driver did not stamp '
                               'them): their recording time is their stamp')
         self.pairing: StampPairing = pair_stamps(stamps[0], stamps[1], pairing, tolerance_ns)
         self._check_pairing(stamps[0], stamps[1])
@@ -559,7 +568,7 @@ class BagSource(StereoSource):
                               f' {hint}')
         unpaired = len(set(left)) - len(set(pairing.right_to_left.values()))
         if unpaired and not pairing.approximate:
-            self.notes.append(f'{unpaired} of {len(set(left))} left frames have no right frame '
+            self.warnings.append(f'{unpaired} of {len(set(left))} left frames have no right frame '
                               'with their stamp: they are skipped')
         if pairing.approximate:
             self.notes.append(
@@ -570,20 +579,32 @@ class BagSource(StereoSource):
 
     def _read_calibration(self, topics: dict[str, list[Any]], left_topic: str,
                           right_topic: str) -> StereoCalibration | None:
-        cameras = []
+        cameras: list[CameraCalibration] = []
         for topic in (left_topic, right_topic):
             connections = [c for c in topics.get(topic, ()) if c.msgtype == _INFO_TYPE]
+            first: CameraCalibration | None = None
             for conn, _, raw in self._reader.messages(connections=connections):
                 msg: Any = self._reader.deserialize(raw, conn.msgtype)
+                camera: CameraCalibration | None = None
                 try:
-                    cameras.append(calibration_from_fields(
+                    camera = calibration_from_fields(
                         msg.width, msg.height, topic, msg.distortion_model,
                         _info_field(msg, 'd'), _info_field(msg, 'k'), _info_field(msg, 'r'),
-                        _info_field(msg, 'p'), msg.binning_x, msg.binning_y, roi_of(msg)))
+                        _info_field(msg, 'p'), msg.binning_x, msg.binning_y, roi_of(msg))
                 except ValueError as exc:
-                    raise SourceError(f'bag camera_info {topic!r}: {exc}') from exc
-                break
-            else:
+                    if first is None:
+                        raise SourceError(f'bag camera_info {topic!r}: {exc}') from exc
+                if first is None and camera is not None:
+                    first = camera
+                    cameras.append(first)
+                elif camera != first:
+                    # A calibration that changes part way is not followed: say so.
+                    self.warnings.append(
+                        f'camera_info on {topic} changes at stamp {_stamp_ns(msg)} ns: the '
+                        'first one is used for the whole bag (give camera_info URLs to choose '
+                        'another)')
+                    break
+            if first is None:
                 self.missing_info_topics.append(topic)
         if self.missing_info_topics:
             return None

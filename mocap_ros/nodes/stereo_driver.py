@@ -147,6 +147,8 @@ class StereoDriverNode(ValidatedNode):
         self._source = open_source(p)
         for note in self._source.notes:
             self.get_logger().info(note)
+        for warning in self._source.warnings:
+            self.get_logger().warning(warning)
         if isinstance(self._source, ImageFolderSource) and not self._source.paired_by_name:
             self.get_logger().warning(
                 f'no left and right image names in common ({p["left_pattern"]} / '
