@@ -311,6 +311,7 @@ def test_a_remapped_bag_replays_through_the_real_driver_and_disparity(graph_fact
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts.get('/cam/left/image_raw') == 12, counts
     assert counts.get('/stereo/disparity') == 12, (counts, graph.text)
+    assert 'deprecated' not in graph.text  # rcl reading the graph's own --remap A:=B
 
 
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:

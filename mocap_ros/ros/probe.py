@@ -24,7 +24,10 @@ class BackgroundNode:
         from rclpy.signals import SignalHandlerOptions
 
         self._context = Context()
-        rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+        # No arguments: the tool's own command line (mocap_graph --remap A:=B) is not ROS's,
+        # and rcl would read every A:=B in it as a remapping, with a deprecation warning each.
+        rclpy.init(args=[], context=self._context,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node: Node = rclpy.create_node(name, context=self._context)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
