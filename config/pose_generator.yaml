@@ -17,6 +17,10 @@ pose_generator:
     # or an arm with no valid pose yet (it holds the rest pose, which was never seen).
     max_elbow_swing_rate_rad_s: 15.0
     reacquire_after_s: 0.25
+    # A hand this far beyond the arm's reach (at scale 1) is no hand of this body: a false
+    # depth or another person's. The arm holds (status unreachable) instead of snapping
+    # straight towards it. On CMU clips true hands overreach the model by at most 7 cm.
+    max_hand_overreach_m: 0.35
     camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
     root_smoothing: 0.5            # exponential smoothing of the head for the root pose
     root_facing: optical_axis      # optical_axis: square to the camera | camera: turned to it

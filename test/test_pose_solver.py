@@ -422,3 +422,25 @@ def test_an_arm_tracks_once_posed_and_stops_tracking_when_held_long_enough() -> 
     statuses = [solver.solve(inside_torso, right, dt=0.1).left.status for _ in range(3)]
     assert statuses == ['held'] * 3
     assert not solver.tracking('left') and solver.tracking('right')
+
+
+def test_a_hand_far_beyond_reach_is_ignored_and_a_near_one_pulled_in() -> None:
+    solver = UpperBodySolver(MODEL, max_overreach_m=0.35)
+    _, hands = valid_pose_targets(1, seed=3)
+    left, right = hands[0]
+    before = solver.solve(left, right)
+    shoulder = before.left.pose.shoulder
+    reach = L1 + L2
+    outward = (left - shoulder) / np.linalg.norm(left - shoulder)
+    # 1.5 m further along the camera's line of sight: a false depth.
+    far = solver.solve(shoulder + outward * (reach + 1.5), right).left
+    assert far.status == 'unreachable' and not far.target_clamped
+    np.testing.assert_array_equal(far.pose.angles, before.left.pose.angles)
+    near = solver.solve(shoulder + outward * (reach + 0.2), right).left
+    assert near.status in ('direct', 'lowered', 'alternative') and near.target_clamped
+    scaled = UpperBodySolver(MODEL, max_overreach_m=0.35)
+    scaled.set_scale(1.2)  # the allowance scales with the body
+    scaled.solve(left * 1.2, right * 1.2)
+    shoulder = scaled.solve(None, None).left.pose.shoulder
+    assert scaled.solve(shoulder + outward * (1.2 * reach + 0.4), None).left.status != (
+        'unreachable')

@@ -233,7 +233,7 @@ def run_clip(path: str) -> ClipReport:
             distance = float(np.linalg.norm(hands_c[side][f] - shoulder))
             report.reachable[side][f] = (
                 limits.d_min <= distance <= limits.d_max
-                and arm.status not in ('held', 'no_target')
+                and arm.status not in ('held', 'no_target', 'unreachable')
             )
             report.hand_error[side][f] = np.linalg.norm(result.hands_camera[side]
                                                         - hands_c[side][f])

@@ -69,7 +69,7 @@ from mocap_ros.core.shoulder_angles import (
 )
 from mocap_ros.core.swivel import natural_elbow_direction, swivel_offset, swivel_step
 
-STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target')
+STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target', 'unreachable')
 #: Elbow placement priors: ``'none'`` (the paper: continuity only) or ``'head'`` (the swivel
 #: that points the flexing hand at the head, :mod:`swivel`).
 ELBOW_PRIORS = ('none', 'head')
@@ -93,7 +93,9 @@ class ArmResult:
         pose: the arm in ``body`` (side-correct positions, canonical angles).
         status: ``'direct'`` (IK pose valid), ``'lowered'`` (a nearest alternative with a lower
             elbow), ``'alternative'`` (the IK pose was invalid), ``'held'`` (nothing valid: the
-            last valid pose) or ``'no_target'`` (no usable target: the last valid pose).
+            last valid pose), ``'no_target'`` (no usable target: the last valid pose) or
+            ``'unreachable'`` (the hand lies farther beyond the arm's reach than
+            ``max_overreach_m``, no hand of this body: the last valid pose).
         alternative_index: index into equation (1)'s alternatives for ``'lowered'`` and
             ``'alternative'``, else ``None``.
         target_clamped: the target was moved radially to within the arm's reach.
@@ -169,6 +171,10 @@ class UpperBodySolver:
             to the natural swivel at once (still within the swing bound).
         swivel_gravity_weight: weight of the elbow's height in the prior (0 = the head
             criterion alone).
+        max_overreach_m: a hand farther than this beyond the arm's reach (at scale 1; it
+            scales with the model) is no hand of this person (a false depth, another
+            person's hand) and the arm holds (``'unreachable'``); nearer ones are pulled
+            within reach, as the paper does. inf = always pulled.
 
     Raises:
         ValueError: bad ``alternatives``, swing bounds, ``reacquire_after_s`` or prior
@@ -187,7 +193,11 @@ class UpperBodySolver:
         elbow_prior: str = 'none',
         swivel_time_constant: float = 0.2,
         swivel_gravity_weight: float = 0.0,
+        max_overreach_m: float = math.inf,
     ) -> None:
+        if not float(max_overreach_m) >= 0.0:
+            raise ValueError(f'max_overreach_m must be >= 0, got {max_overreach_m!r}')
+        self._max_overreach = float(max_overreach_m)
         if elbow_prior not in ELBOW_PRIORS:
             raise ValueError(f'elbow_prior must be one of {ELBOW_PRIORS}, got {elbow_prior!r}')
         if not float(swivel_time_constant) >= 0.0 or math.isinf(swivel_time_constant):
@@ -327,6 +337,7 @@ class UpperBodySolver:
             elbow_prior=str(params['elbow_prior']),
             swivel_time_constant=float(params['swivel_time_constant_s']),
             swivel_gravity_weight=float(params['swivel_gravity_weight']),
+            max_overreach_m=float(params['max_hand_overreach_m']),
         )
 
     def _state_from_angles(self, side: Side, angles: FloatArray) -> _ArmState:
@@ -416,6 +427,9 @@ class UpperBodySolver:
         target_w = self._target_in_w(side, target)
         if target_w is None:
             return self._hold(side, 'no_target', False)
+        overreach = self._max_overreach * self._ratio
+        if float(np.linalg.norm(target_w)) > self._reach.d_max + overreach:
+            return self._hold(side, 'unreachable', False)
         reached = bring_within_reach(target_w, self._reach, state.hand_w)
         if reached is None:
             return self._hold(side, 'no_target', False)

@@ -58,6 +58,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               'towards the head in the elbow prior (0 = head only)', 0.0, 100.0),
     ParamSpec('max_elbow_swing_rate_rad_s', 'fastest swing of the elbow round its circle '
               'taken to avoid an invalid pose (1000 = the paper\'s full search)', 0.1, 1000.0),
+    ParamSpec('max_hand_overreach_m', 'a hand farther than this beyond the arm\'s reach '
+              '(scaled with the model) is ignored and the arm holds (status unreachable: a '
+              'false depth, another person); nearer ones are pulled within reach', 0.0, 10.0),
     ParamSpec('reacquire_after_s', 'an arm held this long searches the whole elbow circle '
               'again', 0.0, 60.0),
     ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
@@ -85,6 +88,7 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: from rest, the root smoothing from the next head).
 PIPELINE_PARAMS = (
     'alternatives', 'prefer_lower_elbow', 'max_elbow_swing_rate_rad_s', 'reacquire_after_s',
+    'max_hand_overreach_m',
     'elbow_prior', 'swivel_time_constant_s', 'swivel_gravity_weight', 'camera_pitch_rad',
     'root_smoothing', 'root_facing', 'root_reset_distance_m',
     'max_point_distance_m',
@@ -360,8 +364,9 @@ class PoseGeneratorNode(ValidatedNode):
                 status.message = f'measured ({state.status})'
             else:
                 status.level = DiagnosticStatus.WARN
-                reason = ('hand not found' if state.status == 'no_target'
-                          else 'no valid pose for the hand')
+                reason = {'no_target': 'hand not found',
+                          'unreachable': 'hand beyond the arm\'s reach (a false depth?)'}.get(
+                              state.status, 'no valid pose for the hand')
                 status.message = (f'{reason}: rest pose, never measured'
                                   if state.held_for_s is None
                                   else f'{reason}: last pose held for '
@@ -377,7 +382,7 @@ class PoseGeneratorNode(ValidatedNode):
         self._arm_status_pub.publish(array)
 
     def _publish_diagnostics(self) -> None:
-        held = any(self._last_status[s] in ('held', 'no_target') for s in SIDES)
+        held = any(self._last_status[s] in ('held', 'no_target', 'unreachable') for s in SIDES)
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: pose'
         status.hardware_id = 'upper_body'
