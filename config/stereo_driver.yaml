@@ -49,5 +49,7 @@ stereo_driver:
     # uses its own rig
     left_camera_info_url: ''
     right_camera_info_url: ''
+    publish_clock: false           # /clock with each pair's stamp (ros2 bag play --clock), for
+                                   # RViz/TF users with use_sim_time on replayed stamps
     left_frame_id: stereo_left_optical_frame
     right_frame_id: stereo_right_optical_frame

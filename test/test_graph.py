@@ -270,6 +270,11 @@ def test_a_bag_of_a_cameras_own_topics_is_read_under_the_remapped_names(tmp_path
     for key, topic in (('left_topic', '/cam/left/image_raw'),
                        ('right_info_topic', '/cam/right/camera_info')):
         assert f'{key}:={topic}' in driver.argv, driver.argv
+    assert not any('publish_clock' in token for token in driver.argv)
+    clocked = plan_run(build_parser().parse_args(
+        [*options, '--clock', *(token for rule in CAMERA_REMAPS for token in ('--remap', rule))]))
+    driver = next(p for p in clocked.processes if p.name == 'stereo_driver')
+    assert 'publish_clock:=true' in driver.argv
     # Recorded as image_transport's compressed topics: the remapped names still find them.
     write_bag(tmp_path / 'jpeg', 3, namespace='/cam', compressed='bgr8; jpeg compressed bgr8')
     jpeg_options = ['--source', 'bag', '--bag', str(tmp_path / 'jpeg'), '--nodes',

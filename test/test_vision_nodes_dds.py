@@ -325,10 +325,17 @@ def test_a_stalled_disparity_node_loses_none_of_the_frames_its_queues_hold(ros) 
 def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """Looping, so that pairs keep coming after discovery: stamps stay on the recorded grid
     (later loops shifted by whole loop lengths), identical left and right."""
+    from rosgraph_msgs.msg import Clock
+
+    from mocap_ros.ros.stamps import stamp_to_ns
+
     write_bag(tmp_path / 'bag', 6)
     probe = Probe(ros)
+    clock: list[int] = []
+    probe.node.create_subscription(Clock, '/clock', lambda m: clock.append(stamp_to_ns(m.clock)),
+                                   1)
     args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
-            '-p', 'rate_factor:=2.0', '-p', 'loop:=true']
+            '-p', 'rate_factor:=2.0', '-p', 'loop:=true', '-p', 'publish_clock:=true']
     try:
         with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
             ok = spin_until(probe.node,
@@ -340,6 +347,9 @@ def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  
         for stamp in left | right:
             assert (stamp - START_NS) % PERIOD_NS == 0
         assert any((stamp - START_NS) // PERIOD_NS >= 6 for stamp in left)  # a later loop
+        # /clock follows the pairs' stamps (ros2 bag play --clock), for use_sim_time tools.
+        assert len(clock) >= 10 and clock == sorted(clock), clock
+        assert set(clock) <= {START_NS + k * PERIOD_NS for k in range(100)}
     finally:
         probe.close()
 

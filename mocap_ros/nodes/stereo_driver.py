@@ -26,6 +26,7 @@ import time
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.config_paths import resolve_url
@@ -102,6 +103,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('right_camera_info_url', 'right camera_info YAML: path, file:// or package:// '
               'URL (empty = package default)', read_only=True),
+    ParamSpec('publish_clock', 'publish /clock (rosgraph_msgs/Clock) with each pair\'s stamp, '
+              'as ros2 bag play --clock does, for tools run with use_sim_time when replaying '
+              'recorded stamps', read_only=True),
     ParamSpec('left_frame_id', 'frame id of the left images', read_only=True),
     ParamSpec('right_frame_id', 'frame id of the right images', read_only=True),
 )
@@ -179,6 +183,9 @@ class StereoDriverNode(ValidatedNode):
         pubs = [self.create_publisher(kind, topic, **qos.overridable(qos.IMAGE_PUB_QOS))
                 for kind, topic in topics]
         self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
+        # /clock as rosbag2's player publishes it: reliable, keep the last 1.
+        self._clock_pub = (self.create_publisher(Clock, '/clock', 1)
+                           if p['publish_clock'] else None)
         try:
             self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in pubs}, wanted,
                                         float(p['wait_timeout_s']), lambda: None,
@@ -287,6 +294,8 @@ class StereoDriverNode(ValidatedNode):
                      calibration_to_msg(calibration.right, ns_to_stamp(0), self._frame_ids[1]))
             self._info_msgs[(width, height)] = infos
         stamp = ns_to_stamp(frame.stamp_ns)
+        if self._clock_pub is not None:  # before the images, so their stamp is not ahead
+            self._clock_pub.publish(Clock(clock=stamp))
         encoding = 'mono8' if frame.left.ndim == 2 else 'bgr8'
         left = array_to_image(frame.left, encoding, stamp, self._frame_ids[0])
         right = array_to_image(frame.right, encoding, stamp, self._frame_ids[1])

@@ -100,6 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument('--loop', action='store_true',
                      help='start a bag, video or image folder over at its end (else the graph '
                           'stops there)')
+    src.add_argument('--clock', action='store_true',
+                     help='the stereo driver publishes /clock with each pair\'s stamp (as ros2 '
+                          'bag play --clock), for RViz and TF run with use_sim_time on a '
+                          'replayed bag')
 
     sel = parser.add_argument_group('which nodes')
     sel.add_argument('--nodes', help=f'comma-separated subset of: {",".join(gs.NODE_NAMES)}')
@@ -244,6 +248,7 @@ def _source_params(args: argparse.Namespace, bag_images: bool,
         'synthetic_gesture': args.gesture,
         'fps': args.fps,
         'loop': True if args.loop else None,
+        'publish_clock': True if args.clock else None,
         # The graph ends with its input, so that a replay can be recorded and evaluated.
         'exit_at_end': True if _finite_source(args) else None,
     }
