@@ -348,3 +348,29 @@ def test_the_face_is_searched_for_as_soon_as_the_image_comes(ros) -> None:  # ty
         assert 'mono16' in node._last_error
     finally:
         node.destroy_node()
+
+
+def test_frames_without_a_head_for_seconds_are_said_in_the_log(ros, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A 1080p camera once found no face at all, and only /diagnostics said so."""
+    from mocap_ros.nodes import attention
+
+    node = attention.AttentionNode()
+    warnings: list[str] = []
+    logger = node.get_logger()
+    monkeypatch.setattr(type(logger), 'warning',
+                        lambda self, text, **kwargs: warnings.append(text))
+    now = [1000.0]
+    monkeypatch.setattr(attention.time, 'monotonic', lambda: now[0])
+    try:
+        for _ in range(10):  # 4.5 s without a head: not yet
+            node._note_headless(True)
+            now[0] += 0.5
+        assert warnings == []
+        node._note_headless(True)
+        assert warnings == ['no head in the last 11 frames: a face is looked for frontal, in '
+                            'view, at least 24 px wide and at most face_max_distance_m away']
+        node._note_headless(False)  # found: the count starts again
+        node._note_headless(True)
+        assert len(warnings) == 1
+    finally:
+        node.destroy_node()

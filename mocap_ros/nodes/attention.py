@@ -147,6 +147,9 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: change at run time (the head and hands are searched afresh, the skin model relearned).
 NODE_PARAMS = ('sync_queue_size', 'use_confidence', 'attention_image_max_rate_hz',
                'diagnostics_period_s', 'opencv_threads')
+#: Frames without a head for this long are reported in the log (then every REPEAT s).
+_HEADLESS_WARN_S = 5.0
+_HEADLESS_REPEAT_S = 30.0
 _WARN_PERIOD_S = 2.0
 _INPUTS = (
     ('image', Image, '/stereo/left/image_rect'),
@@ -266,6 +269,8 @@ class AttentionNode(ValidatedNode):
         self._frames = 0
         self._skipped = 0
         self._warned_mono = False
+        self._headless_since: float | None = None  # monotonic time of the first headless frame
+        self._headless_frames = 0
         self._dropped_reported = 0
         self._found = {'head': 0, 'left_hand': 0, 'right_hand': 0}
         self._times: dict[str, list[float]] = {stage: [] for stage in STAGES}
@@ -396,6 +401,22 @@ class AttentionNode(ValidatedNode):
         for stage in STAGES:
             self._times[stage].append(result.timings_ms.get(stage, 0.0))
         self._last_head_source = result.head_source
+        self._note_headless(result.head is None)
+
+    def _note_headless(self, headless: bool) -> None:
+        """Say in the log, not only in /diagnostics, when frames keep coming without a head."""
+        if not headless:
+            self._headless_since, self._headless_frames = None, 0
+            return
+        now = time.monotonic()
+        if self._headless_since is None:
+            self._headless_since = now
+        self._headless_frames += 1
+        if now - self._headless_since >= _HEADLESS_WARN_S:
+            self.get_logger().warning(
+                f'no head in the last {self._headless_frames} frames: a face is looked for '
+                'frontal, in view, at least 24 px wide and at most face_max_distance_m away',
+                throttle_duration_sec=_HEADLESS_REPEAT_S)
 
     def _publish_image(self, image: Image, left: np.ndarray, result: AttentionResult) -> None:
         if self._image_period is None or self._image_pub.get_subscription_count() == 0:
