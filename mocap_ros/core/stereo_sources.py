@@ -556,9 +556,10 @@ class BagSource(StereoSource):
     def _check_pairing(self, left: list[int], right: list[int]) -> None:
         pairing = self.pairing
         paired = len(pairing.right_to_left)
-        nearest = pair_stamps(left, right, 'approximate') if not pairing.approximate else pairing
-        offset_ms = nearest.median_offset_ns / 1e6
+        offset_ms = pairing.median_offset_ns / 1e6
         if not paired:
+            if not pairing.approximate:  # how far apart the nearest stamps are
+                offset_ms = pair_stamps(left, right, 'approximate').median_offset_ns / 1e6
             hint = (f'their nearest stamps differ by {offset_ms:+.1f} ms (median): pair them '
                     'with bag_pairing approximate' if not pairing.approximate else
                     f'none is within {pairing.tolerance_ns / 1e6:.1f} ms of the other camera\'s '
