@@ -317,6 +317,21 @@ def test_mocap_eval_reads_a_run_recorded_under_remapped_names(tmp_path: Path, ca
     assert data['joint_angle_error_deg']['overall']['count'] == 0
 
 
+def test_mocap_eval_reads_a_run_of_a_namespaced_graph(tmp_path: Path) -> None:
+    from mocap_ros.tools.eval import OUTPUT_TOPICS, TRUTH_TOPICS
+
+    truth, joints = true_run()
+    outputs = outputs_with_known_errors(truth, joints)
+    renamed = {topic: f'/cam2{topic}'
+               for topic in (*OUTPUT_TOPICS.values(), *TRUTH_TOPICS.values())}
+    write_bag(tmp_path / 'run', truth, outputs, renamed)
+    out = tmp_path / 'eval.json'
+    assert eval_main([str(tmp_path / 'run'), '--json', str(out), '--namespace', '/cam2']) == 0
+    data = json.loads(out.read_text())
+    assert data['regions']['head']['error_cm']['median'] == pytest.approx(2.0)
+    assert eval_main([str(tmp_path / 'run'), '--namespace', 'cam2']) == 2
+
+
 def _run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, '-m', 'mocap_ros.tools.eval', *args],
                           capture_output=True, text=True, timeout=120)

@@ -295,28 +295,55 @@ def test_a_bag_of_a_cameras_own_topics_is_read_under_the_remapped_names(tmp_path
 
 @pytest.mark.dds
 @pytest.mark.skipif(bool(REAL_NODES_MISSING), reason='needs the real nodes')
-@pytest.mark.parametrize('recording', ['raw', 'compressed, stamped one by one'])
+@pytest.mark.parametrize('recording', ['raw', 'compressed, stamped one by one',
+                                       'raw, graph in a namespace'])
 def test_a_remapped_bag_replays_through_the_real_driver_and_disparity(graph_factory, tmp_path,
                                                                       recording: str) -> None:
     from rosbags.highlevel import AnyReader
     from test_stereo_sources import write_bag
 
-    if recording == 'raw':
+    if recording.startswith('raw'):
         write_bag(tmp_path / 'cam', 12, namespace='/cam')
     else:  # what two webcam drivers recorded through image_transport give
         write_bag(tmp_path / 'cam', 12, namespace='/cam', compressed='bgr8; jpeg compressed '
                   'bgr8', right_offset_ns=4_000_000)
     out = tmp_path / 'run'
+    namespace = ['--namespace', '/cam2'] if 'namespace' in recording else []
     graph = graph_factory('--source', 'bag', '--bag', str(tmp_path / 'cam'), '--nodes',
                           'stereo_driver,disparity', '--record', str(out), '--record-images',
                           *(token for rule in CAMERA_REMAPS for token in ('--remap', rule)),
-                          fake=False)
+                          *namespace, fake=False)
     assert graph.wait(timeout=120.0) == 0, graph.text
     with AnyReader([out]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts.get('/cam/left/image_raw') == 12, counts
-    assert counts.get('/stereo/disparity') == 12, (counts, graph.text)
+    assert counts.get('/cam/left/image_raw') == 12, counts  # --remap names stay absolute
+    disparity = '/cam2/stereo/disparity' if namespace else '/stereo/disparity'
+    assert counts.get(disparity) == 12, (counts, graph.text)
+    if namespace:
+        assert '/stereo/disparity' not in counts and counts.get('/diagnostics'), counts
     assert 'deprecated' not in graph.text  # rcl reading the graph's own --remap A:=B
+
+
+def test_a_namespaced_graph_moves_every_topic_but_the_global_ones(tmp_path: Path) -> None:
+    from mocap_ros.tools.graph import UsageError, build_parser, plan_run
+
+    plan = plan_run(build_parser().parse_args(
+        ['--namespace', '/lab/cam2', '--record', str(tmp_path / 'out'),
+         '--remap', '/stereo/left/image_raw:=/zed/left']))
+    nodes = {p.name: p for p in plan.processes if p.name in gs.NODE_NAMES}
+    assert set(nodes) == set(gs.NODE_NAMES)
+    for name, process in nodes.items():
+        assert '__ns:=/lab/cam2' in process.argv and process.node_name == f'/lab/cam2/{name}'
+        # The user's rule matches the name the node resolves, under its namespace.
+        assert '/lab/cam2/stereo/left/image_raw:=/zed/left' in process.argv, process.argv
+    recorder = next(p for p in plan.processes if p.name == 'recorder')
+    assert '/lab/cam2/upper_body/joint_states' in recorder.argv
+    assert '/diagnostics' in recorder.argv and '/zed/left' not in recorder.argv
+    assert plan.remaps['/upper_body/joint_states'] == '/lab/cam2/upper_body/joint_states'
+    assert plan.remaps['/stereo/left/image_raw'] == '/zed/left'
+    for bad in ('cam2', '/cam2/', '/2cam', '/cam-2', '/'):
+        with pytest.raises(UsageError, match='not an absolute ROS namespace'):
+            plan_run(build_parser().parse_args(['--namespace', bad]))
 
 
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:

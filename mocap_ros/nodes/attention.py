@@ -152,10 +152,10 @@ _HEADLESS_WARN_S = 5.0
 _HEADLESS_REPEAT_S = 30.0
 _WARN_PERIOD_S = 2.0
 _INPUTS = (
-    ('image', Image, '/stereo/left/image_rect'),
-    ('disparity', DisparityImage, '/stereo/disparity'),
-    ('confidence', Image, '/stereo/confidence'),
-    ('camera_info', CameraInfo, '/stereo/left/camera_info'),
+    ('image', Image, 'stereo/left/image_rect'),
+    ('disparity', DisparityImage, 'stereo/disparity'),
+    ('confidence', Image, 'stereo/confidence'),
+    ('camera_info', CameraInfo, 'stereo/left/camera_info'),
 )
 
 
@@ -278,10 +278,10 @@ class AttentionNode(ValidatedNode):
         self._last_head_source = 'none'
 
         self._pubs = {
-            name: self.create_publisher(PointStamped, f'/mocap/{name}', qos.RESULT_QOS)
+            name: self.create_publisher(PointStamped, f'mocap/{name}', qos.RESULT_QOS)
             for name in ('head', 'left_hand', 'right_hand')
         }
-        self._image_pub = self.create_publisher(Image, '/mocap/attention/image',
+        self._image_pub = self.create_publisher(Image, 'mocap/attention/image',
                                                 qos.IMAGE_PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         outputs = (*self._pubs.values(), self._image_pub)

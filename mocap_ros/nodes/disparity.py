@@ -154,11 +154,11 @@ class DisparityNode(ValidatedNode):
                 int(p['queue_size']), int(float(p['approximate_sync_tolerance_seconds']) * 1e9))
         else:
             self._sync = ExactTimeSynchronizer(len(STREAMS), int(p['queue_size']))
-        self._disparity_pub = self.create_publisher(DisparityImage, '/stereo/disparity',
+        self._disparity_pub = self.create_publisher(DisparityImage, 'stereo/disparity',
                                                     **qos.overridable(qos.IMAGE_PUB_QOS))
-        self._rect_pub = self.create_publisher(Image, '/stereo/left/image_rect',
+        self._rect_pub = self.create_publisher(Image, 'stereo/left/image_rect',
                                                **qos.overridable(qos.IMAGE_PUB_QOS))
-        self._confidence_pub = self.create_publisher(Image, '/stereo/confidence',
+        self._confidence_pub = self.create_publisher(Image, 'stereo/confidence',
                                                      **qos.overridable(qos.IMAGE_PUB_QOS))
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         self.processed = 0
@@ -187,8 +187,8 @@ class DisparityNode(ValidatedNode):
 
     def _subscribe_inputs(self) -> None:
         for index, (kind, topic) in enumerate((
-            (Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
-            (CameraInfo, '/stereo/left/camera_info'), (CameraInfo, '/stereo/right/camera_info'),
+            (Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
+            (CameraInfo, 'stereo/left/camera_info'), (CameraInfo, 'stereo/right/camera_info'),
         )):
             self.create_subscription(
                 kind, topic, lambda msg, i=index: self._on_message(i, msg),

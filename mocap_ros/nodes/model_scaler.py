@@ -90,7 +90,7 @@ class ModelScalerNode(ValidatedNode):
         self._period = float(params['republish_period_s'])
         self._published: float | None = None
         self._published_at = -np.inf
-        self._pub = self.create_publisher(Float64, '/mocap/model_scale', qos.LATCHED_QOS)
+        self._pub = self.create_publisher(Float64, 'mocap/model_scale', qos.LATCHED_QOS)
         self._gate = SubscriberGate(self, {self._pub.topic_name: self._pub},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
@@ -100,7 +100,7 @@ class ModelScalerNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
-        self.create_subscription(PointStamped, '/mocap/head', self._on_head, qos.RESULT_QOS)
+        self.create_subscription(PointStamped, 'mocap/head', self._on_head, qos.RESULT_QOS)
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""

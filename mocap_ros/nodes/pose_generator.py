@@ -99,9 +99,9 @@ PIPELINE_PARAMS = (
 #: the subscriptions were made, so a frame whose three points are all in is complete when its
 #: head is taken, without arming the pairing timer.
 _TOPICS: dict[Stream, str] = {
-    'left': '/mocap/left_hand',
-    'right': '/mocap/right_hand',
-    'head': '/mocap/head',
+    'left': 'mocap/left_hand',
+    'right': 'mocap/right_hand',
+    'head': 'mocap/head',
 }
 _LINK_COLOURS = {
     'hips': (0.6, 0.6, 0.6),
@@ -142,17 +142,17 @@ class PoseGeneratorNode(ValidatedNode):
         self._reported = (0, 0)  # frames and dropped points at the last diagnostics
 
         self._joint_pub = self.create_publisher(
-            JointState, '/upper_body/joint_states', qos.RESULT_QOS
+            JointState, 'upper_body/joint_states', qos.RESULT_QOS
         )
-        self._root_pub = self.create_publisher(PoseStamped, '/upper_body/root_pose',
+        self._root_pub = self.create_publisher(PoseStamped, 'upper_body/root_pose',
                                                qos.RESULT_QOS)
         self._urdf_pub = self.create_publisher(
-            String, '/upper_body/robot_description', qos.LATCHED_QOS
+            String, 'upper_body/robot_description', qos.LATCHED_QOS
         )
-        self._marker_pub = self.create_publisher(MarkerArray, '/upper_body/markers',
+        self._marker_pub = self.create_publisher(MarkerArray, 'upper_body/markers',
                                                  qos.RESULT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
-        self._arm_status_pub = self.create_publisher(DiagnosticArray, '/upper_body/arm_status',
+        self._arm_status_pub = self.create_publisher(DiagnosticArray, 'upper_body/arm_status',
                                                      qos.RESULT_QOS)
         self._tracking = ArmTracking()
         self._scale_received = False
@@ -185,7 +185,8 @@ class PoseGeneratorNode(ValidatedNode):
             )
             for stream, topic in _TOPICS.items()
         ]
-        self.create_subscription(Float64, '/mocap/model_scale', self._on_scale, qos.LATCHED_QOS)
+        self._scale_sub = self.create_subscription(Float64, 'mocap/model_scale', self._on_scale,
+                                                   qos.LATCHED_QOS)
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
@@ -255,7 +256,7 @@ class PoseGeneratorNode(ValidatedNode):
         try:
             changed = self._pipeline.set_scale(float(msg.data))
         except ValueError as exc:
-            self.get_logger().warning(f'/mocap/model_scale ignored: {exc}',
+            self.get_logger().warning(f'{self._scale_sub.topic_name} ignored: {exc}',
                                       throttle_duration_sec=_WARN_PERIOD_S)
             return
         self._scale_received = True

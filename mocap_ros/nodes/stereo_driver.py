@@ -177,9 +177,9 @@ class StereoDriverNode(ValidatedNode):
         self._calibrations: dict[tuple[int, int], StereoCalibration] = {
             calibration.size: calibration}
         self._info_msgs: dict[tuple[int, int], tuple[CameraInfo, CameraInfo]] = {}
-        topics = ((Image, '/stereo/left/image_raw'), (Image, '/stereo/right/image_raw'),
-                  (CameraInfo, '/stereo/left/camera_info'),
-                  (CameraInfo, '/stereo/right/camera_info'))
+        topics = ((Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
+                  (CameraInfo, 'stereo/left/camera_info'),
+                  (CameraInfo, 'stereo/right/camera_info'))
         pubs = [self.create_publisher(kind, topic, **qos.overridable(qos.IMAGE_PUB_QOS))
                 for kind, topic in topics]
         self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs

@@ -42,9 +42,12 @@ class BackgroundNode:
             self._executor.spin()
 
     def is_up(self, node_name: str) -> bool:
-        """Whether a node of that name is visible in the graph."""
+        """Whether a node of that name (or ``/namespace/name``) is visible in the graph."""
+        namespace, _, name = node_name.rpartition('/')
         try:
-            return node_name in self.node.get_node_names()
+            if not namespace:
+                return name in self.node.get_node_names()
+            return (name, namespace) in self.node.get_node_names_and_namespaces()
         except Exception:  # graph queries fail only while shutting down
             return False
 

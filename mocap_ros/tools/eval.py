@@ -18,7 +18,7 @@ import numpy as np
 
 from mocap_ros.core.body_model import JOINT_NAMES, load_body_model
 from mocap_ros.core.evaluation import ELBOWS, REGIONS, Report, Stats, Stream, evaluate
-from mocap_ros.tools.graph_spec import parse_remaps
+from mocap_ros.tools.graph_spec import check_namespace, namespaced_topics, parse_remaps
 from mocap_ros.tools.json_text import json_text
 
 OUTPUT_TOPICS: dict[str, str] = {
@@ -186,9 +186,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
                         help='a topic the run was recorded under another name (the '
                         'mocap_graph --remap rules of the run), repeatable')
+    parser.add_argument('--namespace', metavar='NS',
+                        help='the mocap_graph --namespace of the run')
     args = parser.parse_args(argv)
     try:
-        outputs, truth, notes = read_run(args.bag, parse_remaps(args.remap))
+        remaps = parse_remaps(args.remap)
+        if args.namespace is not None:
+            topics = [*OUTPUT_TOPICS.values(), *TRUTH_TOPICS.values()]
+            remaps = {**namespaced_topics(check_namespace(args.namespace), topics), **remaps}
+        outputs, truth, notes = read_run(args.bag, remaps)
         report = evaluate(outputs, truth, load_body_model(),
                           check_collisions=not args.no_collisions)
     except (EvalError, ValueError) as exc:

@@ -117,6 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help='rename a topic in every node (repeatable), e.g. '
                      '/stereo/left/image_raw:=/zed/left/image_raw to take a camera driver\'s '
                      'topics; absolute names')
+    sel.add_argument('--namespace', metavar='NS',
+                     help='run the nodes in namespace NS (e.g. /cam2): every topic but '
+                          '/diagnostics and /clock, and the node names, go under it, so that '
+                          'two cameras run two graphs side by side; --remap names stay '
+                          'absolute')
     sel.add_argument('--config-dir', type=Path,
                      help='take <node>.yaml from this folder instead of the package config/')
     sel.add_argument('--node-package', default='mocap_ros.nodes',
@@ -307,7 +312,8 @@ def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
 
 
 def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
-                  remaps: dict[str, str]) -> ProcessSpec:
+                  remaps: dict[str, str], namespace: str = '') -> ProcessSpec:
+    """The process of node ``name``: ``remaps`` are the user's rules, ``namespace`` its own."""
     module = f'{args.node_package}.{name}'
     if importlib.util.find_spec(args.node_package) is None or \
             importlib.util.find_spec(module) is None:
@@ -321,16 +327,19 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
         raise UsageError(f'{name} has no parameter {", ".join(unknown)} in {config}')
     argv = [sys.executable, '-m', module, '--ros-args', '-r', f'__node:={name}',
             '--params-file', str(config)]
+    if namespace:
+        argv += ['-r', f'__ns:={namespace}']
     for path in args.params_file:
         argv += ['--params-file', str(path)]
     for source, target in remaps.items():
-        argv += ['-r', f'{source}:={target}']
+        # A rule matches the name a node resolves: its relative topics lie in its namespace.
+        argv += ['-r', f'{namespace}{source}:={target}']
     for key, value in extra.items():
         argv += ['-p', f'{key}:={_ros_value(value)}']
     is_source = name == 'stereo_driver'
     finite = is_source and _finite_source(args)
-    return ProcessSpec(name, tuple(argv), node_name=name, stage=2 if is_source else 1,
-                       finite=finite)
+    return ProcessSpec(name, tuple(argv), node_name=f'{namespace}/{name}' if namespace else name,
+                       stage=2 if is_source else 1, finite=finite)
 
 
 def container_process(nodes: Sequence[ProcessSpec], intra_process: bool = True) -> ProcessSpec:
@@ -381,15 +390,27 @@ def plan_run(args: argparse.Namespace) -> Plan:
         if not path.is_file():
             raise UsageError(f'parameter file {path} not found')
         _check_params_file(path)
-    remaps = parse_remaps(args.remap)
-    bag = _check_source(args, remaps)
+    explicit = parse_remaps(args.remap)
+    namespace = ''
+    if args.namespace is not None:
+        try:
+            namespace = gs.check_namespace(args.namespace)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from exc
+    # A bag is read under its own topic names (or the --remap ones): the namespace moves what
+    # the graph publishes, not what was recorded.
+    bag = _check_source(args, explicit)
     names = _select_nodes(args, bag)
+    # Graph topic -> the name it goes by on the wire: --remap, else under the namespace.
+    graph_topics = [*gs.TOPIC_TYPES, *gs.RECORD_TOPICS, *gs.RECORD_IMAGE_TOPICS, *(bag or ())]
+    remaps = {**gs.namespaced_topics(namespace, graph_topics), **explicit} if namespace \
+        else explicit
     params = {name: node_params(args, name) for name in names}
     notes: list[str] = []
     processes: list[ProcessSpec] = []
     bag_images = bag is not None and 'stereo_driver' in names
     for name in names:
-        extra = _source_params(args, bag_images, remaps) if name == 'stereo_driver' else {}
+        extra = _source_params(args, bag_images, explicit) if name == 'stereo_driver' else {}
         if _finite_source(args) or bag is not None:
             # A replay must not start before the whole graph has matched (discovery takes a
             # few hundred ms per pair), or its first frames are lost at the last hop to match:
@@ -402,7 +423,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
                 # The nodes count the subscribers of their topics under the remapped names.
                 extra['wait_for_subscribers'] = format_wanted(
                     {remaps.get(topic, topic): count for topic, count in wanted.items()})
-        processes.append(_node_process(args, name, extra, remaps))
+        processes.append(_node_process(args, name, extra, explicit, namespace))
     if args.container:
         processes = [container_process(processes, intra_process=not args.no_intra_process)]
     if bag is not None:

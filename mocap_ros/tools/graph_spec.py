@@ -249,6 +249,37 @@ TOPIC_TYPES: dict[str, str] = {
 LATCHED_TOPICS: frozenset[str] = frozenset({'/mocap/model_scale', '/upper_body/robot_description'})
 
 
+#: Topics that stay where they are in a namespaced graph (``--namespace``), by convention.
+GLOBAL_TOPICS: frozenset[str] = frozenset({'/diagnostics', '/clock'})
+
+
+def check_namespace(namespace: str) -> str:
+    """Return ``namespace`` if it is an absolute ROS namespace (``/cam2``, ``/lab/cam2``).
+
+    Raises:
+        ValueError: relative, with a trailing or doubled ``/``, or with characters ROS names
+            do not allow.
+
+    """
+    parts = namespace.split('/')
+    if not namespace.startswith('/') or namespace == '/' or any(
+            not part or not (part[0].isalpha() or part[0] == '_')
+            or not all(c.isalnum() or c == '_' for c in part) for part in parts[1:]):
+        raise ValueError(f'--namespace {namespace!r} is not an absolute ROS namespace '
+                         '(e.g. /cam2: letters, digits and _, each level not starting with a '
+                         'digit)')
+    return namespace
+
+
+def namespaced_topics(namespace: str, topics: Iterable[str]) -> dict[str, str]:
+    """Graph topic -> its name in ``namespace``, for every one of ``topics`` but the global ones.
+
+    The nodes name their topics relative to their namespace, so ``-r __ns:=NS`` moves them
+    all; this is the same move for what the graph tool itself subscribes to, records and plays.
+    """
+    return {topic: f'{namespace}{topic}' for topic in topics if topic not in GLOBAL_TOPICS}
+
+
 def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
     """Turn ``FROM:=TO`` topic rules (``--remap``) into a mapping of absolute topic names.
 
