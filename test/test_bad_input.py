@@ -428,6 +428,7 @@ def test_driver_takes_the_users_calibration_over_the_bags(tmp_path: Path) -> Non
     assert code == 1 and 'uncalibrated' in text and 'left_camera_info_url' in text, text
     code, text = outputs['own files']
     assert code == 0 and 'source ended after 3 pairs' in text, text
+    assert "(the bag's camera_info is not read)" in text
     code, text = outputs['one side']
     assert code == 0 and ('the bag has no camera_info on /stereo/right/camera_info: using the '
                           "package's calibration") in text, text

@@ -650,26 +650,32 @@ def test_graph_stops_cleanly_at_the_end_of_a_finite_source(graph_factory, tmp_pa
     assert 'end of input (stereo_driver finished)' in graph.text
 
 
-def _points_bag(path: Path, frames: int) -> None:
+def _points_bag(path: Path, frames: int, ros1: bool = False) -> None:
+    """A rosbag2 (or, with ``ros1``, a ROS 1 bag file) of points and their truth."""
+    from rosbags.rosbag1 import Writer as Ros1Writer
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
     point_t = store.types['geometry_msgs/msg/PointStamped']
     header_t = store.types['std_msgs/msg/Header']
     time_t = store.types['builtin_interfaces/msg/Time']
     vec_t = store.types['geometry_msgs/msg/Point']
     start = 1_700_000_000_000_000_000
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+    writer = Ros1Writer(path) if ros1 else Writer(path, version=9,
+                                                  storage_plugin=StoragePlugin.MCAP)
+    with writer:
         topics = ['/mocap/head', '/mocap/left_hand', '/mocap/right_hand', '/ground_truth/head']
         conns = {t: writer.add_connection(t, 'geometry_msgs/msg/PointStamped', typestore=store)
                  for t in topics}
         for k in range(frames):
             ns = start + k * 33_333_333
             stamp = time_t(sec=ns // 10**9, nanosec=ns % 10**9)
-            msg = point_t(header=header_t(stamp=stamp, frame_id='left'),
+            fields = {'seq': k} if ros1 else {}
+            msg = point_t(header=header_t(stamp=stamp, frame_id='left', **fields),
                           point=vec_t(x=0.0, y=-0.2, z=1.5))
-            data = store.serialize_cdr(msg, 'geometry_msgs/msg/PointStamped')
+            data = (store.serialize_ros1 if ros1 else store.serialize_cdr)(
+                msg, 'geometry_msgs/msg/PointStamped')
             for topic in topics:
                 writer.write(conns[topic], ns, data)
 
@@ -697,6 +703,38 @@ def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp
     assert counts['/ground_truth/head'] == 60
     assert counts['/upper_body/joint_states'] == 60
     assert stamps[0] == 1_700_000_000_000_000_000  # original stamps carried through
+
+
+@pytest.mark.dds
+@pytest.mark.skipif(bool(REAL_NODES_MISSING), reason='needs the real nodes')
+@pytest.mark.parametrize('kind', ['rosbag2', 'ros1'])
+def test_a_namespaced_graph_replays_and_scores_a_bag_with_ground_truth(graph_factory, tmp_path,
+                                                                      kind: str) -> None:
+    """Also a ROS 1 bag: its messages were published as ROS 1 bytes, unreadable in ROS 2."""
+    from rosbags.highlevel import AnyReader
+
+    from mocap_ros.tools.eval import main as eval_main
+
+    bag = tmp_path / ('points.bag' if kind == 'ros1' else 'points')
+    out = tmp_path / 'out'
+    _points_bag(bag, frames=40, ros1=kind == 'ros1')
+    graph = graph_factory('--source', 'bag', '--bag', str(bag), '--record', str(out),
+                          '--namespace', '/cam2', fake=False)
+    assert graph.wait() == 0, graph.text
+    with AnyReader([out]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    # Read from the bag under its own names, played and recorded under the namespace.
+    assert counts.get('/cam2/ground_truth/head') == 40, counts
+    assert counts.get('/cam2/upper_body/joint_states') == 40, counts
+    assert not any(t.startswith(('/mocap', '/upper_body', '/ground_truth')) for t in counts)
+    assert eval_main([str(out), '--namespace', '/cam2', '--no-collisions']) == 0
+    # /diagnostics is shared by every graph of the domain: its statuses name the namespace.
+    with AnyReader([out]) as reader:
+        names = {status.name for c, _, raw in reader.messages()
+                 if c.topic == '/diagnostics'
+                 for status in reader.deserialize(raw, c.msgtype).status}
+    assert 'cam2/pose_generator: pose' in names and not any(
+        name.startswith('pose_generator') for name in names), names
 
 
 @pytest.mark.dds

@@ -431,7 +431,8 @@ class AttentionNode(ValidatedNode):
         )
 
     def _publish_diagnostics(self) -> None:
-        status = DiagnosticStatus(name='attention: head and hands', hardware_id=NODE_NAME)
+        status = DiagnosticStatus(name=self.diagnostic_name('head and hands'),
+                                  hardware_id=NODE_NAME)
         frames = self._frames
         if frames == 0:
             status.level = DiagnosticStatus.WARN

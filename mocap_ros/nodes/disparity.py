@@ -367,7 +367,7 @@ class DisparityNode(ValidatedNode):
 
     def _publish_diagnostics(self) -> None:
         status = DiagnosticStatus()
-        status.name = f'{NODE_NAME}: stereo matching'
+        status.name = self.diagnostic_name('stereo matching')
         status.hardware_id = 'stereo'
         status.level = DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE
         status.message = 'matching' if self.processed else 'no stereo pair yet'

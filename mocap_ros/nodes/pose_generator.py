@@ -356,7 +356,7 @@ class PoseGeneratorNode(ValidatedNode):
         for side in SIDES:
             state = tracking[side]
             status = DiagnosticStatus()
-            status.name = f'{self.get_name()}: {side} arm'
+            status.name = self.diagnostic_name(f'{side} arm')
             status.hardware_id = 'upper_body'
             held = ('never measured' if state.held_for_s is None
                     else f'{state.held_for_s:.6f}')
@@ -385,7 +385,7 @@ class PoseGeneratorNode(ValidatedNode):
     def _publish_diagnostics(self) -> None:
         held = any(self._last_status[s] in ('held', 'no_target', 'unreachable') for s in SIDES)
         status = DiagnosticStatus()
-        status.name = f'{self.get_name()}: pose'
+        status.name = self.diagnostic_name('pose')
         status.hardware_id = 'upper_body'
         status.level = DiagnosticStatus.WARN if held else DiagnosticStatus.OK
         # Counts since the last report: points arriving while no frame is posed is a fault

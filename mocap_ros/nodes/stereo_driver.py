@@ -164,6 +164,9 @@ class StereoDriverNode(ValidatedNode):
         except ValueError:
             self._source.close()
             raise
+        if p['source'] == 'bag' and (p['left_camera_info_url'] or p['right_camera_info_url']):
+            self.get_logger().info('calibration from left_camera_info_url and '
+                                   'right_camera_info_url (the bag\'s camera_info is not read)')
         if self._source.calibration is None and p['source'] != 'synthetic' and not (
                 p['left_camera_info_url'] or p['right_camera_info_url']):
             missing = getattr(self._source, 'missing_info_topics', [])

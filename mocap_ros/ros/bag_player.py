@@ -17,7 +17,7 @@ import argparse
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -121,6 +121,37 @@ def shift_header_stamp(data: bytes, msg_type: Any, offset_ns: int) -> bytes:
     return bytes(serialize_message(msg))
 
 
+def ros1_to_ros2(source: Any, target: Any) -> Any:
+    """Fill the rclpy message ``target`` from a (rosbags) ROS 1 message; return it.
+
+    Fields are copied by name, recursively: what ROS 1 has and ROS 2 lacks (the header's
+    ``seq``) is left out, and ROS 1's upper-case names (CameraInfo's ``D K R P``) are read for
+    ROS 2's lower-case ones.
+    """
+    for name, kind in target.get_fields_and_field_types().items():
+        value = getattr(source, name, None)
+        if value is None:
+            value = getattr(source, name.upper(), None)
+        if value is None:
+            continue
+        current = getattr(target, name)
+        if hasattr(current, 'get_fields_and_field_types'):
+            ros1_to_ros2(value, current)
+        elif kind.startswith('sequence<') and '/' in kind:
+            element = message_class(_msg_type_name(kind[len('sequence<'):].split(',')[0]
+                                                   .rstrip('>')))
+            setattr(target, name, [ros1_to_ros2(item, element()) for item in value])
+        else:
+            setattr(target, name, value.tolist() if hasattr(value, 'tolist') else value)
+    return target
+
+
+def _msg_type_name(name: str) -> str:
+    """``pkg/Name`` (rclpy's field types) as ``pkg/msg/Name``."""
+    package, _, message = name.partition('/')
+    return name if message.startswith('msg/') else f'{package}/msg/{message}'
+
+
 @dataclass
 class _Track:
     publisher: Publisher
@@ -130,30 +161,37 @@ class _Track:
 class BagPlayer:
     """Publishes the selected topics of one bag.
 
+    A ROS 1 bag's messages are converted to ROS 2 ones (:func:`ros1_to_ros2`) before they
+    are published; a rosbag2's go out as they were recorded.
+
     Args:
         node: node to create the publishers on.
-        path: bag directory.
+        path: bag directory or file.
         patterns: topic names or fnmatch patterns to replay.
+        renames: bag topic -> the topic it is published on (default: its own name).
 
     Raises:
         BagError: unreadable bag, or none of its topics matches.
 
     """
 
-    def __init__(self, node: Node, path: Path, patterns: Sequence[str]) -> None:
+    def __init__(self, node: Node, path: Path, patterns: Sequence[str],
+                 renames: Mapping[str, str] | None = None) -> None:
         self._reader = open_bag(path)
         self._logger = node.get_logger()
+        self._ros1 = not getattr(self._reader, 'is2', True)
         self._connections = [c for c in self._reader.connections if matches(c.topic, patterns)]
         if not self._connections:
             self._reader.close()
             raise BagError(f'bag {path} has none of the topics {", ".join(patterns)}')
-        self._tracks: dict[str, _Track] = {}
+        renames = renames or {}
+        self._tracks: dict[str, _Track] = {}  # by bag topic
         for connection in self._connections:
             if connection.topic in self._tracks:
                 continue
             msg_type = message_class(connection.msgtype)
             self._tracks[connection.topic] = _Track(
-                node.create_publisher(msg_type, connection.topic,
+                node.create_publisher(msg_type, renames.get(connection.topic, connection.topic),
                                       replay_qos(_offered_latched(connection))),
                 msg_type,
             )
@@ -172,17 +210,21 @@ class BagPlayer:
 
     @property
     def topics(self) -> list[str]:
-        """Topics this player publishes."""
-        return sorted(self._tracks)
+        """Topics this player publishes (after ``renames``)."""
+        return sorted(track.publisher.topic_name for track in self._tracks.values())
 
     def wait_for_subscribers(self, wanted: dict[str, int], stop: threading.Event,
                              timeout: float = WAIT_SUBSCRIBERS_S) -> list[str]:
-        """Wait until each topic has the given number of subscribers; return those short of it."""
-        wanted = {t: n for t, n in wanted.items() if t in self._tracks}
+        """Wait until each topic has the given number of subscribers; return those short of it.
+
+        ``wanted``: published topic name (after ``renames``) -> subscribers.
+        """
+        publishers = {track.publisher.topic_name: track.publisher
+                      for track in self._tracks.values()}
+        wanted = {t: n for t, n in wanted.items() if t in publishers}
 
         def short() -> list[str]:
-            return [t for t, n in wanted.items()
-                    if self._tracks[t].publisher.get_subscription_count() < n]
+            return [t for t, n in wanted.items() if publishers[t].get_subscription_count() < n]
 
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
@@ -192,9 +234,15 @@ class BagPlayer:
             time.sleep(0.05)
         return short()
 
-    def _messages(self) -> Iterator[tuple[str, int, bytes]]:
+    def _messages(self) -> Iterator[tuple[str, int, bytes | Any]]:
+        """(bag topic, log time, CDR bytes or, from a ROS 1 bag, an rclpy message)."""
         for connection, timestamp, data in self._reader.messages(connections=self._connections):
-            yield connection.topic, timestamp, bytes(data)
+            if self._ros1:
+                msg = self._reader.deserialize(data, connection.msgtype)
+                yield connection.topic, timestamp, ros1_to_ros2(
+                    msg, self._tracks[connection.topic].msg_type())
+            else:
+                yield connection.topic, timestamp, bytes(data)
 
     def play(self, stop: threading.Event, rate: float = 1.0, loop: bool = False) -> None:
         """Publish until the bag ends (or forever with ``loop``) or ``stop`` is set."""
@@ -219,7 +267,11 @@ class BagPlayer:
                     self._logger.warning(f'{clock.delay_note(delay_s)} (said once; totals at '
                                          'the end)')
                 track = self._tracks[topic]
-                track.publisher.publish(shift_header_stamp(data, track.msg_type, offset_ns))
+                if isinstance(data, bytes):
+                    data = shift_header_stamp(data, track.msg_type, offset_ns)
+                elif offset_ns and hasattr(data, 'header'):
+                    data.header.stamp = ns_to_stamp(stamp_to_ns(data.header.stamp) + offset_ns)
+                track.publisher.publish(data)
                 self.published += 1
             passes += 1
             if not loop:
@@ -243,13 +295,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--wait-for', action='append', default=[], metavar='TOPIC[=N]',
                         help='before playing, wait until TOPIC has N subscribers (default 1)')
     parser.add_argument('--node-name', default='mocap_bag_player')
+    parser.add_argument('--rename', action='append', default=[], metavar='BAG_TOPIC=TOPIC',
+                        help='publish a bag topic under another name (repeatable)')
     args = parser.parse_args(argv)
+    renames = dict(item.partition('=')[::2] for item in args.rename)
     stop = stop_on_signals()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node(args.node_name)
     player: BagPlayer | None = None
     try:
-        player = BagPlayer(node, args.bag, args.topics)
+        player = BagPlayer(node, args.bag, args.topics, renames)
         wanted = {}
         for item in args.wait_for:
             topic, _, count = item.partition('=')

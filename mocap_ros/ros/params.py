@@ -167,6 +167,13 @@ class ValidatedNode(Node):
     """
 
     _validated_specs: dict[str, ParamSpec]
+
+    def diagnostic_name(self, what: str) -> str:
+        """``'<node>: what'``, the node's namespace included (``cam2/attention: ...``).
+
+        ``/diagnostics`` is shared by every graph of a domain: the name must tell whose it is.
+        """
+        return f'{self.get_fully_qualified_name().lstrip("/")}: {what}'
     _validated_values: dict[str, Any]
     _validated_apply: ApplyCallback | None
 

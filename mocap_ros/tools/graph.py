@@ -430,7 +430,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
         replay = gs.REPLAY_TOPICS if not bag_images else ('/ground_truth/*',)
         present = [t for t in bag if matches(t, replay)]
         if present:
-            processes.append(_player_process(args, present, params, remaps))
+            processes.append(_player_process(args, present, params, remaps, explicit))
     if args.record is not None:
         if args.record.suffix == '.mcap':
             # A rosbag2 is a directory; `OUT.mcap` means the bag whose MCAP file that is.
@@ -449,13 +449,20 @@ def plan_run(args: argparse.Namespace) -> Plan:
 
 
 def _player_process(args: argparse.Namespace, topics: list[str],
-                    params: dict[str, dict[str, Any]], remaps: dict[str, str]) -> ProcessSpec:
-    """The bag player of ``topics`` (graph names; played under their names in the bag).
+                    params: dict[str, dict[str, Any]], remaps: dict[str, str],
+                    recorded: dict[str, str] | None = None) -> ProcessSpec:
+    """The bag player of ``topics`` (graph names).
 
-    ``params``: each node of the graph with its parameters (:func:`node_params`).
+    ``params``: each node of the graph with its parameters (:func:`node_params`). A topic is
+    read from the bag under its ``recorded`` name (the --remap one, else its own) and
+    published under its ``remaps`` name (under the graph's namespace, if any).
     """
-    argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag),
-            *(remaps.get(topic, topic) for topic in topics)]
+    recorded = remaps if recorded is None else recorded
+    in_bag = {topic: recorded.get(topic, topic) for topic in topics}
+    argv = [sys.executable, '-m', 'mocap_ros.ros.bag_player', str(args.bag), *in_bag.values()]
+    for topic, name in in_bag.items():
+        if remaps.get(topic, topic) != name:
+            argv += ['--rename', f'{name}={remaps.get(topic, topic)}']
     if args.rate is not None:
         argv += ['--rate', str(args.rate)]
     if args.loop:

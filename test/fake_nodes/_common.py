@@ -31,32 +31,32 @@ class FakeNode(Node):
             f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "unset")})')
         print(f'fake {role} stdout line', flush=True)
         if role == 'stereo_driver':
-            self._left = self.create_publisher(CameraInfo, '/stereo/left/camera_info',
+            self._left = self.create_publisher(CameraInfo, 'stereo/left/camera_info',
                                                IMAGE_PUB_QOS)
-            self._right = self.create_publisher(CameraInfo, '/stereo/right/camera_info',
+            self._right = self.create_publisher(CameraInfo, 'stereo/right/camera_info',
                                                 IMAGE_PUB_QOS)
             self._frames = 0
             self._max_frames = int(self._param('max_frames', 0))
             self.create_timer(1.0 / float(self._param('fps', 30.0)), self._tick)
         elif role == 'disparity':
-            self._pub = self.create_publisher(DisparityImage, '/stereo/disparity', IMAGE_PUB_QOS)
-            self.create_subscription(CameraInfo, '/stereo/left/camera_info', self._disparity,
+            self._pub = self.create_publisher(DisparityImage, 'stereo/disparity', IMAGE_PUB_QOS)
+            self.create_subscription(CameraInfo, 'stereo/left/camera_info', self._disparity,
                                      IMAGE_QOS)
         elif role == 'attention':
-            self._points = [self.create_publisher(PointStamped, f'/mocap/{n}', RESULT_QOS)
+            self._points = [self.create_publisher(PointStamped, f'mocap/{n}', RESULT_QOS)
                             for n in ('head', 'left_hand', 'right_hand')]
-            self.create_subscription(DisparityImage, '/stereo/disparity', self._attention,
+            self.create_subscription(DisparityImage, 'stereo/disparity', self._attention,
                                      IMAGE_QOS)
         elif role == 'model_scaler':
-            self._scale = self.create_publisher(Float64, '/mocap/model_scale', LATCHED_QOS)
-            self.create_subscription(PointStamped, '/mocap/head', self._scaler, RESULT_QOS)
+            self._scale = self.create_publisher(Float64, 'mocap/model_scale', LATCHED_QOS)
+            self.create_subscription(PointStamped, 'mocap/head', self._scaler, RESULT_QOS)
         elif role == 'pose_generator':
-            self._joints = self.create_publisher(JointState, '/upper_body/joint_states',
+            self._joints = self.create_publisher(JointState, 'upper_body/joint_states',
                                                  RESULT_QOS)
-            self.create_subscription(PointStamped, '/mocap/head', self._pose, RESULT_QOS)
+            self.create_subscription(PointStamped, 'mocap/head', self._pose, RESULT_QOS)
             # The real node's other inputs, so that a point player waiting for its subscribers
             # finds them (the stand-in answers each head alone).
-            for topic in ('/mocap/left_hand', '/mocap/right_hand'):
+            for topic in ('mocap/left_hand', 'mocap/right_hand'):
                 self.create_subscription(PointStamped, topic, lambda _msg: None, RESULT_QOS)
 
     def _param(self, name: str, default: object) -> object:
