@@ -240,3 +240,19 @@ def test_transport_counts_what_it_received(tmp_path: Path,
     assert row['ms_per_message'] is not None and row['ms_per_message'] >= 0.0
     with pytest.raises(SystemExit):
         bench.main(['transport', '--rates', '0'])
+
+
+def test_our_solver_reaches_every_target_of_the_peer_comparison() -> None:
+    """Unrelated random frames are no motion: the comparison lifts the swing bound and the
+    continuity of the angles, else a held arm is scored against a target it could not follow
+    (hand p95 407 mm on 100 frames when continuity came in, with the bound already lifted)."""
+    import numpy as np
+
+    from mocap_ros.core.body_model import load_body_model
+    from mocap_ros.tools.bench_peer import _targets, run_ours
+
+    model = load_body_model()
+    for case in ('random', 'gesture'):
+        _, truth = _targets(model, case, 60, np.random.default_rng(0))
+        ours = run_ours(model, truth, 20, unrelated_frames=case == 'random')
+        assert ours['hand_error_p95_mm'] < 1.0, (case, ours)

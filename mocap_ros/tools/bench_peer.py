@@ -8,9 +8,11 @@ bounded L-BFGS-B on the position error) from all-zero angles; also warm-started 
 previous frame's solution. Ours is :class:`~mocap_ros.core.pose_solver.UpperBodySolver` (the
 pose generator's solver with its ``config/pose_generator.yaml`` settings: analytic IK, limits,
 collision checks, the alternatives of equation (1), the elbow prior) solving both arms per
-frame. On ``random`` targets its swing-rate bound is lifted (the paper's search of the whole
-elbow circle): frames that are unrelated to each other are not a motion to keep smooth, and
-with the bound a held arm would be scored against a target no person could reach in 33 ms.
+frame. On ``random`` targets its swing-rate bound and its continuity with the last frame are
+lifted (``reacquire_after_s`` 0: the paper's search of the whole elbow circle, any
+representation of the angles): frames that are unrelated to each other are not a motion to keep
+smooth, and with the bounds a held arm would be scored against a target no person could reach
+in 33 ms.
 
 Targets are known valid poses, so the errors have a ground truth:
 
@@ -151,7 +153,8 @@ def run_ours(model: BodyModel, truth: FloatArray, alternatives: int,
              unrelated_frames: bool = False) -> dict[str, Any]:
     """Our solver on the hand targets of ``truth``, one frame (both arms) at a time.
 
-    ``unrelated_frames`` lifts the elbow swing-rate bound (see the module docstring).
+    ``unrelated_frames`` lifts the elbow swing-rate bound and the continuity of the angles
+    (see the module docstring).
     """
     from mocap_ros.core.pose_solver import UpperBodySolver
     from mocap_ros.ros.params import load_defaults
@@ -159,6 +162,7 @@ def run_ours(model: BodyModel, truth: FloatArray, alternatives: int,
     params = {**load_defaults('pose_generator'), 'alternatives': alternatives}
     if unrelated_frames:
         params['max_elbow_swing_rate_rad_s'] = float('inf')
+        params['reacquire_after_s'] = 0.0
     solver = UpperBodySolver.from_params(model, params)
     for frame in truth[: min(20, len(truth))]:  # warm-up
         solver.solve(frame[0, 1], frame[1, 1])
