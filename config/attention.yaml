@@ -5,6 +5,8 @@ attention:
     # Face: OpenCV's haarcascade_frontalface_default.xml
     face_scale_factor: 1.1          # cascade pyramid step
     face_min_neighbors: 4           # detections needed to accept a face
+    face_tracked_min_neighbors: 2   # ... near the tracked face (JPEG bags lost 3 frames in 26
+                                    # with 4: the count dips as the hand waves by)
     face_min_width_frac: 0.075      # smallest face searched while lost / image width
     face_max_distance_m: 4.0        # ... or the size of a face this far, if smaller (the
                                     # fraction is 144 px at 1920 wide; a face 2 m away ~100)

@@ -282,3 +282,49 @@ def test_rendered_person_from_the_synthetic_renderer() -> None:
     for name, values in errors.items():
         assert max(values) < 0.04, name
         assert np.median(values) < 0.02, name
+
+
+@pytest.mark.parametrize('tracked_min_neighbors, lost', [(4, True), (2, False)])
+def test_a_tracked_face_in_jpeg_frames_is_not_lost_when_the_cascade_count_dips(
+        tracked_min_neighbors: int, lost: bool) -> None:
+    """slow_wave's frames through JPEG (quality 95, as image_transport records them): with the
+    full search's 4 neighbours near the tracked face too, the head was lost at frames 62-64 as
+    the hand waved by, and found again three frames later."""
+    from dataclasses import replace
+
+    from test_stereo_sources import TOPICS
+
+    from mocap_ros.core.disparity import DisparityParams, DisparityProcessor
+    from mocap_ros.core.stereo_sources import BagSource
+    from mocap_ros.core.triangulation import StereoCamera
+    from mocap_ros.nodes.attention import attention_params
+    from mocap_ros.ros.params import load_defaults
+    from mocap_ros.tools.demo import bags_dir
+
+    source = BagSource(bags_dir() / 'slow_wave', *TOPICS)
+    calibration = source.calibration
+    assert calibration is not None
+    frames = [frame for index, frame in enumerate(source) if index < 70]
+    left_p, right_p = calibration.left.P, calibration.right.P
+    camera = StereoCamera(left_p[0, 0], left_p[1, 1], left_p[0, 2], left_p[1, 2],
+                          -right_p[0, 3] / right_p[0, 0])
+    params = attention_params(load_defaults('attention'))
+    params = replace(params, face=replace(params.face,
+                                          tracked_min_neighbors=tracked_min_neighbors))
+    attention = AttentionProcessor(params)
+    disparity = DisparityProcessor(calibration,
+                                   DisparityParams.from_mapping(load_defaults('disparity')))
+    missing = []
+    try:
+        for index, frame in enumerate(frames):
+            left, right = (cv2.imdecode(cv2.imencode('.jpg', image,
+                                                     [cv2.IMWRITE_JPEG_QUALITY, 95])[1],
+                                        cv2.IMREAD_COLOR) for image in (frame.left, frame.right))
+            matched = disparity.process(left, right)
+            found = attention.process(matched.rect_left, matched.disparity, matched.confidence,
+                                      camera, matched.min_disparity)
+            if found.head is None:
+                missing.append(index)
+    finally:
+        disparity.close()
+    assert bool(missing) == lost, missing

@@ -83,6 +83,10 @@ class FaceParams:
     Attributes:
         scale_factor: cascade pyramid step.
         min_neighbors: cascade detections needed to accept a face.
+        tracked_min_neighbors: the same near a tracked face: the window and the size band
+            around the prediction already rule out most false faces, and a face at the edge
+            of the cascade's reach (JPEG-compressed, turned a little) is kept instead of being
+            lost for a few frames every time the count dips.
         min_face_frac: smallest face searched while lost, as a fraction of the image width.
         max_distance_m: with a known focal length, faces down to the size of one this far
             away are searched while lost, if smaller than ``min_face_frac`` (0: the fraction
@@ -100,6 +104,7 @@ class FaceParams:
 
     scale_factor: float = 1.1
     min_neighbors: int = 4
+    tracked_min_neighbors: int = 2
     min_face_frac: float = 0.075
     max_distance_m: float = 4.0
     max_face_frac: float = 0.5
@@ -173,11 +178,13 @@ class FaceDetector:
         return _largest(boxes, scale, 0.0, 0.0)
 
     def detect_near(
-        self, grey: npt.NDArray[np.uint8], predicted: Box, tolerance: float | None = None
+        self, grey: npt.NDArray[np.uint8], predicted: Box, tolerance: float | None = None,
+        min_neighbors: int | None = None,
     ) -> Box | None:
         """Search a window around ``predicted`` for a face of about its size.
 
-        ``tolerance`` overrides ``size_tolerance``: faces this factor smaller or larger.
+        ``tolerance`` overrides ``size_tolerance``: faces this factor smaller or larger;
+        ``min_neighbors`` overrides the parameter of that name.
         """
         p = self.params
         size_tolerance = p.size_tolerance if tolerance is None else tolerance
@@ -199,8 +206,9 @@ class FaceDetector:
             return None
         interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
         image = cv2.resize(roi, size, interpolation=interpolation)
+        neighbors = p.min_neighbors if min_neighbors is None else min_neighbors
         boxes = self._cascade.detectMultiScale(
-            image, p.scale_factor, p.min_neighbors, minSize=(min_px, min_px),
+            image, p.scale_factor, neighbors, minSize=(min_px, min_px),
             maxSize=(max_px, max_px),
         )
         return _largest(boxes, scale_x, float(cols.start), float(rows.start))
@@ -221,7 +229,7 @@ class FaceDetector:
         p = self.params
         if predicted is not None:
             self._lost_frames = 0
-            return self.detect_near(grey, predicted)
+            return self.detect_near(grey, predicted, min_neighbors=p.tracked_min_neighbors)
         due = self._lost_frames % max(1, p.full_search_every) == 0
         self._lost_frames += 1
         face = None

@@ -65,6 +65,8 @@ def _spec(name: str, text: str, low: float | None = None, high: float | None = N
 PARAMS: tuple[ParamSpec, ...] = (
     _spec('face_scale_factor', 'Viola-Jones pyramid step', 1.01, 2.0),
     _spec('face_min_neighbors', 'cascade detections needed to accept a face', 1, 20),
+    _spec('face_tracked_min_neighbors', 'the same near the tracked face (window and size '
+          'already bounded by the prediction)', 1, 20),
     _spec('face_min_width_frac', 'smallest face searched while lost, fraction of the image '
           'width', 0.01, 1.0),
     _spec('face_max_distance_m', 'while lost, faces down to the size of one this far away '
@@ -173,6 +175,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
         face=FaceParams(
             scale_factor=float(p['face_scale_factor']),
             min_neighbors=int(p['face_min_neighbors']),
+            tracked_min_neighbors=int(p['face_tracked_min_neighbors']),
             min_face_frac=float(p['face_min_width_frac']),
             max_distance_m=float(p['face_max_distance_m']),
             max_face_frac=float(p['face_max_width_frac']),
