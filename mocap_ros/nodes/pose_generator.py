@@ -198,6 +198,7 @@ class PoseGeneratorNode(ValidatedNode):
             pipeline.set_scale(self._pipeline.scale)
             rescaled = pipeline.scale != self._pipeline.scale
             self._pipeline = pipeline
+            self._tracking = ArmTracking()  # the arms start again from the rest pose
             if rescaled:
                 self._publish_urdf()
         if 'markers_rate_hz' in changed:
