@@ -305,9 +305,9 @@ def test_a_tracked_face_in_jpeg_frames_is_not_lost_when_the_cascade_count_dips(
     calibration = source.calibration
     assert calibration is not None
     frames = [frame for index, frame in enumerate(source) if index < 70]
-    left_p, right_p = calibration.left.P, calibration.right.P
+    left_p = calibration.left.P
     camera = StereoCamera(left_p[0, 0], left_p[1, 1], left_p[0, 2], left_p[1, 2],
-                          -right_p[0, 3] / right_p[0, 0])
+                          calibration.baseline_m)
     params = attention_params(load_defaults('attention'))
     params = replace(params, face=replace(params.face,
                                           tracked_min_neighbors=tracked_min_neighbors))

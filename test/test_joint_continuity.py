@@ -19,12 +19,10 @@ arm on that path stays near its ends; a flip swings it round.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-from rosbags.highlevel import AnyReader
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.core.body_model import (
@@ -36,6 +34,7 @@ from mocap_ros.core.body_model import (
 )
 from mocap_ros.core.pose_pipeline import PosePipeline
 from mocap_ros.tools.demo import BAG_NAMES, bags_dir
+from mocap_ros.tools.eval import read_run
 
 #: Far from the singularity a flip sweeps the elbow or hand 13-24 cm off its path (slow_wave
 #: before the fix); within about 10 degrees of it, where the two representations meet, a
@@ -49,15 +48,11 @@ POINTS = ('head', 'left_hand', 'right_hand', 'left_elbow', 'right_elbow')
 
 def true_points(bag: Path) -> list[tuple[int, dict[str, np.ndarray]]]:
     """(stamp, {point name: camera-frame position}) of the bag's ground truth, by stamp."""
+    truth = read_run(bag)[1]
     frames: dict[int, dict[str, np.ndarray]] = {}
-    with AnyReader([bag]) as reader:
-        connections = [c for c in reader.connections
-                       if c.topic in {f'/ground_truth/{name}' for name in POINTS}]
-        for connection, _, raw in reader.messages(connections=connections):
-            msg: Any = reader.deserialize(raw, connection.msgtype)
-            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-            frames.setdefault(stamp, {})[connection.topic.rsplit('/', 1)[1]] = np.array(
-                [msg.point.x, msg.point.y, msg.point.z])
+    for name in POINTS:
+        for stamp, value in zip(truth[name].stamps, truth[name].values, strict=True):
+            frames.setdefault(int(stamp), {})[name] = value
     return sorted(frames.items())
 
 
