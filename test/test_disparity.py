@@ -10,8 +10,11 @@ confidence about 1 %, below it about 6 %.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import fields, replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -444,18 +447,34 @@ def _pair_messages(rig: StereoCalibration, left: np.ndarray, right: np.ndarray,
             calibration_to_msg(rig.left, stamp, 'l'), calibration_to_msg(rig.right, stamp, 'r')]
 
 
-def test_node_pairs_out_of_order_messages_in_process() -> None:
-    """DisparityNode's subscription callbacks, called directly in a shuffled order."""
+@contextlib.contextmanager
+def _in_process_node(cli_args: list[str] | None = None) -> Iterator[Any]:
+    """A DisparityNode in this process, for tests that call its callbacks directly.
+
+    Destroyed on leaving, which waits for the pairs still matching in the background.
+    """
     import rclpy
-    from sensor_msgs.msg import Image
 
     from mocap_ros.nodes.disparity import DisparityNode
 
-    rig = ideal_stereo(320, 240, 300.0, 0.12)
-    left, right, _ = textured_pair()
     rclpy.init()
     try:
-        node = DisparityNode()
+        node = DisparityNode(cli_args)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_node_pairs_out_of_order_messages_in_process() -> None:
+    """DisparityNode's subscription callbacks, called directly in a shuffled order."""
+    from sensor_msgs.msg import Image
+
+    rig = ideal_stereo(320, 240, 300.0, 0.12)
+    left, right, _ = textured_pair()
+    with _in_process_node() as node:
         pairs: list[int] = []
         node._publish = lambda result, header: pairs.append(header.stamp.nanosec)  # type: ignore[method-assign]
 
@@ -471,22 +490,13 @@ def test_node_pairs_out_of_order_messages_in_process() -> None:
         for stream, msg in enumerate(bad):
             node._on_message(stream, msg)
         assert pairs == [1000, 2000] and node.skipped == 1
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
 
 
 def test_node_says_why_no_pair_is_matched() -> None:
     """Stamps that never match, or a stream that never comes, are a warning, not silence."""
-    import rclpy
-
-    from mocap_ros.nodes.disparity import DisparityNode
-
     rig = ideal_stereo(320, 240, 300.0, 0.12)
     left, right, _ = textured_pair()
-    rclpy.init()
-    try:
-        node = DisparityNode()
+    with _in_process_node() as node:
         published: list[int] = []
         node._publish = lambda result, header: published.append(1)  # type: ignore[method-assign]
         assert node._stall() is None
@@ -505,18 +515,11 @@ def test_node_says_why_no_pair_is_matched() -> None:
         for stream, msg in enumerate(_pair_messages(rig, left, right, 40 * 10**8)):
             node._on_message(stream, msg)
         assert published == [1] and node._stall() is None
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
 
 
 def test_node_publishes_the_rectified_image_before_it_matches(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """So attention can search the image for the face while the pair is matched."""
-    import rclpy
-
-    from mocap_ros.nodes.disparity import DisparityNode
-
     events: list[str] = []
     match = DisparityProcessor.match
 
@@ -528,18 +531,13 @@ def test_node_publishes_the_rectified_image_before_it_matches(
     monkeypatch.setattr(DisparityProcessor, 'match', logged_match)
     rig = ideal_stereo(320, 240, 300.0, 0.12)
     left, right, _ = textured_pair()
-    rclpy.init()
-    try:
-        node = DisparityNode()
+    with _in_process_node() as node:
         rect_publish = node._rect_pub.publish
         node._rect_pub.publish = lambda msg: (events.append('image_rect'), rect_publish(msg))  # type: ignore[method-assign]
         node._publish = lambda result, header: events.append(f'disparity {header.frame_id}')  # type: ignore[method-assign]
         for stream, msg in enumerate(_pair_messages(rig, left, right, 1000)):
             node._on_message(stream, msg)
         assert events == ['image_rect', 'match', 'disparity l']
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
 
 
 def _feed_frames(node, rig: StereoCalibration, images: list[tuple[np.ndarray, np.ndarray]],  # type: ignore[no-untyped-def]
@@ -557,9 +555,6 @@ def test_node_matching_in_the_background_publishes_every_pair_in_order_as_inline
     """background_match always: the same disparities as the processor's, in frame order."""
     import threading
 
-    import rclpy
-
-    from mocap_ros.nodes.disparity import DisparityNode
     from mocap_ros.ros.stamps import stamp_to_ns
 
     rig = ideal_stereo(320, 240, 300.0, 0.12)
@@ -570,15 +565,10 @@ def test_node_matching_in_the_background_publishes_every_pair_in_order_as_inline
     finally:
         processor.close()
     published: list[tuple[int, np.ndarray, int]] = []
-    rclpy.init()
-    try:
-        node = DisparityNode(['--ros-args', '-p', 'background_match:=always'])
+    with _in_process_node(['--ros-args', '-p', 'background_match:=always']) as node:
         node._publish = lambda result, header: published.append(  # type: ignore[method-assign]
             (stamp_to_ns(header.stamp), result.disparity, threading.get_ident()))
         stamps = _feed_frames(node, rig, images)
-        node.destroy_node()  # waits for the pairs still matching
-    finally:
-        rclpy.try_shutdown()
     assert [stamp for stamp, _, _ in published] == stamps
     assert all(thread != threading.get_ident() for _, _, thread in published)
     for (_, disparity, _), truth in zip(published, expected, strict=True):
@@ -587,10 +577,6 @@ def test_node_matching_in_the_background_publishes_every_pair_in_order_as_inline
 
 def test_node_matching_in_the_background_finishes_each_pair_with_its_own_calibration() -> None:
     """A new camera_info waits for the pairs matching with the old one (none is skipped)."""
-    import rclpy
-
-    from mocap_ros.nodes.disparity import DisparityNode
-
     rig = ideal_stereo(320, 240, 300.0, 0.12)
     # The right principal point 4 px further right: every disparity comes out 4 px smaller.
     K, P = rig.right.K.copy(), rig.right.P.copy()
@@ -607,17 +593,12 @@ def test_node_matching_in_the_background_finishes_each_pair_with_its_own_calibra
             processor.close()
     assert not np.array_equal(*expected)  # the two calibrations give different maps
     published: list[np.ndarray] = []
-    rclpy.init()
-    try:
-        node = DisparityNode(['--ros-args', '-p', 'background_match:=always'])
+    with _in_process_node(['--ros-args', '-p', 'background_match:=always']) as node:
         node._publish = lambda result, header: published.append(  # type: ignore[method-assign]
             result.disparity)
         _feed_frames(node, rigs[0], [(left, right)] * 3)
         _feed_frames(node, rigs[1], [(left, right)] * 3, first_ns=10_000)
-        node.destroy_node()
-        assert node.processed == 6 and node.skipped == 0
-    finally:
-        rclpy.try_shutdown()
+    assert node.processed == 6 and node.skipped == 0
     for k, disparity in enumerate(published):
         np.testing.assert_array_equal(disparity, expected[k // 3])
 
