@@ -21,6 +21,11 @@ pose_generator:
     # depth or another person's. The arm holds (status unreachable) instead of snapping
     # straight towards it. On CMU clips true hands overreach the model by at most 7 cm.
     max_hand_overreach_m: 0.35
+    # A hand resting on the belly or touching the face often lies in the model's boxes (placed
+    # from the head alone), where no pose reaches it. true: the hand goes to the nearest point
+    # from which the model's hand touches the body (arm_status hand_on_body). false: the arm
+    # holds its last valid pose, as in the paper.
+    move_hands_out_of_body: true
     camera_pitch_rad: 0.0          # camera pitched down by this angle (0 = level)
     root_smoothing: 0.5            # exponential smoothing of the head for the root pose
     root_facing: optical_axis      # optical_axis: square to the camera | camera: turned to it

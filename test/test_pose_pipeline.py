@@ -162,7 +162,7 @@ def test_reachable_hands_are_reproduced_and_urdf_agrees() -> None:
             arm = getattr(result.solution, side)
             np.testing.assert_allclose(poses[f'{side[0]}_hand'][1], result.hands_camera[side],
                                        atol=1e-6)
-            if arm.status != 'held' and not arm.target_clamped:
+            if arm.status != 'held' and not (arm.target_clamped or arm.hand_on_body):
                 np.testing.assert_allclose(result.hands_camera[side], target, atol=1e-6)
             assert MODEL.limits.contains(arm.pose.angles)
 

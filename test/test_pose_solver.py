@@ -102,8 +102,8 @@ def test_fk_of_solution_reproduces_reachable_targets() -> None:
         result = solver.solve(left, right)
         assert_valid(solver, result)
         for side, arm, target in (('left', result.left, left), ('right', result.right, right)):
-            if arm.status == 'held':
-                continue
+            if arm.status == 'held' or arm.hand_on_body:
+                continue  # on the body: moved out of it (test_a_hand_inside_the_torso_...)
             solved += 1
             assert not arm.target_clamped
             fk = arm_forward_kinematics(DIMS, side, arm.pose.angles)
@@ -170,14 +170,46 @@ def test_smooth_path_gives_bounded_angle_change() -> None:
         previous = result
 
 
-def test_targets_inside_the_torso_hold_the_last_valid_pose() -> None:
-    solver = UpperBodySolver(MODEL)
+def test_targets_inside_the_torso_hold_the_last_valid_pose_as_in_the_paper() -> None:
+    solver = UpperBodySolver(MODEL, move_hands_out_of_body=False)
     first = solver.solve(np.array([0.35, 0.3, 0.3]), np.array([0.35, -0.3, 0.3]))
     inside = DIMS.torso_box.center
     result = solver.solve(inside, inside)
     assert result.left.status == result.right.status == 'held'
+    assert not result.left.hand_on_body and not result.right.hand_on_body
     np.testing.assert_array_equal(result.left.pose.angles, first.left.pose.angles)
     np.testing.assert_array_equal(result.right.pose.angles, first.right.pose.angles)
+
+
+def _box_distance(point: np.ndarray, bounds: np.ndarray) -> float:
+    gap = np.maximum(np.maximum(bounds[0::2] - point, point - bounds[1::2]), 0.0)
+    return float(np.linalg.norm(gap))
+
+
+@pytest.mark.parametrize('target', [
+    DIMS.torso_box.center,  # deep inside
+    np.array([DIMS.torso_box.bounds[1] - 0.01, 0.03, 0.35]),  # on the belly, 1 cm in
+    np.array([DIMS.head_box.bounds[1] - 0.03, 0.0, 0.66]),  # a hand on the face, 3 cm in
+])
+def test_a_hand_inside_the_body_is_moved_out_to_touch_it(target: np.ndarray) -> None:
+    solver = UpperBodySolver(MODEL)
+    radius = float(solver.checker.link_radii[1])
+    first = solver.solve(np.array([0.35, 0.3, 0.3]), np.array([0.35, -0.3, 0.3]))
+    result = solver.solve(target, first.right.pose.hand)
+    assert_valid(solver, result)
+    assert sampled_collisions(DIMS, result.left.pose.angles, result.right.pose.angles) == set()
+    arm = result.left
+    assert arm.status != 'held' and arm.hand_on_body and not result.right.hand_on_body
+    fk = arm_forward_kinematics(DIMS, 'left', arm.pose.angles)
+    np.testing.assert_allclose(fk.hand, arm.pose.hand, atol=1e-9)
+    boxes = [box.bounds for box in (DIMS.hips_box, DIMS.torso_box, DIMS.head_box)]
+    nearest = min(_box_distance(arm.pose.hand, bounds) for bounds in boxes)
+    # Out of the body, and no farther than the last clearance tried: the hand touches it.
+    assert radius - 1e-6 <= nearest <= 4.0 * radius + 1e-6
+    assert np.linalg.norm(arm.pose.hand - target) < 0.25
+    # A hand outside the body that a pose reaches is taken as it is.
+    reachable = solver.solve(np.array([0.35, 0.3, 0.3]), first.right.pose.hand).left
+    assert not reachable.hand_on_body
 
 
 @pytest.mark.parametrize(
@@ -412,7 +444,7 @@ def test_swing_rate_bounds_alternatives_and_a_held_arm_reacquires() -> None:
 
 
 def test_an_arm_tracks_once_posed_and_stops_tracking_when_held_long_enough() -> None:
-    solver = UpperBodySolver(MODEL, reacquire_after_s=0.25)
+    solver = UpperBodySolver(MODEL, reacquire_after_s=0.25, move_hands_out_of_body=False)
     assert not solver.tracking('left')  # the rest pose was never seen
     _, hands = valid_pose_targets(1, seed=3)
     left, right = hands[0]

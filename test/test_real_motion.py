@@ -234,6 +234,7 @@ def run_clip(path: str) -> ClipReport:
             report.reachable[side][f] = (
                 limits.d_min <= distance <= limits.d_max
                 and arm.status not in ('held', 'no_target', 'unreachable')
+                and not arm.target_clamped and not arm.hand_on_body
             )
             report.hand_error[side][f] = np.linalg.norm(result.hands_camera[side]
                                                         - hands_c[side][f])

@@ -48,6 +48,7 @@ from mocap_ros.core.arm_ik import (
     elbow_circle,
     reach_limits,
 )
+from mocap_ros.core.body_clearance import box_distance, push_out_of_boxes
 from mocap_ros.core.body_model import (
     SIDES,
     ArmPose,
@@ -69,6 +70,11 @@ from mocap_ros.core.shoulder_angles import (
 )
 from mocap_ros.core.swivel import natural_elbow_direction, swivel_offset, swivel_step
 
+#: A target no valid pose reaches that lies within ``ON_BODY_FACTOR`` forearm radii of the
+#: hips, torso or head box (a hand on the body) is tried again moved out of them, to each of
+#: these multiples of the forearm's radius in turn, before the arm holds (:mod:`body_clearance`).
+BODY_CLEARANCE_FACTORS = (1.0, 2.0, 3.0, 4.0)
+ON_BODY_FACTOR = 1.0
 STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target', 'unreachable')
 #: Elbow placement priors: ``'none'`` (the paper: continuity only) or ``'head'`` (the swivel
 #: that points the flexing hand at the head, :mod:`swivel`).
@@ -99,6 +105,9 @@ class ArmResult:
         alternative_index: index into equation (1)'s alternatives for ``'lowered'`` and
             ``'alternative'``, else ``None``.
         target_clamped: the target was moved radially to within the arm's reach.
+        hand_on_body: the target lay on or in the model's hips, torso or head, no pose reached
+            it, and the pose puts the hand at the nearest point it can touch the body from
+            (``move_hands_out_of_body``; :mod:`body_clearance`).
 
     """
 
@@ -106,6 +115,7 @@ class ArmResult:
     status: str
     alternative_index: int | None
     target_clamped: bool
+    hand_on_body: bool = False
 
 
 @dataclass(frozen=True)
@@ -175,6 +185,9 @@ class UpperBodySolver:
             scales with the model) is no hand of this person (a false depth, another
             person's hand) and the arm holds (``'unreachable'``); nearer ones are pulled
             within reach, as the paper does. inf = always pulled.
+        move_hands_out_of_body: a hand on or in the body's boxes that no pose reaches is
+            moved out of them to where the model's hand can touch the body
+            (``hand_on_body``); False: the arm holds its last valid pose, as in the paper.
 
     Raises:
         ValueError: bad ``alternatives``, swing bounds, ``reacquire_after_s`` or prior
@@ -194,10 +207,12 @@ class UpperBodySolver:
         swivel_time_constant: float = 0.2,
         swivel_gravity_weight: float = 0.0,
         max_overreach_m: float = math.inf,
+        move_hands_out_of_body: bool = True,
     ) -> None:
         if not float(max_overreach_m) >= 0.0:
             raise ValueError(f'max_overreach_m must be >= 0, got {max_overreach_m!r}')
         self._max_overreach = float(max_overreach_m)
+        self._move_out_of_body = bool(move_hands_out_of_body)
         if elbow_prior not in ELBOW_PRIORS:
             raise ValueError(f'elbow_prior must be one of {ELBOW_PRIORS}, got {elbow_prior!r}')
         if not float(swivel_time_constant) >= 0.0 or math.isinf(swivel_time_constant):
@@ -312,6 +327,12 @@ class UpperBodySolver:
             'left': self._shoulder.copy(),
             'right': self._shoulder * np.array([1.0, -1.0, 1.0]),
         }
+        self._box_bounds = [
+            tuple(getattr(dimensions, f'{name}_box').bounds.tolist()) for name in BOX_LINKS
+        ]
+        forearm = float(checker.link_radii[1])
+        self._body_clearances = [factor * forearm for factor in BODY_CLEARANCE_FACTORS]
+        self._on_body_distance = ON_BODY_FACTOR * forearm
         # The head centre in w (on the midline, so the same for both arms' canonical frames).
         head, shoulder = dimensions.head_center, dimensions.shoulder
         self._head_w = np.array(
@@ -338,6 +359,7 @@ class UpperBodySolver:
             swivel_time_constant=float(params['swivel_time_constant_s']),
             swivel_gravity_weight=float(params['swivel_gravity_weight']),
             max_overreach_m=float(params['max_hand_overreach_m']),
+            move_hands_out_of_body=bool(params['move_hands_out_of_body']),
         )
 
     def _state_from_angles(self, side: Side, angles: FloatArray) -> _ArmState:
@@ -434,31 +456,19 @@ class UpperBodySolver:
         if reached is None:
             return self._hold(side, 'no_target', False)
         p, clamped = reached
-        circle = elbow_circle(p, self._l1, self._l2)
-        axis = choose_elbow_axis(circle.axis, state.elbow_axis, state.upper_arm)
-        turned = 0.0
-        if self._head_prior:
-            axis, turned = self._toward_natural_swivel(p, circle, axis)
         # A tracking arm takes only angles continuous with its last ones; one held for a while
         # (re-acquiring, or with no pose seen yet) any representation of its pose.
         reacquire = self._held_time[side] >= self._reacquire_after
-        search = _CandidateSearch(self, side, p, circle, axis, continuous=self.tracking(side))
-        chosen: _Candidate | None = None
-        status = 'held'
-        first = search.candidate(0)
-        if first.valid:
-            chosen, status = first, 'direct'
-            if self._prefer_lower and not self._head_prior:
-                for k in search.lower_nearest():
-                    candidate = search.candidate(k)
-                    if candidate.valid:
-                        chosen, status = candidate, 'lowered'
-                        break
-        else:
-            for k in self._alternatives_to_search(reacquire, turned):
-                candidate = search.candidate(k)
-                if candidate.valid:
-                    chosen, status = candidate, 'alternative'
+        chosen, status, search = self._search(side, p, reacquire)
+        on_body = False
+        if chosen is None and self._move_out_of_body:
+            for clearance in self._body_clearances:
+                outside = self._out_of_body(side, p, clearance)
+                if outside is None:
+                    break
+                chosen, status, search = self._search(side, outside, reacquire)
+                if chosen is not None:
+                    p, on_body = outside, True
                     break
         if chosen is None:
             self._held_time[side] += self._dt
@@ -486,7 +496,53 @@ class UpperBodySolver:
             status=status,
             alternative_index=None if chosen.index == 0 else chosen.index - 1,
             target_clamped=clamped,
+            hand_on_body=on_body,
         )
+
+    def _search(
+        self, side: Side, p: FloatArray, reacquire: bool
+    ) -> tuple[_Candidate | None, str, _CandidateSearch]:
+        """Steps 1-4 for a target ``p`` within reach: the pose taken (None: none valid)."""
+        state = self._states[side]
+        circle = elbow_circle(p, self._l1, self._l2)
+        axis = choose_elbow_axis(circle.axis, state.elbow_axis, state.upper_arm)
+        turned = 0.0
+        if self._head_prior:
+            axis, turned = self._toward_natural_swivel(p, circle, axis)
+        search = _CandidateSearch(self, side, p, circle, axis, continuous=self.tracking(side))
+        first = search.candidate(0)
+        if first.valid:
+            if self._prefer_lower and not self._head_prior:
+                for k in search.lower_nearest():
+                    candidate = search.candidate(k)
+                    if candidate.valid:
+                        return candidate, 'lowered', search
+            return first, 'direct', search
+        for k in self._alternatives_to_search(reacquire, turned):
+            candidate = search.candidate(k)
+            if candidate.valid:
+                return candidate, 'alternative', search
+        return None, 'held', search
+
+    def _out_of_body(self, side: Side, p: FloatArray, clearance: float) -> FloatArray | None:
+        """The target ``p`` (in ``w``) moved ``clearance`` out of the body's boxes, in reach.
+
+        None when it is that clear of them already, or cannot be moved so.
+        """
+        sx, sy, sz = self._shoulder_side[side].tolist()
+        sign_y = 1.0 if side == 'left' else -1.0
+        px, py, pz = p.tolist()
+        hand = (sx + py, sy + sign_y * px, sz - pz)
+        if min(box_distance(hand, box) for box in self._box_bounds) >= self._on_body_distance:
+            return None  # not on the body: the pose failed for other reasons
+        moved = push_out_of_boxes(hand, self._box_bounds, clearance)
+        if moved is None or moved == hand:
+            return None
+        hx, hy, hz = moved
+        reached = bring_within_reach(
+            np.array([sign_y * (hy - sy), hx - sx, sz - hz]), self._reach, p
+        )
+        return None if reached is None else reached[0]
 
     def _toward_natural_swivel(
         self, target_w: FloatArray, circle: ElbowCircle, axis: FloatArray

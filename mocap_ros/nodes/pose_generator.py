@@ -35,6 +35,7 @@ from mocap_ros.core.pose_pipeline import (
     PosePipeline,
     Stream,
 )
+from mocap_ros.core.pose_solver import ArmResult
 from mocap_ros.ros import qos
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.queued import messages_queued
@@ -61,6 +62,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('max_hand_overreach_m', 'a hand farther than this beyond the arm\'s reach '
               '(scaled with the model) is ignored and the arm holds (status unreachable: a '
               'false depth, another person); nearer ones are pulled within reach', 0.0, 10.0),
+    ParamSpec('move_hands_out_of_body', 'a hand on or in the body model that no valid pose '
+              'reaches is moved out of it, to where the model\'s hand can touch the body '
+              '(false: the arm holds its last valid pose, the paper)'),
     ParamSpec('reacquire_after_s', 'an arm held this long searches the whole elbow circle '
               'again', 0.0, 60.0),
     ParamSpec('camera_pitch_rad', 'downward pitch of the camera optical axis (0 = level)',
@@ -88,7 +92,7 @@ PARAMS: tuple[ParamSpec, ...] = (
 #: from rest, the root smoothing from the next head).
 PIPELINE_PARAMS = (
     'alternatives', 'prefer_lower_elbow', 'max_elbow_swing_rate_rad_s', 'reacquire_after_s',
-    'max_hand_overreach_m',
+    'max_hand_overreach_m', 'move_hands_out_of_body',
     'elbow_prior', 'swivel_time_constant_s', 'swivel_gravity_weight', 'camera_pitch_rad',
     'root_smoothing', 'root_facing', 'root_reset_distance_m',
     'max_point_distance_m',
@@ -319,7 +323,7 @@ class PoseGeneratorNode(ValidatedNode):
         tracking = self._tracking.update(result.stamp_ns,
                                          {side: arms[side].status for side in SIDES})
         if self._arm_status_pub.get_subscription_count():
-            self._publish_arm_status(stamp, tracking, {s: arms[s].target_clamped for s in SIDES})
+            self._publish_arm_status(stamp, tracking, arms)
 
         if self._marker_period is None or self._marker_pub.get_subscription_count() == 0:
             return  # building the meshes' message costs ~3 ms: only for a viewer
@@ -348,7 +352,7 @@ class PoseGeneratorNode(ValidatedNode):
         self._marker_pub.publish(markers)
 
     def _publish_arm_status(self, stamp: Any, tracking: dict[Side, ArmTrackingState],
-                            clamped: dict[Side, bool]) -> None:
+                            arms: dict[Side, ArmResult]) -> None:
         array = DiagnosticArray()
         array.header.stamp = stamp  # the frame's capture stamp, as its joint states'
         scale = KeyValue(key='model_scale', value=f'{self._pipeline.scale:.4f}')
@@ -377,7 +381,9 @@ class PoseGeneratorNode(ValidatedNode):
                 KeyValue(key='status', value=state.status),
                 KeyValue(key='measured', value='true' if state.measured else 'false'),
                 KeyValue(key='held_for_s', value=held),
-                KeyValue(key='target_clamped', value='true' if clamped[side] else 'false'),
+                KeyValue(key='target_clamped',
+                         value='true' if arms[side].target_clamped else 'false'),
+                KeyValue(key='hand_on_body', value='true' if arms[side].hand_on_body else 'false'),
                 scale, source,
             ]
             array.status.append(status)
