@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from test_collision import sampled_collisions  # independent point-sampling ground truth
 
+from mocap_ros.core import pose_solver
 from mocap_ros.core.alternatives import alternative_angles
 from mocap_ros.core.arm_ik import choose_elbow_axis, circle_frames, elbow_circle, reach_limits
 from mocap_ros.core.body_model import (
@@ -205,7 +206,8 @@ def test_a_hand_inside_the_body_is_moved_out_to_touch_it(target: np.ndarray) -> 
     boxes = [box.bounds for box in (DIMS.hips_box, DIMS.torso_box, DIMS.head_box)]
     nearest = min(_box_distance(arm.pose.hand, bounds) for bounds in boxes)
     # Out of the body, and no farther than the last clearance tried: the hand touches it.
-    assert radius - 1e-6 <= nearest <= 4.0 * radius + 1e-6
+    factors = pose_solver.BODY_CLEARANCE_FACTORS
+    assert factors[0] * radius - 1e-6 <= nearest <= factors[-1] * radius + 1e-6
     assert np.linalg.norm(arm.pose.hand - target) < 0.25
     # A hand outside the body that a pose reaches is taken as it is.
     reachable = solver.solve(np.array([0.35, 0.3, 0.3]), first.right.pose.hand).left

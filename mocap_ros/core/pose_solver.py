@@ -73,7 +73,7 @@ from mocap_ros.core.swivel import natural_elbow_direction, swivel_offset, swivel
 #: A target no valid pose reaches that lies within ``ON_BODY_FACTOR`` forearm radii of the
 #: hips, torso or head box (a hand on the body) is tried again moved out of them, to each of
 #: these multiples of the forearm's radius in turn, before the arm holds (:mod:`body_clearance`).
-BODY_CLEARANCE_FACTORS = (1.0, 2.0, 3.0, 4.0)
+BODY_CLEARANCE_FACTORS = (1.5, 3.0)
 ON_BODY_FACTOR = 1.0
 STATUSES = ('direct', 'lowered', 'alternative', 'held', 'no_target', 'unreachable')
 #: Elbow placement priors: ``'none'`` (the paper: continuity only) or ``'head'`` (the swivel
