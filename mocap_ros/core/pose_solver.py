@@ -11,7 +11,9 @@ Per arm, in the left arm's canonical space and its shoulder frame ``w``:
    (``+-pi/100`` about the shoulder-hand axis) when that one is valid and puts the elbow lower
    (``'lowered'``, the paper's preference; the prior supersedes it);
 4. an invalid pose is replaced by the nearest valid alternative of equation (1)
-   (``'alternative'``), or else the arm keeps its last valid pose (``'held'``). Every
+   (``'alternative'``); when there is none and the hand lies on or in the body's boxes, steps
+   1-4 run again on the target moved out of them (``hand_on_body``, :mod:`body_clearance`);
+   or else the arm keeps its last valid pose (``'held'``). Every
    alternative taken stays within the swing bound of the previous elbow, the prior's step
    included.
 
@@ -527,7 +529,8 @@ class UpperBodySolver:
     def _out_of_body(self, side: Side, p: FloatArray, clearance: float) -> FloatArray | None:
         """The target ``p`` (in ``w``) moved ``clearance`` out of the body's boxes, in reach.
 
-        None when it is that clear of them already, or cannot be moved so.
+        None when the target is not on the body (``ON_BODY_FACTOR`` forearm radii or more from
+        every box), is already that clear of it, or cannot be moved so.
         """
         sx, sy, sz = self._shoulder_side[side].tolist()
         sign_y = 1.0 if side == 'left' else -1.0
