@@ -34,7 +34,7 @@ scaling and the angles are kept).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -464,10 +464,7 @@ class UpperBodySolver:
         chosen, status, search = self._search(side, p, reacquire)
         on_body = False
         if chosen is None and self._move_out_of_body:
-            for clearance in self._body_clearances:
-                outside = self._out_of_body(side, p, clearance)
-                if outside is None:
-                    break
+            for outside in self._out_of_body(side, p):
                 chosen, status, search = self._search(side, outside, reacquire)
                 if chosen is not None:
                     p, on_body = outside, True
@@ -526,26 +523,32 @@ class UpperBodySolver:
                 return candidate, 'alternative', search
         return None, 'held', search
 
-    def _out_of_body(self, side: Side, p: FloatArray, clearance: float) -> FloatArray | None:
-        """The target ``p`` (in ``w``) moved ``clearance`` out of the body's boxes, in reach.
+    def _out_of_body(self, side: Side, p: FloatArray) -> Iterator[FloatArray]:
+        """The target ``p`` (in ``w``) moved out of the body's boxes, in reach, clearest last.
 
-        None when the target is not on the body (``ON_BODY_FACTOR`` forearm radii or more from
-        every box), is already that clear of it, or cannot be moved so.
+        Yields one target per clearance of ``BODY_CLEARANCE_FACTORS``, each computed only when
+        asked for; the on-body test runs once. Yields nothing when the target is not on the body
+        (``ON_BODY_FACTOR`` forearm radii or more from every box: the pose failed for other
+        reasons), and stops when a target is already that clear of the boxes or cannot be
+        moved so.
         """
         sx, sy, sz = self._shoulder_side[side].tolist()
         sign_y = 1.0 if side == 'left' else -1.0
         px, py, pz = p.tolist()
         hand = (sx + py, sy + sign_y * px, sz - pz)
         if min(box_distance(hand, box) for box in self._box_bounds) >= self._on_body_distance:
-            return None  # not on the body: the pose failed for other reasons
-        moved = push_out_of_boxes(hand, self._box_bounds, clearance)
-        if moved is None or moved == hand:
-            return None
-        hx, hy, hz = moved
-        reached = bring_within_reach(
-            np.array([sign_y * (hy - sy), hx - sx, sz - hz]), self._reach, p
-        )
-        return None if reached is None else reached[0]
+            return
+        for clearance in self._body_clearances:
+            moved = push_out_of_boxes(hand, self._box_bounds, clearance)
+            if moved is None or moved == hand:
+                return
+            hx, hy, hz = moved
+            reached = bring_within_reach(
+                np.array([sign_y * (hy - sy), hx - sx, sz - hz]), self._reach, p
+            )
+            if reached is None:
+                return
+            yield reached[0]
 
     def _toward_natural_swivel(
         self, target_w: FloatArray, circle: ElbowCircle, axis: FloatArray
