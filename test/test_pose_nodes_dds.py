@@ -3,7 +3,9 @@
 The test process publishes head and hand points of a person ``SCALE`` times the model height,
 in a camera optical frame, and receives the joint states, the root pose, the latched
 robot_description and the model scale. It checks the names and stamps (one JointState per head
-frame, stamps carried through), that a missing hand holds its arm, the scale estimate, and the
+frame, stamps carried through), that a missing hand holds its arm, that a hand resting inside
+the model's torso is moved out of it (``hand_on_body`` in ``/upper_body/arm_status``), the
+scale estimate, and the
 URDF consistency: URDF forward kinematics with the received joint positions, placed at the
 received root pose, puts ``l_hand``/``r_hand`` on the published points.
 """
@@ -41,6 +43,14 @@ def _hand_targets(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
                            rng.uniform(-0.3, 0.3), rng.uniform(0.6, 1.4)])
         points.append(root.to_camera(arm_forward_kinematics(DIMS, side, angles).hand))
     return points[0], points[1]
+
+
+def _left_hand_on_the_belly() -> np.ndarray:
+    """Camera-frame point 1 cm inside the front of the model's torso box, left of centre."""
+    root = RootEstimator().update(HEAD, DIMS)
+    bounds = DIMS.torso_box.bounds
+    belly = np.array([bounds[1] - 0.01, 0.03, 0.5 * (bounds[4] + bounds[5])])
+    return root.to_camera(belly)
 
 
 @pytest.fixture(scope='module')
@@ -145,6 +155,18 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
                 sent_heads.append(stamp)
                 stamp += PERIOD_NS
                 spin_until(node, lambda: False, 0.03)
+            # Phase 3: the left hand rests on the belly, inside the model's torso, for longer
+            # than reacquire_after_s: the arm is posed with the hand moved out of the body.
+            on_belly: list[int] = []
+            resting_right = next(r for _, r in reversed(inputs.values()) if r is not None)
+            for _ in range(15):
+                publish('left_hand', stamp, _left_hand_on_the_belly())
+                publish('right_hand', stamp, resting_right)
+                publish('head', stamp, HEAD)
+                sent_heads.append(stamp)
+                on_belly.append(stamp)
+                stamp += PERIOD_NS
+                spin_until(node, lambda: False, 0.03)
             if not spin_until(node, lambda: len(joints) >= len(sent_heads), 15.0):
                 generator.stop()
                 pytest.fail(f'{len(joints)} joint states for {len(sent_heads)} head frames; '
@@ -182,8 +204,12 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
                 assert arm.level == DiagnosticStatus.WARN and value(arm, 'measured') == 'false'
                 assert value(arm, 'held_for_s') == 'never measured', arm
             continue
-        assert left_arm.level == DiagnosticStatus.OK and value(left_arm, 'measured') == 'true'
         assert value(left_arm, 'model_scale_source') == 'model_scaler'
+        assert value(right_arm, 'hand_on_body') == 'false', right_arm
+        if stamp_ns in on_belly:
+            continue
+        assert left_arm.level == DiagnosticStatus.OK and value(left_arm, 'measured') == 'true'
+        assert value(left_arm, 'hand_on_body') == 'false', left_arm
         if inputs[stamp_ns][1] is None:
             assert right_arm.level == DiagnosticStatus.WARN
             assert value(right_arm, 'status') == 'no_target'
@@ -192,6 +218,11 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
             assert right_arm.message.startswith('hand not found: last pose held for')
         else:
             assert value(right_arm, 'measured') == 'true'
+    # Inside the body no pose reaches the hand; once the arm may take any elbow position again
+    # it is posed with the hand moved out, and says so.
+    belly_arms = [arms[stamp_ns]['left arm'] for stamp_ns in on_belly]
+    assert all(value(arm, 'hand_on_body') == 'true' for arm in belly_arms[-5:]), belly_arms
+    assert all(arm.level == DiagnosticStatus.OK for arm in belly_arms[-5:]), belly_arms
     assert markers, 'no /upper_body/markers'
     for marker in markers[-1].markers:
         assert marker.type == Marker.TRIANGLE_LIST and marker.header.frame_id == FRAME
