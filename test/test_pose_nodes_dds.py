@@ -5,9 +5,8 @@ in a camera optical frame, and receives the joint states, the root pose, the lat
 robot_description and the model scale. It checks the names and stamps (one JointState per head
 frame, stamps carried through), that a missing hand holds its arm, that a hand resting inside
 the model's torso is moved out of it (``hand_on_body`` in ``/upper_body/arm_status``), the
-scale estimate, and the
-URDF consistency: URDF forward kinematics with the received joint positions, placed at the
-received root pose, puts ``l_hand``/``r_hand`` on the published points.
+scale estimate, and the URDF consistency: URDF forward kinematics with the received joint
+positions, placed at the received root pose, puts ``l_hand``/``r_hand`` on the published points.
 """
 
 from __future__ import annotations
