@@ -65,26 +65,25 @@ def push_out_of_boxes(point: Vec3, boxes: Sequence[Bounds], clearance: float) ->
     """
     if all(box_distance(point, box) >= clearance for box in boxes):
         return point
-    candidates: list[Vec3] = []
+    candidates: list[tuple[float, Vec3]] = []
     for box in boxes:
         for axis in range(3):
             for bound, sign in ((box[2 * axis], -1.0), (box[2 * axis + 1], 1.0)):
                 moved = list(point)
                 moved[axis] = bound + sign * clearance
-                candidates.append((moved[0], moved[1], moved[2]))
+                candidates.append((abs(moved[axis] - point[axis]),
+                                   (moved[0], moved[1], moved[2])))
         nearest = _nearest_on_box(point, box)
         offset = [point[k] - nearest[k] for k in range(3)]
         norm = math.sqrt(sum(v * v for v in offset))
         if norm > 1e-9:
             scale = clearance / norm
-            candidates.append((nearest[0] + offset[0] * scale, nearest[1] + offset[1] * scale,
-                               nearest[2] + offset[2] * scale))
-    best: Vec3 | None = None
-    best_distance = math.inf
-    for candidate in candidates:
-        if any(box_distance(candidate, box) < clearance - 1e-9 for box in boxes):
-            continue
-        distance = math.dist(candidate, point)
-        if distance < best_distance:
-            best, best_distance = candidate, distance
-    return best
+            candidates.append((abs(clearance - norm),
+                               (nearest[0] + offset[0] * scale, nearest[1] + offset[1] * scale,
+                                nearest[2] + offset[2] * scale)))
+    # Nearest first (a stable sort keeps the listed order among equals): the first clear one.
+    candidates.sort(key=lambda item: item[0])
+    for _, candidate in candidates:
+        if all(box_distance(candidate, box) >= clearance - 1e-9 for box in boxes):
+            return candidate
+    return None
