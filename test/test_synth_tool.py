@@ -243,10 +243,10 @@ def test_bvh_fps_overrides_a_wrong_frame_time(
     out = tmp_path / 'out'
     assert synth.main(['--bvh', str(clip), '--bvh-fps', '60', *FAST, '-o', str(out)]) == 0
     err = capsys.readouterr().err
-    # 5 frames at 60 fps: 1/15 s, so 2 frames at 30 fps, none held.
-    assert 'rendering 2 frames at 30 fps' in err and '60 fps from --bvh-fps' in err
+    # 5 frames at 60 fps: 1/15 s, so 3 frames at 30 fps (t = 0, 1/30, 1/15 s), none held.
+    assert 'rendering 3 frames at 30 fps' in err and '60 fps from --bvh-fps' in err
     assert 'warning' not in err
-    assert len(_read_all(out)['/ground_truth/right_hand']) == 2
+    assert len(_read_all(out)['/ground_truth/right_hand']) == 3
 
 
 def test_the_frame_count_is_printed_before_rendering(
@@ -255,9 +255,10 @@ def test_the_frame_count_is_printed_before_rendering(
     clip = _write_clip(tmp_path, frames=11, frame_time='0.05')
     assert synth.main(['--bvh', str(clip), *FAST, '-o', str(tmp_path / 'out')]) == 0
     lines = capsys.readouterr().err.splitlines()
-    assert lines[0] == ('mocap_synth: rendering 15 frames at 30 fps (0.500 s) of the clip '
+    # The clip's last frame (t = 0.5 s) is the 16th at 30 fps.
+    assert lines[0] == ('mocap_synth: rendering 16 frames at 30 fps (0.533 s) of the clip '
                         'clip.bvh (11 frames at 20 fps from its Frame Time: 0.500 s)')
-    assert all('frames (' in line for line in lines[1:-1]) and 'wrote 15 frames' in lines[-1]
+    assert all('frames (' in line for line in lines[1:-1]) and 'wrote 16 frames' in lines[-1]
 
 
 def test_quiet_prints_nothing_for_a_clip_within_its_length(

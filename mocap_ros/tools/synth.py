@@ -356,6 +356,10 @@ def _frame_count(args: argparse.Namespace, natural_s: float) -> int:
                                  'give --frames N or --duration SECONDS')
             raise ValueError(f'the motion has no duration ({natural_s}): give --frames N or '
                              '--duration SECONDS')
+        if args.bvh is not None:
+            # Frame k shows the clip at k / fps: every frame time up to the clip's last one,
+            # which a count of duration * fps would leave out.
+            return math.floor(natural_s * args.fps + 1e-9) + 1
         seconds = natural_s
     else:
         seconds = args.duration
