@@ -42,11 +42,13 @@ def arm_skeleton(
     shoulder_height: float = 45.0,
     frames: int = 1,
     frame_time: str = '0.0333333',
+    clavicles: tuple[str, str] | None = None,
 ) -> str:
     """A BVH of hips, head, two arms (and legs) in a T-pose, every channel zero.
 
     Lengths are in centimetres times ``scale`` (``scale=1/2.54`` writes inches); ``names``
-    maps role -> joint name (default :data:`ARM_NAMES`).
+    maps role -> joint name (default :data:`ARM_NAMES`); ``clavicles`` names a (left, right)
+    joint at the shoulders' height, half way out, that each shoulder hangs from.
     """
     names = ARM_NAMES if names is None else names
 
@@ -54,9 +56,18 @@ def arm_skeleton(
         return f'{x * scale:g} {y * scale:g} 0'
 
     def arm(side: str, sign: int) -> str:
+        if clavicles is None:
+            return shoulder(side, sign, v(sign * half_shoulders, shoulder_height))
+        clavicle = clavicles[0] if side == 'left' else clavicles[1]
+        return (f'  JOINT {clavicle}\n  {{\n'
+                f'  OFFSET {v(sign * half_shoulders / 2, shoulder_height)}\n'
+                '  CHANNELS 3 Zrotation Xrotation Yrotation\n'
+                f'{shoulder(side, sign, v(sign * half_shoulders / 2, 0))}  }}\n')
+
+    def shoulder(side: str, sign: int, offset: str) -> str:
         return f"""  JOINT {names[f'{side}_shoulder']}
   {{
-    OFFSET {v(sign * half_shoulders, shoulder_height)}
+    OFFSET {offset}
     CHANNELS 3 Zrotation Xrotation Yrotation
     JOINT {names[f'{side}_elbow']}
     {{
@@ -102,7 +113,7 @@ def arm_skeleton(
     }}
   }}
 """
-    channels = 6 + 3 + 4 * 2 * 3 + (2 * 3 * 3 if legs else 0)
+    channels = 6 + 3 + 4 * 2 * 3 + (2 * 3 * 3 if legs else 0) + (2 * 3 if clavicles else 0)
     row = ' '.join(['0'] * channels)
     rows = '\n'.join([row] * frames)
     return f"""HIERARCHY

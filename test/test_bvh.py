@@ -246,6 +246,29 @@ SKELETON_DIALECTS = {
         'left_finger_base': 'DEF-f_middle.01.L', 'right_shoulder': 'DEF-upper_arm.R',
         'right_elbow': 'DEF-forearm.R', 'right_wrist': 'DEF-hand.R',
         'right_finger_base': 'DEF-f_middle.01.R'},
+    'Unity and Xsens': {
+        'hips': 'Hips', 'head': 'Head', 'left_shoulder': 'LeftUpperArm',
+        'left_elbow': 'LeftLowerArm', 'left_wrist': 'LeftHand',
+        'left_finger_base': 'LeftMiddle1', 'right_shoulder': 'RightUpperArm',
+        'right_elbow': 'RightLowerArm', 'right_wrist': 'RightHand',
+        'right_finger_base': 'RightMiddle1'},
+    'Daz Genesis 8': {
+        'hips': 'hip', 'head': 'head', 'left_shoulder': 'lShldrBend',
+        'left_elbow': 'lForearmBend', 'left_wrist': 'lHand', 'left_finger_base': 'lMid1',
+        'right_shoulder': 'rShldrBend', 'right_elbow': 'rForearmBend', 'right_wrist': 'rHand',
+        'right_finger_base': 'rMid1'},
+    'VRoid': {
+        'hips': 'J_Bip_C_Hips', 'head': 'J_Bip_C_Head', 'left_shoulder': 'J_Bip_L_UpperArm',
+        'left_elbow': 'J_Bip_L_LowerArm', 'left_wrist': 'J_Bip_L_Hand',
+        'left_finger_base': 'J_Bip_L_Middle1', 'right_shoulder': 'J_Bip_R_UpperArm',
+        'right_elbow': 'J_Bip_R_LowerArm', 'right_wrist': 'J_Bip_R_Hand',
+        'right_finger_base': 'J_Bip_R_Middle1'},
+    'Character Creator': {
+        'hips': 'CC_Base_Hip', 'head': 'CC_Base_Head', 'left_shoulder': 'CC_Base_L_Upperarm',
+        'left_elbow': 'CC_Base_L_Forearm', 'left_wrist': 'CC_Base_L_Hand',
+        'left_finger_base': 'CC_Base_L_Mid1', 'right_shoulder': 'CC_Base_R_Upperarm',
+        'right_elbow': 'CC_Base_R_Forearm', 'right_wrist': 'CC_Base_R_Hand',
+        'right_finger_base': 'CC_Base_R_Mid1'},
 }
 
 
@@ -255,6 +278,43 @@ def test_the_joint_roles_of_other_exporters_resolve(dialect: str) -> None:
     clip = parse_bvh(arm_skeleton(names), dialect)
     for role, name in names.items():
         assert clip.joint_names[clip.role(role)] == name, (dialect, role)
+
+
+@pytest.mark.parametrize(('clavicles', 'shoulders'), [
+    # cgspeed and Mixamo: the clavicle is LeftShoulder, the upper arm LeftArm.
+    (('LeftShoulder', 'RightShoulder'), ('LeftArm', 'RightArm')),
+    # A clavicle named like a shoulder above an upper arm named as one too.
+    (('L_Shoulder', 'R_Shoulder'), ('L_UpperArm', 'R_UpperArm')),
+    # The upper arm named LeftShoulder, below a LeftCollar.
+    (('LeftCollar', 'RightCollar'), ('LeftShoulder', 'RightShoulder')),
+])
+def test_the_shoulder_is_the_named_joint_nearest_above_the_elbow(
+    clavicles: tuple[str, str], shoulders: tuple[str, str]
+) -> None:
+    names = {**ARM_NAMES, 'left_shoulder': shoulders[0], 'right_shoulder': shoulders[1]}
+    clip = parse_bvh(arm_skeleton(names, clavicles=clavicles))
+    assert clip.joint_names[clip.role('left_shoulder')] == shoulders[0]
+    assert clip.joint_names[clip.role('right_shoulder')] == shoulders[1]
+    # The shoulder found is the one the elbow hangs from: the upper arm is 28 cm long.
+    rest = clip.rest_positions()
+    upper = rest[clip.role('left_elbow')] - rest[clip.role('left_shoulder')]
+    assert np.linalg.norm(upper) == pytest.approx(28.0)
+
+
+def test_an_arm_joint_outside_its_arm_chain_is_refused() -> None:
+    # The elbows' names swapped: the joint named LeftForeArm hangs from the right arm.
+    names = {**ARM_NAMES, 'left_elbow': 'RightForeArm', 'right_elbow': 'LeftForeArm'}
+    clip = parse_bvh(arm_skeleton(names))
+    for role in ('left_shoulder', 'left_elbow'):
+        with pytest.raises(ValueError, match=r"role 'left_elbow' \(LeftForeArm\) lies above "
+                                             r"the joint 'LeftHand' playing 'left_wrist'"):
+            clip.role(role)
+
+
+def test_without_a_named_hips_joint_the_root_plays_the_hips() -> None:
+    clip = parse_bvh(arm_skeleton({**ARM_NAMES, 'hips': 'Body'}))
+    assert clip.joint_names[clip.role('hips')] == 'Body'
+    assert clip.unit_scale() == 0.01
 
 
 def test_a_joint_name_is_the_rest_of_its_line() -> None:

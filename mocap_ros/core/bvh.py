@@ -8,10 +8,12 @@ means ``R = Rz @ Rx @ Ry``, which maps the joint's local vectors into its parent
 Two dialects of the CMU database are known to work: the MotionBuilder (cgspeed) skeleton
 (``RightArm/RightForeArm/RightHand/Head``, ``Zrot Yrot Xrot``, units of about 0.0564 m) and the
 DAZ skeleton (``rShldr/rForeArm/rHand/head``, ``Zrot Xrot Yrot``, centimetres). Joint roles
-(head, shoulders, elbows, wrists, finger base) are looked up by name patterns, so both read the
-same way, as do the names of Mixamo, 3ds Max Biped, Unreal and Rigify. A joint's name is the
-rest of its ``ROOT``/``JOINT`` line, so Biped's ``Bip01 L UpperArm`` keeps its spaces. Every
-malformed file raises :class:`ValueError` with a message naming the problem.
+(head, shoulders, elbows, wrists, finger base) are looked up by name patterns and, along the
+arms, by the hierarchy, so both read the same way, as do the names of Mixamo, 3ds Max Biped,
+Unreal, Unity, Xsens, Daz Genesis, VRoid, Character Creator and Rigify's arms (Rigify names
+its head ``spine.006``, which is not recognised). A joint's name is the rest of its
+``ROOT``/``JOINT`` line, so Biped's ``Bip01 L UpperArm`` keeps its spaces. Every malformed file
+raises :class:`ValueError` with a message naming the problem.
 """
 
 from __future__ import annotations
@@ -49,32 +51,46 @@ MIN_FRAME_TIME_S = 1e-4
 
 #: Name patterns of each joint role after normalisation (see :func:`_normalise`), tried in
 #: order: CMU's two dialects (cgspeed, Daz), Mixamo, 3ds Max Biped (``Bip01 L UpperArm``),
-#: Unreal (``upperarm_l``) and Blender's Rigify (``upper_arm.L``). The cgspeed
-#: ``LeftShoulder`` is the clavicle, so it is not a shoulder here.
+#: Unreal (``upperarm_l``), Blender's Rigify arms (``upper_arm.L``), Unity and Xsens
+#: (``LeftUpperArm``), Daz Genesis 3 and 8 (``lShldrBend``), VRoid (``J_Bip_L_UpperArm``),
+#: Character Creator (``CC_Base_L_Upperarm``) and skeletons whose ``LeftShoulder`` is the
+#: upper arm (below a ``LeftCollar``). cgspeed's and Mixamo's ``LeftShoulder`` is the
+#: clavicle above ``LeftArm``: the chain (:data:`_CHAIN_BELOW`) passes it over.
 _ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
-    'hips': ('hips', 'hip', 'pelvis', 'root'),
-    'head': ('head',),
-    'left_shoulder': ('leftarm', 'lshldr', 'leftuparm', 'lshoulder', 'lupperarm', 'upperarml'),
+    'hips': ('hips', 'hip', 'pelvis', 'chips', 'root'),
+    'head': ('head', 'chead'),
+    'left_shoulder': ('leftarm', 'lshldr', 'leftuparm', 'lshoulder', 'lupperarm', 'upperarml',
+                      'leftupperarm', 'lshldrbend', 'leftshoulder'),
     'right_shoulder': ('rightarm', 'rshldr', 'rightuparm', 'rshoulder', 'rupperarm',
-                       'upperarmr'),
+                       'upperarmr', 'rightupperarm', 'rshldrbend', 'rightshoulder'),
     'left_elbow': ('leftforearm', 'lforearm', 'leftlowarm', 'lelbow', 'leftelbow', 'lowerarml',
-                   'forearml'),
+                   'forearml', 'leftlowerarm', 'llowerarm', 'lforearmbend'),
     'right_elbow': ('rightforearm', 'rforearm', 'rightlowarm', 'relbow', 'rightelbow',
-                    'lowerarmr', 'forearmr'),
+                    'lowerarmr', 'forearmr', 'rightlowerarm', 'rlowerarm', 'rforearmbend'),
     'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist', 'handl'),
     'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist', 'handr'),
     # Base of the middle finger (the hand's far end); cgspeed's FingerBase sits on the wrist.
     'left_finger_base': ('lmid1', 'lefthandmiddle1', 'leftmiddle1', 'leftfingerbase', 'lfinger2',
-                         'middle01l', 'fmiddle01l'),
+                         'middle01l', 'fmiddle01l', 'lmiddle1'),
     'right_finger_base': ('rmid1', 'righthandmiddle1', 'rightmiddle1', 'rightfingerbase',
-                          'rfinger2', 'middle01r', 'fmiddle01r'),
+                          'rfinger2', 'middle01r', 'fmiddle01r', 'rmiddle1'),
+}
+
+#: The arm joint each arm role lies above: of the joints named for a role, the one nearest
+#: above this one plays it (a clavicle named ``LeftShoulder`` sits above ``LeftArm``).
+_CHAIN_BELOW: dict[str, str] = {
+    'left_shoulder': 'left_elbow',
+    'right_shoulder': 'right_elbow',
+    'left_elbow': 'left_wrist',
+    'right_elbow': 'right_wrist',
 }
 
 # 3ds Max Biped names every bone after its biped ("Bip01 L UpperArm").
 _BIPED_PREFIX = re.compile(r'^bip0*1')
 # Blender re-exports Mixamo's "mixamorig:" namespace as "mixamorig_" (or "mixamorig1_" for a
-# second character); Rigify's deform bones are "DEF-upper_arm.L".
-_EXPORTER_PREFIX = re.compile(r'^(?:mixamorig\d*[_:]?|DEF[-_.])', re.IGNORECASE)
+# second character); Rigify's deform bones are "DEF-upper_arm.L", Character Creator's
+# "CC_Base_L_Upperarm", VRoid's "J_Bip_L_UpperArm" (and "J_Bip_C_Head" in the centre).
+_EXPORTER_PREFIX = re.compile(r'^(?:mixamorig\d*[_:]?|DEF[-_.]|CC_Base_|J_Bip_)', re.IGNORECASE)
 
 #: Roles :meth:`BvhClip.role` resolves.
 ROLES: tuple[str, ...] = tuple(_ROLE_PATTERNS)
@@ -105,8 +121,8 @@ class BvhJoint:
 def _normalise(name: str) -> str:
     """Lower case, without separators (``_ .-``) or prefixes.
 
-    The prefixes dropped are a ``namespace:``, Blender's ``mixamorig_``, Rigify's ``DEF-`` and
-    Biped's ``Bip01``.
+    The prefixes dropped are a ``namespace:``, Blender's ``mixamorig_``, Rigify's ``DEF-``,
+    Character Creator's ``CC_Base_``, VRoid's ``J_Bip_`` and Biped's ``Bip01``.
     """
     plain = _EXPORTER_PREFIX.sub('', name.split(':')[-1])
     return _BIPED_PREFIX.sub('', re.sub(r'[_.\s-]', '', plain).lower())
@@ -152,26 +168,59 @@ class BvhClip:
     def role(self, name: str) -> int:
         """Return the index of the joint playing role ``name`` (see :data:`ROLES`).
 
+        A joint is found by its name (:data:`_ROLE_PATTERNS`) and, along an arm, by the chain:
+        the shoulder is the named one nearest above the elbow, the elbow the one nearest above
+        the wrist. So a clavicle named like a shoulder (cgspeed's and Mixamo's
+        ``LeftShoulder`` above ``LeftArm``) is passed over. Without a named hips joint the
+        root plays the hips.
+
         Raises:
-            ValueError: unknown role, or the skeleton has no joint matching it.
+            ValueError: unknown role, the skeleton has no joint matching it, or no joint so
+                named lies above the arm's next joint.
 
         """
         patterns = _ROLE_PATTERNS.get(name)
         if patterns is None:
             raise ValueError(f'unknown joint role {name!r}; known roles: {", ".join(ROLES)}')
+        found = self._named(patterns)
+        below = _CHAIN_BELOW.get(name)
+        if found and below is not None and self._named(_ROLE_PATTERNS[below]):
+            child = self.role(below)
+            ancestors = self._ancestors(child)
+            for k in ancestors:  # nearest first
+                if k in found:
+                    return k
+            names = ', '.join(self.joints[k].name for k in found)
+            raise ValueError(
+                f'no joint named for the role {name!r} ({names}) lies above the joint '
+                f'{self.joints[child].name!r} playing {below!r} in the hierarchy')
+        if found:
+            return found[0]
+        if name == 'hips':
+            return next(k for k, joint in enumerate(self.joints) if joint.parent < 0)
+        joints = ', '.join(joint.name for joint in self.joints if not joint.end_site)
+        raise ValueError(f'no joint of the skeleton plays the role {name!r} (named one of '
+                         f'{", ".join(patterns)} once lower-cased without separators); its '
+                         f'joints: {joints}')
+
+    def _named(self, patterns: tuple[str, ...]) -> list[int]:
+        """Joints (no end sites) named by one of ``patterns``, in the patterns' order."""
         normalised = [
             (_normalise(joint.name), k)
             for k, joint in enumerate(self.joints)
             if not joint.end_site
         ]
-        for pattern in patterns:
-            for joint_name, k in normalised:
-                if joint_name == pattern:
-                    return k
-        joints = ', '.join(joint.name for joint in self.joints if not joint.end_site)
-        raise ValueError(f'no joint of the skeleton plays the role {name!r} (named one of '
-                         f'{", ".join(patterns)} once lower-cased without separators); its '
-                         f'joints: {joints}')
+        return [k for pattern in patterns for joint_name, k in normalised
+                if joint_name == pattern]
+
+    def _ancestors(self, index: int) -> list[int]:
+        """Joints above ``index``, its parent first."""
+        out = []
+        parent = self.joints[index].parent
+        while parent >= 0:
+            out.append(parent)
+            parent = self.joints[parent].parent
+        return out
 
     def has_role(self, name: str) -> bool:
         """Return whether :meth:`role` resolves ``name``."""
