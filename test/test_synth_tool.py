@@ -283,6 +283,38 @@ def test_a_pose_held_past_the_clip_end_is_reported(
                         'held for the last 2 of the 6 frames (0.067 s)']
 
 
+@pytest.mark.parametrize(('root', 'said'), [
+    ((100.0, 0.0, 0.0), 'walks up to 1.00 m'),  # Xposition, cm: a sideways walk
+    ((0.0, 90.0, 0.0), 'turns by up to 90 deg'),  # Yrotation about the vertical
+    ((0.0, 0.0, 40.0), 'leans up to 40 deg from the vertical'),  # Xrotation: a bow
+    ((0.0, 30.0, 20.0), None),  # a small turn and lean: nothing to say
+])
+def test_trunk_motion_the_rendered_person_does_not_follow_is_reported(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    root: tuple[float, float, float], said: str | None,
+) -> None:
+    from bvh_samples import arm_skeleton
+
+    text = arm_skeleton(frames=11, frame_time='0.05')
+    head, rows = text.split('Frame Time: 0.05\n')
+    moved = []
+    for k, row in enumerate(rows.splitlines()):
+        values = row.split()
+        x, yaw, pitch = (value * k / 10 for value in root)
+        # Root channels: Xposition Yposition Zposition Zrotation Xrotation Yrotation.
+        values[0], values[4], values[5] = f'{x:g}', f'{pitch:g}', f'{yaw:g}'
+        moved.append(' '.join(values))
+    clip = tmp_path / 'clip.bvh'
+    clip.write_text(head + 'Frame Time: 0.05\n' + '\n'.join(moved) + '\n', encoding='utf-8')
+    assert synth.main(['--bvh', str(clip), '--quiet', *FAST, '-o', str(tmp_path / 'out')]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if 'warning' in line]
+    if said is None:
+        assert warnings == []
+    else:
+        assert len(warnings) == 1 and said in warnings[0], warnings
+        assert 'stays in place, upright and facing the camera' in warnings[0]
+
+
 def test_a_single_frame_clip_needs_frames_or_duration(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from mocap_ros.core.synth.gestures import GESTURES, get_gesture
 from mocap_ros.core.synth.live import Motion, SyntheticStereoSource
 from mocap_ros.core.synth.renderer import RenderOptions, StereoIntrinsics
 from mocap_ros.core.synth.scene import OPTICAL_FRAME, FrameTruth, ScenePlacement
+
+if TYPE_CHECKING:
+    from mocap_ros.core.synth.retarget import TrunkMotion
 
 RIGHT_FRAME = 'stereo_right_optical_frame'
 #: Default stamp of frame 0 (2026-01-01T00:00:00Z): bags are reproducible byte for byte.
@@ -319,7 +322,11 @@ def _motion(args: argparse.Namespace) -> tuple[Motion, float, str]:
     """Return the motion to render, its natural length in seconds and a description of it."""
     if args.bvh is not None:
         from mocap_ros.core.bvh import load_bvh
-        from mocap_ros.core.synth.retarget import retarget_clip
+        from mocap_ros.core.synth.retarget import (
+            retarget_clip,
+            subject_arms_from_clip,
+            trunk_motion,
+        )
 
         if args.bvh_fps is not None and not (math.isfinite(args.bvh_fps) and args.bvh_fps > 0):
             raise ValueError(f'--bvh-fps must be positive, got {args.bvh_fps}')
@@ -333,6 +340,7 @@ def _motion(args: argparse.Namespace) -> tuple[Motion, float, str]:
 
             query = CollisionChecker(model.dimensions).colliding_pairs
         motion = retarget_clip(clip, model.limits, colliding_pairs=query)
+        _warn_of_trunk_motion(trunk_motion(subject_arms_from_clip(clip)))
         rate = 'from --bvh-fps' if args.bvh_fps is not None else 'from its Frame Time'
         count = f'{clip.frame_count} frame{"s" if clip.frame_count != 1 else ""}'
         description = (f'the clip {args.bvh.name} ({count} at {1.0 / clip.frame_time:.4g} fps '
@@ -340,6 +348,28 @@ def _motion(args: argparse.Namespace) -> tuple[Motion, float, str]:
         return motion, motion.duration, description
     gesture = get_gesture(args.gesture or 'slow_wave')
     return gesture, gesture.period, f'the gesture {gesture.name} ({gesture.period:.3g} s period)'
+
+
+#: Trunk motion of a clip past which mocap_synth says that the rendered person does not follow
+#: it: a step, a half-turn towards the side, a clear bow.
+TRAVEL_WARNING_M = 0.5
+TURN_WARNING_RAD = math.radians(45.0)
+LEAN_WARNING_RAD = math.radians(30.0)
+
+
+def _warn_of_trunk_motion(motion: TrunkMotion) -> None:
+    """Say when the clip's trunk moves more than the rendered person, who stands still."""
+    moves = []
+    if motion.travel_m >= TRAVEL_WARNING_M:
+        moves.append(f'walks up to {motion.travel_m:.2f} m')
+    if motion.turn_rad >= TURN_WARNING_RAD:
+        moves.append(f'turns by up to {math.degrees(motion.turn_rad):.0f} deg')
+    if motion.lean_rad >= LEAN_WARNING_RAD:
+        moves.append(f'leans up to {math.degrees(motion.lean_rad):.0f} deg from the vertical')
+    if moves:
+        print(f'mocap_synth: warning: the clip\'s subject {" and ".join(moves)}; the '
+              'rendered person stays in place, upright and facing the camera, and moves only '
+              'its arms, by their angles to the trunk', file=sys.stderr, flush=True)
 
 
 def _frame_count(args: argparse.Namespace, natural_s: float) -> int:

@@ -327,6 +327,39 @@ def subject_arms_from_clip(clip: BvhClip) -> SubjectArms:
     )
 
 
+@dataclass(frozen=True)
+class TrunkMotion:
+    """How far a clip's trunk moves, which the retarget leaves out.
+
+    The model stands still, upright and facing the camera; only the arms' angles relative to
+    the subject's trunk are kept.
+
+    Attributes:
+        travel_m: largest horizontal distance of the hips from where they start.
+        turn_rad: largest turn of the trunk about the vertical from its start.
+        lean_rad: largest angle of the spine (hips to mid-shoulders) from the vertical.
+
+    """
+
+    travel_m: float
+    turn_rad: float
+    lean_rad: float
+
+
+def trunk_motion(arms: SubjectArms) -> TrunkMotion:
+    """Measure what of the trunk's motion the retarget drops (z-up positions in metres)."""
+    hips = arms.hips
+    travel = np.linalg.norm(hips[:, :2] - hips[0, :2], axis=1)
+    rotations = subject_body_rotations(hips, arms.left_shoulder, arms.right_shoulder)
+    forward = rotations[:, :2, 0]  # body x, horizontal part
+    heading = np.unwrap(np.arctan2(forward[:, 1], forward[:, 0]))
+    spine = 0.5 * (arms.left_shoulder + arms.right_shoulder) - hips
+    lean = np.arccos(np.clip(_unit(spine)[:, 2], -1.0, 1.0))
+    return TrunkMotion(travel_m=float(np.max(travel)),
+                       turn_rad=float(np.max(np.abs(heading - heading[0]))),
+                       lean_rad=float(np.max(lean)))
+
+
 def retarget_clip(
     clip: BvhClip,
     limits: JointLimits,
