@@ -55,6 +55,32 @@ def test_previous_frame_keeps_the_solution_continuous() -> None:
     assert steps.max() < 0.15
 
 
+def test_a_clip_starting_at_a_limit_of_one_representation_stays_in_the_other() -> None:
+    # In (theta1 + pi, pi - theta2, theta3 + pi) this arm starts at theta3 = -114 deg, at its
+    # limit (-114.6), and is nearer small angles there; then theta3 turns past the limit.
+    frames = 11
+    angles = np.radians([[-146.0, 70.0, 66.0 - 2.0 * k, 72.0] for k in range(frames)])
+    first_other = np.radians([34.0, 110.0, -114.0, 72.0])
+    assert LIMITS.contains(first_other)
+    assert np.sum(np.abs(first_other[:3])) < np.sum(np.abs(angles[0, :3]))
+    shoulder = np.array([0.0, 0.2, 0.5])
+    dims = MODEL.dimensions
+    elbows, hands = [], []
+    for row in angles:
+        upper, forearm = model_directions(dims, row)
+        elbows.append(shoulder + dims.upper_arm_length * upper)
+        hands.append(elbows[-1] + dims.forearm_length * forearm)
+    left_elbow, left_hand = np.array(elbows), np.array(hands)
+    left_shoulder = np.tile(shoulder, (frames, 1))
+    arms = SubjectArms(
+        np.zeros((frames, 3)), left_shoulder, left_shoulder @ MIRROR_BODY, left_elbow,
+        left_elbow @ MIRROR_BODY, left_hand, left_hand @ MIRROR_BODY,
+    )
+    for side_angles in retarget_arms(arms, LIMITS):
+        assert np.abs(np.diff(side_angles, axis=0)).max() < np.radians(5.0)
+        np.testing.assert_allclose(side_angles, angles, atol=1e-6)
+
+
 def test_mirrored_subject_gives_the_same_angles_on_both_arms() -> None:
     frames = 5
     rng = np.random.default_rng(2)

@@ -179,18 +179,31 @@ class SubjectArms:
 
 
 def retarget_arms(arms: SubjectArms, limits: JointLimits) -> tuple[FloatArray, FloatArray]:
-    """Canonical ``(F, 4)`` angles of the left and right arm for every frame."""
+    """Canonical ``(F, 4)`` angles of the left and right arm for every frame.
+
+    Each frame takes the solution nearest the previous frame's. The first frame has none, so
+    a pass from the last frame back to the first chooses it: the representation the motion
+    keeps later. Started from small angles instead, an arm whose first pose lies near a limit
+    of one representation (``(theta1 + pi, pi - theta2, theta3 + pi)`` is the same arm) had
+    to switch to the other within a few frames, every angle jumping by about pi.
+    """
     out = []
     sides: tuple[Side, Side] = ('left', 'right')
     for side in sides:
         upper, forearm = arms.directions(side)
-        previous: FloatArray | None = None
-        angles = np.empty((upper.shape[0], 4))
-        for f in range(upper.shape[0]):
-            previous = arm_angles_from_directions(upper[f], forearm[f], limits, previous)
-            angles[f] = previous
-        out.append(angles)
+        backward = _follow(upper[::-1], forearm[::-1], limits, None)
+        out.append(_follow(upper, forearm, limits, backward[-1]))
     return out[0], out[1]
+
+
+def _follow(upper: FloatArray, forearm: FloatArray, limits: JointLimits,
+            previous: FloatArray | None) -> FloatArray:
+    """Angles of consecutive frames, each nearest the one before (``previous`` before all)."""
+    angles = np.empty((upper.shape[0], 4))
+    for f in range(upper.shape[0]):
+        previous = arm_angles_from_directions(upper[f], forearm[f], limits, previous)
+        angles[f] = previous
+    return angles
 
 
 #: ``(left, right) -> colliding link pairs``, e.g. ``CollisionChecker.colliding_pairs``.
