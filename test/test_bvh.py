@@ -185,7 +185,8 @@ def test_role_errors() -> None:
         (SMALL.replace('HIERARCHY', 'HIERARCH'), 'HIERARCHY'),
         (SMALL.replace('  OFFSET 0 0 0\n', ''), 'OFFSET'),
         ('', 'MOTION'),
-        (SMALL.replace('1 2 3 90 0 0', '1 2 3 nan 0 0'), 'finite'),
+        (SMALL.replace('1 2 3 90 0 0', '1 2 3 nan 0 0'),
+         'frame 1: value 4 of the row, nan, is not finite'),
     ],
 )
 def test_malformed_files_raise_value_error(text: str, message: str) -> None:
@@ -362,6 +363,17 @@ def test_a_frame_time_override_replaces_the_file_value_unchecked(
     assert load_bvh(path, frame_time=0.01).frame_time == 0.01
     with pytest.raises(ValueError, match=r'frame time override 0\.0 is not a positive number'):
         parse_bvh(text, 'bad.bvh', frame_time=0.0)
+
+
+def test_a_utf16_file_reads_like_its_utf8_original(tmp_path: Path) -> None:
+    utf16 = tmp_path / 'utf16.bvh'
+    utf16.write_text(SMALL, encoding='utf-16')  # with its byte-order mark
+    clip = load_bvh(utf16)
+    np.testing.assert_array_equal(clip.motion, parse_bvh(SMALL).motion)
+    bare = tmp_path / 'utf16le.bvh'
+    bare.write_bytes(SMALL.encode('utf-16-le'))  # no mark: not guessed, but said
+    with pytest.raises(ValueError, match='NUL bytes: binary, or UTF-16'):
+        load_bvh(bare)
 
 
 def test_windows_byte_order_mark_and_end_of_file_character(tmp_path: Path) -> None:

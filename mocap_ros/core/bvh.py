@@ -18,6 +18,7 @@ raises :class:`ValueError` with a message naming the problem.
 
 from __future__ import annotations
 
+import codecs
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -599,8 +600,12 @@ def _parse_motion(
         except ValueError:
             bad = next(v for v in row if not _is_number(v))
             raise ValueError(f'{source}: frame {f}: {bad!r} is not a number') from None
-    if not np.all(np.isfinite(motion)):
-        raise ValueError(f'{source}: the motion table holds non-finite values')
+    finite = np.isfinite(motion)
+    if not np.all(finite):
+        f, column = (int(v) for v in np.argwhere(~finite)[0])
+        raise ValueError(f'{source}: frame {f}: value {column + 1} of the row, '
+                         f'{float(motion[f, column])}, is not finite '
+                         f'({int(np.count_nonzero(~finite))} such values in all)')
     return frame_time, motion
 
 
@@ -642,9 +647,16 @@ def load_bvh(path: str | Path, frame_time: float | None = None) -> BvhClip:
 
     """
     try:
-        text = Path(path).read_text(encoding='utf-8-sig', errors='replace')
+        data = Path(path).read_bytes()
     except OSError as exc:
         raise ValueError(f'cannot read BVH file {path}: {exc}') from exc
+    if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        text = data.decode('utf-16', errors='replace')  # as some Windows editors save it
+    elif b'\0' in data[:4096]:
+        raise ValueError(f'{path}: not a BVH text file (it holds NUL bytes: binary, or UTF-16 '
+                         'without a byte-order mark)')
+    else:
+        text = data.decode('utf-8-sig', errors='replace')
     return parse_bvh(text, str(path), frame_time)
 
 
