@@ -27,6 +27,7 @@ from mocap_ros.core.evaluation import (
     quaternion_matrix,
     scale_at,
     shoulder_rotation_errors,
+    upper_arm_direction_errors,
 )
 from mocap_ros.tools.eval import main as eval_main
 
@@ -142,6 +143,24 @@ def test_shoulder_rotation_error_ignores_the_parameterisation() -> None:
     assert rotation.shape == (N, 2)
     np.testing.assert_allclose(rotation[:, 0], 0.0, atol=1e-5)
     np.testing.assert_allclose(rotation[:, 1], 10.0, atol=1e-9)
+    # The humeral turn leaves the upper arm where it points: no direction error either.
+    direction = np.rad2deg(upper_arm_direction_errors(truth, estimate))
+    assert direction.shape == (N, 2)
+    np.testing.assert_allclose(direction, 0.0, atol=1e-5)
+
+
+def test_upper_arm_direction_error_is_the_angle_between_the_arms() -> None:
+    # Arms hanging (theta1 = 0) raised forward by theta2 = 0.3 rad more, twisted as well.
+    hanging = angles_to_joint_positions(np.array([0.0, 0.1, 0.0, 0.5]),
+                                        np.array([0.0, 0.1, 0.0, 0.5]))
+    raised = angles_to_joint_positions(np.array([0.0, 0.4, 0.7, 0.5]),
+                                       np.array([0.0, 0.1, -0.2, 0.5]))
+    truth, estimate = stream(np.tile(hanging, (N, 1))), stream(np.tile(raised, (N, 1)))
+    direction = upper_arm_direction_errors(truth, estimate)
+    np.testing.assert_allclose(direction[:, 0], 0.3, atol=1e-9)
+    np.testing.assert_allclose(direction[:, 1], 0.0, atol=1e-9)
+    rotation = shoulder_rotation_errors(truth, estimate)
+    assert np.all(rotation[:, 0] > 0.7) and np.allclose(rotation[:, 1], 0.2)
 
 
 def test_quaternion_of_the_facing_rotation_round_trips() -> None:
@@ -175,6 +194,9 @@ def test_evaluate_reports_the_errors_that_were_put_in() -> None:
     assert left_shoulder.max == pytest.approx(np.rad2deg(1.2))
     assert report.shoulder_errors['right_shoulder'].max == pytest.approx(0.0, abs=1e-6)
     assert report.shoulder_errors['both'].count == 2 * N
+    assert report.upper_arm_errors['left_upper_arm'].max > 0.0
+    assert report.upper_arm_errors['left_upper_arm'].median == pytest.approx(0.0, abs=1e-6)
+    assert report.upper_arm_errors['right_upper_arm'].max == pytest.approx(0.0, abs=1e-6)
     # The root is 3 cm off: every elbow where the pose is right is 3 cm off.
     assert report.elbow_errors['right_elbow'].median == pytest.approx(3.0)
     assert report.elbow_errors['left_elbow'].median == pytest.approx(3.0, abs=0.2)
@@ -290,6 +312,9 @@ def test_mocap_eval_prints_a_table_and_writes_json(tmp_path: Path, capsys) -> No
     assert data['shoulder_rotation_error_deg']['left_shoulder']['max'] == pytest.approx(
         np.rad2deg(1.2))
     assert 'shoulder rotation error (deg' in table
+    assert 'upper arm direction error (deg' in table
+    assert data['upper_arm_direction_error_deg']['right_upper_arm']['max'] == pytest.approx(
+        0.0, abs=1e-6)
     assert data['latency_ms']['end_to_end']['median'] == pytest.approx(9.0)
     # The same bag also reads with the MCAP reference reader.
     from mcap_ros2.reader import read_ros2_messages

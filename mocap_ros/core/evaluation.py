@@ -34,6 +34,7 @@ IntArray = npt.NDArray[np.int64]
 REGIONS: tuple[str, ...] = ('head', 'left_hand', 'right_hand')
 ELBOWS: tuple[str, ...] = ('left_elbow', 'right_elbow')
 SHOULDERS: tuple[str, ...] = ('left_shoulder', 'right_shoulder')
+UPPER_ARMS: tuple[str, ...] = ('left_upper_arm', 'right_upper_arm')
 LIMIT_TOLERANCE_RAD = 1e-6
 #: A capture-to-arrival time above this means the stamps are not live (a bag replayed with
 #: its original stamps): latencies are then measured from the first recorded stage's arrival.
@@ -144,18 +145,40 @@ def shoulder_rotation_errors(truth: Stream, estimate: Stream) -> FloatArray:
     raw angles it does not depend on the parameterisation: near ``theta2 = +-90 deg`` theta1
     and theta3 turn fast and in opposite directions for a small motion of the arm, and
     ``(theta1 + pi, pi - theta2, theta3 + pi)`` is the same rotation as ``(theta1, theta2,
-    theta3)``, so their raw errors may be large while the arm is where it should be.
+    theta3)``, so their raw errors may be large while the arm is where it should be. It
+    includes the upper arm's twist about its own axis, which a nearly straight elbow hides
+    from the camera: :func:`upper_arm_direction_errors` leaves that out.
     """
+    true, estimated = _shoulder_rotations(truth, estimate)
+    # trace(A^T B) is the sum of the element-wise products.
+    cosine = (np.einsum('mkij,mkij->mk', true, estimated) - 1.0) / 2.0
+    return np.asarray(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def upper_arm_direction_errors(truth: Stream, estimate: Stream) -> FloatArray:
+    """Return ``(M, 2)`` angles (rad) between the true and estimated upper arms, per arm.
+
+    The angle between the shoulder-to-elbow directions (the third column of each shoulder
+    rotation): the rotation's error less any twist of the arm about its own axis, so the part
+    that does not vanish from view when the elbow is straight.
+    """
+    true, estimated = _shoulder_rotations(truth, estimate)
+    cosine = np.einsum('mki,mki->mk', true[..., 2], estimated[..., 2])
+    return np.asarray(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def _shoulder_rotations(truth: Stream, estimate: Stream) -> tuple[FloatArray, FloatArray]:
+    """True and estimated shoulder rotations ``(M, 2, 3, 3)`` of stamp-matched frames."""
     it, ie = match_stamps(truth.stamps, estimate.stamps)
-    errors = np.zeros((len(it), 2))
+    true = np.zeros((len(it), 2, 3, 3))
+    estimated = np.zeros((len(it), 2, 3, 3))
     for row, (kt, ke) in enumerate(zip(it, ie, strict=True)):
         true_arms = joint_positions_to_angles(truth.values[kt, :8])
         estimated_arms = joint_positions_to_angles(estimate.values[ke, :8])
-        for side, (true, estimated) in enumerate(zip(true_arms, estimated_arms, strict=True)):
-            relative = shoulder_rotation(*true[:3]).T @ shoulder_rotation(*estimated[:3])
-            cosine = (float(np.trace(relative)) - 1.0) / 2.0
-            errors[row, side] = np.arccos(np.clip(cosine, -1.0, 1.0))
-    return errors
+        for side in range(2):
+            true[row, side] = shoulder_rotation(*true_arms[side][:3])
+            estimated[row, side] = shoulder_rotation(*estimated_arms[side][:3])
+    return true, estimated
 
 
 def quaternion_matrix(q: FloatArray) -> FloatArray:
@@ -242,6 +265,7 @@ class Report:
     joint_overall: Stats
     elbow_errors: dict[str, Stats]
     shoulder_errors: dict[str, Stats]
+    upper_arm_errors: dict[str, Stats]
     limit_violations: int
     collisions: int | None
     pose_frames: int
@@ -269,6 +293,8 @@ class Report:
             'elbow_error_cm': {name: s.as_dict() for name, s in self.elbow_errors.items()},
             'shoulder_rotation_error_deg': {
                 name: s.as_dict() for name, s in self.shoulder_errors.items()},
+            'upper_arm_direction_error_deg': {
+                name: s.as_dict() for name, s in self.upper_arm_errors.items()},
             'limit_violations': self.limit_violations,
             'collisions': self.collisions,
             'pose_frames': self.pose_frames,
@@ -387,6 +413,7 @@ def evaluate(
 
     joint_errors: dict[str, Stats] = {}
     shoulder_errors: dict[str, Stats] = {}
+    upper_arm_errors: dict[str, Stats] = {}
     overall = Stats(0, None, None, None)
     true_joints = truth.get('joint_states')
     if true_joints is not None and len(true_joints) and len(joints):
@@ -398,6 +425,10 @@ def evaluate(
         shoulder_errors = {name: Stats.of(rotations[:, k], 180.0 / np.pi)
                            for k, name in enumerate(SHOULDERS)}
         shoulder_errors['both'] = Stats.of(rotations.ravel(), 180.0 / np.pi)
+        directions = upper_arm_direction_errors(true_joints, joints)
+        upper_arm_errors = {name: Stats.of(directions[:, k], 180.0 / np.pi)
+                            for k, name in enumerate(UPPER_ARMS)}
+        upper_arm_errors['both'] = Stats.of(directions.ravel(), 180.0 / np.pi)
 
     scale = streams.get('model_scale', Stream.of([], [], np.zeros((0, 1))))
     if len(scale) == 0:
@@ -434,6 +465,7 @@ def evaluate(
         joint_overall=overall,
         elbow_errors=elbow_errors,
         shoulder_errors=shoulder_errors,
+        upper_arm_errors=upper_arm_errors,
         limit_violations=limit_violations(model, positions),
         collisions=collisions,
         pose_frames=len(joints),

@@ -151,6 +151,9 @@ def format_report(path: Path, report: Report, scale_note: str | None) -> str:
         # Near theta2 = +-90 deg the raw angles say little; the rotation's error does not care.
         lines += ['shoulder rotation error (deg, angle between the rotations)', header]
         lines += [_stats_row(name, stats) for name, stats in report.shoulder_errors.items()]
+        # The same less the twist about the arm, which a straight elbow hides from the camera.
+        lines += ['upper arm direction error (deg, shoulder to elbow)', header]
+        lines += [_stats_row(name, stats) for name, stats in report.upper_arm_errors.items()]
     collisions = '-' if report.collisions is None else str(report.collisions)
     lines.append(f'limit violations {report.limit_violations} / {report.pose_frames} frames, '
                  f'collisions {collisions} / {report.pose_frames} frames')
