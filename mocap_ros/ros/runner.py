@@ -97,6 +97,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
     finally:
+        _ignore_further_interrupts()
         bus = getattr(executor, 'bus', None)
         if bus is not None and nodes:
             nodes[0].get_logger().info(
@@ -105,7 +106,20 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
+        # rclpy's shutdown put back the handler it found at init: ignore Ctrl-C to the end.
+        _ignore_further_interrupts()
     return 1 if any(getattr(node, 'failed', False) for node in nodes) else 0
+
+
+def _ignore_further_interrupts() -> None:
+    """Let a second Ctrl-C (or a SIGINT that ``timeout`` forwards) not break the shutdown.
+
+    A KeyboardInterrupt raised inside ``destroy_node`` left a traceback and the process killed
+    by SIGINT instead of its exit status 0. A process that hangs while shutting down still
+    ends with SIGTERM or SIGKILL, as the graph's supervisor sends them.
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _dump_stacks_on_signal() -> None:
