@@ -127,6 +127,25 @@ def test_image_folder_with_no_name_in_common_pairs_equal_lists_in_order(tmp_path
         ImageFolderSource(tmp_path, 'cam0_*', 'cam1_*', 10.0)
 
 
+def test_image_folder_plays_unpadded_numbers_in_numeric_order(tmp_path: Path) -> None:
+    # left1 .. left12: sorted as text, left10-12 would play between left1 and left2.
+    for i in range(1, 13):
+        left, right = pair_images(i)
+        cv2.imwrite(str(tmp_path / f'left{i}.png'), left)
+        cv2.imwrite(str(tmp_path / f'right{i}.png'), right)
+    source = ImageFolderSource(tmp_path, 'left*.png', 'right*.png', 10.0)
+    assert source.pair_names == [f'left{i}.png' for i in range(1, 13)]
+    for i, frame in enumerate(source, start=1):
+        np.testing.assert_array_equal(frame.right, pair_images(i)[1])
+    # The same for lists paired by position, with no name in common.
+    for path in tmp_path.glob('right*.png'):
+        path.rename(tmp_path / f'cam1_x{path.stem[5:]}.png')
+    by_position = ImageFolderSource(tmp_path, 'left*.png', 'cam1_*.png', 10.0)
+    assert not by_position.paired_by_name
+    for i, frame in enumerate(by_position, start=1):
+        np.testing.assert_array_equal(frame.right, pair_images(i)[1])
+
+
 def test_image_folder_refuses_16_bit_images_of_every_channel_count(tmp_path: Path) -> None:
     # A 16-bit BGRA image used to be cast to 8 bits modulo 256: noise, not a refusal.
     deep = np.full((HEIGHT, WIDTH), 40_000, np.uint16)

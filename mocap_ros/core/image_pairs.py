@@ -26,13 +26,13 @@ _SHOWN = 5  # unpaired names listed in a message
 
 @dataclass(frozen=True)
 class ImageFilePairs:
-    """Paired image paths, in the left files' sorted order.
+    """Paired image paths, in the natural order of the left files' names (numbers as numbers).
 
     Attributes:
         left: left image paths.
         right: the right image path of each left one.
         by_name: True when paired by name; False when no name matched on the other side and
-            the two equally long lists were paired in sorted order (the caller should say so).
+            the two equally long lists were paired in natural order (the caller should say so).
 
     """
 
@@ -64,11 +64,16 @@ def _wildcard_regex(pattern: str) -> re.Pattern[str]:
     return re.compile(''.join(parts) + r'\Z', re.DOTALL)
 
 
+def natural_key(text: str) -> list[str | int]:
+    """Sort key reading runs of digits as numbers: ``frame9`` before ``frame10``."""
+    return [int(part) if part.isdigit() else part for part in re.split(r'(\d+)', text)]
+
+
 def _keys(folder: Path, pattern: str) -> dict[str, str]:
-    """Key -> path of the image files matching ``pattern`` in ``folder``."""
+    """Key -> path of the image files matching ``pattern`` in ``folder``, in natural order."""
     regex = _wildcard_regex(pattern)
     keys: dict[str, str] = {}
-    for path in sorted(glob.glob(str(folder / pattern))):
+    for path in sorted(glob.glob(str(folder / pattern)), key=natural_key):
         if Path(path).suffix.lower() not in IMAGE_EXTENSIONS or not Path(path).is_file():
             continue
         relative = Path(path).relative_to(folder).as_posix()

@@ -286,9 +286,10 @@ class ImageFolderSource(StereoSource):
     """Pairs of image files in a folder, paired by name (:mod:`mocap_ros.core.image_pairs`).
 
     Patterns are globs relative to the folder, e.g. ``left*.png`` / ``right*.png`` or
-    ``left/*.png`` / ``right/*.png``; ``left07.png`` pairs with ``right07.png``. Two lists with
-    no name in common but of equal length are paired in sorted order (``paired_by_name`` is
-    then False). Images are read as they are stored (grey or BGR).
+    ``left/*.png`` / ``right/*.png``; ``left07.png`` pairs with ``right07.png``. Frames play in
+    the natural order of the names, numbers read as numbers (``left9`` before ``left10``). Two
+    lists with no name in common but of equal length are paired in that order
+    (``paired_by_name`` is then False). Images are read as they are stored (grey or BGR).
     Decoded pairs are kept in memory up to ``cache_bytes`` so that a looping folder is decoded
     once (decoding two PNGs takes milliseconds, more than the rest of the pipeline).
     """
