@@ -95,7 +95,7 @@ def test_tool_writes_yaml_that_round_trips(tmp_path: Path, capsys) -> None:  # t
 
 @pytest.mark.parametrize('args, message', [
     (['--images', '/nonexistent/folder'], 'image folder not found'),
-    (['--images', str(DATA), '--left-pattern', 'nothing*'], 'no images match'),
+    (['--images', str(DATA), '--left-pattern', 'nothing*'], "but none match 'nothing*'"),
     (['--images', str(DATA), '--board', '7x5'], 'board was found'),
     (['--images', str(DATA), '--square', '-1'], 'square'),
     (['--images', str(DATA), '--square', 'nan'], '--square must be a size in metres'),
@@ -170,6 +170,31 @@ def test_a_pair_with_a_partner_missing_is_refused_not_shifted(tmp_path: Path, ca
     assert 'left images without a right one: left04.jpg' in err
     assert 'right images without a left one: right03.jpg' in err
     assert not (tmp_path / 'stereo_left.yaml').exists()
+
+
+def test_an_unreadable_or_odd_sized_pair_is_skipped(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    folder = _board_folder(tmp_path, 5)
+    (folder / 'right02.jpg').write_text('not an image')
+    small = cv2.resize(cv2.imread(str(folder / 'left04.jpg')), (320, 240))
+    for side in ('left', 'right'):
+        cv2.imwrite(str(folder / f'{side}04.jpg'), small)
+    assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    assert 'left02.jpg: cannot decode' in captured.err and '-> SKIPPED' in captured.err
+    assert 'left04.jpg: 320x240, not the 640x480 of the first pair -> SKIPPED' in captured.err
+    assert 'pairs used: 3/3' in captured.out and (tmp_path / 'stereo_left.yaml').exists()
+
+
+def test_only_unreadable_pairs_or_one_side_missing_exit_1(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    folder = _board_folder(tmp_path, 3)
+    for path in folder.glob('*.jpg'):
+        path.write_text('not an image')
+    assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 1
+    assert 'error: none of the 3 image pairs' in capsys.readouterr().err
+    for path in folder.glob('right*'):
+        path.unlink()
+    assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 1
+    assert "error: 3 images match 'left*' but none match 'right*'" in capsys.readouterr().err
 
 
 def test_warnings_for_a_suspect_fit(result) -> None:  # type: ignore[no-untyped-def]

@@ -103,9 +103,13 @@ def pair_image_files(folder: str | Path, left_pattern: str, right_pattern: str) 
     """
     folder = Path(folder)
     left, right = _keys(folder, left_pattern), _keys(folder, right_pattern)
-    if not left or not right:
+    if not left and not right:
         raise ValueError(f'no images match {left_pattern!r} / {right_pattern!r} in '
                          f'{str(folder)!r}')
+    if not left or not right:
+        found, missing = (left_pattern, right_pattern) if left else (right_pattern, left_pattern)
+        raise ValueError(f'{len(left) or len(right)} images match {found!r} but none match '
+                         f'{missing!r} in {str(folder)!r}')
     common = [key for key in left if key in right]
     if not common:
         if len(left) != len(right):

@@ -87,13 +87,25 @@ def folder_pairs(args: argparse.Namespace) -> list[tuple[str, Image, Image]]:
     source = ImageFolderSource(args.images, args.left_pattern, args.right_pattern, rate_hz=1.0)
     if not source.paired_by_name:
         print(f'warning: no left and right image names in common ({args.left_pattern} / '
-              f'{args.right_pattern}): pairing the files in sorted order', file=sys.stderr)
+              f'{args.right_pattern}): pairing the files in order', file=sys.stderr)
     pairs = []
     for name in source.pair_names:
-        frame = source.read()
+        try:
+            frame = source.read()
+        except FrameError as exc:  # one bad file costs its pair, not the calibration
+            print(f'{name}: {exc} -> SKIPPED', file=sys.stderr)
+            continue
         if frame is None:
             break
+        if pairs and frame.left.shape[:2] != pairs[0][1].shape[:2]:
+            height, width = pairs[0][1].shape[:2]
+            print(f'{name}: {frame.left.shape[1]}x{frame.left.shape[0]}, not the '
+                  f'{width}x{height} of the first pair -> SKIPPED', file=sys.stderr)
+            continue
         pairs.append((name, frame.left, frame.right))
+    if not pairs:
+        raise ValueError(f'none of the {len(source.pair_names)} image pairs in {args.images} '
+                         'could be used (see above)')
     return pairs
 
 
