@@ -195,6 +195,7 @@ def test_bench_errors(args, fragment) -> None:  # type: ignore[no-untyped-def]
     assert_one_line_error(result, fragment, usage=True)
 
 
+RIGHT_INFO = ['-p', 'right_camera_info_url:=config/stereo_right.yaml']
 NODE_CASES = [
     ('pose_generator', ['-p', 'alternatives:=1000'], 'alternatives'),
     ('pose_generator', ['-p', 'markers_rate_hz:=fast'], 'markers_rate_hz'),
@@ -208,12 +209,17 @@ NODE_CASES = [
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={stereo_only}',
                        '-p', 'left_topic:=/camera/left'], "no image topic '/camera/left'"),
     ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
-                       '-p', 'left_camera_info_url:={bad.yaml}'], 'cannot read camera_info'),
+                       '-p', 'left_camera_info_url:={bad.yaml}', *RIGHT_INFO],
+     'cannot read camera_info'),
     ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
-                       '-p', 'left_camera_info_url:={list.yaml}'], 'camera_info'),
+                       '-p', 'left_camera_info_url:={list.yaml}', *RIGHT_INFO], 'camera_info'),
     ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
-                       '-p', 'left_camera_info_url:=package://no_such_rig/left.yaml'],
-     "package 'no_such_rig' not found"),
+                       '-p', 'left_camera_info_url:=package://no_such_rig/left.yaml',
+                       *RIGHT_INFO], "package 'no_such_rig' not found"),
+    # One camera's file alone: the other would silently take the synthetic rig's.
+    ('stereo_driver', ['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
+                       *RIGHT_INFO],
+     'right_camera_info_url is set but left_camera_info_url is not'),
 ]
 
 

@@ -409,7 +409,8 @@ def test_driver_exits_cleanly_at_the_end_when_asked(tmp_path: Path) -> None:
       '-p', "right_device:=''"], 'cannot open camera'),
     (['-p', 'fps:=30'], "parameter 'fps' to '30' of type 'INTEGER'"),
     (['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
-      '-p', 'left_camera_info_url:=/nonexistent.yaml'], 'cannot read camera_info'),
+      '-p', 'left_camera_info_url:=/nonexistent.yaml',
+      '-p', 'right_camera_info_url:=config/stereo_right.yaml'], 'cannot read camera_info'),
 ])
 def test_driver_start_errors_are_one_line(args, message) -> None:  # type: ignore[no-untyped-def]
     with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:

@@ -148,6 +148,12 @@ class StereoDriverNode(ValidatedNode):
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
         wanted = parse_wanted(p['wait_for_subscribers'])
+        given = [name for name in ('left_camera_info_url', 'right_camera_info_url') if p[name]]
+        if len(given) == 1:
+            other = ({'left_camera_info_url', 'right_camera_info_url'} - set(given)).pop()
+            # The other camera would take the synthetic rig's file: a rig that does not exist.
+            raise ValueError(f'{given[0]} is set but {other} is not: a stereo calibration needs '
+                             'both cameras\' files (mocap_calibrate writes both)')
         self._source = open_source(p)
         for note in self._source.notes:
             self.get_logger().info(note)
@@ -156,7 +162,7 @@ class StereoDriverNode(ValidatedNode):
         if isinstance(self._source, ImageFolderSource) and not self._source.paired_by_name:
             self.get_logger().warning(
                 f'no left and right image names in common ({p["left_pattern"]} / '
-                f'{p["right_pattern"]}): pairing the files in sorted order')
+                f'{p["right_pattern"]}): pairing the files in order')
         try:
             calibration = self._source.calibration or load_stereo_calibration(
                 resolve_url(p['left_camera_info_url'], 'stereo_left.yaml'),
