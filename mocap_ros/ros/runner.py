@@ -20,6 +20,7 @@ from rclpy.node import Node
 from mocap_ros.ros.dds_profile import apply_default_profile
 from mocap_ros.ros.heap import keep_freed_memory
 from mocap_ros.ros.lean_executor import EXECUTOR_VARIABLE, executor_choice, make_executor
+from mocap_ros.ros.node_help import asks_for_help, node_help
 from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
 RCLError = _rclpy.RCLError
@@ -35,9 +36,15 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     """Create the node with ``factory`` and spin it until Ctrl-C or an external shutdown.
 
     A node that cannot start (bad configuration, or a parameter given on the command line that
-    is out of range or of the wrong type) prints one line and returns 1. The executor is
-    :class:`~mocap_ros.ros.lean_executor.LeanExecutor` unless ``MOCAP_EXECUTOR=standard``.
+    is out of range or of the wrong type) prints one line and returns 1. ``-h``/``--help``
+    before ``--ros-args`` prints what the node does and its parameters, and returns 0. The
+    executor is :class:`~mocap_ros.ros.lean_executor.LeanExecutor` unless
+    ``MOCAP_EXECUTOR=standard``.
     """
+    help_text = node_help(sys.modules[factory.__module__])
+    if help_text is not None and asks_for_help(sys.argv[1:] if args is None else args):
+        print(help_text)
+        return 0
     return run_nodes([factory], args)
 
 
