@@ -215,6 +215,9 @@ def test_attention_skips_bad_frames_rate_limited(ros) -> None:  # type: ignore[n
         msgs[3].k = [0.0] * 9
         msgs[3].p = [0.0] * 12
 
+    def double_size_info(msgs: list) -> None:  # type: ignore[type-arg]
+        msgs[3].width, msgs[3].height = 2 * msgs[3].width, 2 * msgs[3].height
+
     grey16 = (scene.left[:, :, 0].astype(np.uint16) * 256)
     no_valid = np.full(scene.disparity.shape, np.nan, np.float32)
     kinds = [
@@ -227,6 +230,7 @@ def test_attention_skips_bad_frames_rate_limited(ros) -> None:  # type: ignore[n
          'disparity has no valid pixel', 15),
         (frame(set_image(0, scene.left[::2, ::2].copy(), 'bgr8')), 'size mismatch', 15),
         (frame(zero_calibration), 'unusable calibration', 15),
+        (frame(double_size_info), 'camera_info describes a', 15),
         (frame(drop_info=True), None, 15),  # camera_info missing: never complete
     ]
 

@@ -310,3 +310,25 @@ def test_the_attention_node_reads_the_delivered_image_from_a_binned_camera_info(
     assert (camera.fx, camera.fy, camera.cx, camera.cy) == (300.0, 301.0, 160.0, 115.0)
     plain = camera_from_messages(disparity, CameraInfo(p=info.p))
     assert (plain.fy, plain.cx, plain.cy) == (602.0, 330.0, 250.0)
+    # The delivered image is the ROI binned: 300x220.
+    assert camera_from_messages(disparity, info, (300, 220)) == camera
+
+
+def test_the_attention_node_refuses_a_camera_info_of_another_image() -> None:
+    from sensor_msgs.msg import CameraInfo
+    from stereo_msgs.msg import DisparityImage
+
+    from mocap_ros.nodes.attention import InputError, camera_from_messages
+
+    disparity = DisparityImage(f=300.0, t=0.12)
+    p = [300.0, 0.0, 160.0, 0.0, 0.0, 300.0, 120.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    assert camera_from_messages(disparity, CameraInfo(width=320, height=240, p=p), (320, 240))
+    with pytest.raises(InputError, match='describes a 640x480 image, the disparity is 320x240'):
+        camera_from_messages(disparity, CameraInfo(width=640, height=480, p=p), (320, 240))
+    binned = CameraInfo(width=320, height=240, binning_x=2, binning_y=2, p=p)
+    with pytest.raises(InputError, match='a 160x120 image after its binning'):
+        camera_from_messages(disparity, binned, (320, 240))
+    outside = CameraInfo(width=320, height=240, p=p)
+    outside.roi.x_offset, outside.roi.width, outside.roi.height = 5000, 10, 10
+    with pytest.raises(InputError, match=r'roi 10x10 at \(5000, 0\) is not inside'):
+        camera_from_messages(disparity, outside, (10, 10))

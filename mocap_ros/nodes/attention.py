@@ -218,19 +218,30 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
     )
 
 
-def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoCamera:
+def camera_from_messages(disparity: DisparityImage, info: CameraInfo,
+                         image_size: tuple[int, int] | None = None) -> StereoCamera:
     """Rectified calibration: f and T from the disparity image, fy, cx, cy from P.
 
     P is that of the delivered image: a camera_info with binning or a region of interest is
     mapped as image_geometry maps it.
 
+    Args:
+        disparity: the frame's disparity image.
+        info: the left camera_info of the frame.
+        image_size: (width, height) of the frame's disparity image; the image the camera_info
+            describes (its size, or its region of interest, binned) must be that size. A
+            camera_info without a size is not checked.
+
     Raises:
-        InputError: the focal length, baseline or projection matrix is unusable.
+        InputError: the focal length, baseline or projection matrix is unusable, or the
+            camera_info describes an image of another size.
 
     """
+    roi = roi_of(info)
+    if image_size is not None and info.width > 0 and info.height > 0:
+        _check_delivered_size(info, roi, image_size)
     try:
         fy, cx, cy = float(info.p[5]), float(info.p[2]), float(info.p[6])
-        roi = roi_of(info)
         if info.binning_x > 1 or info.binning_y > 1 or roi[0] or roi[1]:
             p = binning_and_roi(info.binning_x, info.binning_y, roi) @ np.reshape(info.p, (3, 4))
             fy, cx, cy = float(p[1, 1]), float(p[0, 2]), float(p[1, 2])
@@ -238,6 +249,24 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo) -> StereoC
                             baseline_m=float(disparity.t))
     except ValueError as exc:
         raise InputError(f'unusable calibration: {exc}') from exc
+
+
+def _check_delivered_size(info: CameraInfo, roi: tuple[int, int, int, int],
+                          image_size: tuple[int, int]) -> None:
+    """Raise InputError unless ``info`` describes an image of ``image_size`` (w, h)."""
+    x, y, width, height = roi
+    if width and height:
+        if x + width > info.width or y + height > info.height:
+            raise InputError(f'camera_info roi {width}x{height} at ({x}, {y}) is not inside '
+                             f'its {info.width}x{info.height} sensor')
+    else:
+        width, height = info.width, info.height
+    bx, by = max(int(info.binning_x), 1), max(int(info.binning_y), 1)
+    expected = (width // bx, height // by)
+    if expected != tuple(image_size):
+        how = ' after its binning and region of interest' if (bx, by) != (1, 1) or roi[2] else ''
+        raise InputError(f'camera_info describes a {expected[0]}x{expected[1]} image{how}, '
+                         f'the disparity is {image_size[0]}x{image_size[1]}')
 
 
 class _ObservedImage(NamedTuple):
@@ -367,7 +396,8 @@ class AttentionNode(ValidatedNode):
                 observed.head,
                 image_to_array(disparity.image),  # type: ignore[arg-type]
                 self._confidence_array(confidence, disparity),
-                camera_from_messages(disparity, info),
+                camera_from_messages(disparity, info,
+                                     (disparity.image.width, disparity.image.height)),
                 float(disparity.min_disparity),
             )
         except (InputError, ImageConversionError) as exc:
