@@ -57,6 +57,15 @@ def test_aloe_figures_match_the_matcher_and_the_maps_are_written(
         assert cv2.imread(str(out.with_name(f'aloe_{kind}'))).shape[:2] == disparity.shape
 
 
+def test_a_swapped_pair_is_said_to_be_sparse(
+        aloe_files: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([str(aloe_files / 'left.png'), str(aloe_files / 'right.png')]) == 0
+    assert 'warning' not in capsys.readouterr().err
+    assert main([str(aloe_files / 'right.png'), str(aloe_files / 'left.png')]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith('warning: only ') and 'left and right images swapped' in err
+
+
 def test_a_calibrated_pair_with_known_disparities(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     """The synthetic box at 30 px behind a wall at 12 px, with the package's own rig files

@@ -207,8 +207,39 @@ def test_disparity_pairs_shuffled_input_and_skips_bad_pairs(ros) -> None:  # typ
         assert probe.complete() == set(good), disparity.output
         assert counted, (diagnostics, disparity.output)
         assert diagnostics.get('match_threads') in {'1', '2'}, diagnostics  # what auto chose
+        assert float(diagnostics['matched_fraction']) > 0.5, diagnostics
         assert 'pair skipped: right image is 160x120 but the calibration is 320x240' \
             in disparity.output
+    finally:
+        probe.close()
+
+
+def test_disparity_warns_when_the_cameras_look_swapped(ros) -> None:  # type: ignore[no-untyped-def]
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    probe = Probe(ros)
+    statuses: list[DiagnosticStatus] = []
+    probe.node.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda msg: statuses.extend(s for s in msg.status if s.name.startswith('disparity')), 10)
+    feed = StereoFeed(probe.node)
+    stamps = [START_NS + i * PERIOD_NS for i in range(5)]
+    try:
+        with NodeProcess('mocap_ros.nodes.disparity') as disparity:
+            assert spin_until(probe.node, feed.connected, 20.0), disparity.output
+            spin_until(probe.node, lambda: False, timeout=1.0)
+            for stamp_ns in stamps:
+                feed.publish(stamp_ns, images=(feed.right, feed.left))
+                spin_until(probe.node, lambda: False, timeout=0.05)
+            spin_until(probe.node, lambda: probe.complete() >= set(stamps), timeout=15.0)
+            warned = spin_until(probe.node, lambda: any(
+                s.level == DiagnosticStatus.WARN and 'swapped' in s.message
+                for s in statuses), timeout=5.0)
+        assert probe.complete() == set(stamps), disparity.output
+        assert warned, ([s.message for s in statuses], disparity.output)
+        fraction = next(kv.value for kv in statuses[-1].values if kv.key == 'matched_fraction')
+        assert float(fraction) < 0.1
+        assert 'are the left and right images swapped' in disparity.output
     finally:
         probe.close()
 

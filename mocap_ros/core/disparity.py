@@ -53,6 +53,11 @@ FloatImage = npt.NDArray[Any]
 Disparity16 = npt.NDArray[Any]
 
 ALGORITHMS = ('bm', 'sgbm')
+#: Below this fraction of the matchable window with a disparity a pair is most likely not a
+#: rectified left/right pair of this rig: the cameras swapped (2.8 % on the synthetic scene,
+#: against 79 %), another rig's calibration, or a scene with no texture at all (textured
+#: scenes give 40-80 %; Middlebury's Aloe 58 %).
+SPARSE_MATCH_FRACTION = 0.10
 _SMOOTHNESS_WINDOW = 5
 PREFILTERS = ('xsobel', 'normalized_response')
 # Not 'off': YAML (PyYAML, and rcl's parameter files) reads a bare off as false.
@@ -219,6 +224,15 @@ class DisparityResult:
         """Mask of pixels holding a disparity."""
         return self.disparity >= self.min_disparity
 
+    @property
+    def matched_fraction(self) -> float:
+        """Fraction of the matchable window (``valid_window``) holding a disparity."""
+        x, y, width, height = self.valid_window
+        window = self.disparity[y:y + height, x:x + width]
+        if window.size == 0:
+            return 0.0
+        return float(np.count_nonzero(window >= self.min_disparity)) / window.size
+
 
 @dataclass(frozen=True)
 class RectifiedPair:
@@ -238,6 +252,15 @@ class RectifiedPair:
     gray_right: Image
     rectifier: StereoRectifier
     started: float
+
+
+def sparse_match_warning(fraction: float) -> str | None:
+    """What to say when only ``fraction`` of the pixels matched (None: enough did)."""
+    if fraction >= SPARSE_MATCH_FRACTION:
+        return None
+    return (f'only {100 * fraction:.1f} % of the pixels have a disparity: are the left and '
+            'right images swapped, is the calibration that of this rig, is the scene '
+            'textured?')
 
 
 def _make_matcher(params: DisparityParams) -> cv2.StereoMatcher:

@@ -36,6 +36,7 @@ nothing else to do meanwhile, and the hand-over would only add a thread wake-up 
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -56,6 +57,7 @@ from mocap_ros.core.disparity import (
     DisparityProcessor,
     DisparityResult,
     RectifiedPair,
+    sparse_match_warning,
 )
 from mocap_ros.core.match_threads import DutyCycleSwitch
 from mocap_ros.core.ordered_worker import OrderedWorker
@@ -128,6 +130,9 @@ NODE_PARAMS = ('queue_size', 'approximate_sync', 'approximate_sync_tolerance_sec
 _BACKGROUND_DEPTH = 2
 
 _WARN_PERIOD_S = 2.0
+#: Pairs over which the matched fraction is judged, and how often its warning is logged.
+_MATCHED_WINDOW = 30
+_SPARSE_WARN_PERIOD_S = 10.0
 
 
 def _info_key(msg: CameraInfo) -> tuple[Any, ...]:
@@ -165,6 +170,8 @@ class DisparityNode(ValidatedNode):
         self.skipped = 0
         self._last_skip = ''
         self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
+        # Matched fraction of the recent pairs: a swapped pair or a wrong calibration shows.
+        self._matched: deque[float] = deque(maxlen=_MATCHED_WINDOW)
         self._last_ms = 0.0
         self._background_mode = str(p['background_match'])
         self._worker = OrderedWorker(_BACKGROUND_DEPTH, name='disparity_match')
@@ -340,6 +347,7 @@ class DisparityNode(ValidatedNode):
             self._skip(str(exc))
             return
         self._publish(result, header)
+        self._matched.append(result.matched_fraction)
         # The node's own work, not the time the pair waited for the worker.
         work_s = rectified_s + time.perf_counter() - started
         self._busy.finish(work_s)
@@ -372,16 +380,25 @@ class DisparityNode(ValidatedNode):
         status.level = DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE
         status.message = 'matching' if self.processed else 'no stereo pair yet'
         stall = self._stall()
+        matched = float(np.median(self._matched)) if self._matched else None
+        sparse = None if matched is None else sparse_match_warning(matched)
         if stall is not None:
             status.level = DiagnosticStatus.WARN
             status.message = stall
             self.get_logger().warning(stall, throttle_duration_sec=_WARN_PERIOD_S)
+        elif sparse is not None:
+            status.level = DiagnosticStatus.WARN
+            status.message = sparse
+            self.get_logger().warning(f'{sparse} (median of the last {len(self._matched)} '
+                                      'pairs)', throttle_duration_sec=_SPARSE_WARN_PERIOD_S)
         status.values = [
             KeyValue(key='pairs_processed', value=str(self.processed)),
             KeyValue(key='pairs_skipped', value=str(self.skipped)),
             KeyValue(key='incomplete_dropped', value=str(self._sync.dropped)),
             KeyValue(key='last_processing_ms', value=f'{self._last_ms:.2f}'),
         ]
+        if matched is not None:
+            status.values.append(KeyValue(key='matched_fraction', value=f'{matched:.3f}'))
         if self._processor is not None:
             status.values.append(KeyValue(key='match_threads',
                                           value=str(self._processor.match_threads)))

@@ -37,7 +37,12 @@ import numpy as np
 import yaml
 
 from mocap_ros.core.camera_info import StereoCalibration, ideal_stereo, load_stereo_calibration
-from mocap_ros.core.disparity import DisparityParams, DisparityProcessor, DisparityResult
+from mocap_ros.core.disparity import (
+    DisparityParams,
+    DisparityProcessor,
+    DisparityResult,
+    sparse_match_warning,
+)
 from mocap_ros.core.disparity_scores import DisparityScores, score_disparity, truth_from_image
 from mocap_ros.ros.params import load_defaults
 from mocap_ros.tools.json_text import json_text
@@ -190,6 +195,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             'disparities': processor.num_disparities,
             'min_disparity': processor.min_disparity, 'ms_per_pair': round(elapsed_ms, 2),
             'valid_fraction': float(result.valid.mean()),
+            'matched_fraction': result.matched_fraction,
         }
     finally:
         processor.close()
@@ -239,6 +245,9 @@ def report(figures: dict[str, Any]) -> None:
                   f'half {100 * other:.2f} %')
     for path in figures.get('written', []):
         print(f'wrote {path}')
+    sparse = sparse_match_warning(figures['matched_fraction'])
+    if sparse is not None:
+        print(f'warning: {sparse}', file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
