@@ -163,6 +163,20 @@ def test_upper_arm_direction_error_is_the_angle_between_the_arms() -> None:
     assert np.all(rotation[:, 0] > 0.7) and np.allclose(rotation[:, 1], 0.2)
 
 
+def test_a_run_without_joint_states_or_with_non_finite_ones_is_noted() -> None:
+    truth, joints = true_run()
+    outputs = outputs_with_known_errors(truth, joints)
+    no_joints = {name: s for name, s in outputs.items() if name != 'joint_states'}
+    report = evaluate(no_joints, truth, MODEL)
+    assert report.frames_out == 0
+    assert any(note.startswith('no /upper_body/joint_states recorded') for note in report.notes)
+    broken = joints.copy()
+    broken[:4, 0] = np.nan
+    report = evaluate({**outputs, 'joint_states': stream(broken, delay_ms=9.0)}, truth, MODEL)
+    assert '4 joint states hold non-finite angles' in ' '.join(report.notes)
+    assert report.joint_errors['l_y_shoulder'].count == N - 4
+
+
 def test_quaternion_of_the_facing_rotation_round_trips() -> None:
     np.testing.assert_allclose(quaternion_matrix(ROOT_Q), R_CAMERA_BODY_FACING, atol=1e-12)
 

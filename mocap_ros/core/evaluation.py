@@ -402,6 +402,14 @@ def evaluate(
     if outside:
         notes.append(f'{outside} joint states are stamped outside the recorded input '
                      '(the recorder joined late or left early); not counted')
+    if len(joints) == 0:
+        notes.append('no /upper_body/joint_states recorded: is this the recording of a run '
+                     '(mocap_graph --record), not the input bag?')
+    non_finite = int(np.count_nonzero(~np.all(np.isfinite(joints.values[:, :8]), axis=1))) \
+        if len(joints) else 0
+    if non_finite:
+        notes.append(f'{non_finite} joint states hold non-finite angles (counted as limit '
+                     'violations; their errors are left out)')
 
     regions: dict[str, tuple[float | None, Stats]] = {}
     for name in REGIONS:
