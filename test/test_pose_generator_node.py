@@ -113,6 +113,36 @@ def wait_until(condition, timeout_s: float = 10.0) -> bool:  # type: ignore[no-u
     return False
 
 
+def test_diagnostics_say_when_hands_come_without_a_head() -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        feed = {stream: node._point_callback(stream) for stream in ('left', 'right')}
+        second = 1_000_000_000
+        for stream in ('left', 'right'):
+            feed[stream](point(100 * second, HANDS[stream]))
+        feed['head'] = node._point_callback('head')
+        feed['head'](point(100 * second, HEAD))  # one frame posed, then hands alone
+        for k in range(1, 4):
+            for stream in ('left', 'right'):
+                feed[stream](point(100 * second + k * second // 30, HANDS[stream]))
+        node._publish_diagnostics()
+        time.sleep(0.6)  # the hands' heads are given up on (4 x timeout + 0.5 s)
+        feed['left'](point(100 * second + 4 * second // 30, HANDS['left']))
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message == ('no frame posed since the last report: 6 hand points '
+                                       'came without a head point of their stamp (is '
+                                       '/mocap/head published?)'), reports[-1].message
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
 def test_diagnostics_warn_while_points_come_and_no_frame_is_posed() -> None:
     """Stamps that went back half a second: every point dropped, and the report says so."""
     from diagnostic_msgs.msg import DiagnosticStatus

@@ -124,7 +124,11 @@ def test_headless_stamps_do_not_block_or_emit() -> None:
     pairer.add('head', 6, P, 'cam', 0.0)
     frames = pairer.poll(0.06)
     assert [f.stamp_ns for f in frames] == [6]
-    assert pairer.dropped == 1
+    assert pairer.dropped == 1 and pairer.headless == 1
+    # Two hands whose head never comes: dropped once stale, both counted as headless.
+    pairer.add('left', 7, P, 'cam', 1.0)
+    pairer.add('right', 7, P, 'cam', 1.0)
+    assert pairer.poll(2.0) == [] and (pairer.dropped, pairer.headless) == (3, 3)
 
 
 # --- pipeline ------------------------------------------------------------------------------

@@ -95,6 +95,8 @@ class PointFramePairer:
         self._pending: OrderedDict[int, PointFrame] = OrderedDict()
         self._last_emitted: int | None = None
         self.dropped = 0
+        #: Hand points dropped because no head point came with their stamp (in ``dropped`` too).
+        self.headless = 0
         #: Times the stamps jumped back by more than :data:`JUMP_BACK_NS` and pairing restarted.
         self.restarts = 0
 
@@ -183,8 +185,13 @@ class PointFramePairer:
     def _drop_stale_headless(self, now_s: float) -> None:
         for stamp in [s for s, f in self._pending.items() if f.head is None]:
             if now_s - self._pending[stamp].first_arrival_s >= 4.0 * self._timeout + 0.5:
-                del self._pending[stamp]  # hands whose head never came
-                self.dropped += 1
+                self._drop_headless(stamp)  # hands whose head never came
+
+    def _drop_headless(self, stamp_ns: int) -> None:
+        frame = self._pending.pop(stamp_ns)
+        hands = sum(point is not None for point in frame.hands.values())
+        self.dropped += hands
+        self.headless += hands
 
     def _emit_older_than(self, stamp_ns: int) -> list[PointFrame]:
         ready = []
@@ -192,8 +199,7 @@ class PointFramePairer:
             if self._pending[stamp].head is not None:
                 ready.append(self._pop(stamp))
             else:
-                del self._pending[stamp]
-                self.dropped += 1
+                self._drop_headless(stamp)  # a newer head came: this one will not
         return ready
 
     def _pop(self, stamp_ns: int) -> PointFrame:

@@ -143,7 +143,7 @@ class PoseGeneratorNode(ValidatedNode):
         self._times_ms: list[float] = []
         self._frames = 0
         self._skipped = 0
-        self._reported = (0, 0)  # frames and dropped points at the last diagnostics
+        self._reported = (0, 0, 0)  # frames, dropped and headless points last reported
 
         self._joint_pub = self.create_publisher(
             JointState, 'upper_body/joint_states', qos.RESULT_QOS
@@ -398,8 +398,9 @@ class PoseGeneratorNode(ValidatedNode):
         # Counts since the last report: points arriving while no frame is posed is a fault
         # (stamps out of order, frames mismatched) that the last frame's status would hide.
         frames_now, dropped_now = self._frames, self._pairer.dropped
-        frames_before, dropped_before = self._reported
-        self._reported = (frames_now, dropped_now)
+        headless_now = self._pairer.headless
+        frames_before, dropped_before, headless_before = self._reported
+        self._reported = (frames_now, dropped_now, headless_now)
         if self._frames == 0:
             status.level = DiagnosticStatus.STALE
             status.message = 'no frames'
@@ -407,7 +408,12 @@ class PoseGeneratorNode(ValidatedNode):
             status.message = (
                 f'left {self._last_status["left"]}, right {self._last_status["right"]}'
             )
-        if frames_now == frames_before and dropped_now > dropped_before:
+        if frames_now == frames_before and headless_now > headless_before:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'no frame posed since the last report: '
+                              f'{headless_now - headless_before} hand points came without a '
+                              'head point of their stamp (is /mocap/head published?)')
+        elif frames_now == frames_before and dropped_now > dropped_before:
             status.level = DiagnosticStatus.WARN
             status.message = (f'no frame posed since the last report: '
                               f'{dropped_now - dropped_before} points dropped (see the log)')
