@@ -216,6 +216,14 @@ def test_video_two_files_and_side_by_side(tmp_path: Path) -> None:
     short = VideoSource(str(tmp_path / 'l.avi'), str(tmp_path / 'r_short.avi'), loop=False)
     assert len(list(short)) == 2
     assert short.end_note == 'the right video ended after 2 frames, before the left one'
+    assert two.warnings == [] and short.warnings == []
+    once = VideoSource(str(tmp_path / 'sbs.avi'), '', loop=False)
+    assert len(list(once)) == 4 and once.end_note == ''  # one file: no "left before right"
+    write_video(tmp_path / 'r_fast.avi', [p[1] for p in pairs], fps=24.0)
+    drifting = VideoSource(str(tmp_path / 'l.avi'), str(tmp_path / 'r_fast.avi'), loop=False)
+    assert drifting.warnings == ['the left video is 12 fps and the right one 24 fps: frames '
+                                 'are paired one by one, so the pairs drift apart in time; '
+                                 'record both at one rate']
     sbs = VideoSource(str(tmp_path / 'sbs.avi'), '', loop=True, rate_hz=5.0)
     assert sbs.rate_hz == 5.0
     looped = [sbs.read() for _ in range(9)]

@@ -244,8 +244,15 @@ class VideoSource(StereoSource):
                 raise SourceError(f'video file not found: {path!r}')
         self._captures = [_open_capture(path, 'video file') for path in paths]
         self._frames_read = 0
-        file_rate = float(self._captures[0].get(cv2.CAP_PROP_FPS) or 0.0)
+        rates = [float(capture.get(cv2.CAP_PROP_FPS) or 0.0) for capture in self._captures]
+        file_rate = rates[0]
         self.rate_hz = rate_hz if rate_hz > 0 else (file_rate if file_rate > 0 else 30.0)
+        self.warnings: list[str] = []
+        if len(rates) == 2 and min(rates) > 0 and abs(rates[0] - rates[1]) > 0.01 * max(rates):
+            # Paired frame by frame, the pairs drift apart in time.
+            self.warnings.append(f'the left video is {rates[0]:g} fps and the right one '
+                                 f'{rates[1]:g} fps: frames are paired one by one, so the '
+                                 'pairs drift apart in time; record both at one rate')
 
     def read(self) -> StereoFrame | None:
         """Return the next pair (rewinding first when looping)."""
@@ -266,7 +273,7 @@ class VideoSource(StereoSource):
     def _read_frames(self) -> list[Image] | None:
         frames = [capture.read() for capture in self._captures]
         ended = [side for side, (ok, _) in zip(('left', 'right'), frames, strict=False) if not ok]
-        if len(ended) == 1 and not self.loop:
+        if len(ended) == 1 and not self.loop and not self.side_by_side:
             other = 'right' if ended[0] == 'left' else 'left'
             self.end_note = (f'the {ended[0]} video ended after {self._frames_read} frames, '
                              f'before the {other} one')
