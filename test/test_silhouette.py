@@ -101,3 +101,47 @@ def test_no_silhouette_when_the_face_is_outside_the_band() -> None:
     # A face box outside the image gives none either.
     assert extract_silhouette(scene.disparity, band_for(scene), Box(-100, -100, 10, 10),
                               SilhouetteParams()) is None
+
+
+
+def _body_and_blob(gap_faces: float, area_faces: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Box]:
+    """A person 2 m away (a rectangle, its face box at the top) on a background 6 m away, and
+    a square region at the person's depth ``gap_faces`` face widths to its right, of
+    ``area_faces`` face boxes. Returns disparity, person mask, blob mask, face box."""
+    disparity = np.full((240, 320), FT / 6.0, np.float32)
+    face = Box(130.0, 40.0, 20.0, 20.0)
+    person = np.zeros(disparity.shape, bool)
+    person[40:230, 110:170] = True
+    side = int(round(np.sqrt(area_faces) * face.w))
+    x0 = 170 + int(round(gap_faces * face.w))
+    blob = np.zeros(disparity.shape, bool)
+    blob[100:100 + side, x0:x0 + side] = True
+    disparity[person | blob] = FT / 2.0
+    return disparity, person, blob, face
+
+
+@pytest.mark.parametrize(('gap_faces', 'area_faces', 'joins'), [
+    (0.7, 0.5, True),  # a hand cut off by its unmatched forearm: joins
+    (1.4, 0.5, True),
+    (3.0, 0.5, False),  # a region across the room at the person's depth: stays out
+    (0.7, 6.0, False),  # a large surface beside the person (a cupboard): stays out
+])
+@pytest.mark.parametrize('levels', [0, 2])
+def test_a_small_band_region_near_the_person_joins_the_silhouette(
+    gap_faces: float, area_faces: float, joins: bool, levels: int
+) -> None:
+    disparity, person, blob, face = _body_and_blob(gap_faces, area_faces)
+    band = disparity_band(2.0, 300.0, 0.12, 1.0, 0.3)
+    params = SilhouetteParams(downsample_levels=levels, coarse_face_px=4.0)
+    silhouette = extract_silhouette(disparity, band, face, params)
+    assert silhouette is not None
+    mask = silhouette.mask > 0
+    assert mask[person].all()
+    assert mask[blob].all() if joins else not mask[blob].any()
+    right_edge = silhouette.bbox.x + silhouette.bbox.w
+    assert right_edge >= np.nonzero(blob)[1].max() if joins else right_edge <= 172 + 2**levels
+    alone = extract_silhouette(disparity, band, face,
+                               SilhouetteParams(downsample_levels=levels, coarse_face_px=4.0,
+                                                attach_max_area_faces=0.0))
+    assert alone is not None and not (alone.mask[blob] > 0).any()

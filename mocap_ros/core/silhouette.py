@@ -33,6 +33,10 @@ class SilhouetteParams:
             ``levels`` at most this...
         coarse_face_px: ...and the face at least this wide there.
         close_px: side of the closing kernel at that resolution (0 or 1: no closing).
+        attach_gap_face_widths: a band component this close to the face's (in face widths)...
+        attach_max_area_faces: ...and no larger than this many face boxes joins the silhouette
+            (0: none joins): a hand whose forearm points at the camera, a surface so slanted
+            that the block matcher leaves it unmatched, is cut off from the body.
 
     """
 
@@ -41,6 +45,8 @@ class SilhouetteParams:
     downsample_levels: int = 2
     coarse_face_px: float = 12.0
     close_px: int = 3
+    attach_gap_face_widths: float = 1.5
+    attach_max_area_faces: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -116,8 +122,18 @@ def extract_silhouette(
     label = int(np.argmax(votes))
     if votes[label] == 0:
         return None
-    x, y, w, h = (int(v) for v in stats[label, :4])
     component = (labels == label).astype(np.uint8) * 255
+    joined = _attached(np.asarray(labels, np.int32), np.asarray(stats, np.int32), label,
+                       component, face_small, params)
+    if joined:
+        component[np.isin(labels, joined)] = 255
+    chosen = [label, *joined]
+    x0 = int(min(stats[k, cv2.CC_STAT_LEFT] for k in chosen))
+    y0 = int(min(stats[k, cv2.CC_STAT_TOP] for k in chosen))
+    x1 = int(max(stats[k, cv2.CC_STAT_LEFT] + stats[k, cv2.CC_STAT_WIDTH] for k in chosen))
+    y1 = int(max(stats[k, cv2.CC_STAT_TOP] + stats[k, cv2.CC_STAT_HEIGHT] for k in chosen))
+    x, y, w, h = x0, y0, x1 - x0, y1 - y0
+    area = int(sum(stats[k, cv2.CC_STAT_AREA] for k in chosen))
     if levels:
         # The coarse rim loses partly covered pixels; grown by one coarse pixel and cut by the
         # full-resolution band mask, the component gets them back.
@@ -127,6 +143,21 @@ def extract_silhouette(
         )
     mask: UInt8Image = cv2.bitwise_and(component, full)  # type: ignore[assignment]
     bbox = Box(float(x * scale), float(y * scale), float(w * scale), float(h * scale))
-    return Silhouette(
-        mask=mask, band=band, bbox=bbox, area_px=int(stats[label, cv2.CC_STAT_AREA]) * scale**2
-    )
+    return Silhouette(mask=mask, band=band, bbox=bbox, area_px=area * scale**2)
+
+
+def _attached(labels: npt.NDArray[np.int32], stats: npt.NDArray[np.int32], label: int,
+              component: UInt8Image, face: Box, params: SilhouetteParams) -> list[int]:
+    """Labels of the small band components within the attach gap of component ``label``."""
+    gap = int(np.ceil(params.attach_gap_face_widths * face.w))
+    max_area = params.attach_max_area_faces * face.w * face.h
+    if gap <= 0 or max_area <= 0.0:
+        return []
+    small = [k for k in range(1, len(stats))
+             if k != label and stats[k, cv2.CC_STAT_AREA] <= max_area]
+    if not small:
+        return []
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * gap + 1,) * 2)
+    near = cv2.dilate(component, kernel) > 0
+    touching = set(np.unique(labels[near]).tolist())
+    return [k for k in small if k in touching]

@@ -111,6 +111,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('silhouette_coarse_face_px', 'and N small enough that the face stays this wide',
           2.0, 100.0),
     _spec('silhouette_close_px', 'closing kernel side at that resolution (<= 1: none)', 0, 15),
+    _spec('silhouette_attach_gap_face_widths', 'a band region this close to the silhouette, in '
+          'face widths, joins it (a hand whose forearm points at the camera, unmatched, is cut '
+          'off from the body)', 0.0, 10.0),
+    _spec('silhouette_attach_max_area_faces', 'if no larger than this many face boxes (0: none '
+          'joins)', 0.0, 50.0),
     _spec('skin_learning_rate', 'weight of each detected face in the skin model', 0.0, 1.0),
     _spec('skin_max_sigma', 'Mahalanobis distance in CrCb up to which a pixel is skin',
           0.5, 10.0),
@@ -198,6 +203,8 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
             downsample_levels=int(p['silhouette_downsample_levels']),
             coarse_face_px=float(p['silhouette_coarse_face_px']),
             close_px=int(p['silhouette_close_px']),
+            attach_gap_face_widths=float(p['silhouette_attach_gap_face_widths']),
+            attach_max_area_faces=float(p['silhouette_attach_max_area_faces']),
         ),
         hands=HandParams(
             min_area_face_frac=float(p['hand_min_area_face_frac']),
