@@ -113,8 +113,8 @@ def _body_and_blob(gap_faces: float, area_faces: float
     face = Box(130.0, 40.0, 20.0, 20.0)
     person = np.zeros(disparity.shape, bool)
     person[40:230, 110:170] = True
-    side = int(round(np.sqrt(area_faces) * face.w))
-    x0 = 170 + int(round(gap_faces * face.w))
+    side = round(float(np.sqrt(area_faces)) * face.w)
+    x0 = 170 + round(gap_faces * face.w)
     blob = np.zeros(disparity.shape, bool)
     blob[100:100 + side, x0:x0 + side] = True
     disparity[person | blob] = FT / 2.0

@@ -146,16 +146,19 @@ def test_image_folder_plays_unpadded_numbers_in_numeric_order(tmp_path: Path) ->
         np.testing.assert_array_equal(frame.right, pair_images(i)[1])
 
 
-def test_image_folder_refuses_16_bit_images_of_every_channel_count(tmp_path: Path) -> None:
-    # A 16-bit BGRA image used to be cast to 8 bits modulo 256: noise, not a refusal.
+def test_image_folder_reads_16_bit_images_scaled_to_8_bits(tmp_path: Path) -> None:
+    # As mono16 camera images are read: 255/65535 (a 16-bit BGRA image used to be cast to 8
+    # bits modulo 256: noise; then it was refused).
     deep = np.full((HEIGHT, WIDTH), 40_000, np.uint16)
     for name, image in (('mono', deep), ('bgra', np.dstack([deep] * 4))):
         for side in ('left', 'right'):
             cv2.imwrite(str(tmp_path / f'{side}_{name}.png'), image)
     source = ImageFolderSource(tmp_path, 'left_*', 'right_*', 10.0)
-    for _ in range(2):
-        with pytest.raises(FrameError, match='image depth uint16 is not 8-bit'):
-            source.read()
+    expected = round(40_000 * 255 / 65535)
+    for shape in ((HEIGHT, WIDTH, 3), (HEIGHT, WIDTH)):  # bgra_ sorts before mono_
+        frame = source.read()
+        assert frame is not None and frame.left.dtype == np.uint8
+        assert frame.left.shape == shape and int(frame.left.max()) == expected
 
 
 def test_image_pairs_wildcards_and_ambiguous_names(tmp_path: Path) -> None:

@@ -150,7 +150,7 @@ def decode_camera_image(pixels: Image, encoding: str) -> Image:
     if encoding in DIRECT_ENCODINGS:
         return pixels
     if encoding == 'mono16':
-        return _to_8_bits(pixels)
+        return to_8_bits(pixels)
     if encoding == 'bgra8':
         return np.asarray(cv2.cvtColor(pixels, cv2.COLOR_BGRA2BGR))
     if encoding == 'rgba8':
@@ -158,11 +158,12 @@ def decode_camera_image(pixels: Image, encoding: str) -> Image:
     if encoding.startswith('bayer_'):
         pattern = encoding[len('bayer_'):].rstrip('0123456789')
         bgr = cv2.cvtColor(np.ascontiguousarray(pixels), _BAYER_TO_BGR[pattern])
-        return _to_8_bits(bgr) if bgr.dtype == np.uint16 else np.asarray(bgr)
+        return to_8_bits(bgr) if bgr.dtype == np.uint16 else np.asarray(bgr)
     if pixels.shape[1] % 2:
         raise ImageDataError(f'a {encoding} image needs an even width, got {pixels.shape[1]}')
     return np.asarray(cv2.cvtColor(np.ascontiguousarray(pixels), _YUV422_TO_BGR[encoding]))
 
 
-def _to_8_bits(image: Image) -> Image:
+def to_8_bits(image: Image) -> Image:
+    """16-bit pixels to 8 bits, scaled by 255/65535 and rounded (as cv_bridge)."""
     return np.asarray(cv2.convertScaleAbs(image, alpha=255.0 / 65535.0))

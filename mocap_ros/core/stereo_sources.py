@@ -32,6 +32,7 @@ from mocap_ros.core.camera_encodings import (
     ImageDataError,
     decode_camera_image,
     pixel_array,
+    to_8_bits,
 )
 from mocap_ros.core.camera_info import (
     CameraCalibration,
@@ -358,8 +359,10 @@ class ImageFolderSource(StereoSource):
 
 
 def _to_mono_or_bgr(image: Image) -> Image:
+    if image.dtype == np.uint16:  # as mono16 images are read (camera_encodings)
+        image = to_8_bits(image)
     if image.dtype != np.uint8:
-        raise FrameError(f'image depth {image.dtype} is not 8-bit')
+        raise FrameError(f'image depth {image.dtype} is neither 8 nor 16 bits')
     if image.ndim == 3 and image.shape[2] == 4:
         return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGRA2BGR))
     if image.ndim == 3 and image.shape[2] == 1:
