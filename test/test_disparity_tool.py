@@ -66,6 +66,24 @@ def test_a_swapped_pair_is_said_to_be_sparse(
     assert err.startswith('warning: only ') and 'left and right images swapped' in err
 
 
+def test_notes_say_when_the_range_or_the_matching_size_limit_the_score(
+        aloe_files: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pair = [str(aloe_files / 'left.png'), str(aloe_files / 'right.png')]
+    truth = ['--truth', str(aloe_files / 'truth.png'), '--truth-scale', '0.25']
+    assert main([*pair, *truth]) == 0
+    assert 'note:' not in capsys.readouterr().err  # 320 wide, within 64 disparities
+    assert main([*pair, *truth, '--num-disparities', '16']) == 0
+    assert 'of the true disparities lie beyond the searched range (up to 15 px)' in \
+        capsys.readouterr().err
+    for name in ('left', 'right', 'truth'):  # twice the size: matched at 1/2
+        image = cv2.imread(str(aloe_files / f'{name}.png'), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(tmp_path / f'{name}.png'), cv2.resize(
+            image, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST))
+    assert main([str(tmp_path / 'left.png'), str(tmp_path / 'right.png'),
+                 '--truth', str(tmp_path / 'truth.png'), '--truth-scale', '0.5']) == 0
+    assert 'note: matched at 1/2 size' in capsys.readouterr().err
+
+
 def test_a_calibrated_pair_with_known_disparities(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     """The synthetic box at 30 px behind a wall at 12 px, with the package's own rig files

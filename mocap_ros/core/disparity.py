@@ -260,7 +260,7 @@ def sparse_match_warning(fraction: float) -> str | None:
         return None
     return (f'only {100 * fraction:.1f} % of the pixels have a disparity: are the left and '
             'right images swapped, is the calibration that of this rig, is the scene '
-            'textured?')
+            'textured and within the depth range matched?')
 
 
 def _make_matcher(params: DisparityParams) -> cv2.StereoMatcher:

@@ -192,7 +192,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         elapsed_ms = (time.perf_counter() - started) * 1e3
         figures: dict[str, Any] = {
             'size': [width, height], 'matched_at': f'1/{processor.downsample}',
+            'downsample': processor.downsample,
             'disparities': processor.num_disparities,
+            'max_disparity_px': result.max_disparity,
             'min_disparity': processor.min_disparity, 'ms_per_pair': round(elapsed_ms, 2),
             'valid_fraction': float(result.valid.mean()),
             'matched_fraction': result.matched_fraction,
@@ -217,6 +219,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         scores: DisparityScores = score_disparity(result.disparity, result.valid, truth, known,
                                                   result.confidence)
         figures['truth'] = scores.as_dict()
+        beyond = known & (truth > result.max_disparity + 0.5)
+        figures['truth_beyond_range'] = float(beyond.sum() / max(int(known.sum()), 1))
     if args.out is not None:
         figures['written'] = [str(p) for p in write_maps(args.out, result)]
     return figures
@@ -248,6 +252,15 @@ def report(figures: dict[str, Any]) -> None:
     sparse = sparse_match_warning(figures['matched_fraction'])
     if sparse is not None:
         print(f'warning: {sparse}', file=sys.stderr)
+    beyond = figures.get('truth_beyond_range', 0.0)
+    if beyond > 0.001:
+        print(f'note: {100 * beyond:.1f} % of the true disparities lie beyond the searched '
+              f'range (up to {figures["max_disparity_px"]:g} px); a larger --num-disparities '
+              'finds them', file=sys.stderr)
+    if figures['downsample'] > 1 and scores:
+        print(f'note: matched at {figures["matched_at"]} size, as the node matches images '
+              'this wide (max_match_width); --param max_match_width=0 matches at full size, '
+              'for a score at full resolution', file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
