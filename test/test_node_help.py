@@ -32,3 +32,12 @@ def test_help_is_asked_before_ros_args_only() -> None:
     assert asks_for_help(['prog', '-h', '--ros-args', '-p', 'a:=1'])
     assert not asks_for_help(['--ros-args', '-p', 'a:=1', '--help'])
     assert not asks_for_help([])
+
+
+def test_help_after_ros_args_is_one_line_not_a_traceback(
+    capsys: pytest.CaptureFixture[str]
+) -> None:
+    module = importlib.import_module('mocap_ros.nodes.model_scaler')
+    assert module.main(['model_scaler', '--ros-args', '--help']) == 1
+    err = capsys.readouterr().err
+    assert err == "error: unknown ROS arguments ['--help'] (-h/--help goes before --ros-args)\n"

@@ -24,6 +24,7 @@ from mocap_ros.ros.node_help import asks_for_help, node_help
 from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
 RCLError = _rclpy.RCLError
+UnknownROSArgsError = _rclpy.UnknownROSArgsError
 
 #: After a node asks the process to end, the process keeps spinning this long, so that the
 #: frames already published reach their readers: through the other nodes it hosts (a few tens
@@ -78,6 +79,10 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     except RCLError as exc:  # malformed --ros-args, e.g. an unreadable --params-file
         print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
+    except UnknownROSArgsError as exc:  # e.g. --help after --ros-args
+        print(f'error: unknown ROS arguments {exc} (-h/--help goes before --ros-args)',
+              file=sys.stderr)
+        return 1
     nodes: list[Node] = []
     executor = None
     try:
@@ -100,6 +105,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # Ctrl-C shuts the context down from rclpy's signal handler, maybe while a callback
+        # publishes: "publisher's context is invalid" is then the stop, not a failure.
+        if rclpy.ok():
+            raise
     except (ValueError, ParameterException) as exc:  # raised by a callback while spinning
         print(f'error: {_one_line(exc)}', file=sys.stderr)
         return 1
