@@ -261,6 +261,16 @@ def test_the_frame_count_is_printed_before_rendering(
     assert all('frames (' in line for line in lines[1:-1]) and 'wrote 16 frames' in lines[-1]
 
 
+def test_a_rounded_frame_time_still_renders_the_last_frame(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 60 frames written at 0.0333333 s: the last at 1.9667 s, a hair short of 59 / 30 s.
+    clip = _write_clip(tmp_path, frames=60, frame_time='0.0333333')
+    assert synth.main(['--bvh', str(clip), *FAST, '-o', str(tmp_path / 'out')]) == 0
+    err = capsys.readouterr().err
+    assert 'rendering 60 frames at 30 fps' in err and 'warning' not in err
+
+
 def test_quiet_prints_nothing_for_a_clip_within_its_length(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -372,6 +372,15 @@ def _warn_of_trunk_motion(motion: TrunkMotion) -> None:
               'its arms, by their angles to the trunk', file=sys.stderr, flush=True)
 
 
+def _frames_within(natural_s: float, fps: float) -> int:
+    """Frames at ``k / fps`` that show the clip, its last frame included.
+
+    A file's Frame Time is rounded (0.0333333 for 30 Hz), so its last frame time falls a hair
+    short of a frame's: up to half a frame past the end still counts as the end.
+    """
+    return math.floor(natural_s * fps + 0.5) + 1
+
+
 def _frame_count(args: argparse.Namespace, natural_s: float) -> int:
     if not (math.isfinite(args.fps) and args.fps > 0):
         raise ValueError(f'--fps must be positive, got {args.fps}')
@@ -387,9 +396,7 @@ def _frame_count(args: argparse.Namespace, natural_s: float) -> int:
             raise ValueError(f'the motion has no duration ({natural_s}): give --frames N or '
                              '--duration SECONDS')
         if args.bvh is not None:
-            # Frame k shows the clip at k / fps: every frame time up to the clip's last one,
-            # which a count of duration * fps would leave out.
-            return math.floor(natural_s * args.fps + 1e-9) + 1
+            return _frames_within(natural_s, args.fps)
         seconds = natural_s
     else:
         seconds = args.duration
@@ -410,7 +417,7 @@ def _announce(
     if args.bvh is None:
         return
     # Frame k shows the motion at k / fps; past the clip's end the retarget holds its last pose.
-    held = max(0, frames - (math.floor(natural_s * args.fps + 1e-9) + 1))
+    held = max(0, frames - _frames_within(natural_s, args.fps))
     if held:
         pose = ('the clip has a single frame: its pose' if natural_s <= 0.0
                 else f'the clip ends at t = {natural_s:.3f} s: its last pose')
