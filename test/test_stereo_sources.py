@@ -146,6 +146,17 @@ def test_image_folder_plays_unpadded_numbers_in_numeric_order(tmp_path: Path) ->
         np.testing.assert_array_equal(frame.right, pair_images(i)[1])
 
 
+def test_image_folder_plays_timestamped_names_in_time_order(tmp_path: Path) -> None:
+    # Names from time.time(): the digits after the point are a fraction, not a number.
+    stamps = ['1703412345.123', '1703412345.45', '1703412345.5', '1703412346.02', '1703412346.1']
+    for i, stamp in enumerate(reversed(stamps)):
+        left, right = pair_images(i)
+        cv2.imwrite(str(tmp_path / f'left_{stamp}.png'), left)
+        cv2.imwrite(str(tmp_path / f'right_{stamp}.png'), right)
+    source = ImageFolderSource(tmp_path, 'left_*.png', 'right_*.png', 10.0)
+    assert source.pair_names == [f'left_{stamp}.png' for stamp in stamps]
+
+
 def test_image_folder_reads_16_bit_images_scaled_to_8_bits(tmp_path: Path) -> None:
     # As mono16 camera images are read: 255/65535 (a 16-bit BGRA image used to be cast to 8
     # bits modulo 256: noise; then it was refused).

@@ -64,9 +64,22 @@ def _wildcard_regex(pattern: str) -> re.Pattern[str]:
     return re.compile(''.join(parts) + r'\Z', re.DOTALL)
 
 
-def natural_key(text: str) -> list[str | int]:
-    """Sort key reading runs of digits as numbers: ``frame9`` before ``frame10``."""
-    return [int(part) if part.isdigit() else part for part in re.split(r'(\d+)', text)]
+def natural_key(text: str) -> list[str | tuple[int, int | str]]:
+    """Sort key reading runs of digits as numbers: ``frame9`` before ``frame10``.
+
+    Digits after a point are a decimal fraction and compare as written: ``t_12.45`` before
+    ``t_12.5`` (a name made of ``time.time()``).
+    """
+    key: list[str | tuple[int, int | str]] = []
+    parts = re.split(r'(\d+)', text)
+    for index, part in enumerate(parts):
+        if index % 2 == 0:
+            key.append(part)
+        elif index >= 3 and parts[index - 1] == '.':  # digits '.' digits: a fraction
+            key.append((1, part))
+        else:
+            key.append((0, int(part)))
+    return key
 
 
 def _keys(folder: Path, pattern: str) -> dict[str, str]:
