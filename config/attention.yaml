@@ -33,8 +33,9 @@ attention:
     silhouette_coarse_face_px: 12.0 # ...and the face at least this wide there
     silhouette_close_px: 3          # closing kernel at that resolution (<= 1: none)
     silhouette_attach_gap_face_widths: 1.5 # a band region this near the silhouette joins it...
-    silhouette_attach_max_area_faces: 3.0  # ...if at most this many face boxes (a hand cut
-                                    # off by its unmatched forearm pointing at the camera)
+    silhouette_attach_max_area_faces: 3.0  # ...if at most this many face boxes and 10 % nearer
+                                    # than the face (a hand cut off by its unmatched forearm
+                                    # pointing at the camera)
     # Skin colour model (CrCb Gaussian learned from the face)
     skin_learning_rate: 0.1
     skin_max_sigma: 3.0             # Mahalanobis distance of skin in CrCb

@@ -104,10 +104,10 @@ def test_no_silhouette_when_the_face_is_outside_the_band() -> None:
 
 
 
-def _body_and_blob(gap_faces: float, area_faces: float
+def _body_and_blob(gap_faces: float, area_faces: float, depth_m: float
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Box]:
     """A person 2 m away (a rectangle, its face box at the top) on a background 6 m away, and
-    a square region at the person's depth ``gap_faces`` face widths to its right, of
+    a square region ``depth_m`` away, ``gap_faces`` face widths to its right, of
     ``area_faces`` face boxes. Returns disparity, person mask, blob mask, face box."""
     disparity = np.full((240, 320), FT / 6.0, np.float32)
     face = Box(130.0, 40.0, 20.0, 20.0)
@@ -117,21 +117,23 @@ def _body_and_blob(gap_faces: float, area_faces: float
     x0 = 170 + round(gap_faces * face.w)
     blob = np.zeros(disparity.shape, bool)
     blob[100:100 + side, x0:x0 + side] = True
-    disparity[person | blob] = FT / 2.0
+    disparity[person] = FT / 2.0
+    disparity[blob] = FT / depth_m
     return disparity, person, blob, face
 
 
-@pytest.mark.parametrize(('gap_faces', 'area_faces', 'joins'), [
-    (0.7, 0.5, True),  # a hand cut off by its unmatched forearm: joins
-    (1.4, 0.5, True),
-    (3.0, 0.5, False),  # a region across the room at the person's depth: stays out
-    (0.7, 6.0, False),  # a large surface beside the person (a cupboard): stays out
+@pytest.mark.parametrize(('gap_faces', 'area_faces', 'depth_m', 'joins'), [
+    (0.7, 0.5, 1.4, True),  # a hand held out, cut off by its unmatched forearm: joins
+    (1.4, 0.5, 1.4, True),
+    (3.0, 0.5, 1.4, False),  # too far from the person
+    (0.7, 6.0, 1.4, False),  # too large: a surface, not a hand
+    (0.7, 0.5, 2.0, False),  # at the person's depth, beside them: an object, not a hand
 ])
 @pytest.mark.parametrize('levels', [0, 2])
-def test_a_small_band_region_near_the_person_joins_the_silhouette(
-    gap_faces: float, area_faces: float, joins: bool, levels: int
+def test_a_small_nearer_band_region_near_the_person_joins_the_silhouette(
+    gap_faces: float, area_faces: float, depth_m: float, joins: bool, levels: int
 ) -> None:
-    disparity, person, blob, face = _body_and_blob(gap_faces, area_faces)
+    disparity, person, blob, face = _body_and_blob(gap_faces, area_faces, depth_m)
     band = disparity_band(2.0, 300.0, 0.12, 1.0, 0.3)
     params = SilhouetteParams(downsample_levels=levels, coarse_face_px=4.0)
     silhouette = extract_silhouette(disparity, band, face, params)

@@ -22,6 +22,11 @@ from mocap_ros.core.face import Box
 UInt8Image = npt.NDArray[np.uint8]
 
 
+#: A component joining the silhouette must have a disparity this many times the face's (10 %
+#: nearer): a hand held towards the camera, not something at the person's depth beside them.
+ATTACH_NEARER = 1.1
+
+
 @dataclass(frozen=True)
 class SilhouetteParams:
     """Settings of the band and the silhouette.
@@ -33,10 +38,11 @@ class SilhouetteParams:
             ``levels`` at most this...
         coarse_face_px: ...and the face at least this wide there.
         close_px: side of the closing kernel at that resolution (0 or 1: no closing).
-        attach_gap_face_widths: a band component this close to the face's (in face widths)...
-        attach_max_area_faces: ...and no larger than this many face boxes joins the silhouette
-            (0: none joins): a hand whose forearm points at the camera, a surface so slanted
-            that the block matcher leaves it unmatched, is cut off from the body.
+        attach_gap_face_widths: a band component this close to the face's (in face widths),
+        attach_max_area_faces: no larger than this many face boxes (0: none joins) and
+            :data:`ATTACH_NEARER` nearer than the face joins the silhouette: a hand whose
+            forearm points at the camera, a surface so slanted that the block matcher leaves
+            it unmatched, is cut off from the body; an object beside the person is not nearer.
 
     """
 
@@ -124,7 +130,7 @@ def extract_silhouette(
         return None
     component = (labels == label).astype(np.uint8) * 255
     joined = _attached(np.asarray(labels, np.int32), np.asarray(stats, np.int32), label,
-                       component, face_small, params)
+                       component, face_small, params, disparity, band, scale)
     if joined:
         component[np.isin(labels, joined)] = 255
     chosen = [label, *joined]
@@ -147,8 +153,13 @@ def extract_silhouette(
 
 
 def _attached(labels: npt.NDArray[np.int32], stats: npt.NDArray[np.int32], label: int,
-              component: UInt8Image, face: Box, params: SilhouetteParams) -> list[int]:
-    """Labels of the small band components within the attach gap of component ``label``."""
+              component: UInt8Image, face: Box, params: SilhouetteParams,
+              disparity: npt.NDArray[np.float32], band: tuple[float, float],
+              scale: int) -> list[int]:
+    """Labels of the small, nearer band components within the attach gap of ``label``.
+
+    ``face`` is at the coarse resolution of ``labels``, ``scale`` full pixels a coarse one.
+    """
     gap = int(np.ceil(params.attach_gap_face_widths * face.w))
     max_area = params.attach_max_area_faces * face.w * face.h
     if gap <= 0 or max_area <= 0.0:
@@ -160,4 +171,19 @@ def _attached(labels: npt.NDArray[np.int32], stats: npt.NDArray[np.int32], label
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * gap + 1,) * 2)
     near = cv2.dilate(component, kernel) > 0
     touching = set(np.unique(labels[near]).tolist())
-    return [k for k in small if k in touching]
+    candidates = [k for k in small if k in touching]
+    if not candidates:
+        return []
+    coarse = disparity[::scale, ::scale][: labels.shape[0], : labels.shape[1]]
+    face_slices = face.clipped_slices(labels.shape[1], labels.shape[0])
+    face_disparity = _band_median(coarse[face_slices] if face_slices else coarse[:0], band)
+    if face_disparity is None:
+        return []
+    return [k for k in candidates
+            if (d := _band_median(coarse[labels == k], band)) is not None
+            and d >= ATTACH_NEARER * face_disparity]
+
+
+def _band_median(values: npt.NDArray[np.float32], band: tuple[float, float]) -> float | None:
+    inside = values[(values >= band[0]) & (values <= band[1])]
+    return float(np.median(inside)) if inside.size else None

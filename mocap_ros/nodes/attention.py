@@ -114,8 +114,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('silhouette_attach_gap_face_widths', 'a band region this close to the silhouette, in '
           'face widths, joins it (a hand whose forearm points at the camera, unmatched, is cut '
           'off from the body)', 0.0, 10.0),
-    _spec('silhouette_attach_max_area_faces', 'if no larger than this many face boxes (0: none '
-          'joins)', 0.0, 50.0),
+    _spec('silhouette_attach_max_area_faces', 'if no larger than this many face boxes and 10 % '
+          'nearer than the face (0: none joins)', 0.0, 50.0),
     _spec('skin_learning_rate', 'weight of each detected face in the skin model', 0.0, 1.0),
     _spec('skin_max_sigma', 'Mahalanobis distance in CrCb up to which a pixel is skin',
           0.5, 10.0),
