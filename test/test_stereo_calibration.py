@@ -181,8 +181,19 @@ def test_an_unreadable_or_odd_sized_pair_is_skipped(tmp_path: Path, capsys) -> N
     assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 0
     captured = capsys.readouterr()
     assert 'left02.jpg: cannot decode' in captured.err and '-> SKIPPED' in captured.err
-    assert 'left04.jpg: 320x240, not the 640x480 of the first pair -> SKIPPED' in captured.err
+    assert 'left04.jpg: 320x240, not the 640x480 of most pairs -> SKIPPED' in captured.err
     assert 'pairs used: 3/3' in captured.out and (tmp_path / 'stereo_left.yaml').exists()
+
+
+def test_an_odd_sized_first_pair_does_not_set_the_size(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    folder = _board_folder(tmp_path, 4)
+    small = cv2.resize(cv2.imread(str(folder / 'left01.jpg')), (320, 240))
+    for side in ('left', 'right'):
+        cv2.imwrite(str(folder / f'{side}01.jpg'), small)
+    assert calibrate_main(['--images', str(folder), '--out', str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    assert 'left01.jpg: 320x240, not the 640x480 of most pairs -> SKIPPED' in captured.err
+    assert 'pairs used: 3/3' in captured.out
 
 
 def test_only_unreadable_pairs_or_one_side_missing_exit_1(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]

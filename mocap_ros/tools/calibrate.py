@@ -18,6 +18,7 @@ import argparse
 import math
 import sys
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -88,7 +89,7 @@ def folder_pairs(args: argparse.Namespace) -> list[tuple[str, Image, Image]]:
     if not source.paired_by_name:
         print(f'warning: no left and right image names in common ({args.left_pattern} / '
               f'{args.right_pattern}): pairing the files in order', file=sys.stderr)
-    pairs = []
+    read = []
     for name in source.pair_names:
         try:
             frame = source.read()
@@ -97,12 +98,18 @@ def folder_pairs(args: argparse.Namespace) -> list[tuple[str, Image, Image]]:
             continue
         if frame is None:
             break
-        if pairs and frame.left.shape[:2] != pairs[0][1].shape[:2]:
-            height, width = pairs[0][1].shape[:2]
-            print(f'{name}: {frame.left.shape[1]}x{frame.left.shape[0]}, not the '
-                  f'{width}x{height} of the first pair -> SKIPPED', file=sys.stderr)
-            continue
-        pairs.append((name, frame.left, frame.right))
+        read.append((name, frame.left, frame.right))
+    pairs = []
+    if read:
+        # The size of most pairs is the camera's; another is a stray file.
+        sizes = Counter(left.shape[:2] for _, left, _ in read)
+        size = max(sizes, key=lambda s: (sizes[s], s))
+        for name, left, right in read:
+            if left.shape[:2] != size:
+                print(f'{name}: {left.shape[1]}x{left.shape[0]}, not the {size[1]}x{size[0]} '
+                      'of most pairs -> SKIPPED', file=sys.stderr)
+                continue
+            pairs.append((name, left, right))
     if not pairs:
         raise ValueError(f'none of the {len(source.pair_names)} image pairs in {args.images} '
                          'could be used (see above)')
