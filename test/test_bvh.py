@@ -365,11 +365,14 @@ def test_a_frame_time_override_replaces_the_file_value_unchecked(
         parse_bvh(text, 'bad.bvh', frame_time=0.0)
 
 
-def test_a_utf16_file_reads_like_its_utf8_original(tmp_path: Path) -> None:
+def test_a_utf16_or_utf32_file_reads_like_its_utf8_original(tmp_path: Path) -> None:
     utf16 = tmp_path / 'utf16.bvh'
     utf16.write_text(SMALL, encoding='utf-16')  # with its byte-order mark
     clip = load_bvh(utf16)
     np.testing.assert_array_equal(clip.motion, parse_bvh(SMALL).motion)
+    utf32 = tmp_path / 'utf32.bvh'
+    utf32.write_text(SMALL, encoding='utf-32')  # its mark begins with UTF-16's
+    np.testing.assert_array_equal(load_bvh(utf32).motion, parse_bvh(SMALL).motion)
     bare = tmp_path / 'utf16le.bvh'
     bare.write_bytes(SMALL.encode('utf-16-le'))  # no mark: not guessed, but said
     with pytest.raises(ValueError, match='NUL bytes: binary, or UTF-16'):

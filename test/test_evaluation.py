@@ -169,7 +169,7 @@ def test_a_run_without_joint_states_or_with_non_finite_ones_is_noted() -> None:
     no_joints = {name: s for name, s in outputs.items() if name != 'joint_states'}
     report = evaluate(no_joints, truth, MODEL)
     assert report.frames_out == 0
-    assert any(note.startswith('no /upper_body/joint_states recorded') for note in report.notes)
+    assert any(note.startswith('no joint states to evaluate') for note in report.notes)
     broken = joints.copy()
     broken[:4, 0] = np.nan
     report = evaluate({**outputs, 'joint_states': stream(broken, delay_ms=9.0)}, truth, MODEL)

@@ -650,7 +650,9 @@ def load_bvh(path: str | Path, frame_time: float | None = None) -> BvhClip:
         data = Path(path).read_bytes()
     except OSError as exc:
         raise ValueError(f'cannot read BVH file {path}: {exc}') from exc
-    if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+    if data.startswith((codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE)):  # before UTF-16's: FF FE
+        text = data.decode('utf-32', errors='replace')
+    elif data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
         text = data.decode('utf-16', errors='replace')  # as some Windows editors save it
     elif b'\0' in data[:4096]:
         raise ValueError(f'{path}: not a BVH text file (it holds NUL bytes: binary, or UTF-16 '

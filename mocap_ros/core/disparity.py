@@ -255,11 +255,11 @@ class RectifiedPair:
 
 
 def sparse_match_warning(fraction: float) -> str | None:
-    """What to say when only ``fraction`` of the pixels matched (None: enough did)."""
+    """What to say when only ``fraction`` of the matchable window matched (None: enough did)."""
     if fraction >= SPARSE_MATCH_FRACTION:
         return None
-    return (f'only {100 * fraction:.1f} % of the pixels have a disparity: are the left and '
-            'right images swapped, is the calibration that of this rig, is the scene '
+    return (f'only {100 * fraction:.1f} % of the matchable pixels have a disparity: are the '
+            'left and right images swapped, is the calibration that of this rig, is the scene '
             'textured and within the depth range matched?')
 
 

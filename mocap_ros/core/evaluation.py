@@ -403,8 +403,9 @@ def evaluate(
         notes.append(f'{outside} joint states are stamped outside the recorded input '
                      '(the recorder joined late or left early); not counted')
     if len(joints) == 0:
-        notes.append('no /upper_body/joint_states recorded: is this the recording of a run '
-                     '(mocap_graph --record), not the input bag?')
+        notes.append('no joint states to evaluate (none on /upper_body/joint_states, or none '
+                     'with the 8 joints): is this the recording of a run (mocap_graph '
+                     '--record), not its input bag?')
     non_finite = int(np.count_nonzero(~np.all(np.isfinite(joints.values[:, :8]), axis=1))) \
         if len(joints) else 0
     if non_finite:
