@@ -312,6 +312,17 @@ def test_an_arm_joint_outside_its_arm_chain_is_refused() -> None:
             clip.role(role)
 
 
+def test_a_prop_named_like_a_hand_is_not_the_wrist() -> None:
+    # A joint called Prop:LeftHand hangs from the hips, listed before the arms.
+    prop = ('  JOINT Prop:LeftHand\n  {\n    OFFSET 0 10 20\n    CHANNELS 0\n'
+            '    End Site\n    {\n      OFFSET 0 1 0\n    }\n  }\n')
+    text = arm_skeleton()
+    first_joint = text.index('  JOINT ')
+    clip = parse_bvh(text[:first_joint] + prop + text[first_joint:])
+    assert clip.joint_names[clip.role('left_wrist')] == 'LeftHand'
+    assert clip.joint_names[clip.role('left_shoulder')] == 'LeftArm'
+
+
 def test_without_a_named_hips_joint_the_root_plays_the_hips() -> None:
     clip = parse_bvh(arm_skeleton({**ARM_NAMES, 'hips': 'Body'}))
     assert clip.joint_names[clip.role('hips')] == 'Body'

@@ -86,6 +86,9 @@ _CHAIN_BELOW: dict[str, str] = {
     'right_elbow': 'right_wrist',
 }
 
+#: Of several joints named for a wrist, the one below a joint named for this role plays it.
+_CHAIN_ABOVE: dict[str, str] = {'left_wrist': 'left_elbow', 'right_wrist': 'right_elbow'}
+
 # 3ds Max Biped names every bone after its biped ("Bip01 L UpperArm").
 _BIPED_PREFIX = re.compile(r'^bip0*1')
 # Blender re-exports Mixamo's "mixamorig:" namespace as "mixamorig_" (or "mixamorig1_" for a
@@ -195,6 +198,12 @@ class BvhClip:
             raise ValueError(
                 f'no joint named for the role {name!r} ({names}) lies above the joint '
                 f'{self.joints[child].name!r} playing {below!r} in the hierarchy')
+        above = _CHAIN_ABOVE.get(name)
+        if len(found) > 1 and above is not None:
+            # A wrist hangs from an elbow: a prop named like a hand, elsewhere, does not.
+            elbows = set(self._named(_ROLE_PATTERNS[above]))
+            in_arm = [k for k in found if elbows & set(self._ancestors(k))]
+            found = in_arm or found
         if found:
             return found[0]
         if name == 'hips':
