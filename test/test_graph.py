@@ -412,6 +412,37 @@ def test_supervisor_escalates_sigint_to_sigterm_then_sigkill() -> None:
     assert supervisor.pid('polite') is None and supervisor.pid('stubborn') is None
 
 
+@pytest.mark.parametrize('second', ['SIGINT', 'SIGTERM'])
+def test_a_second_stop_request_spares_the_recorder(second: str) -> None:
+    # A node that takes 1 s to stop after SIGINT, and a recorder that takes 0.6 s to close.
+    slow_stop = ('import signal, sys, time\n'
+                 'def stop(*_): time.sleep({}); sys.exit(0)\n'
+                 'signal.signal(signal.SIGINT, stop); print("ready", flush=True); '
+                 'time.sleep(60)')
+    specs = [ProcessSpec('node', (sys.executable, '-c', slow_stop.format(1.0))),
+             ProcessSpec('recorder', (sys.executable, '-c', slow_stop.format(0.6)), stage=0,
+                         finishes_when_forced=True)]
+    log = io.StringIO()
+    supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
+                            stop_timeout=5.0, out=log, err=log)
+    stopper = threading.Timer(1.0, supervisor.request_stop, args=('SIGINT',))
+    again = threading.Timer(1.3, supervisor.request_stop, args=(second,))
+    stopper.start()
+    again.start()
+    started = time.monotonic()
+    outcome = supervisor.run(duration=30.0)
+    elapsed = time.monotonic() - started
+    stopper.join()
+    again.join()
+    if second == 'SIGINT':  # ignored: every child stops in its own time
+        assert outcome.killed == () and not supervisor.stop_forced
+        assert 'SIGINT again while stopping: ignored' in log.getvalue()
+        assert elapsed >= 2.5
+    else:  # the node is killed at once, the recorder still closes its bag
+        assert outcome.killed == ('node',) and supervisor.stop_forced
+        assert elapsed < 2.5
+
+
 @pytest.mark.skipif(DUMP_STACKS_SIGNAL is None, reason='no SIGUSR1 on this platform')
 def test_a_child_that_does_not_stop_is_asked_for_its_stacks_before_the_kill() -> None:
     hangs = ('import faulthandler, signal, sys, time; '

@@ -63,6 +63,9 @@ class ProcessSpec:
         restartable: whether ``restart`` applies to it (a recorder is not restarted).
         stop_timeout: seconds it may take to exit after SIGINT, if longer than the
             supervisor's (a recorder draining its queues).
+        finishes_when_forced: a forced stop (a second Ctrl-C) still gives it its time to exit
+            after SIGINT, instead of killing it at once: a recorder closing its bag, which a
+            kill would leave empty.
 
     """
 
@@ -73,6 +76,7 @@ class ProcessSpec:
     finite: bool = False
     restartable: bool = True
     stop_timeout: float = 0.0
+    finishes_when_forced: bool = False
 
 
 @dataclass(frozen=True)
@@ -183,8 +187,16 @@ class Supervisor:
     # -- control from signal handlers or other threads ---------------------------------
 
     def request_stop(self, why: str = 'signal') -> None:
-        """Ask :meth:`run` to stop; a second request while stopping kills the children."""
+        """Ask :meth:`run` to stop; another request while stopping kills the children.
+
+        Except a second SIGINT, which is ignored as ros2 launch ignores it (an impatient
+        Ctrl-C, or GNU ``timeout`` sending SIGINT to the child and then to its group), and
+        except the children that finish when forced (the recorder), which still get their time.
+        """
         if self._stop.is_set():
+            if why == 'SIGINT':
+                self.say('SIGINT again while stopping: ignored (SIGTERM stops at once)')
+                return
             self._force.set()
         self._stop_signal = self._stop_signal or why
         self._stop.set()
@@ -193,6 +205,11 @@ class Supervisor:
     def stop_requested(self) -> bool:
         """Whether a stop was requested."""
         return self._stop.is_set()
+
+    @property
+    def stop_forced(self) -> bool:
+        """Whether a second stop request cut the stop short."""
+        return self._force.is_set()
 
     def say(self, line: str) -> None:
         """Print one line of the supervisor's own output."""
@@ -390,11 +407,12 @@ class Supervisor:
             child.proc.kill()
             child.proc.wait()
 
-    def _wait_for_exit(self, children: Sequence[_Child], timeout: float) -> bool:
+    def _wait_for_exit(self, children: Sequence[_Child], timeout: float,
+                       forceable: bool = True) -> bool:
         """Wait until ``children`` have exited; False on timeout or a forced stop."""
         deadline = time.monotonic() + timeout
         while any(c.alive() for c in children):
-            if self._force.is_set() or time.monotonic() > deadline:
+            if (forceable and self._force.is_set()) or time.monotonic() > deadline:
                 return False
             time.sleep(POLL_S)
         return True
@@ -410,13 +428,14 @@ class Supervisor:
             if index > 0 and running and not self._force.is_set():
                 time.sleep(self._drain_s)
             timeout = max([self._stop_timeout, *(c.spec.stop_timeout for c in running)])
+            forceable = not any(c.spec.finishes_when_forced for c in running)
             # As ros2 launch does: SIGINT, then SIGTERM, then SIGKILL, each after a timeout.
             for sig in (signal.SIGINT, signal.SIGTERM):
                 for child in running:
                     if child.alive():
                         assert child.proc is not None
                         child.proc.send_signal(sig)
-                if self._wait_for_exit(running, timeout):
+                if self._wait_for_exit(running, timeout, forceable):
                     break
             stuck = [c for c in running if c.alive()]
             if stuck and DUMP_STACKS_SIGNAL is not None and not self._force.is_set():

@@ -497,7 +497,8 @@ def _recorder_process(args: argparse.Namespace, remaps: dict[str, str]) -> Proce
         if topic in gs.LATCHED_TOPICS:
             argv += ['--latched', remaps.get(topic, topic)]
     return ProcessSpec('recorder', tuple(argv), node_name='mocap_recorder', stage=0,
-                       restartable=False, stop_timeout=RECORDER_STOP_TIMEOUT_S)
+                       restartable=False, stop_timeout=RECORDER_STOP_TIMEOUT_S,
+                       finishes_when_forced=True)
 
 
 # -- live statistics ----------------------------------------------------------------------
@@ -629,7 +630,9 @@ def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome:
     if restarted:
         parts.append('restarts: ' + ', '.join(f'{k} {v}' for k, v in restarted.items()))
     if outcome.killed:
-        parts.append('killed after the stop timeout: ' + ', '.join(outcome.killed))
+        how = ('killed on a second stop request' if supervisor.stop_forced
+               else 'killed after the stop timeout')
+        parts.append(f'{how}: ' + ', '.join(outcome.killed))
     supervisor.say('summary: ' + '; '.join(parts))
 
 
