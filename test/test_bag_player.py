@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from mocap_ros.ros.bag_player import ros1_to_ros2
 
@@ -58,3 +59,55 @@ def test_player_plan_reads_the_bag_names_and_publishes_under_the_namespace(
     assert '/ground_truth/head=/cam2/ground_truth/head' in player.argv  # published in /cam2
     recorder = next(p for p in plan.processes if p.name == 'recorder')
     assert '/cam2/ground_truth/*' in recorder.argv
+
+
+def test_a_looped_pass_moves_only_the_stamp_and_rosbags_still_reads_it() -> None:
+    from rclpy.serialization import deserialize_message
+    from rosbags.typesys import Stores, get_typestore
+    from sensor_msgs.msg import JointState
+
+    from mocap_ros.ros.bag_player import shift_header_stamp
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    JointStateType = store.types['sensor_msgs/msg/JointState']
+    Header = store.types['std_msgs/msg/Header']
+    Time = store.types['builtin_interfaces/msg/Time']
+    # As mocap_synth writes the ground truth: empty velocity and effort.
+    msg = JointStateType(header=Header(stamp=Time(sec=100, nanosec=900_000_000), frame_id=''),
+                         name=['l_y_shoulder', 'l_elbow'],
+                         position=np.array([0.5, 1.0]), velocity=np.array([], np.float64),
+                         effort=np.array([], np.float64))
+    data = bytes(store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+    shifted = shift_header_stamp(data, JointState, 2_500_000_000)  # a pass 2.5 s long
+    assert len(shifted) == len(data) and shifted[12:] == data[12:]
+    back = store.deserialize_cdr(shifted, 'sensor_msgs/msg/JointState')
+    assert (back.header.stamp.sec, back.header.stamp.nanosec) == (103, 400_000_000)
+    assert list(back.name) == ['l_y_shoulder', 'l_elbow']
+    ros = deserialize_message(shifted, JointState)
+    assert list(ros.position) == [0.5, 1.0]
+
+
+@pytest.mark.parametrize('bag', ['slow_wave', 'fast_large'])  # 15 and 30 fps
+def test_a_looped_ground_truth_keeps_the_stamps_of_the_driver_frames(bag: str) -> None:
+    import rclpy
+
+    from mocap_ros.core.stereo_sources import BagSource
+    from mocap_ros.ros.bag_player import BagPlayer
+    from mocap_ros.tools.demo import bags_dir
+
+    path = bags_dir() / bag
+    source = BagSource(path, '/stereo/left/image_raw', '/stereo/right/image_raw',
+                       '/stereo/left/camera_info', '/stereo/right/camera_info', loop=True)
+    rclpy.init()
+    try:
+        node = rclpy.create_node('loop_length_probe')
+        player = BagPlayer(node, path, ['/ground_truth/*'])
+        try:
+            # Each pass shifts the stamps by as much as the driver shifts its frames'.
+            assert player._loop_length_ns() == source._loop_ns
+        finally:
+            player.close()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        source.close()

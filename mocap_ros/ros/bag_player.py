@@ -14,6 +14,7 @@ Run by ``mocap_graph --source bag``; also ``python -m mocap_ros.ros.bag_player B
 from __future__ import annotations
 
 import argparse
+import struct
 import sys
 import threading
 import time
@@ -111,11 +112,37 @@ def replay_qos(latched: bool) -> QoSProfile:
     )
 
 
+def header_stamp_ns(data: bytes, msg_type: Any) -> int | None:
+    """The header stamp of a serialized message that starts with its header, else None."""
+    if not hasattr(msg_type, 'get_fields_and_field_types'):
+        return None
+    fields = list(msg_type.get_fields_and_field_types())
+    if not fields or fields[0] != 'header' or len(data) < 12 or data[1] not in (0, 1):
+        return None
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
 def shift_header_stamp(data: bytes, msg_type: Any, offset_ns: int) -> bytes:
-    """Return the serialized message with its ``header.stamp`` moved by ``offset_ns``."""
-    if offset_ns == 0 or not hasattr(msg_type, 'get_fields_and_field_types') or \
-            'header' not in msg_type.get_fields_and_field_types():
+    """Return the serialized message with its ``header.stamp`` moved by ``offset_ns``.
+
+    A message that starts with its header has the stamp's two integers right after the
+    4-byte CDR encapsulation: they are rewritten in place, so every other byte stays as
+    recorded. Re-serialised by rclpy, a JointState with empty arrays came out 8 bytes longer
+    than its CDR (stray padding), which rosbags then refused to read from the recording.
+    """
+    if offset_ns == 0 or not hasattr(msg_type, 'get_fields_and_field_types'):
         return data
+    fields = list(msg_type.get_fields_and_field_types())
+    if 'header' not in fields:
+        return data
+    if fields[0] == 'header' and len(data) >= 12 and data[1] in (0, 1):
+        order = '<' if data[1] == 1 else '>'  # CDR_LE / CDR_BE
+        sec, nanosec = struct.unpack_from(f'{order}iI', data, 4)
+        shifted = ns_to_stamp(sec * 1_000_000_000 + nanosec + offset_ns)
+        out = bytearray(data)
+        struct.pack_into(f'{order}iI', out, 4, shifted.sec, shifted.nanosec)
+        return bytes(out)
     msg = deserialize_message(data, msg_type)
     msg.header.stamp = ns_to_stamp(stamp_to_ns(msg.header.stamp) + offset_ns)
     return bytes(serialize_message(msg))
@@ -249,12 +276,11 @@ class BagPlayer:
         if not rate > 0.0:
             raise BagError(f'rate must be positive, got {rate}')
         start_ns = self._reader.start_time
-        span_ns = max(self._reader.end_time - start_ns, 0)
-        period_ns = 33_333_333  # one frame at 30 fps between the end of a pass and the next
+        loop_ns = self._loop_length_ns() if loop else 0
         self._clock = clock = ReplayClock(rate)
         passes = 0
         while not stop.is_set():
-            offset_ns = passes * (span_ns + period_ns)
+            offset_ns = passes * loop_ns
             for topic, timestamp, data in self._messages():
                 offset_s = (offset_ns + timestamp - start_ns) / 1e9
                 due = clock.due_s(offset_s, time.monotonic())
@@ -276,6 +302,29 @@ class BagPlayer:
             passes += 1
             if not loop:
                 return
+
+    def _loop_length_ns(self) -> int:
+        """How far each pass moves the stamps: as the stereo driver moves its frames'.
+
+        The span of the distinct header stamps plus their mean spacing, the driver's rule for
+        a bag's left images, so that a looped replay's ground truth keeps the stamps of the
+        frames it belongs to (a fixed 30 fps gap, and rosbags' end time one past the last
+        message, put them 1 ns or a frame apart).
+        """
+        stamps: set[int] = set()
+        logged: set[int] = set()  # for a bag of messages without headers
+        for topic, timestamp, data in self._messages():
+            stamp = header_stamp_ns(data, self._tracks[topic].msg_type) if isinstance(
+                data, bytes) else None
+            if stamp is None:
+                logged.add(timestamp)
+            else:
+                stamps.add(stamp)
+        ordered = sorted(stamps or logged)
+        if len(ordered) < 2:
+            return 1_000_000_000 // 30
+        span = ordered[-1] - ordered[0]
+        return int(span + span / (len(ordered) - 1))
 
     def close(self) -> None:
         """Close the bag."""
