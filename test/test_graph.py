@@ -167,6 +167,24 @@ def test_usage_errors_are_one_line(args: list[str], message: str, capsys) -> Non
     assert 'Traceback' not in err
 
 
+@pytest.mark.parametrize(('value', 'said'), [
+    ('"fast"', "is 'fast', a string, but the parameter is a floating-point number"),
+    ('5', 'is 5, an integer, but the parameter is a floating-point number (as 10.0 in'),
+    ('true', 'is True, a boolean'),
+])
+def test_a_params_file_value_of_the_wrong_type_is_refused(tmp_path: Path, value: str,
+                                                          said: str) -> None:
+    # With the node's own file given first, rcl would keep its value and say nothing.
+    from mocap_ros.tools.graph import UsageError, build_parser, plan_run
+
+    params = tmp_path / 'params.yaml'
+    params.write_text(f'pose_generator:\n  ros__parameters:\n    markers_rate_hz: {value}\n')
+    with pytest.raises(UsageError, match=re.escape(said)):
+        plan_run(build_parser().parse_args(['--params-file', str(params)]))
+    params.write_text('pose_generator:\n  ros__parameters:\n    markers_rate_hz: 5.0\n')
+    plan_run(build_parser().parse_args(['--params-file', str(params)]))
+
+
 def test_record_target_must_not_exist(tmp_path: Path, capsys) -> None:
     sys.path.insert(0, str(REPO / 'test'))
     try:

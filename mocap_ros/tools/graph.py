@@ -220,6 +220,37 @@ def node_params(args: argparse.Namespace, name: str) -> dict[str, Any]:
     return params
 
 
+def _param_kind(value: object) -> str:
+    if isinstance(value, bool):
+        return 'a boolean'
+    if isinstance(value, int):
+        return 'an integer'
+    if isinstance(value, float):
+        return 'a floating-point number'
+    if isinstance(value, str):
+        return 'a string'
+    return 'a list' if isinstance(value, list) else type(value).__name__
+
+
+def _check_param_types(path: Path, name: str, given: dict[str, Any], declared: dict[str, Any],
+                       config: Path) -> None:
+    """Raise UsageError for a value of another type than the node's default.
+
+    Given a second parameter file, rcl keeps the first file's value of a parameter whose type
+    differs and says nothing (``markers_rate_hz: "fast"``, or ``5`` for a float): the node
+    would run with its default.
+    """
+    for key, value in given.items():
+        if key not in declared or value is None:
+            continue
+        wanted, got = _param_kind(declared[key]), _param_kind(value)
+        if wanted != got:
+            hint = f' (write {float(value)!r})' if got == 'an integer' and \
+                wanted == 'a floating-point number' else ''
+            raise UsageError(f'{path}: {name}.{key} is {value!r}, {got}, but the parameter is '
+                             f'{wanted} (as {declared[key]!r} in {config}){hint}')
+
+
 def _ros_value(value: object) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
@@ -322,6 +353,8 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
     if not config.is_file():
         raise UsageError(f'{config} not found (parameters of {name})')
     declared = _read_node_params(config, name)
+    for path in args.params_file:
+        _check_param_types(path, name, _params_in_file(path, name), declared, config)
     unknown = [key for key in extra if key not in declared]
     if unknown:
         raise UsageError(f'{name} has no parameter {", ".join(unknown)} in {config}')
