@@ -149,6 +149,8 @@ def test_child_env_is_localhost_unless_network() -> None:
     [
         (['--nodes', 'stereo_driver,bogus'], 'unknown node'),
         (['--source', 'bag'], 'needs --bag'),
+        (['--source', 'video', '--bag', 'x'], '--bag applies to --source bag, not --source video'),
+        (['--bag', 'x', '--images', 'y'], '--bag and --images name two sources'),
         (['--source', 'bag', '--bag', '/nonexistent/bag'], 'does not exist'),
         (['--nodes', 'disparity', '--split', 'body'], 'either --nodes or --split'),
         (['--domain-id', '999'], 'within 0..232'),
@@ -183,6 +185,15 @@ def test_a_params_file_value_of_the_wrong_type_is_refused(tmp_path: Path, value:
         plan_run(build_parser().parse_args(['--params-file', str(params)]))
     params.write_text('pose_generator:\n  ros__parameters:\n    markers_rate_hz: 5.0\n')
     plan_run(build_parser().parse_args(['--params-file', str(params)]))
+
+
+def test_a_bag_given_without_source_is_the_source() -> None:
+    from mocap_ros.tools.demo import bags_dir
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    plan = plan_run(build_parser().parse_args(['--bag', str(bags_dir() / 'slow_wave')]))
+    driver = next(p for p in plan.processes if p.name == 'stereo_driver')
+    assert 'source:=bag' in driver.argv  # not the synthetic scene
 
 
 def test_record_target_must_not_exist(tmp_path: Path, capsys) -> None:

@@ -86,8 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog='Exit status: 0 clean stop, 1 a node died or did not come up, 2 usage error.',
     )
     src = parser.add_argument_group('source (parameters of stereo_driver)')
-    src.add_argument('--source', choices=gs.SOURCES, default='synthetic',
-                     help='where frames come from (default: the built-in synthetic scene)')
+    src.add_argument('--source', choices=gs.SOURCES,
+                     help='where frames come from (default: bag, video or images when --bag, '
+                     '--video or --images is given, else the built-in synthetic scene)')
     src.add_argument('--bag', type=Path, help='rosbag2 directory for --source bag')
     src.add_argument('--video', type=Path,
                      help='video for --source video (left, or side by side)')
@@ -314,6 +315,15 @@ def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str,
     A bag topic that a ``--remap`` rule renames a graph topic to stands for that graph topic.
     """
     needs = {'bag': args.bag, 'video': args.video, 'images': args.images}
+    given = [name for name, path in needs.items() if path is not None]
+    if args.source is None:  # --bag X alone means a bag, not the synthetic scene
+        if len(given) > 1:
+            raise UsageError(f'--{" and --".join(given)} name two sources: choose one with '
+                             '--source')
+        args.source = given[0] if given else 'synthetic'
+    for name in given:
+        if name != args.source:
+            raise UsageError(f'--{name} applies to --source {name}, not --source {args.source}')
     if args.source in needs and needs[args.source] is None:
         raise UsageError(f'--source {args.source} needs --{args.source} PATH')
     if args.source != 'bag':
