@@ -186,7 +186,9 @@ def test_urdf_tool_errors(args, fragment, usage) -> None:  # type: ignore[no-unt
 @pytest.mark.parametrize('args, fragment', [
     (['solver', '--frames', 'many'], "invalid int value: 'many'"),
     (['--only', 'nosuch'], 'unknown benchmark nosuch'),
-    (['nosuch_command_or_option', '--only', 'nosuch'], 'unknown benchmark nosuch'),
+    (['nosuch_command_or_option', '--only', 'nosuch'],
+     "unknown benchmark 'nosuch_command_or_option'"),
+    (['nosuch'], "unknown benchmark 'nosuch' (one of solver, stages"),  # not the whole suite
     (['--nope'], 'unrecognized arguments: --nope'),
     (['--only', 'solver', '--sizes', '320x240'], 'unrecognized arguments: --sizes'),
 ])

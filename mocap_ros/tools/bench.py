@@ -461,6 +461,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return result
     if any(a in ('-h', '--help') for a in argv):
         parser.parse_args(['--help'])
+    if argv and not argv[0].startswith('-'):  # a mistyped benchmark would start all of them
+        parser.error(f'unknown benchmark {argv[0]!r} (one of '
+                     f'{", ".join(_subcommand_names(parser))})')
     json_path, only, extra = None, list(DEFAULT_RUN), []
     tokens = iter(argv)
     for token in tokens:
