@@ -151,6 +151,8 @@ def test_child_env_is_localhost_unless_network() -> None:
         (['--source', 'bag'], 'needs --bag'),
         (['--source', 'video', '--bag', 'x'], '--bag applies to --source bag, not --source video'),
         (['--bag', 'x', '--images', 'y'], '--bag and --images name two sources'),
+        (['--duration', '-1'], '--duration must be a positive number, got -1'),
+        (['--rate', '0'], '--rate must be a positive number, got 0'),
         (['--source', 'bag', '--bag', '/nonexistent/bag'], 'does not exist'),
         (['--nodes', 'disparity', '--split', 'body'], 'either --nodes or --split'),
         (['--domain-id', '999'], 'within 0..232'),

@@ -204,3 +204,17 @@ def test_mocap_urdf_writes_a_file(tmp_path: Path) -> None:
     robot = ET.fromstring(out.read_text(encoding='utf-8'))
     assert robot.attrib['name'] == 'person'
     assert robot.find('link').attrib['name'] == 'body'
+
+
+def test_a_reader_that_stops_early_gets_no_error() -> None:
+    # `mocap_urdf | head -c 300`: the pipe closes before the document is written out.
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, '-m', 'mocap_ros.tools.urdf_tool'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the tool writes: it meets a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0, err
+    assert err == ''

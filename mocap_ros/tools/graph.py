@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import os
 import signal
 import sys
@@ -429,6 +430,11 @@ def plan_run(args: argparse.Namespace) -> Plan:
         raise UsageError(f'--domain-id must be within 0..232, got {args.domain_id}')
     if args.no_intra_process and not args.container:
         raise UsageError('--no-intra-process applies to --container only')
+    for option in ('rate', 'fps', 'duration', 'startup_timeout', 'stop_timeout'):
+        value = getattr(args, option, None)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UsageError(f'--{option.replace("_", "-")} must be a positive number, '
+                             f'got {value:g}')
     for path in args.params_file:
         if not path.is_file():
             raise UsageError(f'parameter file {path} not found')

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -60,7 +61,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                              f'pose generator accepts, {SCALE_RANGE[0]}..{SCALE_RANGE[1]}')
         document = urdf_from_model(model, ratio, args.name)
         if args.output is None:
-            sys.stdout.write(document)
+            try:
+                sys.stdout.write(document)
+                sys.stdout.flush()
+            except BrokenPipeError:  # `mocap_urdf | head`: the reader has what it wanted
+                # Python would report the pipe again when it flushes stdout at exit.
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         else:
             args.output.write_text(document, encoding='utf-8')
     except (OSError, ValueError) as exc:
