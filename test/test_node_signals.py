@@ -41,6 +41,18 @@ def _start(node: str = 'pose_generator', ready: str = 'pose_generator ready'
     pytest.fail(f'{node} did not come up: {proc.communicate()[0]}')
 
 
+def _assert_clean_exit(proc: subprocess.Popen[str], after: str) -> None:
+    """The process exits within 30 s with status 0 and no traceback."""
+    try:
+        output, _ = proc.communicate(timeout=30.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        output, _ = proc.communicate()
+        pytest.fail(f'no exit 30 s after {after}:\n{output}')
+    assert proc.returncode == 0, output
+    assert 'Traceback' not in output, output
+
+
 @pytest.mark.parametrize('gap_s', [0.002, 0.01, 0.02])
 def test_a_second_interrupt_during_shutdown_still_exits_0(gap_s: float) -> None:
     proc = _start()
@@ -49,14 +61,7 @@ def test_a_second_interrupt_during_shutdown_still_exits_0(gap_s: float) -> None:
     time.sleep(gap_s)
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
-    try:
-        output, _ = proc.communicate(timeout=30.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        output, _ = proc.communicate()
-        pytest.fail(f'no exit 30 s after two SIGINTs:\n{output}')
-    assert proc.returncode == 0, output
-    assert 'Traceback' not in output, output
+    _assert_clean_exit(proc, 'two SIGINTs')
 
 
 @pytest.mark.parametrize('run', range(3))
@@ -64,11 +69,4 @@ def test_a_node_stopped_while_it_publishes_exits_0(run: int) -> None:
     proc = _start('stereo_driver', 'stereo_driver: synthetic source')
     time.sleep(1.0 + 0.37 * run)  # publishing at 30 fps meanwhile
     proc.send_signal(signal.SIGINT)
-    try:
-        output, _ = proc.communicate(timeout=30.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        output, _ = proc.communicate()
-        pytest.fail(f'no exit 30 s after SIGINT:\n{output}')
-    assert proc.returncode == 0, output
-    assert 'Traceback' not in output, output
+    _assert_clean_exit(proc, 'SIGINT')

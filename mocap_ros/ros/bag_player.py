@@ -112,14 +112,25 @@ def replay_qos(latched: bool) -> QoSProfile:
     )
 
 
-def header_stamp_ns(data: bytes, msg_type: Any) -> int | None:
-    """The header stamp of a serialized message that starts with its header, else None."""
+def _stamp_format(data: bytes, msg_type: Any) -> str | None:
+    """The ``struct`` layout of the header stamp of a message serialized header first.
+
+    None when the type has no header first or the data is not plain CDR (LE or BE).
+    """
     if not hasattr(msg_type, 'get_fields_and_field_types'):
         return None
     fields = list(msg_type.get_fields_and_field_types())
     if not fields or fields[0] != 'header' or len(data) < 12 or data[1] not in (0, 1):
         return None
-    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return '<iI' if data[1] == 1 else '>iI'  # CDR_LE / CDR_BE
+
+
+def header_stamp_ns(data: bytes, msg_type: Any) -> int | None:
+    """The header stamp of a serialized message that starts with its header, else None."""
+    layout = _stamp_format(data, msg_type)
+    if layout is None:
+        return None
+    sec, nanosec = struct.unpack_from(layout, data, 4)
     return int(sec) * 1_000_000_000 + int(nanosec)
 
 
@@ -131,18 +142,18 @@ def shift_header_stamp(data: bytes, msg_type: Any, offset_ns: int) -> bytes:
     recorded. Re-serialised by rclpy, a JointState with empty arrays came out 8 bytes longer
     than its CDR (stray padding), which rosbags then refused to read from the recording.
     """
-    if offset_ns == 0 or not hasattr(msg_type, 'get_fields_and_field_types'):
+    if offset_ns == 0:
         return data
-    fields = list(msg_type.get_fields_and_field_types())
-    if 'header' not in fields:
-        return data
-    if fields[0] == 'header' and len(data) >= 12 and data[1] in (0, 1):
-        order = '<' if data[1] == 1 else '>'  # CDR_LE / CDR_BE
-        sec, nanosec = struct.unpack_from(f'{order}iI', data, 4)
-        shifted = ns_to_stamp(sec * 1_000_000_000 + nanosec + offset_ns)
+    layout = _stamp_format(data, msg_type)
+    if layout is not None:
+        sec, nanosec = struct.unpack_from(layout, data, 4)
+        shifted = ns_to_stamp(int(sec) * 1_000_000_000 + int(nanosec) + offset_ns)
         out = bytearray(data)
-        struct.pack_into(f'{order}iI', out, 4, shifted.sec, shifted.nanosec)
+        struct.pack_into(layout, out, 4, shifted.sec, shifted.nanosec)
         return bytes(out)
+    if not hasattr(msg_type, 'get_fields_and_field_types') or \
+            'header' not in msg_type.get_fields_and_field_types():
+        return data
     msg = deserialize_message(data, msg_type)
     msg.header.stamp = ns_to_stamp(stamp_to_ns(msg.header.stamp) + offset_ns)
     return bytes(serialize_message(msg))
