@@ -301,8 +301,12 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
               namespace: str = '/stereo', compressed: str = '', right_offset_ns: int = 0,
               drop_right: frozenset[int] = frozenset(), unstamped: frozenset[int] = frozenset(),
               info_sides: tuple[str, ...] = ('left', 'right'), zero_k: bool = False,
-              recalibrated_from: int | None = None) -> None:
-    """Write a stereo bag; ``compressed``: a CompressedImage format, its topics' images."""
+              recalibrated_from: int | None = None, info_connections: bool = True) -> None:
+    """Write a stereo bag; ``compressed``: a CompressedImage format, its topics' images.
+
+    ``info_connections`` False: no camera_info topic for a side outside ``info_sides`` (True:
+    the topic, without messages).
+    """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -324,7 +328,9 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                  for topic, kind in ((f'/left/image_raw{suffix}', image_type),
                                      (f'/right/image_raw{suffix}', image_type),
                                      ('/left/camera_info', CameraInfo),
-                                     ('/right/camera_info', CameraInfo))}
+                                     ('/right/camera_info', CameraInfo))
+                 if info_connections or not topic.endswith('camera_info')
+                 or topic.split('/')[1] in info_sides}
         for i in range(count):
             stamp_ns = START_NS + i * PERIOD_NS
             header = Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
@@ -506,6 +512,16 @@ def test_bag_with_camera_info_on_one_side_or_unused(tmp_path: Path) -> None:
     source = BagSource(tmp_path / 'left_only', *TOPICS)
     assert source.calibration is None
     assert source.missing_info_topics == ['/stereo/right/camera_info']
+    # No camera_info topic at all (before, rosbags read every topic for the empty connection
+    # list, and an Image was taken for a CameraInfo).
+    for sides in ((), ('left',), ('right',)):
+        name = f'no_info_topic_{"_".join(sides)}'
+        write_bag(tmp_path / name, 2, info_sides=sides, info_connections=False)
+        source = BagSource(tmp_path / name, *TOPICS)
+        assert source.calibration is None
+        assert source.missing_info_topics == [f'/stereo/{side}/camera_info'
+                                              for side in ('left', 'right') if side not in sides]
+        assert len(list(source)) == 2
     write_bag(tmp_path / 'both', 2)
     assert BagSource(tmp_path / 'both', *TOPICS, use_camera_info=False).calibration is None
     write_bag(tmp_path / 'uncalibrated', 2, zero_k=True)

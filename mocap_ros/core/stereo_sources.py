@@ -594,6 +594,9 @@ class BagSource(StereoSource):
         cameras: list[CameraCalibration] = []
         for topic in (left_topic, right_topic):
             connections = [c for c in topics.get(topic, ()) if c.msgtype == _INFO_TYPE]
+            if not connections:  # rosbags reads every topic for an empty connection list
+                self.missing_info_topics.append(topic)
+                continue
             first: CameraCalibration | None = None
             for conn, _, raw in self._reader.messages(connections=connections):
                 msg: Any = self._reader.deserialize(raw, conn.msgtype)

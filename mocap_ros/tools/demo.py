@@ -288,6 +288,8 @@ def _read_images(bag: Path, topics: Mapping[str, str],
     out: dict[str, dict[int, Any]] = {k: {} for k in topics}
     try:
         connections = [c for c in reader.connections if c.topic in by_topic]
+        if not connections:  # rosbags would read every topic for an empty list
+            return out
         for connection, _, raw in reader.messages(connections=connections):
             msg = reader.deserialize(raw, connection.msgtype)
             stamp = _stamp(msg)
