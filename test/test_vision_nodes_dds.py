@@ -353,9 +353,14 @@ def test_a_stalled_disparity_node_loses_none_of_the_frames_its_queues_hold(ros) 
         probe.close()
 
 
-def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize('sim_time', [False, True], ids=['wall_time', 'use_sim_time'])
+def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path, sim_time: bool) -> None:  # type: ignore[no-untyped-def]
     """Looping, so that pairs keep coming after discovery: stamps stay on the recorded grid
-    (later loops shifted by whole loop lengths), identical left and right."""
+    (later loops shifted by whole loop lengths), identical left and right.
+
+    Under ``use_sim_time`` too, with the subscriber gate: the driver paces on the steady clock
+    (on its ROS clock it waited for the /clock it publishes itself, and published nothing).
+    """
     from rosgraph_msgs.msg import Clock
 
     from mocap_ros.ros.stamps import stamp_to_ns
@@ -367,6 +372,9 @@ def test_driver_replays_bag_with_original_stamps(ros, tmp_path: Path) -> None:  
                                    1)
     args = ['-p', 'source:=bag', '-p', f'bag_path:={tmp_path / "bag"}',
             '-p', 'rate_factor:=2.0', '-p', 'loop:=true', '-p', 'publish_clock:=true']
+    if sim_time:
+        args += ['-p', 'use_sim_time:=true',
+                 '-p', 'wait_for_subscribers:=/stereo/left/image_raw=1']
     try:
         with NodeProcess('mocap_ros.nodes.stereo_driver', args) as driver:
             ok = spin_until(probe.node,

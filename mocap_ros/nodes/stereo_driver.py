@@ -49,6 +49,7 @@ from mocap_ros.ros.image_conversion import array_to_image
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import request_exit, run_node
 from mocap_ros.ros.stamps import ns_to_stamp
+from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'stereo_driver'
@@ -212,7 +213,7 @@ class StereoDriverNode(ValidatedNode):
         #: The source gave no usable pair at all (the process then exits 1).
         self.failed = False
         self._last_skip = ''
-        self._timer = self.create_timer(period, self._on_timer)
+        self._timer = create_steady_timer(self, period, self._on_timer)
         self.get_logger().info(
             f'stereo_driver: {p["source"]} source, '
             + ('recorded timing' if self._replay else f'{1.0 / period:.1f} Hz')

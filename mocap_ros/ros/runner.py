@@ -21,6 +21,7 @@ from mocap_ros.ros.dds_profile import apply_default_profile
 from mocap_ros.ros.heap import keep_freed_memory
 from mocap_ros.ros.lean_executor import EXECUTOR_VARIABLE, executor_choice, make_executor
 from mocap_ros.ros.node_help import asks_for_help, node_help
+from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
 RCLError = _rclpy.RCLError
@@ -163,7 +164,7 @@ def request_exit(node: Node) -> None:
             timer.cancel()
         rclpy.try_shutdown()
 
-    timer = node.create_timer(DRAIN_S, shut_down)
+    timer = create_steady_timer(node, DRAIN_S, shut_down)
 
 
 def _one_line(exc: BaseException) -> str:

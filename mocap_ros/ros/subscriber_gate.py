@@ -28,6 +28,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 
 from mocap_ros.ros.params import ParamSpec
+from mocap_ros.ros.steady_timer import create_steady_timer
 
 #: How often the matched counts are looked at while waiting.
 POLL_PERIOD_S = 0.05
@@ -111,7 +112,7 @@ class SubscriberGate:
         missing = self._shortfall()
         node.get_logger().info(f'waiting for subscribers: {missing}' if missing else
                                f'subscribers matched; settling for {self._settle} s')
-        self._timer = node.create_timer(POLL_PERIOD_S, self._poll)
+        self._timer = create_steady_timer(node, POLL_PERIOD_S, self._poll)
 
     def _shortfall(self) -> str:
         counts = {topic: (publisher.get_subscription_count(), wanted)
