@@ -247,6 +247,20 @@ def test_frames_out_counts_only_outputs_of_recorded_inputs() -> None:
     report = evaluate(outputs, {'head': truth['head']}, MODEL, check_collisions=False)
     assert (report.frames_in, report.frames_out, report.outputs_outside_window) == (95, 93, 5)
     assert report.joint_overall.count == 0  # no true joint states given
+    assert any(n.startswith('5 ground-truth frames never reached the graph')
+               for n in report.notes), report.notes
+
+
+def test_repeated_stamps_are_counted_once_and_noted() -> None:
+    # The same input played twice with its stamps: 2N joint states of N stamps.
+    truth, joints = true_run()
+    outputs = outputs_with_known_errors(truth, joints)
+    outputs['joint_states'] = stream(np.vstack((joints, joints)), np.concatenate((STAMPS, STAMPS)))
+    report = evaluate(outputs, truth, MODEL, check_collisions=False)
+    assert (report.frames_in, report.frames_out, report.pose_frames) == (N, N, 2 * N)
+    assert any(n.startswith(f'{N} joint states repeat the stamp of an earlier one')
+               for n in report.notes), report.notes
+    assert not any('never reached the graph' in n for n in report.notes), report.notes
 
 
 def test_evaluate_without_ground_truth_is_an_error() -> None:
@@ -318,6 +332,9 @@ def test_mocap_eval_prints_a_table_and_writes_json(tmp_path: Path, capsys) -> No
     table = capsys.readouterr().out
     assert 'frames: in 100, out 100 (100.0%)' in table
     assert 'limit violations 3 / 100 frames, collisions 2 / 100 frames' in table
+    # `mocap_graph --record run.mcap` names the bag directory run (its file run/run.mcap).
+    assert eval_main([str(tmp_path / 'run.mcap')]) == 0
+    assert 'frames: in 100, out 100 (100.0%)' in capsys.readouterr().out
     data = json.loads(out.read_text())
     assert data['regions']['head']['error_cm']['median'] == pytest.approx(2.0)
     assert data['regions']['left_hand']['detection_rate'] == pytest.approx(0.9)

@@ -398,6 +398,19 @@ def evaluate(
     out_stamps = np.unique(joints.stamps[inside])
     frames_out = int(np.isin(out_stamps, frames).sum())
     unmatched = int(out_stamps.size - frames_out)
+    repeated = int(np.count_nonzero(inside)) - int(out_stamps.size)
+    if repeated:
+        notes.append(f'{repeated} joint states repeat the stamp of an earlier one (input '
+                     'played more than once with the same stamps?): each stamp is counted '
+                     'once in the frames, every message in the limit and collision counts')
+    true_stream = next((s for s in (truth.get('joint_states'), truth.get('head'))
+                        if s is not None and len(s)), empty)
+    if input_stream is not true_stream:
+        never_input = int(np.setdiff1d(np.unique(true_stream.stamps), frames).size)
+        if never_input:
+            notes.append(f'{never_input} ground-truth frames never reached the graph (no '
+                         'camera_info with their stamp: the driver skipped them, or the '
+                         'recorder missed them); "in" counts the frames that did')
     outside = int(np.unique(joints.stamps[~inside]).size)
     if outside:
         notes.append(f'{outside} joint states are stamped outside the recorded input '

@@ -62,6 +62,8 @@ def open_bag(path: Path) -> AnyReader:
     """Open a bag for reading: a rosbag2 directory, a file inside one, or a bag file alone.
 
     A file alone is an MCAP or sqlite3 file without its ``metadata.yaml``, or a ROS 1 bag.
+    ``OUT.mcap`` that does not exist names the bag directory ``OUT``, as ``mocap_graph
+    --record OUT.mcap`` does.
 
     Raises:
         BagError: missing, not a bag, or corrupt; the message is one line.
@@ -70,6 +72,9 @@ def open_bag(path: Path) -> AnyReader:
     path = Path(path)
     if path.is_file() and (path.parent / 'metadata.yaml').is_file():
         path = path.parent
+    elif not path.exists() and path.suffix == '.mcap' \
+            and (path.with_suffix('') / 'metadata.yaml').is_file():
+        path = path.with_suffix('')  # `--record OUT.mcap` wrote the bag directory OUT
     if not path.exists():
         raise BagError(f'bag {path} does not exist')
     try:
