@@ -316,6 +316,7 @@ def test_model_scaler_rejects_bad_head_points_rate_limited(ros) -> None:  # type
 
 @pytest.mark.dds
 def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no-untyped-def]
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -329,6 +330,11 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
     joints: list[JointState] = []
     probe.create_subscription(JointState, '/upper_body/joint_states', joints.append,
                               QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE))
+    left_arm: list[str] = []
+    probe.create_subscription(
+        DiagnosticArray, '/upper_body/arm_status',
+        lambda m: left_arm.extend(s.message for s in m.status if s.name.endswith('left arm')),
+        QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE))
 
     def point(name: str, values: list[float], stamp_ns: int, frame_id: str = FRAME) -> None:
         msg = PointStamped()
@@ -364,10 +370,14 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
     assert stamps == sorted(set(stamps)), 'joint states out of order or repeated'
     assert all(np.all(np.isfinite(m.position)) for m in joints)
     assert 'Traceback' not in node.output
-    for fragment in ('not three finite numbers', 'is out of order; dropped',
+    for fragment in ('not three finite numbers', 'is out of order (1000.0 ms older than the '
+                     'last frame posed); dropped',
                      "differs from the head frame 'stereo_left_optical'"):
         assert 1 <= lines_with(node.output, fragment) <= MAX_LINES_PER_BURST, (
             fragment, node.output)
+    # The arm's status says why it holds (before: "hand not found").
+    assert left_arm and left_arm[-1].startswith(
+        "hand point ignored (frame_id 'another_frame' differs from the head frame"), left_arm
 
 
 # -- stereo_driver and files -----------------------------------------------------------------

@@ -94,9 +94,14 @@ def test_repeated_and_out_of_order_stamps_are_dropped() -> None:
     assert frames == [] and 'out of order' in (reason or '')
     _, reason = pairer.add('left', 20, P, 'cam', 0.1)  # its frame went without it
     assert 'came after its frame was posed' in (reason or '')
-    _, reason = pairer.add('left', 15, P, 'cam', 0.1)  # older still
-    assert 'came after its frame was posed' in (reason or '')
-    assert pairer.dropped == 4
+    _, reason = pairer.add('left', 15, P, 'cam', 0.1)  # no frame 15 was posed: out of order
+    assert reason is not None and 'is out of order (0.0 ms older than the last frame' in reason
+    _, reason = pairer.add('right', 0, P, 'cam', 0.1)
+    assert reason is not None and 'stamp 0 (its publisher did not stamp it' in reason
+    assert pairer.dropped == 5
+    # A stamp 0 is no jump back: the pairing goes on from frame 20.
+    frames, reason = pairer.add('head', 30, P, 'cam', 0.2)
+    assert [f.stamp_ns for f in frames] == [30] and reason is None and pairer.restarts == 0
 
 
 def test_a_jump_back_of_the_stamps_restarts_the_pairing() -> None:

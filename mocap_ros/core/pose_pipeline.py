@@ -12,7 +12,7 @@ The node keeps no math of its own.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -77,7 +77,8 @@ class PointFramePairer:
     Attention publishes a frame's hands before its head, so a hand that is not in when the
     head comes was most likely not found: the wait after the head only has to cover points of
     one frame overtaking each other on the way. Points for an already emitted (or older) stamp
-    are dropped, and so is a repeated or older head stamp; :meth:`add` says why. A point more
+    are dropped, and so is a repeated or older head stamp, and a point stamped 0 (not stamped
+    by its publisher); :meth:`add` says why. A point more
     than :data:`~mocap_ros.core.stamp_sync.JUMP_BACK_NS` older than the last frame emitted
     means the source's clock restarted: the pairing starts afresh from it.
 
@@ -94,6 +95,8 @@ class PointFramePairer:
         self._max_pending = max_pending
         self._pending: OrderedDict[int, PointFrame] = OrderedDict()
         self._last_emitted: int | None = None
+        #: The stamps of the last frames emitted, to tell a late point from an out-of-order one.
+        self._recently_emitted: deque[int] = deque(maxlen=max_pending)
         self.dropped = 0
         #: Hand points dropped because no head point came with their stamp (in ``dropped`` too).
         self.headless = 0
@@ -105,6 +108,10 @@ class PointFramePairer:
     ) -> tuple[list[PointFrame], str | None]:
         """Add one point; return the frames now ready and a reason if the point was dropped."""
         self._drop_stale_headless(now_s)
+        if stamp_ns <= 0:
+            self.dropped += 1
+            return [], (f'{stream} point has stamp {stamp_ns} (its publisher did not stamp it '
+                        'with the capture time); dropped')
         restarted = None
         if self._last_emitted is not None and self._last_emitted - stamp_ns > JUMP_BACK_NS:
             back_s = (self._last_emitted - stamp_ns) * 1e-9
@@ -112,14 +119,19 @@ class PointFramePairer:
                          'frame posed: the stamps jumped back, so the pairing starts afresh')
             self._pending.clear()
             self._last_emitted = None
+            self._recently_emitted.clear()
             self.restarts += 1
         if self._last_emitted is not None and stamp_ns <= self._last_emitted:
             self.dropped += 1
-            if stream != 'head':  # its head came first and the wait for hands ran out
+            if stream != 'head' and stamp_ns in self._recently_emitted:
+                # Its head came first and the wait for the hands ran out.
                 return [], (f'{stream} point stamp {stamp_ns} came after its frame was posed '
                             '(later than pairing_timeout_s after its head); dropped')
-            kind = 'repeated' if stamp_ns == self._last_emitted else 'out of order'
-            return [], f'{stream} point stamp {stamp_ns} is {kind}; dropped'
+            if stamp_ns in self._recently_emitted:
+                return [], f'{stream} point stamp {stamp_ns} is repeated; dropped'
+            back_ms = (self._last_emitted - stamp_ns) * 1e-6
+            return [], (f'{stream} point stamp {stamp_ns} is out of order ({back_ms:.1f} ms '
+                        'older than the last frame posed); dropped')
         frame = self._pending.get(stamp_ns)
         if frame is None:
             frame = PointFrame(stamp_ns=stamp_ns, first_arrival_s=now_s)
@@ -204,12 +216,14 @@ class PointFramePairer:
 
     def _pop(self, stamp_ns: int) -> PointFrame:
         self._last_emitted = stamp_ns
+        self._recently_emitted.append(stamp_ns)
         return self._pending.pop(stamp_ns)
 
     def reset(self) -> None:
         """Forget pending frames and the last emitted stamp."""
         self._pending.clear()
         self._last_emitted = None
+        self._recently_emitted.clear()
 
 
 @dataclass(frozen=True)
@@ -224,6 +238,7 @@ class PipelineResult:
         hands_camera: where the model put each hand centre, camera frame.
         elbows_camera: the model's elbows, camera frame.
         warnings: why an input point was ignored (that arm then holds).
+        rejected_hands: per side whose hand point was ignored, why.
 
     """
 
@@ -234,6 +249,7 @@ class PipelineResult:
     hands_camera: dict[Side, FloatArray]
     elbows_camera: dict[Side, FloatArray]
     warnings: tuple[str, ...]
+    rejected_hands: dict[Side, str] = field(default_factory=dict)
 
     @property
     def joint_positions(self) -> list[float]:
@@ -431,6 +447,7 @@ class PosePipeline:
         if reason is not None:
             raise ValueError(f'head {reason}')
         warnings: list[str] = []
+        rejected: dict[Side, str] = {}
         targets: dict[Side, FloatArray | None] = {}
         root = self._root.update(frame.head, self.dimensions)
         for side in SIDES:
@@ -444,6 +461,7 @@ class PosePipeline:
                 reason = f'frame_id {hand_frame!r} differs from the head frame {frame.frame_id!r}'
             if reason is not None:
                 warnings.append(f'{side} hand: {reason}; arm held')
+                rejected[side] = reason
                 continue
             targets[side] = root.to_body(hand)
         solution = self._solver.solve(targets['left'], targets['right'], self._frame_dt(frame))
@@ -456,6 +474,7 @@ class PosePipeline:
             hands_camera={s: root.to_camera(arms[s].pose.hand) for s in SIDES},
             elbows_camera={s: root.to_camera(arms[s].pose.elbow) for s in SIDES},
             warnings=tuple(warnings),
+            rejected_hands=rejected,
         )
 
     def _frame_dt(self, frame: PointFrame) -> float:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -323,7 +323,7 @@ class PoseGeneratorNode(ValidatedNode):
         tracking = self._tracking.update(result.stamp_ns,
                                          {side: arms[side].status for side in SIDES})
         if self._arm_status_pub.get_subscription_count():
-            self._publish_arm_status(stamp, tracking, arms)
+            self._publish_arm_status(stamp, tracking, arms, result.rejected_hands)
 
         if self._marker_period is None or self._marker_pub.get_subscription_count() == 0:
             return  # building the meshes' message costs ~3 ms: only for a viewer
@@ -352,7 +352,7 @@ class PoseGeneratorNode(ValidatedNode):
         self._marker_pub.publish(markers)
 
     def _publish_arm_status(self, stamp: Any, tracking: dict[Side, ArmTrackingState],
-                            arms: dict[Side, ArmResult]) -> None:
+                            arms: dict[Side, ArmResult], rejected: Mapping[Side, str]) -> None:
         array = DiagnosticArray()
         array.header.stamp = stamp  # the frame's capture stamp, as its joint states'
         scale = KeyValue(key='model_scale', value=f'{self._pipeline.scale:.4f}')
@@ -373,6 +373,8 @@ class PoseGeneratorNode(ValidatedNode):
                 reason = {'no_target': 'hand not found',
                           'unreachable': 'hand beyond the arm\'s reach (a false depth?)'}.get(
                               state.status, 'no valid pose for the hand')
+                if side in rejected:
+                    reason = f'hand point ignored ({rejected[side]})'
                 status.message = (f'{reason}: rest pose, never measured'
                                   if state.held_for_s is None
                                   else f'{reason}: last pose held for '
