@@ -153,6 +153,7 @@ def test_bvh_clip_is_rendered(shared_mocap_dir: Path, tmp_path: Path) -> None:
         (['--bvh', '/nonexistent/clip.bvh'], 'clip.bvh'),
         (['--noise', '-2'], '--noise'),
         (['--width', '4'], 'image size'),
+        (['--start-time', '0'], '--start-time must be a positive number'),
     ],
 )
 def test_user_mistakes_give_one_line_and_exit_1(
@@ -350,3 +351,24 @@ def test_a_degenerate_skeleton_gives_one_line(
     assert synth.main(['--bvh', str(clip), *FAST, '-o', str(tmp_path / 'out')]) == 1
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and err.startswith(f'mocap_synth: error: {message}')
+
+
+def test_a_person_beyond_the_back_wall_is_seen_the_wall_moves_behind(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """At 4.5 m the person stood behind the wall (3.5 m) and the bag showed an empty room."""
+    from mocap_ros.core.synth.renderer import LABEL_HEAD
+    from mocap_ros.core.synth.scene import ScenePlacement
+
+    options = synth._wall_behind_the_person(RenderOptions.compact(), 4.5)
+    assert options.background_depth == pytest.approx(5.5)
+    assert 'the back wall is moved from 3.5 m to 5.5 m' in capsys.readouterr().err
+    source = SyntheticStereoSource(640, 480, 'rest', options=options,
+                                   placement=ScenePlacement(distance=4.5))
+    source.next_frame()
+    assert source.last_render is not None
+    assert np.count_nonzero(source.last_render.left_labels == LABEL_HEAD) > 50
+    # Nearer than 2.5 m the scene is as before; nearer than 1 m the user is told why.
+    assert synth._wall_behind_the_person(RenderOptions(), 2.0) == RenderOptions()
+    assert capsys.readouterr().err == ''
+    synth._wall_behind_the_person(RenderOptions(), 0.8)
+    assert 'nearer than the disparity node matches by default' in capsys.readouterr().err

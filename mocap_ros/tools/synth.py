@@ -466,6 +466,26 @@ def _benchmark(source: SyntheticStereoSource, frames: int, args: argparse.Namesp
     )
 
 
+#: How far behind the hips the back wall stands at least, metres (arms reaching back).
+WALL_BEHIND_HIPS_M = 1.0
+#: The disparity node's default nearest depth (``min_depth_m`` in config/disparity.yaml).
+NEAREST_MATCHED_M = 1.0
+
+
+def _wall_behind_the_person(options: RenderOptions, distance: float) -> RenderOptions:
+    """Move the back wall behind a person standing farther than it (who was hidden by it)."""
+    if distance < NEAREST_MATCHED_M:
+        print(f'mocap_synth: warning: the person is {distance:g} m away, nearer than the '
+              f'disparity node matches by default (min_depth_m {NEAREST_MATCHED_M:g}): lower '
+              'its min_depth_m to replay this bag', file=sys.stderr, flush=True)
+    wall = distance + WALL_BEHIND_HIPS_M
+    if wall <= options.background_depth:
+        return options
+    print(f'mocap_synth: the back wall is moved from {options.background_depth:g} m to {wall:g} '
+          f'm, {WALL_BEHIND_HIPS_M:g} m behind the person', file=sys.stderr, flush=True)
+    return replace(options, background_depth=wall)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the tool; user mistakes print one line and return 1."""
     parser = build_parser()
@@ -485,9 +505,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             camera_height=args.camera_height,
             camera_pitch=args.camera_pitch,
         )
-        if not math.isfinite(args.start_time) or args.start_time < 0:
-            raise ValueError(f'--start-time must be a non-negative number, got {args.start_time}')
-        options = RenderOptions.compact() if args.compact else RenderOptions()
+        if not math.isfinite(args.start_time) or args.start_time <= 0:
+            # Stamp 0 is ROS's "not stamped": the driver and pose generator treat it so.
+            raise ValueError(f'--start-time must be a positive number, got {args.start_time}')
+        options = _wall_behind_the_person(
+            RenderOptions.compact() if args.compact else RenderOptions(), args.distance)
         if args.noise is not None:
             if not (math.isfinite(args.noise) and 0.0 <= args.noise <= 50.0):
                 raise ValueError(f'--noise must be within 0..50 grey levels, got {args.noise}')
