@@ -315,6 +315,44 @@ def test_model_scaler_rejects_bad_head_points_rate_limited(ros) -> None:  # type
 
 
 @pytest.mark.dds
+def test_model_scaler_warns_when_its_estimate_is_clamped(ros) -> None:  # type: ignore[no-untyped-def]
+    """A rig set 1 m higher than it is: a 1.70 m person's head says 2.77 m, clamped to 2.2 m,
+    and the log says which parameters to check (before: the clamped height alone)."""
+    from geometry_msgs.msg import PointStamped
+    from std_msgs.msg import Float64
+
+    from mocap_ros.ros import qos
+    from mocap_ros.ros.stamps import ns_to_stamp
+
+    probe = ros.create_node(f'clamped_scaler_probe_{time.monotonic_ns()}')
+    pub = probe.create_publisher(PointStamped, '/mocap/head', qos.RESULT_QOS)
+    scales: list[float] = []
+    probe.create_subscription(Float64, '/mocap/model_scale', lambda m: scales.append(m.data),
+                              qos.LATCHED_QOS)
+
+    def point(stamp_ns: int) -> None:
+        msg = PointStamped()
+        msg.header.stamp = ns_to_stamp(stamp_ns)
+        msg.header.frame_id = FRAME
+        msg.point.x, msg.point.y, msg.point.z = 0.0, -0.59, 2.0  # head 1.59 m up, camera 1 m
+        pub.publish(msg)
+
+    args = ['-p', 'min_samples:=3', '-p', 'camera_height_m:=2.0', '-p', 'posture:=standing']
+    try:
+        with NodeProcess('mocap_ros.nodes.model_scaler', args) as node:
+            assert spin_until(probe, lambda: pub.get_subscription_count() > 0, 20.0)
+            burst(probe, point, START_NS, 10)
+            assert spin_until(probe, lambda: bool(scales), 5.0), node.output
+            spin_until(probe, lambda: False, 0.3)
+    finally:
+        probe.destroy_node()
+    assert scales[-1] == pytest.approx(2.2 / 1.7)
+    assert lines_with(node.output, 'the head says the person is 2.77 m tall, outside '
+                      'min_height_m 1.0 .. max_height_m 2.2: clamped to 2.20 m. Are '
+                      'camera_height_m (2.0 m)') == 1, node.output
+
+
+@pytest.mark.dds
 def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no-untyped-def]
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped

@@ -79,6 +79,15 @@ def test_clamped_to_plausible_range() -> None:
         short.add(_head_point(HEAD_STANDING * 0.8 / 1.70, 1.2, 0.0, 3.0))
     assert tall.height_m == pytest.approx(2.2)
     assert short.height_m == pytest.approx(1.0)
+    # What the samples said, for the model scaler's warning (a wrong rig setting, mostly).
+    assert tall.clamped_from_m == pytest.approx(2.6)
+    assert short.clamped_from_m == pytest.approx(0.8)
+    inside = HeightEstimator(MODEL, camera_height_m=1.2, min_samples=3)
+    for _ in range(3):
+        inside.add(_head_point(HEAD_STANDING * 1.9 / 1.70, 1.2, 0.0, 3.0))
+    assert inside.height_m == pytest.approx(1.9) and inside.clamped_from_m is None
+    tall.reset()
+    assert tall.clamped_from_m is None
 
 
 def test_bad_configuration() -> None:

@@ -87,6 +87,7 @@ class HeightEstimator:
         self._max_distance = float(max_distance_m)
         self._samples: deque[float] = deque(maxlen=window)
         self._ratio: float | None = None
+        self._unclamped: float | None = None
         self.rejected = 0
 
     def head_height(self, head_camera: FloatArray) -> float:
@@ -130,7 +131,8 @@ class HeightEstimator:
         inliers = [v for v in values if abs(v - median) <= limit]
         if len(inliers) < self._min_samples:
             return self._ratio
-        return float(min(max(statistics.median(inliers), self._min_ratio), self._max_ratio))
+        self._unclamped = float(statistics.median(inliers))
+        return min(max(self._unclamped, self._min_ratio), self._max_ratio)
 
     @property
     def ratio(self) -> float | None:
@@ -142,10 +144,22 @@ class HeightEstimator:
         """Current height estimate in metres, or None before the first estimate."""
         return None if self._ratio is None else self._ratio * self._model_height
 
+    @property
+    def clamped_from_m(self) -> float | None:
+        """The height the samples say when the estimate was clamped to the range, else None.
+
+        A clamped estimate most often means that the camera's height, pitch or the posture
+        set for the estimator are not the rig's.
+        """
+        if self._unclamped is None or self._ratio is None or self._unclamped == self._ratio:
+            return None
+        return self._unclamped * self._model_height
+
     def reset(self) -> None:
         """Drop every sample and the estimate."""
         self._samples.clear()
         self._ratio = None
+        self._unclamped = None
 
 
 def ratio_from_height(height_m: float) -> float:

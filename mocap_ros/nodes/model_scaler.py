@@ -130,9 +130,23 @@ class ModelScalerNode(ValidatedNode):
                 self.get_logger().info(
                     f'height {self._estimator.height_m:.3f} m, model scale {ratio:.4f}'
                 )
+                self._warn_if_clamped()
             self._pub.publish(Float64(data=float(ratio)))
             self._published = ratio
             self._published_at = now
+
+    def _warn_if_clamped(self) -> None:
+        measured = self._estimator.clamped_from_m
+        if measured is None:
+            return
+        p = {name: self.get_parameter(name).value for name in (
+            'min_height_m', 'max_height_m', 'camera_height_m', 'camera_pitch_rad', 'posture')}
+        self.get_logger().warning(
+            f'the head says the person is {measured:.2f} m tall, outside min_height_m '
+            f'{p["min_height_m"]} .. max_height_m {p["max_height_m"]}: clamped to '
+            f'{self._estimator.height_m:.2f} m. Are camera_height_m ({p["camera_height_m"]} m), '
+            f'camera_pitch_rad ({p["camera_pitch_rad"]}) and posture ({p["posture"]}) those of '
+            'the rig? (config/model_scaler.yaml)')
 
 
 #: The node class, for :mod:`mocap_ros.ros.container`.
