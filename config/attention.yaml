@@ -41,6 +41,8 @@ attention:
     skin_max_sigma: 3.0             # Mahalanobis distance of skin in CrCb
     skin_min_luma: 40               # darker pixels are never skin (0..255)
     skin_min_std: 4.0               # floor of the model's std per chroma axis
+    skin_max_std_of_prior: 1.0      # ceiling of the learned std per axis, times the prior's
+                                    # (sensor noise, Bayer demosaicing); 0: none
     # Hands
     hand_min_area_face_frac: 0.05   # smallest hand blob / face box area
     hand_max_motion_face_widths: 1.5 # search radius per frame, face widths

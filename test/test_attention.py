@@ -328,3 +328,35 @@ def test_a_tracked_face_in_jpeg_frames_is_not_lost_when_the_cascade_count_dips(
     finally:
         disparity.close()
     assert bool(missing) == lost, missing
+
+
+def test_a_large_image_finds_the_head_from_its_first_frame() -> None:
+    """At 1280x720 a search without the focal length looks for faces of a tenth of the image
+    width, shrinking the image until the person's face is below the cascade's window: the head
+    was found only at the tenth frame, the next full search."""
+    from mocap_ros.core.synth.renderer import StereoIntrinsics, StereoRenderer
+    from mocap_ros.core.synth.scene import Scene, ScenePlacement
+    from mocap_ros.core.triangulation import StereoCamera
+
+    intrinsics = StereoIntrinsics.default(1280, 720)
+    person = Scene(ScenePlacement(distance=2.0))
+    renderer = StereoRenderer(intrinsics, person.dimensions, person.camera_from_body, seed=1)
+    camera = StereoCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+                          intrinsics.baseline)
+    rest = np.array([-1.4, 0.2, 0.0, 0.3])
+    frames = [renderer.render(rest, rest, time_s=k / 30.0) for k in range(2)]
+    disparities = [intrinsics.disparity(f.left_depth) for f in frames]
+    for d, f in zip(disparities, frames, strict=True):
+        d[~np.isfinite(f.left_depth)] = -1.0
+    confidence = np.full(disparities[0].shape, 0.9, np.float32)
+    # process() knows the focal length at once.
+    result = AttentionProcessor(AttentionParams()).process(frames[0].left, disparities[0],
+                                                           confidence, camera)
+    assert result.head_box is not None and result.head is not None
+    # A node finds the head before the frame's disparity (and focal length) comes: the first
+    # frame's coarse search misses, and the next frame searches the whole image again.
+    split = AttentionProcessor(AttentionParams())
+    first = split.find_head(frames[0].left)
+    assert first.face is None
+    split.locate(first, disparities[0], confidence, camera)
+    assert split.find_head(frames[1].left).face is not None

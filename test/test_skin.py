@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 from attention_scene import iou, make_scene
 
-from mocap_ros.core.skin import PRIOR_MEAN_CRCB, SkinModel, SkinParams, to_ycrcb
+from mocap_ros.core.skin import PRIOR_MEAN_CRCB, PRIOR_STD_CRCB, SkinModel, SkinParams, to_ycrcb
 
 
 def hands_mask(scene) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -106,3 +106,24 @@ def test_learning_from_a_box_outside_the_image_is_refused() -> None:
     ycrcb = cv2.cvtColor(np.zeros((50, 50, 3), np.uint8), cv2.COLOR_BGR2YCrCb)
     assert not model.learn(ycrcb, Box(100, 100, 20, 20))
     assert not model.learned
+
+
+def test_a_noisy_face_does_not_widen_the_model_past_the_prior() -> None:
+    """Sensor noise (or a Bayer camera's demosaicing) triples a face's chroma spread; learned
+    as is, the model took clothes for skin and a hand was placed on the torso."""
+    scene = make_scene(near_object=False, far_object=False)
+    rng = np.random.default_rng(3)
+    noisy = np.clip(scene.left + rng.normal(0.0, 15.0, scene.left.shape), 0, 255).astype(np.uint8)
+    ycrcb = to_ycrcb(noisy)
+    capped, uncapped = SkinModel(SkinParams()), SkinModel(SkinParams(max_std_of_prior=0.0))
+    assert capped.learn(ycrcb, scene.face_box) and uncapped.learn(ycrcb, scene.face_box)
+    prior = np.asarray(PRIOR_STD_CRCB)
+    assert np.all(np.sqrt(np.diag(uncapped.cov)) > prior)  # the noise widened it
+    assert np.all(np.sqrt(np.diag(capped.cov)) <= prior + 1e-9)
+    assert np.allclose(capped.mean, uncapped.mean)
+    clothes = clothes_mask(scene)
+    false_capped = np.count_nonzero((capped.segment(ycrcb) > 0) & clothes) / clothes.sum()
+    false_uncapped = np.count_nonzero((uncapped.segment(ycrcb) > 0) & clothes) / clothes.sum()
+    assert false_capped < 0.5 * false_uncapped, (false_capped, false_uncapped)
+    hands = hands_mask(scene)
+    assert np.count_nonzero((capped.segment(ycrcb) > 0) & hands) > 0.6 * hands.sum()

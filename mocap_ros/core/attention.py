@@ -250,20 +250,27 @@ class AttentionProcessor:
         """
         lowest = self._lowest_disparity(min_disparity)
         validate_inputs(left_rect, disparity, confidence, lowest)
-        return self._locate(self.find_head(left_rect), disparity, confidence, camera, lowest)
+        return self._locate(self.find_head(left_rect, camera.fx), disparity, confidence, camera,
+                            lowest)
 
-    def find_head(self, left_rect: npt.NDArray[np.uint8]) -> HeadObservation:
+    def find_head(self, left_rect: npt.NDArray[np.uint8],
+                  focal_px: float | None = None) -> HeadObservation:
         """Look for the head in a rectified left image: the half of a frame that needs no depth.
 
         A node can run it as soon as the image arrives, while the disparity of the same frame
         is still being matched, and pass its result to :meth:`locate` with that disparity.
         Frames must be observed in capture order, each before the next one is observed.
 
+        ``focal_px``, the rectified camera's fx if known (else that of the last located frame),
+        sets the smallest face a lost search looks for (``face_max_distance_m``).
+
         Raises:
             InputError: the image is not mono8 or bgr8.
 
         """
         validate_image(left_rect)
+        if focal_px is not None and focal_px > 0.0:
+            self._focal_px = float(focal_px)
         timings: dict[str, float] = {}
         clock = _Clock(timings)
         colour = left_rect if left_rect.ndim == 3 else None
@@ -315,6 +322,10 @@ class AttentionProcessor:
     ) -> AttentionResult:
         p = self.params
         self._min_disparity = lowest
+        if self._focal_px is None and observation.face is None:
+            # The search ran without the focal length, for faces of a tenth of the image
+            # width (too coarse for a large image): the next frame searches all of it again.
+            self.face_detector.search_whole_image_next()
         self._focal_px = float(camera.fx)
         left_rect = observation.image
         result = AttentionResult(head_box=observation.face, head_source=observation.source)

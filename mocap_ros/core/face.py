@@ -147,6 +147,10 @@ class FaceDetector:
         self._cascade = load_cascade()
         self._lost_frames = 0
 
+    def search_whole_image_next(self) -> None:
+        """Make the next lost search cover the whole image, whatever ``full_search_every``."""
+        self._lost_frames = 0
+
     def smallest_face_px(self, width: int, focal_px: float | None = None) -> float:
         """The smallest face width searched while lost in an image ``width`` wide, px."""
         p = self.params

@@ -39,6 +39,10 @@ class SkinParams:
         min_luma: darker pixels (Y below this, 0..255) are never skin.
         min_std: floor of the model's standard deviation per axis (CrCb levels), so a very
             uniform face does not make the model too narrow for the hands.
+        max_std_of_prior: ceiling of the learned standard deviation per axis, as a multiple
+            of the prior's (0: none). A face seen through sensor noise or a Bayer camera's
+            demosaicing (chroma noise three times the face's own spread) would otherwise widen
+            the model until clothing and walls pass for skin.
         face_core: side of the central part of the face box learned from, as a fraction.
         bins: histogram bins per chroma axis of the lookup table.
 
@@ -48,6 +52,7 @@ class SkinParams:
     max_sigma: float = 3.0
     min_luma: int = 40
     min_std: float = 4.0
+    max_std_of_prior: float = 1.0
     face_core: float = 0.5
     bins: int = 64
 
@@ -91,6 +96,8 @@ class SkinModel:
             return False
         mean, cov = _robust_gaussian(chroma)
         cov = cov + np.eye(2) * p.min_std**2
+        if p.max_std_of_prior > 0.0:
+            cov = _capped(cov, p.max_std_of_prior * np.asarray(PRIOR_STD_CRCB))
         rate = 1.0 if not self.learned else p.learning_rate
         self.mean = (1.0 - rate) * self.mean + rate * mean
         self.cov = (1.0 - rate) * self.cov + rate * cov
@@ -106,6 +113,13 @@ class SkinModel:
         d2 = inverse[0, 0] * cr * cr + 2.0 * inverse[0, 1] * cr * cb + inverse[1, 1] * cb * cb
         lut: npt.NDArray[np.float32] = (d2 <= p.max_sigma**2).astype(np.float32)
         return lut
+
+
+def _capped(cov: FloatArray, max_std: FloatArray) -> FloatArray:
+    """``cov`` with each axis's standard deviation at most ``max_std`` (correlation kept)."""
+    shrink = np.minimum(1.0, max_std / np.sqrt(np.diag(cov)))
+    capped: FloatArray = cov * np.outer(shrink, shrink)
+    return capped
 
 
 def _robust_gaussian(samples: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -17,6 +17,7 @@ publishes first; the rest waits for the frame's other inputs.
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections.abc import Sequence
@@ -121,6 +122,9 @@ PARAMS: tuple[ParamSpec, ...] = (
           0.5, 10.0),
     _spec('skin_min_luma', 'darker pixels (Y, 0..255) are never skin', 0, 255),
     _spec('skin_min_std', 'floor of the skin model standard deviation per axis', 0.5, 50.0),
+    _spec('skin_max_std_of_prior', 'ceiling of the learned skin standard deviation per axis, '
+          'times the prior\'s (sensor noise and demosaicing widen a face\'s colour); 0: none',
+          0.0, 10.0),
     _spec('hand_min_area_face_frac', 'smallest hand blob, fraction of the face box area',
           0.0, 10.0),
     _spec('hand_max_motion_face_widths', 'hand search radius per frame, in face widths',
@@ -196,6 +200,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
             max_sigma=float(p['skin_max_sigma']),
             min_luma=int(p['skin_min_luma']),
             min_std=float(p['skin_min_std']),
+            max_std_of_prior=float(p['skin_max_std_of_prior']),
         ),
         silhouette=SilhouetteParams(
             reach_m=float(p['reach_m']),
@@ -284,6 +289,12 @@ class _ObservedImage(NamedTuple):
     error: str = ''
 
 
+def _focal_of(info: CameraInfo) -> float | None:
+    """The rectified fx of the image a camera_info describes (None: not calibrated)."""
+    fx = float(info.p[0]) / max(1, int(info.binning_x))
+    return fx if math.isfinite(fx) and fx > 0.0 else None
+
+
 class AttentionNode(ValidatedNode):
     """Thin ROS wrapper around :class:`AttentionProcessor`."""
 
@@ -315,6 +326,9 @@ class AttentionNode(ValidatedNode):
         self._times: dict[str, list[float]] = {stage: [] for stage in STAGES}
         self._last_error = ''
         self._last_head_source = 'none'
+        #: fx of the newest camera_info: the head search on an image that came before its
+        #: disparity sizes the faces it looks for with it (mocap_ros.core.face).
+        self._focal_hint: float | None = None
 
         self._pubs = {
             name: self.create_publisher(PointStamped, f'mocap/{name}', qos.RESULT_QOS)
@@ -354,6 +368,8 @@ class AttentionNode(ValidatedNode):
     def _callback(self, index: int):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:
             # The face is searched for as the image comes, while its disparity is matched.
+            if isinstance(msg, CameraInfo):
+                self._focal_hint = _focal_of(msg)
             entry = self._observe(msg) if index == 0 else msg
             complete = self._sync.add(index, stamp_to_ns(msg.header.stamp), entry)
             if complete is None:
@@ -386,7 +402,8 @@ class AttentionNode(ValidatedNode):
                 raise InputError(f'image_rect encoding {image.encoding!r} is not bgr8/rgb8/mono8')
             if image.encoding == 'rgb8':
                 left = np.ascontiguousarray(left[:, :, ::-1])
-            observation = self._processor.find_head(left)  # type: ignore[arg-type]
+            observation = self._processor.find_head(left,  # type: ignore[arg-type]
+                                                    self._focal_hint)
         except (InputError, ImageConversionError) as exc:
             return _ObservedImage(image, None, str(exc))
         return _ObservedImage(image, observation)
