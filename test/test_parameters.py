@@ -306,6 +306,15 @@ def test_disparity_parameters(ros) -> None:  # type: ignore[no-untyped-def]
             assert after is not None, node.output
             # Half the nearest depth: twice the disparity range (f T / z = 36 -> 72 px).
             assert after > before + 16.0, (before, after)
+            # In their ranges but too wide for the 320x240 camera in use: refused with the
+            # reason (before: accepted, then every pair skipped as "bad camera_info").
+            result = remote.set('block_size', 255)
+            assert not result.successful and '255 px matching window' in result.reason, \
+                result.reason
+            result = remote.set('min_disparity', 256)
+            assert not result.successful and 'no column to match' in result.reason, \
+                result.reason
+            assert pair(START_NS + 2 * PERIOD_NS) is not None, node.output
             assert node.alive()
         assert 'Traceback' not in node.output
     finally:

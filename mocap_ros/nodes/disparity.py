@@ -208,11 +208,15 @@ class DisparityNode(ValidatedNode):
         if any(name not in NODE_PARAMS for name in changed):
             params = DisparityParams.from_mapping(values)
             params.validate()
+            # Parameters that do not fit the camera in use (a window or range wider than its
+            # images) are refused now, not found out by skipping every pair.
+            rebuilt = (DisparityProcessor(self._processor.calibration, params)
+                       if self._processor is not None else None)
             self._worker.drain()  # the pairs matching now finish with the processor they began
             self._params = params
             if self._processor is not None:
                 self._processor.close()
-            self._processor = None  # rebuilt with the next pair's calibration
+            self._processor = rebuilt
             self._info_keys = None
         if 'diagnostics_period_s' in changed:
             self._diagnostics_timer.timer_period_ns = int(
@@ -271,6 +275,10 @@ class DisparityNode(ValidatedNode):
         self._worker.drain()  # a new calibration: the pairs matching now finish first
         try:
             stereo = msgs_to_stereo(left_info, right_info)
+        except ValueError as exc:
+            self._skip(f'bad camera_info: {exc}')
+            return None
+        try:
             if self._processor is None:
                 self._processor = DisparityProcessor(stereo, self._params)
             elif self._processor.set_calibration(stereo):
@@ -283,8 +291,9 @@ class DisparityNode(ValidatedNode):
                 f'baseline {stereo.baseline_m:.4f} m: {self._processor.num_disparities} '
                 f'disparities from {self._processor.min_disparity}, matched at '
                 f'1/{self._processor.downsample} size')
-        except ValueError as exc:
-            self._skip(f'bad camera_info: {exc}')
+        except ValueError as exc:  # the calibration is valid, the matching does not fit it
+            self._skip(f'the disparity parameters do not fit the {stereo.size[0]}x'
+                       f'{stereo.size[1]} camera: {exc}')
             return None
         self._info_keys = keys
         return self._processor
