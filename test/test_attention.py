@@ -154,6 +154,32 @@ def test_face_without_valid_disparity_gives_no_points() -> None:
     assert result.left_hand is None and result.right_hand is None
 
 
+@pytest.mark.parametrize(('depth_factor', 'kept'), [(1.0, True), (1.3, True), (3.5, False),
+                                                   (0.3, False)])
+def test_a_face_too_wide_or_narrow_for_its_depth_is_no_head(depth_factor: float,
+                                                             kept: bool) -> None:
+    """The face's disparity says how wide its box is in metres: a textured wall taken for a
+    face 3.5 m away came out 0.5 m wide, and was published as the head."""
+    scene = make_scene()
+    disparity = scene.disparity.copy()
+    box = scene.face_box.scaled_about_center(1.5).clipped_slices(320, 240)
+    assert box is not None
+    disparity[box] /= depth_factor  # the face box (and only it) that much farther away
+    processor = AttentionProcessor(AttentionParams())
+    result = processor.process(scene.left, disparity, scene.confidence, scene.camera)
+    if kept:  # the scene's face box is 18 cm wide at its depth: 23 cm is still a face
+        assert result.rejected_face is None and result.head_box is not None
+        return
+    assert result.rejected_face is not None and 'not a face' in result.rejected_face
+    assert result.head is None and result.head_box is None and result.silhouette is None
+    assert result.left_hand is None and result.right_hand is None
+    assert not processor.head_track.active and not processor.skin.learned
+    # Off: the face is taken whatever its size.
+    unchecked = AttentionProcessor(AttentionParams(face_width_range_m=(0.0, 0.0)))
+    assert unchecked.process(scene.left, disparity, scene.confidence, scene.camera).head \
+        is not None
+
+
 @pytest.mark.parametrize(
     'change',
     ['disparity_size', 'confidence_size', 'disparity_dtype', 'confidence_dtype', 'no_valid',

@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mocap_ros.core.face import Box, FaceDetector, FaceParams
+from mocap_ros.core.face import FACE_BOX_WIDTH_M, Box, FaceDetector, FaceParams
 from mocap_ros.core.hands import (
     SIDES,
     Hand,
@@ -87,6 +87,10 @@ class AttentionParams:
         template_min_score: least normalised correlation of a template match.
         head_max_motion_face_widths: the template search radius around the predicted head,
             in face widths per frame.
+        face_width_range_m: a face box whose width at the face's depth is outside this range
+            (metres; a face's box is about ``FACE_BOX_WIDTH_M``) is no face: the head is
+            dropped (both 0: no check). A textured wall matched as a face comes out half a
+            metre wide.
         face: face detector settings.
         skin: skin model settings.
         silhouette: band and silhouette settings.
@@ -104,6 +108,7 @@ class AttentionParams:
     head_max_unconfirmed: int = 10
     template_min_score: float = 0.6
     head_max_motion_face_widths: float = 0.5
+    face_width_range_m: tuple[float, float] = (0.075, 0.30)
     face: FaceParams = field(default_factory=FaceParams)
     skin: SkinParams = field(default_factory=SkinParams)
     silhouette: SilhouetteParams = field(default_factory=SilhouetteParams)
@@ -126,6 +131,7 @@ class AttentionResult:
         hands: the hand regions in pixels by side (None: not found).
         silhouette: the silhouette, or None.
         face_disparity: the face's disparity in pixels, or None.
+        rejected_face: why the face found in the image was not taken for a head, or None.
         timings_ms: milliseconds per stage (keys :data:`STAGES`).
 
     """
@@ -138,6 +144,7 @@ class AttentionResult:
     hands: dict[Side, Hand | None] = field(default_factory=lambda: {'left': None, 'right': None})
     silhouette: Silhouette | None = None
     face_disparity: float | None = None
+    rejected_face: str | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
 
     def hand_point(self, side: Side) -> Point3 | None:
@@ -337,6 +344,12 @@ class AttentionProcessor:
         if face is not None:
             result.face_disparity = self._face_disparity(disparity, confidence, face)
         if face is not None and result.face_disparity is not None:
+            result.rejected_face = self._implausible_face(face, result.face_disparity, camera)
+            if result.rejected_face is not None:
+                self._forget_head()
+                face = result.head_box = result.face_disparity = None
+                result.head_source = 'none'
+        if face is not None and result.face_disparity is not None:
             near, far = disparity_band(
                 camera.depth(result.face_disparity), camera.fx, camera.baseline_m,
                 p.silhouette.reach_m, p.silhouette.min_depth_m,
@@ -366,6 +379,26 @@ class AttentionProcessor:
         clock.lap('depth_3d')
         result.timings_ms['total'] = clock.total() + observation.timings_ms.get('face', 0.0)
         return result
+
+    def _implausible_face(self, face: Box, face_disparity: float,
+                          camera: StereoCamera) -> str | None:
+        """Why a face box is too small or large for a face at its depth (None: plausible)."""
+        low, high = self.params.face_width_range_m
+        if low <= 0.0 and high <= 0.0:
+            return None
+        width_m = face.w * camera.depth(face_disparity) / camera.fx
+        if low <= width_m <= (high if high > 0.0 else np.inf):
+            return None
+        return (f'a face box {width_m * 100:.0f} cm wide at its depth (a face is about '
+                f'{FACE_BOX_WIDTH_M * 100:.0f} cm; face_min_width_m {low}, face_max_width_m '
+                f'{high}): not a face, or a false disparity')
+
+    def _forget_head(self) -> None:
+        """Lose the head at once: its track, template, depth and the hands that followed."""
+        self.head_track.active = False
+        self._template = None
+        self._head_depth.reset()
+        self.hand_tracker.reset()
 
     def _find_head(
         self, grey: UInt8Image, colour: UInt8Image | None

@@ -94,6 +94,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('template_min_score', 'least normalised correlation of the head template', 0.0, 1.0),
     _spec('head_max_motion_face_widths', 'head template search radius per frame, in face '
           'widths', 0.05, 5.0),
+    _spec('face_min_width_m', 'a face box narrower than this at its depth is no face (a '
+          'face\'s box is about 0.15 m; both 0: no check), m', 0.0, 1.0),
+    _spec('face_max_width_m', 'a face box wider than this at its depth is no face (a textured '
+          'wall taken for a face; 0: no upper limit), m', 0.0, 5.0),
     _spec('head_depth_offset_m', 'the published head (its centre) lies this far behind the '
           'face surface, m', -0.5, 0.5),
     _spec('hand_depth_offset_m', 'the published hand centre lies this far behind its visible '
@@ -179,6 +183,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
         head_max_unconfirmed=int(p['head_max_unconfirmed']),
         template_min_score=float(p['template_min_score']),
         head_max_motion_face_widths=float(p['head_max_motion_face_widths']),
+        face_width_range_m=(float(p['face_min_width_m']), float(p['face_max_width_m'])),
         head_depth_offset_m=float(p['head_depth_offset_m']),
         hand_depth_offset_m=float(p['hand_depth_offset_m']),
         face=FaceParams(
@@ -458,6 +463,9 @@ class AttentionNode(ValidatedNode):
         for stage in STAGES:
             self._times[stage].append(result.timings_ms.get(stage, 0.0))
         self._last_head_source = result.head_source
+        if result.rejected_face is not None:
+            self.get_logger().warning(f'face dropped: {result.rejected_face}',
+                                      throttle_duration_sec=_WARN_PERIOD_S)
         self._note_headless(result.head is None)
 
     def _note_headless(self, headless: bool) -> None:
