@@ -29,7 +29,7 @@ BAD_VALUES: dict[str, list[tuple[str, Any, list[str]]]] = {
         ('markers_rate_hz', float('nan'), ['markers_rate_hz', 'Min: 0.0', 'Max: 60.0']),
         ('markers_rate_hz', 'fast', ["'markers_rate_hz'", 'a double in [0.0, 60.0]']),
         ('alternatives', 1000, ['alternatives', 'Min: 2', 'Max: 200']),
-        ('alternatives', 7, ["'alternatives'", 'not even']),
+        ('alternatives', 7, ['alternatives', 'not a valid step', 'step: 2']),
         ('alternatives', 2.5, ["'alternatives'", 'an integer in [2, 200]']),
         ('prefer_lower_elbow', 'yes', ["'prefer_lower_elbow'", 'a bool']),
         ('pairing_timeout_s', 0.2, ['pairing_timeout_s', 'read-only']),
@@ -246,6 +246,14 @@ def test_attention_parameters(ros) -> None:  # type: ignore[no-untyped-def]
                 result = remote.set(name, value)
                 assert result.successful, result.reason
                 assert remote.get(name) == value
+            # Each in its range, but the low end above the high one: refused, values kept.
+            for name, value, reason in (
+                    ('face_min_width_frac', 0.8, 'larger than face_max_width_frac 0.5'),
+                    ('face_min_width_m', 0.5, 'larger than face_max_width_m 0.3')):
+                before = remote.get(name)
+                result = remote.set(name, value)
+                assert not result.successful and reason in result.reason, result.reason
+                assert remote.get(name) == before
             assert node.alive()
         assert 'Traceback' not in node.output
     finally:
@@ -342,3 +350,15 @@ def test_read_only_parameters_say_so() -> None:
         for spec in specs:
             text = spec.descriptor(np.float64(0.0).item()).description
             assert ('read-only' in text) == spec.read_only, (module.NODE_NAME, spec.name)
+
+
+def test_an_integer_step_is_checked_and_described() -> None:
+    from mocap_ros.ros.params import ParamSpec, accepted_values, check_value
+
+    spec = ParamSpec('alternatives', 'even', 2, 200, step=2)
+    check_value(spec, 2)
+    check_value(spec, 40)
+    with pytest.raises(ValueError, match="'alternatives': 7 is not 2 plus a multiple of 2"):
+        check_value(spec, 7)
+    assert accepted_values(spec, 20) == 'an integer in [2, 200] in steps of 2'
+    assert spec.descriptor(20).integer_range[0].step == 2

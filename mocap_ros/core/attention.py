@@ -217,6 +217,15 @@ class AttentionProcessor:
     """Stateful per-frame head and hand finder; one instance per camera stream."""
 
     def __init__(self, params: AttentionParams) -> None:
+        """Set up every stage.
+
+        Raises:
+            ValueError: inconsistent settings (a range whose low end is above its high end).
+
+        """
+        low, high = params.face_width_range_m
+        if high > 0.0 and low > high:
+            raise ValueError(f'face_min_width_m {low} is larger than face_max_width_m {high}')
         self.params = params
         self.face_detector = FaceDetector(params.face)
         self.skin = SkinModel(params.skin)

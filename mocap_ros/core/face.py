@@ -143,6 +143,15 @@ class FaceDetector:
     """Viola-Jones face search, near the tracked face or over the whole image."""
 
     def __init__(self, params: FaceParams) -> None:
+        """Load the cascade.
+
+        Raises:
+            ValueError: the smallest face searched is larger than the largest.
+
+        """
+        if params.min_face_frac > params.max_face_frac:
+            raise ValueError(f'face_min_width_frac {params.min_face_frac} is larger than '
+                             f'face_max_width_frac {params.max_face_frac}')
         self.params = params
         self._cascade = load_cascade()
         self._lost_frames = 0

@@ -47,7 +47,7 @@ NODE_NAME = 'pose_generator'
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('alternatives', 'N (even): alternative elbow poses checked when a pose is invalid '
-              '(paper equation 1)', 2, 200),
+              '(paper equation 1)', 2, 200, step=2),
     ParamSpec('prefer_lower_elbow', 'in a valid pose, move to a nearest alternative with a '
               'lower elbow (the paper; only with elbow_prior none)'),
     ParamSpec('elbow_prior', 'where the elbow settles on its circle: none (the paper: '

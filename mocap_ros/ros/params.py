@@ -42,6 +42,7 @@ class ParamSpec:
         max_value: inclusive upper bound for numbers, or None.
         choices: accepted values for strings, or None for any string.
         read_only: whether it can only be set at start-up.
+        step: integers only: accepted values are ``min_value`` plus multiples of it (0: any).
     """
 
     name: str
@@ -50,6 +51,7 @@ class ParamSpec:
     max_value: float | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = False
+    step: int = 0
 
     def descriptor(self, default: Any) -> ParameterDescriptor:
         """Return the rclpy descriptor, with a range matching the default's type."""
@@ -64,7 +66,8 @@ class ParamSpec:
                 pass
             elif isinstance(default, int):
                 descriptor.integer_range = [
-                    IntegerRange(from_value=int(self.min_value), to_value=int(self.max_value))
+                    IntegerRange(from_value=int(self.min_value), to_value=int(self.max_value),
+                                 step=self.step)
                 ]
             elif isinstance(default, float):
                 descriptor.floating_point_range = [
@@ -134,6 +137,10 @@ def check_value(spec: ParamSpec, value: Any) -> None:
         raise ValueError(
             f'parameter {spec.name!r}: {value!r} is outside [{spec.min_value}, {spec.max_value}]'
         )
+    if spec.step and isinstance(value, int) and spec.min_value is not None \
+            and (value - int(spec.min_value)) % spec.step:
+        raise ValueError(f'parameter {spec.name!r}: {value!r} is not {int(spec.min_value)} plus '
+                         f'a multiple of {spec.step}')
 
 
 _TYPE_NAMES = {bool: 'a bool', int: 'an integer', float: 'a double', str: 'a string'}
@@ -150,6 +157,8 @@ def accepted_values(spec: ParamSpec, current: Any) -> str:
         if isinstance(current, int):
             low, high = int(low), int(high)
         text += f' in [{low}, {high}]'
+        if spec.step and isinstance(current, int):
+            text += f' in steps of {spec.step}'
     return text
 
 
