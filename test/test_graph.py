@@ -742,6 +742,36 @@ def _points_bag(path: Path, frames: int, ros1: bool = False) -> None:
                 writer.write(conns[topic], ns, data)
 
 
+def test_a_bag_of_points_and_images_says_which_it_replays(tmp_path: Path) -> None:
+    """A recording with --record-images holds both; its points go to the pose nodes alone,
+    and the run says how to put its images through the vision nodes instead."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'both'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, kind in (('/mocap/head', 'geometry_msgs/msg/PointStamped'),
+                            ('/stereo/left/image_raw', 'sensor_msgs/msg/Image'),
+                            ('/stereo/right/image_raw', 'sensor_msgs/msg/Image')):
+            writer.add_connection(topic, kind, typestore=store)
+    plan = plan_run(build_parser().parse_args(['--bag', str(bag)]))
+    assert [p.name for p in plan.processes if p.name != 'bag_player'] == \
+        ['model_scaler', 'pose_generator']
+    assert any('the bag holds /mocap/* points and stereo images' in n and '--nodes stereo_driver,'
+               in n for n in plan.notes), plan.notes
+    every = plan_run(build_parser().parse_args(
+        ['--bag', str(bag), '--nodes', 'stereo_driver,disparity,attention,model_scaler,'
+         'pose_generator']))
+    assert 'stereo_driver' in [p.name for p in every.processes]
+    assert not any('points and stereo images' in n for n in every.notes)
+    _points_bag(tmp_path / 'points', frames=2)  # points alone: nothing to say
+    alone = plan_run(build_parser().parse_args(['--bag', str(tmp_path / 'points')]))
+    assert not any('points and stereo images' in n for n in alone.notes)
+
+
 @pytest.mark.dds
 def test_graph_replays_a_bag_of_points_through_the_body_nodes(graph_factory, tmp_path) -> None:
     from rosbags.highlevel import AnyReader

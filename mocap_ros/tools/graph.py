@@ -456,6 +456,11 @@ def plan_run(args: argparse.Namespace) -> Plan:
         else explicit
     params = {name: node_params(args, name) for name in names}
     notes: list[str] = []
+    if bag is not None and not args.nodes and not args.split and names == gs.POINTS_CONSUMERS \
+            and gs.bag_holds_images(bag):
+        notes.append('the bag holds /mocap/* points and stereo images: its points are replayed '
+                     'to the pose nodes alone; to run the vision nodes on its images instead, '
+                     'give --nodes ' + ','.join(gs.NODE_NAMES))
     processes: list[ProcessSpec] = []
     bag_images = bag is not None and 'stereo_driver' in names
     for name in names:
