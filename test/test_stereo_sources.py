@@ -301,11 +301,13 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
               namespace: str = '/stereo', compressed: str = '', right_offset_ns: int = 0,
               drop_right: frozenset[int] = frozenset(), unstamped: frozenset[int] = frozenset(),
               info_sides: tuple[str, ...] = ('left', 'right'), zero_k: bool = False,
-              recalibrated_from: int | None = None, info_connections: bool = True) -> None:
+              recalibrated_from: int | None = None, info_connections: bool = True,
+              stamp_index: tuple[int, ...] | None = None) -> None:
     """Write a stereo bag; ``compressed``: a CompressedImage format, its topics' images.
 
     ``info_connections`` False: no camera_info topic for a side outside ``info_sides`` (True:
-    the topic, without messages).
+    the topic, without messages). ``stamp_index``: frame i is stamped as frame
+    ``stamp_index[i]`` (recorded at frame i's time).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -332,7 +334,8 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                  if info_connections or not topic.endswith('camera_info')
                  or topic.split('/')[1] in info_sides}
         for i in range(count):
-            stamp_ns = START_NS + i * PERIOD_NS
+            log_ns = START_NS + i * PERIOD_NS
+            stamp_ns = START_NS + (stamp_index[i] if stamp_index else i) * PERIOD_NS
             header = Header(stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
                             frame_id='cam')
             images = pair_images(i)
@@ -355,7 +358,8 @@ def write_bag(path: Path, count: int, storage: str = 'mcap', with_info: bool = T
                                 encoding='bgr8', is_bigendian=0, step=WIDTH * 3, data=data)
                 if truncate is not None and i == truncate:
                     msg.data = data[:100]
-                writer.write(conns[f'/{side}/image_raw{suffix}'], side_ns + 1000,
+                writer.write(conns[f'/{side}/image_raw{suffix}'],
+                             log_ns + side_ns - stamp_ns + 1000,
                              ts.serialize_cdr(msg, image_type.__msgtype__))
             if with_info:
                 cameras = other_rig if recalibrated_from is not None and i >= recalibrated_from \
@@ -648,3 +652,15 @@ def test_synthetic_source() -> None:
     assert not np.array_equal(first.left, second.left)  # the scene moved on by one frame
     assert source.calibration is not None and source.calibration.size == (160, 120)
     assert source.calibration.baseline_m == pytest.approx(0.12)
+
+
+def test_bag_stamps_that_go_back_or_repeat_are_reported(tmp_path: Path) -> None:
+    # Frames 2 and 3 swapped, frame 5 stamped as frame 4: played as recorded, said so.
+    write_bag(tmp_path / 'bag', 6, stamp_index=(0, 1, 3, 2, 4, 4))
+    source = BagSource(tmp_path / 'bag', *TOPICS)
+    assert any(w.startswith('1 left images are stamped earlier than the one recorded before')
+               for w in source.warnings), source.warnings
+    assert any(w.startswith('1 left images repeat the stamp of an earlier one')
+               for w in source.warnings), source.warnings
+    write_bag(tmp_path / 'in_order', 3)
+    assert BagSource(tmp_path / 'in_order', *TOPICS).warnings == []

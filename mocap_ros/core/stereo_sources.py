@@ -14,6 +14,7 @@ frame at the chosen rate.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from abc import ABC, abstractmethod
@@ -550,6 +551,7 @@ class BagSource(StereoSource):
         if unstamped:
             self.warnings.append(f'{unstamped} images are stamped 0 (their driver did not stamp '
                               'them): their recording time is their stamp')
+        self._check_stamp_order(stamps[0])
         self.pairing: StampPairing = pair_stamps(stamps[0], stamps[1], pairing, tolerance_ns)
         self._check_pairing(stamps[0], stamps[1])
         lefts = sorted(set(self.pairing.right_to_left.values()))
@@ -563,6 +565,24 @@ class BagSource(StereoSource):
         self.rate_hz = 1e9 / log_period * self.rate_factor if log_period > 0 else 30.0
         self._loop_index = 0
         self._messages = self._pairs()
+
+    def _check_stamp_order(self, left: list[int]) -> None:
+        """Warn of left stamps (in recorded order) that go back or repeat.
+
+        They are played as recorded; their frames are dropped downstream (older than the last
+        frame posed, or posed already).
+        """
+        backwards = sum(later < earlier for earlier, later in itertools.pairwise(left))
+        repeated = len(left) - len(set(left))
+        if backwards:
+            self.warnings.append(
+                f'{backwards} left images are stamped earlier than the one recorded before them: '
+                'they are played in recorded order, and the pose generator drops a frame older '
+                'than the last it posed (a step back of more than 1 s restarts its pairing)')
+        if repeated:
+            self.warnings.append(
+                f'{repeated} left images repeat the stamp of an earlier one: each is played, '
+                'and each stamp is posed once')
 
     def _check_pairing(self, left: list[int], right: list[int]) -> None:
         pairing = self.pairing
