@@ -170,6 +170,7 @@ class DisparityNode(ValidatedNode):
         self.skipped = 0
         self._last_skip = ''
         self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
+        self._pending_at_report: set[int] = set()  # stamps waiting at the last diagnostics
         # Matched fraction of the recent pairs: a swapped pair or a wrong calibration shows.
         self._matched: deque[float] = deque(maxlen=_MATCHED_WINDOW)
         self._last_ms = 0.0
@@ -265,7 +266,22 @@ class DisparityNode(ValidatedNode):
                     'the left and right images and their camera_info must carry the same '
                     'stamp, or set approximate_sync for cameras that stamp their frames '
                     'independently')
-        return None
+        return self._waiting()
+
+    def _waiting(self) -> str | None:
+        """Why stamps have waited a whole report period for a missing message (None: none has).
+
+        Input that stopped after a message was lost on its way: nothing newer drops them.
+        """
+        if not isinstance(self._sync, ExactTimeSynchronizer):
+            return None
+        pending = set(self._sync.pending_stamps())
+        waited, self._pending_at_report = pending & self._pending_at_report, pending
+        if not waited:
+            return None
+        return (f'{len(waited)} stamps wait for a missing image or camera_info since the last '
+                'report (lost on their way? large images between processes need the Fast DDS '
+                'profile of config/fastdds_localhost.xml in the publisher too)')
 
     def _processor_for(self, left_info: CameraInfo,
                        right_info: CameraInfo) -> DisparityProcessor | None:

@@ -1,0 +1,43 @@
+"""DisparityNode's diagnostics, with its message callback called directly (no DDS)."""
+
+from __future__ import annotations
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from sensor_msgs.msg import CameraInfo, Image
+
+from mocap_ros.nodes.disparity import DisparityNode
+from mocap_ros.ros.stamps import ns_to_stamp
+
+START_NS = 1_700_000_000_000_000_000
+PERIOD_NS = 33_333_333
+
+
+def stamped(msg: Image | CameraInfo, stamp_ns: int) -> Image | CameraInfo:
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    return msg
+
+
+def test_stamps_left_waiting_by_a_lost_message_are_reported() -> None:
+    """Input that stops after an image was lost on its way: nothing newer drops the stamps
+    waiting for it, so the drop count stayed 0 and the status OK."""
+    rclpy.init()
+    try:
+        node = DisparityNode()
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        for k in range(3):  # each without its right image (stream 1)
+            for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
+                node._on_message(stream, stamped(msg, START_NS + k * PERIOD_NS))
+        node._publish_diagnostics()  # they have just come: nothing to say yet
+        assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
+        node._publish_diagnostics()  # a whole report period later, still waiting
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message.startswith('3 stamps wait for a missing image or '
+                                              'camera_info since the last report'), \
+            reports[-1].message
+        node._publish_diagnostics()  # still the same three: said again
+        assert reports[-1].level == DiagnosticStatus.WARN
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
