@@ -127,3 +127,27 @@ def test_a_noisy_face_does_not_widen_the_model_past_the_prior() -> None:
     assert false_capped < 0.5 * false_uncapped, (false_capped, false_uncapped)
     hands = hands_mask(scene)
     assert np.count_nonzero((capped.segment(ycrcb) > 0) & hands) > 0.6 * hands.sum()
+
+
+def test_smoothing_the_colour_keeps_noisy_clothes_from_being_skin_in_specks() -> None:
+    """Under heavy sensor noise single clothing pixels fell inside the skin colour (in the
+    synthetic scene at 11-15 grey levels the hand search's pyramid merged them into a blob on
+    the torso bigger than the hand, 40 cm off), and the hands' own pixels fell out of it."""
+    import pytest
+
+    scene = make_scene(near_object=False, far_object=False)
+    rng = np.random.default_rng(5)  # any seed: 0-5 give the same picture
+    noisy = np.clip(scene.left + rng.normal(0.0, 25.0, scene.left.shape), 0, 255).astype(np.uint8)
+    smooth, raw = SkinModel(SkinParams()), SkinModel(SkinParams(chroma_blur_px=0))
+    for model in (smooth, raw):
+        assert model.learn(model.ycrcb(noisy), scene.face_box)
+    clothes, hands = clothes_mask(scene), hands_mask(scene)
+    specks, found = {}, {}
+    for name, model in (('smooth', smooth), ('raw', raw)):
+        skin = model.segment(model.ycrcb(noisy)) > 0
+        specks[name] = np.count_nonzero(skin & clothes) / clothes.sum()
+        found[name] = np.count_nonzero(skin & hands) / hands.sum()
+    assert specks['raw'] > 0.001 and specks['smooth'] < 0.1 * specks['raw'], specks
+    assert found['smooth'] > 0.9 and found['raw'] < 0.8, found  # the hands whole again
+    with pytest.raises(ValueError, match='must be odd'):
+        SkinModel(SkinParams(chroma_blur_px=4))

@@ -54,7 +54,7 @@ from mocap_ros.core.silhouette import (
     disparity_band,
     extract_silhouette,
 )
-from mocap_ros.core.skin import SkinModel, SkinParams, to_ycrcb
+from mocap_ros.core.skin import SkinModel, SkinParams
 from mocap_ros.core.tracking import RegionTrack, TrackParams, match_template
 from mocap_ros.core.triangulation import Point3, StereoCamera, triangulate
 
@@ -422,7 +422,7 @@ class AttentionProcessor:
             # While lost, the face is first looked for on the skin blobs.
             skin = None
             if predicted is None and colour is not None and p.face.skin_candidates > 0:
-                skin = self.skin.segment(to_ycrcb(colour))
+                skin = self.skin.segment(self.skin.ycrcb(colour))
             face = self.face_detector.find(grey, predicted, skin, self._focal_px)
             source = 'face'
         template = self._template if self._unconfirmed < p.head_max_unconfirmed else None
@@ -470,7 +470,7 @@ class AttentionProcessor:
         skin = np.zeros((height, width), dtype=np.uint8)
         slices = box.clipped_slices(width, height)
         if slices is not None:
-            skin[slices] = self.skin.segment(to_ycrcb(colour[slices]))
+            skin[slices] = self.skin.segment(self.skin.ycrcb(colour[slices]))
         return skin
 
     def _learn_skin(self, colour: UInt8Image, face: Box) -> None:
@@ -480,7 +480,7 @@ class AttentionProcessor:
             return
         rows, cols = slices
         local = face.shifted(-float(cols.start), -float(rows.start))
-        self.skin.learn(to_ycrcb(colour[rows, cols]), local)
+        self.skin.learn(self.skin.ycrcb(colour[rows, cols]), local)
 
     def _locate_3d(
         self,

@@ -43,6 +43,10 @@ class SkinParams:
             of the prior's (0: none). A face seen through sensor noise or a Bayer camera's
             demosaicing (chroma noise three times the face's own spread) would otherwise widen
             the model until clothing and walls pass for skin.
+        chroma_blur_px: side of the Gaussian window that smooths the image before its
+            chrominance is read (odd; 0 or 1: none): sensor noise then no longer scatters
+            clothing pixels into the skin colour, where the pyramid of the hand search merged
+            them into a blob bigger than the hand.
         face_core: side of the central part of the face box learned from, as a fraction.
         bins: histogram bins per chroma axis of the lookup table.
 
@@ -53,6 +57,7 @@ class SkinParams:
     min_luma: int = 40
     min_std: float = 4.0
     max_std_of_prior: float = 1.0
+    chroma_blur_px: int = 5
     face_core: float = 0.5
     bins: int = 64
 
@@ -66,11 +71,27 @@ class SkinModel:
     """Running Gaussian skin model in CrCb with a fixed prior."""
 
     def __init__(self, params: SkinParams) -> None:
+        """Start from the prior.
+
+        Raises:
+            ValueError: ``chroma_blur_px`` is even (above 1).
+
+        """
+        if params.chroma_blur_px > 1 and params.chroma_blur_px % 2 == 0:
+            raise ValueError(f'skin_chroma_blur_px {params.chroma_blur_px} must be odd (or 0)')
         self.params = params
         self.mean: FloatArray = np.array(PRIOR_MEAN_CRCB, dtype=np.float64)
         self.cov: FloatArray = np.diag(np.square(PRIOR_STD_CRCB)).astype(np.float64)
         self.faces_learned = 0
         self._lut = self._build_lut()
+
+    def ycrcb(self, bgr: UInt8Image) -> UInt8Image:
+        """The YCrCb image :meth:`segment` and :meth:`learn` take, smoothed as configured."""
+        ycrcb = to_ycrcb(bgr)
+        side = self.params.chroma_blur_px
+        if side > 1:
+            ycrcb = cv2.GaussianBlur(ycrcb, (side, side), 0)  # type: ignore[assignment]
+        return ycrcb
 
     @property
     def learned(self) -> bool:

@@ -129,6 +129,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('skin_max_std_of_prior', 'ceiling of the learned skin standard deviation per axis, '
           'times the prior\'s (sensor noise and demosaicing widen a face\'s colour); 0: none',
           0.0, 10.0),
+    _spec('skin_chroma_blur_px', 'Gaussian window (odd px) smoothing the image before its '
+          'colour is read as skin (sensor noise scattered clothing pixels into skin); 0: none',
+          0, 15),
     _spec('hand_min_area_face_frac', 'smallest hand blob, fraction of the face box area',
           0.0, 10.0),
     _spec('hand_max_motion_face_widths', 'hand search radius per frame, in face widths',
@@ -206,6 +209,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
             min_luma=int(p['skin_min_luma']),
             min_std=float(p['skin_min_std']),
             max_std_of_prior=float(p['skin_max_std_of_prior']),
+            chroma_blur_px=int(p['skin_chroma_blur_px']),
         ),
         silhouette=SilhouetteParams(
             reach_m=float(p['reach_m']),
