@@ -146,7 +146,7 @@ class ModelScalerNode(ValidatedNode):
             f'{p["min_height_m"]} .. max_height_m {p["max_height_m"]}: clamped to '
             f'{self._estimator.height_m:.2f} m. Are camera_height_m ({p["camera_height_m"]} m), '
             f'camera_pitch_rad ({p["camera_pitch_rad"]}) and posture ({p["posture"]}) those of '
-            'the rig? (config/model_scaler.yaml)')
+            'the rig? (config/model_scaler.yaml; the pose generator takes camera_pitch_rad too)')
 
 
 #: The node class, for :mod:`mocap_ros.ros.container`.
