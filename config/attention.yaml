@@ -45,7 +45,7 @@ attention:
     skin_min_std: 4.0               # floor of the model's std per chroma axis
     skin_max_std_of_prior: 1.0      # ceiling of the learned std per axis, times the prior's
                                     # (sensor noise, Bayer demosaicing); 0: none
-    skin_chroma_blur_px: 5          # odd Gaussian window smoothing the colour read as skin
+    skin_chroma_blur_px: 3          # odd Gaussian window smoothing the colour read as skin
                                     # (noise made clothing skin in specks); 0: none
     # Hands
     hand_min_area_face_frac: 0.05   # smallest hand blob / face box area

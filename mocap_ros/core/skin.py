@@ -57,7 +57,7 @@ class SkinParams:
     min_luma: int = 40
     min_std: float = 4.0
     max_std_of_prior: float = 1.0
-    chroma_blur_px: int = 5
+    chroma_blur_px: int = 3
     face_core: float = 0.5
     bins: int = 64
 
