@@ -392,8 +392,10 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
             point('head', head, stamp)
             assert spin_until(probe, lambda: len(joints) == 1, 5.0), node.output
             # 25 head points older than the last frame (by 0.2-1 s: farther back is a jump back
-            # in time, which restarts the pairing), and 100 left hands in another frame.
+            # in time, which restarts the pairing), one stamped 0 right after them (its line
+            # was hidden by their throttle), and 100 left hands in another frame.
             burst(probe, lambda s: point('head', head, s - 10**9), stamp, 25)
+            point('head', head, 0)
             stamp += PERIOD_NS
             for k in range(100):
                 point('head', head, stamp + k * PERIOD_NS)
@@ -410,7 +412,8 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
     assert 'Traceback' not in node.output
     for fragment in ('not three finite numbers', 'is out of order (1000.0 ms older than the '
                      'last frame posed); dropped',
-                     "differs from the head frame 'stereo_left_optical'"):
+                     "differs from the head frame 'stereo_left_optical'",
+                     'head point has stamp 0 (its publisher did not stamp it'):
         assert 1 <= lines_with(node.output, fragment) <= MAX_LINES_PER_BURST, (
             fragment, node.output)
     # The arm's status says why it holds (before: "hand not found").

@@ -581,8 +581,9 @@ class BagSource(StereoSource):
                 'than the last it posed (a step back of more than 1 s restarts its pairing)')
         if repeated:
             self.warnings.append(
-                f'{repeated} left images repeat the stamp of an earlier one: each is played, '
-                'and each stamp is posed once')
+                f'{repeated} left images repeat the stamp of an earlier one: each is played; '
+                'the pose generator drops a stamp it posed already, unless the stamps stepped '
+                'back more than 1 s in between (its pairing then starts afresh)')
 
     def _check_pairing(self, left: list[int], right: list[int]) -> None:
         pairing = self.pairing

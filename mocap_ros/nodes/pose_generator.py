@@ -11,6 +11,8 @@ long; :mod:`mocap_ros.core.arm_tracking`) and ``/diagnostics``. All the work is 
 
 from __future__ import annotations
 
+import math
+import re
 import statistics
 import time
 from collections import Counter
@@ -114,6 +116,8 @@ _LINK_COLOURS = {
 }
 _ARM_COLOUR = (0.3, 0.5, 0.9)
 _WARN_PERIOD_S = 2.0
+#: The numbers of a log line (stamps, distances), left out to tell its kind.
+_NUMBERS = re.compile(r'-?\d+(\.\d+)?')
 #: Shortest wait of the pairing timer (a deadline already passed fires this soon).
 _MIN_POLL_S = 0.0005
 
@@ -135,6 +139,7 @@ class PoseGeneratorNode(ValidatedNode):
         self._pipeline.set_scale(float(params['initial_scale']))
         timeout = float(params['pairing_timeout_s'])
         self._pairer = PointFramePairer(timeout)
+        self._warned_at: dict[str, float] = {}  # kind of dropped-point reason -> last logged
         self._marker_period = _marker_period(float(params['markers_rate_hz']))
         self._diagnostics_period = 1.0 / float(params['diagnostics_rate_hz'])
         self._last_marker = -np.inf
@@ -213,6 +218,17 @@ class PoseGeneratorNode(ValidatedNode):
             self._diagnostics_timer.timer_period_ns = int(self._diagnostics_period * 1e9)
             self._diagnostics_timer.reset()
 
+    def _warn_per_kind(self, reason: str) -> None:
+        """Log ``reason`` at most once a period per kind (its text less its numbers).
+
+        One throttle for all of them let a burst of one kind hide every other.
+        """
+        kind = _NUMBERS.sub('#', reason)
+        now = time.monotonic()
+        if now - self._warned_at.get(kind, -math.inf) >= _WARN_PERIOD_S:
+            self._warned_at[kind] = now
+            self.get_logger().warning(reason)
+
     def _point_callback(self, stream: Stream):  # type: ignore[no-untyped-def]
         def callback(msg: PointStamped) -> None:
             point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
@@ -224,7 +240,7 @@ class PoseGeneratorNode(ValidatedNode):
             if self._pairer.restarts != restarts:  # rare, and what the drops before it meant
                 self.get_logger().warning(str(reason))
             elif reason is not None:
-                self.get_logger().warning(reason, throttle_duration_sec=_WARN_PERIOD_S)
+                self._warn_per_kind(reason)
             self._handle(frames)
             self._arm_poll_timer()
 
