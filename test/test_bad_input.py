@@ -392,10 +392,11 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
             point('head', head, stamp)
             assert spin_until(probe, lambda: len(joints) == 1, 5.0), node.output
             # 25 head points older than the last frame (by 0.2-1 s: farther back is a jump back
-            # in time, which restarts the pairing), one stamped 0 right after them (its line
-            # was hidden by their throttle), and 100 left hands in another frame.
-            burst(probe, lambda s: point('head', head, s - 10**9), stamp, 25)
+            # in time, which restarts the pairing), one stamped 0 right after the first of them
+            # (its line was hidden by their throttle), and 100 left hands in another frame.
+            point('head', head, stamp - 10**9)
             point('head', head, 0)
+            burst(probe, lambda s: point('head', head, s - 10**9), stamp + PERIOD_NS, 24)
             stamp += PERIOD_NS
             for k in range(100):
                 point('head', head, stamp + k * PERIOD_NS)
