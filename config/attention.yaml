@@ -19,7 +19,8 @@ attention:
     face_size_tolerance: 1.5        # tracked face may shrink/grow by this factor per search
     face_redetect_every: 3          # while tracked, cascade every N frames, template between
     head_max_unconfirmed: 10        # frames followed by template only before the head is lost
-    face_min_width_m: 0.075         # a face box narrower at its depth is no face (about 0.15 m)
+    face_min_width_m: 0.05          # a face box narrower at its depth is no face (about 0.15 m;
+                                    # a 0.9 m child's 6-7 cm)
     face_max_width_m: 0.30          # ... or wider (a textured wall); both 0: no check
     head_depth_offset_m: 0.08       # head centre behind the face surface (body model head_center)
     hand_depth_offset_m: 0.02       # hand centre behind its visible surface

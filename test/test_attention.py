@@ -155,7 +155,7 @@ def test_face_without_valid_disparity_gives_no_points() -> None:
 
 
 @pytest.mark.parametrize(('depth_factor', 'kept'), [(1.0, True), (1.3, True), (3.5, False),
-                                                   (0.3, False)])
+                                                   (0.2, False)])
 def test_a_face_too_wide_or_narrow_for_its_depth_is_no_head(depth_factor: float,
                                                              kept: bool) -> None:
     """The face's disparity says how wide its box is in metres: a textured wall taken for a

@@ -108,7 +108,7 @@ class AttentionParams:
     head_max_unconfirmed: int = 10
     template_min_score: float = 0.6
     head_max_motion_face_widths: float = 0.5
-    face_width_range_m: tuple[float, float] = (0.075, 0.30)
+    face_width_range_m: tuple[float, float] = (0.05, 0.30)
     face: FaceParams = field(default_factory=FaceParams)
     skin: SkinParams = field(default_factory=SkinParams)
     silhouette: SilhouetteParams = field(default_factory=SilhouetteParams)
