@@ -169,6 +169,10 @@ NODE_PARAMS = ('sync_queue_size', 'use_confidence', 'attention_image_max_rate_hz
 _HEADLESS_WARN_S = 5.0
 _HEADLESS_REPEAT_S = 30.0
 _WARN_PERIOD_S = 2.0
+#: Depth of one pixel of disparity at the head beyond which hands are unreliable, m (at 640x480
+#: with the synthetic rig: 4.2 m; hands 10.7 cm off at 4 m, 25 cm at 4.5 m).
+_COARSE_DEPTH_STEP_M = 0.25
+_FAR_WARN_PERIOD_S = 10.0
 _INPUTS = (
     ('image', Image, 'stereo/left/image_rect'),
     ('disparity', DisparityImage, 'stereo/disparity'),
@@ -448,6 +452,19 @@ class AttentionNode(ValidatedNode):
         self._frames += 1
         self._publish(image, result)
         self._publish_image(image, observed.head.image, result)
+        self._warn_if_far(result, float(disparity.f) * float(disparity.t))
+
+    def _warn_if_far(self, result: AttentionResult, focal_baseline: float) -> None:
+        """Say when the person is so far that one pixel of disparity is a big step in depth."""
+        if result.head is None or not focal_baseline > 0.0:
+            return
+        step_m = result.head.z ** 2 / focal_baseline  # depth of one pixel of disparity there
+        if step_m > _COARSE_DEPTH_STEP_M:
+            self.get_logger().warning(
+                f'the person is {result.head.z:.1f} m away, where one pixel of disparity is '
+                f'{step_m * 100:.0f} cm of depth: hand points are unreliable (tens of cm off); '
+                'come nearer, or use larger images or a wider baseline',
+                throttle_duration_sec=_FAR_WARN_PERIOD_S)
 
     def _publish(self, image: Image, result: AttentionResult) -> None:
         # The head closes the frame: published last, it tells the pose generator that the

@@ -1,0 +1,35 @@
+"""AttentionNode's warnings, with its methods called directly (no DDS)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import rclpy
+
+from mocap_ros.core.attention import AttentionResult
+from mocap_ros.core.triangulation import Point3
+from mocap_ros.nodes.attention import AttentionNode
+
+
+def test_a_person_too_far_for_the_depth_resolution_is_warned_of() -> None:
+    """At 640x480 (f 600 px, T 0.12 m) hands were 25-40 cm off at 4.5-5 m, without a word."""
+    rclpy.init()
+    try:
+        node = AttentionNode()
+        lines: list[str] = []
+
+        def warning(message: str, **_: Any) -> None:
+            lines.append(message)
+
+        node.get_logger().warning = warning  # type: ignore[method-assign]
+        focal_baseline = 600.0 * 0.12
+        node._warn_if_far(AttentionResult(head=Point3(0.0, 0.0, 3.5)), focal_baseline)
+        assert lines == []  # 17 cm a pixel: still usable (hands 5-8 cm off)
+        node._warn_if_far(AttentionResult(head=Point3(0.0, 0.0, 4.5)), focal_baseline)
+        assert len(lines) == 1 and lines[0].startswith(
+            'the person is 4.5 m away, where one pixel of disparity is 28 cm of depth'), lines
+        node._warn_if_far(AttentionResult(), focal_baseline)  # no head: nothing to say
+        assert len(lines) == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
