@@ -434,9 +434,7 @@ class AttentionProcessor:
         if face is None:
             track.coast()
             if not track.active:
-                self._head_depth.reset()
-                self.hand_tracker.reset()
-                self._template = None
+                self._forget_head()
             return None, 'none'
         if source == 'face':
             self._unconfirmed = 0

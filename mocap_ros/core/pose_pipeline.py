@@ -94,7 +94,6 @@ class PointFramePairer:
         self._timeout = timeout_s
         self._max_pending = max_pending
         self._pending: OrderedDict[int, PointFrame] = OrderedDict()
-        self._last_emitted: int | None = None
         #: The stamps of the last frames emitted, to tell a late point from an out-of-order one.
         self._recently_emitted: deque[int] = deque(maxlen=max_pending)
         self.dropped = 0
@@ -118,7 +117,6 @@ class PointFramePairer:
             restarted = (f'{stream} point stamp {stamp_ns} is {back_s:.3g} s older than the last '
                          'frame posed: the stamps jumped back, so the pairing starts afresh')
             self._pending.clear()
-            self._last_emitted = None
             self._recently_emitted.clear()
             self.restarts += 1
         if self._last_emitted is not None and stamp_ns <= self._last_emitted:
@@ -214,15 +212,17 @@ class PointFramePairer:
                 self._drop_headless(stamp)  # a newer head came: this one will not
         return ready
 
+    @property
+    def _last_emitted(self) -> int | None:
+        return self._recently_emitted[-1] if self._recently_emitted else None
+
     def _pop(self, stamp_ns: int) -> PointFrame:
-        self._last_emitted = stamp_ns
         self._recently_emitted.append(stamp_ns)
         return self._pending.pop(stamp_ns)
 
     def reset(self) -> None:
         """Forget pending frames and the last emitted stamp."""
         self._pending.clear()
-        self._last_emitted = None
         self._recently_emitted.clear()
 
 
