@@ -386,3 +386,31 @@ def test_a_large_image_finds_the_head_from_its_first_frame() -> None:
     assert first.face is None
     split.locate(first, disparities[0], confidence, camera)
     assert split.find_head(frames[1].left).face is not None
+
+
+def test_a_large_image_keeps_its_head_by_the_cascade() -> None:
+    """At 1280x720 the face is about 100 px wide. Shrunk to the cascade's size beforehand, the
+    tracked search never found it again: the head was followed by its template alone for 10
+    frames, then lost."""
+    from mocap_ros.core.synth.renderer import StereoIntrinsics, StereoRenderer
+    from mocap_ros.core.synth.scene import Scene, ScenePlacement
+    from mocap_ros.core.triangulation import StereoCamera
+
+    intrinsics = StereoIntrinsics.default(1280, 720)
+    person = Scene(ScenePlacement(distance=2.0))
+    renderer = StereoRenderer(intrinsics, person.dimensions, person.camera_from_body, seed=1)
+    camera = StereoCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+                          intrinsics.baseline)
+    processor = AttentionProcessor(AttentionParams())
+    confidence = np.full((720, 1280), 0.9, np.float32)
+    sources = []
+    for k in range(13):
+        t = k / 30.0
+        arm = np.array([-0.6 - 0.5 * np.sin(2 * t), 0.3, 0.0, 1.0])
+        frame = renderer.render(arm, arm, time_s=t)
+        disparity = intrinsics.disparity(frame.left_depth)
+        disparity[~np.isfinite(frame.left_depth)] = -1.0
+        sources.append(processor.process(frame.left, disparity, confidence, camera).head_source)
+    assert 'none' not in sources, sources
+    # The cascade confirms the head every face_redetect_every frames.
+    assert sources.count('face') >= len(sources) // AttentionParams().face_redetect_every

@@ -50,6 +50,26 @@ def test_near_search_follows_a_displaced_prediction(name: str) -> None:
         assert face.iou(truth) > 0.6
 
 
+@pytest.mark.parametrize('name', sorted(EXPECTED))
+@pytest.mark.parametrize('face_px', [30, 60, 100, 150])
+@pytest.mark.parametrize('box_scale', [1.0, 1.4])
+def test_a_tracked_face_is_found_again_at_any_size(name: str, face_px: int,
+                                                    box_scale: float) -> None:
+    # The photo scaled so its face is face_px wide: a person near a 320x240 camera, up to one
+    # near a 1280x720 one. The detector's own box, which tracking predicts from, can be 1.4
+    # times as wide as the face (the astronaut's hair).
+    truth = EXPECTED[name]
+    scale = face_px / truth.w
+    interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
+    image = cv2.resize(grey(name), None, fx=scale, fy=scale, interpolation=interpolation)
+    expected = Box(truth.x * scale, truth.y * scale, truth.w * scale, truth.h * scale)
+    predicted = expected.scaled_about_center(box_scale)
+    face = FaceDetector(FaceParams()).detect_near(
+        image, predicted, min_neighbors=FaceParams.tracked_min_neighbors)
+    assert face is not None
+    assert face.iou(expected) > 0.4
+
+
 def test_near_search_does_not_look_elsewhere() -> None:
     image = grey('skimage_astronaut.png')
     # A prediction over the flag, far from the face: nothing there, nothing found.

@@ -97,7 +97,8 @@ class FaceParams:
         candidate_tolerance: size tolerance of the search around a skin blob (its width is
             only roughly the face's).
         roi_margin: the tracked search window is the predicted face grown by this factor.
-        roi_face_px: the tracked window is resized so the face is about this wide.
+        roi_face_px: the tracked window is resized so the face is about this wide; a wider
+            face not found so is searched for again at its own size.
         size_tolerance: faces in the tracked window may be this factor smaller or larger.
 
     """
@@ -208,23 +209,41 @@ class FaceDetector:
         rows, cols = slices
         roi = grey[rows, cols]
         face_px = max(predicted.w, 1.0)
+        neighbors = p.min_neighbors if min_neighbors is None else min_neighbors
         # The smallest accepted face must still fill the cascade window.
         target_px = max(p.roi_face_px, CASCADE_WINDOW_PX * size_tolerance)
-        scale = target_px / face_px
-        size = (max(1, round(roi.shape[1] * scale)), max(1, round(roi.shape[0] * scale)))
-        scale_x = size[0] / roi.shape[1]
+        face = self._search(roi, face_px, target_px / face_px, size_tolerance, neighbors)
+        if face is None and face_px > target_px:
+            # Shrunk, a large face is found poorly (2 of 30 tracked searches of a 100 px face,
+            # synthetic 1280x720). The cascade's own pyramid scans it more densely, at about
+            # three times the cost, so only when the quick search failed.
+            face = self._search(roi, face_px, 1.0, size_tolerance, neighbors)
+        return None if face is None else face.shifted(float(cols.start), float(rows.start))
+
+    def _search(self, roi: npt.NDArray[np.uint8], face_px: float, scale: float,
+                size_tolerance: float, neighbors: int) -> Box | None:
+        """Search ``roi`` resized by ``scale`` for a face ``face_px`` wide (within tolerance).
+
+        Returns:
+            the largest face found, in ``roi``'s pixels, or None.
+
+        """
+        image: cv2.typing.MatLike = roi
+        scale_x = 1.0
+        if scale != 1.0:
+            size = (max(1, round(roi.shape[1] * scale)), max(1, round(roi.shape[0] * scale)))
+            scale_x = size[0] / roi.shape[1]
+            interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
+            image = cv2.resize(roi, size, interpolation=interpolation)
         min_px = int(np.floor(face_px * scale_x / size_tolerance))
         max_px = int(np.ceil(face_px * scale_x * size_tolerance))
-        if min(size) < min_px:
+        if min(image.shape[:2]) < min_px:
             return None
-        interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
-        image = cv2.resize(roi, size, interpolation=interpolation)
-        neighbors = p.min_neighbors if min_neighbors is None else min_neighbors
         boxes = self._cascade.detectMultiScale(
-            image, p.scale_factor, neighbors, minSize=(min_px, min_px),
+            image, self.params.scale_factor, neighbors, minSize=(min_px, min_px),
             maxSize=(max_px, max_px),
         )
-        return _largest(boxes, scale_x, float(cols.start), float(rows.start))
+        return _largest(boxes, scale_x, 0.0, 0.0)
 
     def find(
         self,
