@@ -1,6 +1,6 @@
 # attention node (paper section 2.1): face, relevant disparities, silhouette, skin, hands, 3D.
 # Sizes are relative to the face or the image so the same values fit 320x240 and 640x480.
-attention:
+/**/attention:
   ros__parameters:
     # Face: OpenCV's haarcascade_frontalface_default.xml
     face_scale_factor: 1.1          # cascade pyramid step

@@ -1,7 +1,7 @@
 # disparity: rectified left image, disparity and confidence from the raw stereo pair.
 # Descriptions and ranges: mocap_ros/nodes/disparity.py (PARAMS); the matcher and the
 # confidence are documented in mocap_ros/core/disparity.py.
-disparity:
+/**/disparity:
   ros__parameters:
     algorithm: bm                  # bm (block matching, as the paper's SVS) | sgbm
     min_disparity: 0

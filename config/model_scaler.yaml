@@ -1,6 +1,6 @@
 # model_scaler: person height from the head point -> /mocap/model_scale (paper section 3.4).
 # Descriptions and ranges: mocap_ros/nodes/model_scaler.py (PARAMS).
-model_scaler:
+/**/model_scaler:
   ros__parameters:
     # The pose generator models a seated person (paper section 3.1); so does the built-in
     # synthetic scene, whose camera is 1.0 m above the floor. Set these to your rig.

@@ -1,6 +1,6 @@
 # pose_generator: head and hand points -> upper-body joint states (paper section 3).
 # Descriptions and ranges: mocap_ros/nodes/pose_generator.py (PARAMS).
-pose_generator:
+/**/pose_generator:
   ros__parameters:
     alternatives: 20               # N of paper equation (1)
     prefer_lower_elbow: true       # the paper's preference; applies with elbow_prior none only

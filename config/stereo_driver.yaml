@@ -1,6 +1,6 @@
 # stereo_driver: stereo pairs + camera_info from a camera, video, image folder, bag or the
 # synthetic scene. Descriptions and ranges: mocap_ros/nodes/stereo_driver.py (PARAMS).
-stereo_driver:
+/**/stereo_driver:
   ros__parameters:
     source: synthetic              # camera | video | images | bag | synthetic
     rate: 0.0                      # Hz; 0 = the source's own (fps, video file rate, bag timing)

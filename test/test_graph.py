@@ -975,3 +975,39 @@ def test_graph_split_across_two_hosts_delivers_joint_states(graph_factory, two_h
     assert camera.wait() == 0, camera.text
     assert 'discovery SUBNET' in body.text
     assert re.search(r'summary: .*joint_states: \d+ messages', body.text)
+
+
+@pytest.mark.parametrize('key, fqn, applies', [
+    ('model_scaler', '/model_scaler', True),
+    ('model_scaler', '/cam2/model_scaler', False),  # rcl reads a bare key as absolute
+    ('/**/model_scaler', '/cam2/model_scaler', True),
+    ('/**/model_scaler', '/model_scaler', True),
+    ('/*/model_scaler', '/lab/cam2/model_scaler', False),
+    ('/**', '/lab/cam2/attention', True),
+    ('**', '/attention', True),
+    ('/cam2/model_scaler', '/cam3/model_scaler', False),
+])
+def test_a_params_file_section_applies_as_rcl_applies_it(key: str, fqn: str,
+                                                        applies: bool) -> None:
+    assert gs.section_applies(key, fqn) is applies
+
+
+def test_a_params_file_section_no_node_of_a_namespaced_graph_is_named_is_pointed_out(
+        tmp_path: Path) -> None:
+    """The README's rig file under --namespace /cam2: its `model_scaler:` section was ignored
+    by rcl without a word, and the node ran with a camera 1.0 m high instead of 1.5."""
+    from mocap_ros.tools.graph import build_parser, node_params, plan_run
+
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text('/**:\n  ros__parameters:\n    camera_pitch_rad: 0.2\n'
+                   'model_scaler:\n  ros__parameters:\n    camera_height_m: 1.5\n')
+    options = ['--params-file', str(rig)]
+    assert not [n for n in plan_run(build_parser().parse_args(options)).notes if 'rig' in n]
+    args = build_parser().parse_args([*options, '--namespace', '/cam2'])
+    notes = [note for note in plan_run(args).notes if str(rig) in note]
+    assert len(notes) == 1 and "'model_scaler'" in notes[0] and '/cam2/model_scaler' in notes[0]
+    assert node_params(args, 'model_scaler')['camera_height_m'] == 1.0  # the package's
+    assert node_params(args, 'model_scaler')['camera_pitch_rad'] == 0.2
+    rig.write_text('/**/model_scaler:\n  ros__parameters:\n    camera_height_m: 1.5\n')
+    assert not [note for note in plan_run(args).notes if str(rig) in note]
+    assert node_params(args, 'model_scaler')['camera_height_m'] == 1.5

@@ -22,9 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-from mocap_ros.config_paths import config_path
 from mocap_ros.core.body_model import (
     SIDES,
     BodyDimensions,
@@ -33,6 +31,7 @@ from mocap_ros.core.body_model import (
     load_body_model,
 )
 from mocap_ros.core.pose_pipeline import PosePipeline
+from mocap_ros.ros.params import load_defaults
 from mocap_ros.tools.demo import BAG_NAMES, bags_dir
 from mocap_ros.tools.eval import read_run
 
@@ -72,9 +71,7 @@ def joint_path_sweep(dimensions: BodyDimensions, side: Side, start: np.ndarray,
 
 @pytest.mark.parametrize('name', BAG_NAMES)
 def test_shoulder_angles_do_not_flip_while_the_arm_moves_smoothly(name: str) -> None:
-    params = yaml.safe_load(config_path('pose_generator.yaml').read_text(encoding='utf-8'))
-    pipeline = PosePipeline.from_params(load_body_model(),
-                                        params['pose_generator']['ros__parameters'])
+    pipeline = PosePipeline.from_params(load_body_model(), load_defaults('pose_generator'))
     frames = true_points(bags_dir() / name)
     assert len(frames) >= 60, f'{name}: ground truth missing'
     flips: list[tuple[int, str, float]] = []

@@ -362,3 +362,30 @@ def test_an_integer_step_is_checked_and_described() -> None:
         check_value(spec, 7)
     assert accepted_values(spec, 20) == 'an integer in [2, 200] in steps of 2'
     assert spec.descriptor(20).integer_range[0].step == 2
+
+
+@pytest.mark.parametrize('name', ['stereo_driver', 'disparity', 'attention', 'model_scaler',
+                                  'pose_generator'])
+def test_the_package_config_applies_to_a_node_in_a_namespace(name: str) -> None:
+    """rcl reads a section keyed `model_scaler:` as `/model_scaler` alone: under
+    `-r __ns:=/cam2` every node had ignored its config file (`/**/model_scaler:` now)."""
+    import rclpy
+    from rclpy.node import Node
+
+    from mocap_ros.config_paths import config_path
+    from mocap_ros.ros.params import load_defaults
+
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args', '-r', '__ns:=/cam2', '--params-file',
+                                      str(config_path(f'{name}.yaml'))])
+    try:
+        node = Node(name, context=context, automatically_declare_parameters_from_overrides=True)
+        try:
+            given = {key: param.value for key, param in node.get_parameters_by_prefix('').items()}
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    expected = {key: value for key, value in load_defaults(name).items()
+                if not isinstance(value, dict)}  # qos_overrides: nested
+    assert {key: given.get(key) for key in expected} == expected

@@ -45,10 +45,8 @@ from pathlib import Path
 import fcl
 import numpy as np
 import pytest
-import yaml
 from test_joint_continuity import SWEEP_M, joint_path_sweep
 
-from mocap_ros.config_paths import config_path
 from mocap_ros.core.arm_ik import reach_limits
 from mocap_ros.core.body_model import (
     R_BODY_SHOULDER,
@@ -60,6 +58,7 @@ from mocap_ros.core.body_model import (
 from mocap_ros.core.bvh import BvhClip, hand_centre_positions, load_bvh
 from mocap_ros.core.meshes import link_meshes, link_transforms
 from mocap_ros.core.pose_pipeline import PosePipeline
+from mocap_ros.ros.params import load_defaults
 
 CLIPS = ('cmu_141_16_wave_hello.bvh', 'cmu_13_14_laugh_dazskel.bvh')
 CAMERA_DISTANCE_M = 2.5
@@ -196,8 +195,7 @@ def run_clip(path: str) -> ClipReport:
     elbows_c = {s: to_camera(world[:, clip.role(f'{s}_elbow')]) for s in SIDES}
     shoulders_c = {s: to_camera(world[:, clip.role(f'{s}_shoulder')]) for s in SIDES}
 
-    defaults = yaml.safe_load(config_path('pose_generator.yaml').read_text())
-    params = defaults['pose_generator']['ros__parameters']
+    params = load_defaults('pose_generator')
     pipeline = PosePipeline.from_params(MODEL, {**params, 'camera_pitch_rad': 0.0})
     dims = pipeline.dimensions
     limits = reach_limits(dims.upper_arm_length, dims.forearm_length,

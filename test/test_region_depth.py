@@ -97,12 +97,9 @@ def test_robust_follows_a_moving_region_without_lag() -> None:
 
 
 def test_default_method_is_the_better_one() -> None:
-    import yaml
+    from mocap_ros.ros.params import load_defaults
 
-    from mocap_ros.config_paths import config_path
-
-    config = yaml.safe_load(config_path('attention.yaml').read_text())
-    assert config['attention']['ros__parameters']['depth_method'] == 'robust'
+    assert load_defaults('attention')['depth_method'] == 'robust'
     assert RegionDepthParams().method == 'robust'
 
 

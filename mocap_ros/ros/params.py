@@ -78,8 +78,24 @@ class ParamSpec:
         return descriptor
 
 
+def node_section_key(data: Mapping[str, Any], node_name: str) -> str:
+    """The key of ``node_name``'s section in a parameter file's ``data``.
+
+    The package's files key it ``/**/<node_name>``, which rcl applies to that node in any
+    namespace; a bare ``<node_name>`` applies to ``/<node_name>`` alone (under
+    ``-r __ns:=/cam2`` rcl silently ignores it), and is read too.
+
+    Raises:
+        KeyError: no section for the node.
+    """
+    for key in (f'/**/{node_name}', node_name, f'/{node_name}'):
+        if key in data:
+            return key
+    raise KeyError(f'/**/{node_name}')
+
+
 def load_defaults(node_name: str, path: Path | None = None) -> dict[str, Any]:
-    """Read ``<node_name>: ros__parameters:`` from the node's YAML file.
+    """Read ``/**/<node_name>: ros__parameters:`` from the node's YAML file.
 
     Raises:
         ValueError: the file is missing or malformed.
@@ -87,7 +103,7 @@ def load_defaults(node_name: str, path: Path | None = None) -> dict[str, Any]:
     path = path or config_path(f'{node_name}.yaml')
     try:
         data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-        params = data[node_name]['ros__parameters']
+        params = data[node_section_key(data, node_name)]['ros__parameters']
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise ValueError(f'cannot read defaults of {node_name} from {path}: {exc}') from exc
     if not isinstance(params, dict):

@@ -58,6 +58,7 @@ import yaml
 
 from mocap_ros.config_paths import config_path
 from mocap_ros.ros.container import NO_INTRA_PROCESS
+from mocap_ros.ros.params import node_section_key
 from mocap_ros.ros.probe import BackgroundNode
 from mocap_ros.ros.recorder import matches
 from mocap_ros.ros.subscriber_gate import format_wanted
@@ -180,14 +181,14 @@ class Plan:
 def _read_node_params(path: Path, name: str) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
-        params = data[name]['ros__parameters']
+        params = data[node_section_key(data, name)]['ros__parameters']
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise UsageError(f'cannot read the parameters of {name} from {path}: {exc}') from exc
     return dict(params) if isinstance(params, dict) else {}
 
 
-def _params_in_file(path: Path, name: str) -> dict[str, Any]:
-    """The parameters a ``--params-file`` gives node ``name`` (wildcard entries first)."""
+def _params_in_file(path: Path, name: str, namespace: str = '') -> dict[str, Any]:
+    """The parameters a ``--params-file`` gives node ``name`` in ``namespace``, as rcl does."""
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
     except (OSError, UnicodeDecodeError, yaml.YAMLError):
@@ -195,12 +196,22 @@ def _params_in_file(path: Path, name: str) -> dict[str, Any]:
     if not isinstance(data, dict):
         return {}
     merged: dict[str, Any] = {}
-    for key in ('/**', '**', name, f'/{name}', f'/**/{name}'):
-        entry = data.get(key)
+    for key, entry in data.items():
         params = entry.get('ros__parameters') if isinstance(entry, dict) else None
-        if isinstance(params, dict):
+        if isinstance(params, dict) and gs.section_applies(str(key), f'{namespace}/{name}'):
             merged.update(params)
     return merged
+
+
+def _unmatched_sections(path: Path, namespace: str) -> list[str]:
+    """The sections of a ``--params-file`` that apply to no node of the graph."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return []
+    nodes = [f'{namespace}/{name}' for name in gs.NODE_NAMES]
+    return [str(key) for key in data
+            if not any(gs.section_applies(str(key), node) for node in nodes)]
 
 
 def _config_file(args: argparse.Namespace, name: str) -> Path:
@@ -216,9 +227,10 @@ def node_params(args: argparse.Namespace, name: str) -> dict[str, Any]:
     the plan depends on a parameter (a topic it does not subscribe to).
     """
     config = _config_file(args, name)
-    params = _params_in_file(config, name) if config.is_file() else {}
+    namespace = args.namespace or ''
+    params = _params_in_file(config, name, namespace) if config.is_file() else {}
     for path in args.params_file:
-        params.update(_params_in_file(path, name))
+        params.update(_params_in_file(path, name, namespace))
     return params
 
 
@@ -365,7 +377,7 @@ def _node_process(args: argparse.Namespace, name: str, extra: dict[str, object],
         raise UsageError(f'{config} not found (parameters of {name})')
     declared = _read_node_params(config, name)
     for path in args.params_file:
-        _check_param_types(path, name, _params_in_file(path, name), declared, config)
+        _check_param_types(path, name, _params_in_file(path, name, namespace), declared, config)
     unknown = [key for key in extra if key not in declared]
     if unknown:
         raise UsageError(f'{name} has no parameter {", ".join(unknown)} in {config}')
@@ -456,6 +468,15 @@ def plan_run(args: argparse.Namespace) -> Plan:
         else explicit
     params = {name: node_params(args, name) for name in names}
     notes: list[str] = []
+    for path in args.params_file:
+        unmatched = _unmatched_sections(path, namespace)
+        if unmatched:
+            where = f'under --namespace {namespace} ' if namespace else ''
+            notes.append(
+                f'{path}: no node of the graph is named {", ".join(map(repr, unmatched))}, so '
+                f'rcl ignores that section; the nodes are {where}'
+                f'{", ".join(f"{namespace}/{n}" for n in gs.NODE_NAMES)} ("/**/model_scaler:" '
+                'names one in any namespace)')
     if bag is not None and not args.nodes and not args.split and names == gs.POINTS_CONSUMERS \
             and gs.bag_holds_images(bag):
         notes.append('the bag holds /mocap/* points and stereo images: its points are replayed '

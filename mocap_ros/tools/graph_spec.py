@@ -6,6 +6,7 @@ before touching DDS, and tests can check the table without starting anything.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -297,3 +298,15 @@ def parse_remaps(rules: Sequence[str]) -> dict[str, str]:
             raise ValueError(f'--remap renames {source} twice ({remaps[source]}, {target})')
         remaps[source] = target
     return remaps
+
+
+def section_applies(key: str, node_fqn: str) -> bool:
+    """Whether a parameter file's section ``key`` applies to the node named ``node_fqn``.
+
+    rcl's rule: a key without a leading ``/`` is absolute all the same (``model_scaler`` is
+    ``/model_scaler``, not ``/cam2/model_scaler``); ``/*`` stands for one name level and ``/**``
+    for any number of them.
+    """
+    pattern = re.escape(key if key.startswith('/') else f'/{key}')
+    pattern = pattern.replace(r'/\*\*', r'(/\w+)*').replace(r'/\*', r'(/\w+)')
+    return re.fullmatch(pattern, node_fqn) is not None
