@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import cv2
@@ -35,7 +36,8 @@ def test_board_found_in_all_13_pairs(result) -> None:  # type: ignore[no-untyped
 
 
 def test_stereo_rms_is_sub_half_pixel_and_baseline_plausible(result) -> None:  # type: ignore[no-untyped-def]
-    # Measured: RMS left 0.409, right 0.459, stereo 0.448 px; baseline 0.0836 m. OpenCV's
+    # Measured: RMS left 0.178, right 0.182, stereo 0.196 px; baseline 0.0832 m (0.409,
+    # 0.459, 0.448 px and 0.0836 m with the fixed 23 px refinement window). OpenCV's
     # stereo_calib sample reports T of about 3.3 squares for these images (~83 mm at 25 mm).
     print(f'RMS {result.rms_left:.3f} {result.rms_right:.3f} {result.rms_stereo:.3f} px, '
           f'baseline {result.baseline_m:.4f} m, T {result.translation_m}')
@@ -47,6 +49,19 @@ def test_stereo_rms_is_sub_half_pixel_and_baseline_plausible(result) -> None:  #
     stereo = result.calibration
     assert stereo.baseline_m == pytest.approx(result.baseline_m, rel=1e-6)
     assert stereo.size == (640, 480)
+
+
+def test_a_small_board_image_is_refined_without_reaching_the_next_corner(pairs) -> None:  # type: ignore[no-untyped-def]
+    # The pairs at 320x240, the package's default size: squares 14-20 px apart. The fixed
+    # 23 px refinement window pulled corners towards their neighbours: stereo RMS 1.78 px, fx
+    # 276 against the 266 of the full-size fit halved.
+    small = [(name, cv2.resize(left, (320, 240), interpolation=cv2.INTER_AREA),
+              cv2.resize(right, (320, 240), interpolation=cv2.INTER_AREA))
+             for name, left, right in pairs]
+    result = calibrate_stereo(small, Board(9, 6, 0.025))
+    assert result.pairs_used >= 12
+    assert result.rms_stereo < 0.3
+    assert result.calibration.left.K[0, 0] == pytest.approx(533.2 / 2, rel=0.01)
 
 
 def test_rectified_corners_share_rows(pairs, result) -> None:  # type: ignore[no-untyped-def]
@@ -85,7 +100,7 @@ def test_tool_writes_yaml_that_round_trips(tmp_path: Path, capsys) -> None:  # t
     out = capsys.readouterr().out
     assert rc == 0, out
     assert out.count('-> ok') == 13
-    assert 'baseline 0.08' in out and 'stereo 0.4' in out
+    assert 'baseline 0.08' in out and re.search(r'stereo 0\.[0-4]', out)
     stereo = load_stereo_calibration(tmp_path / 'stereo_left.yaml', tmp_path / 'stereo_right.yaml')
     assert stereo.left.camera_name == 'stereo_left'
     assert 0.075 < stereo.baseline_m < 0.095
@@ -222,4 +237,4 @@ def test_warnings_for_a_suspect_fit(result) -> None:  # type: ignore[no-untyped-
     zoomed = replace(result, calibration=replace(rig, left=replace(rig.left, P=rig.left.P * zoom),
                                                  right=replace(rig.right, P=rig.right.P * zoom)))
     assert zoomed.calibration.focal_px == pytest.approx(3.0 * rig.focal_px)
-    assert 'the rectified image is zoomed 2.90x' in calibration_warnings(zoomed)[0]
+    assert re.search(r'the rectified image is zoomed 2\.(89|90)x', calibration_warnings(zoomed)[0])

@@ -111,8 +111,23 @@ def find_corners(image: Image, board: Board) -> Corners | None:
     found, corners = cv2.findChessboardCorners(gray, (board.columns, board.rows), flags=flags)
     if not found:
         return None
-    refined = cv2.cornerSubPix(gray, corners, (11, 11), (-1, -1), _SUBPIX_CRITERIA)
+    half = subpixel_half_window(np.asarray(corners, dtype=np.float32), board)
+    refined = cv2.cornerSubPix(gray, corners, (half, half), (-1, -1), _SUBPIX_CRITERIA)
     return np.asarray(refined, dtype=np.float32)
+
+
+def subpixel_half_window(corners: Corners, board: Board) -> int:
+    """Half the side of the corner refinement window: a third of the closest corners' spacing.
+
+    A window reaching the next corner pulls each corner towards it. The fixed 23 px window of
+    OpenCV's samples, on their pairs shrunk to 320x240 (squares 14 px apart), gave a stereo
+    RMS of 1.78 px against 0.17 with this one, and 0.45 against 0.20 at their own 640x480.
+    """
+    grid = corners.reshape(board.rows, board.columns, 2)
+    along_rows = np.linalg.norm(np.diff(grid, axis=1), axis=2)
+    along_columns = np.linalg.norm(np.diff(grid, axis=0), axis=2)
+    spacing = float(min(along_rows.min(), along_columns.min()))
+    return int(np.clip(0.35 * spacing, 2, 11))
 
 
 def calibrate_stereo(
