@@ -62,6 +62,19 @@ def test_image_folder_flat_and_subfolders(tmp_path: Path) -> None:
         assert source.read() is None
 
 
+@pytest.mark.parametrize('name', ['run [2026-12-24]', 'take*1', 'what?'])
+def test_an_image_folder_whose_name_has_glob_characters_is_read_as_named(tmp_path: Path,
+                                                                         name: str) -> None:
+    # The folder had been part of the glob: `run [2026-12-24]` matched no file, and `take*1`
+    # took the files of its neighbour `take11` as well.
+    write_folder(tmp_path / name, 2)
+    write_folder(tmp_path / 'take11', 3)
+    write_folder(tmp_path / 'whatx', 3)
+    frames = list(ImageFolderSource(tmp_path / name, 'left*.png', 'right*.png', rate_hz=15.0))
+    assert len(frames) == 2
+    np.testing.assert_array_equal(frames[1].left, pair_images(1)[0])
+
+
 def test_image_folder_loop_and_errors(tmp_path: Path) -> None:
     write_folder(tmp_path, 2)
     for cache_bytes in (256 << 20, 0):  # decoded once and kept, or decoded every time

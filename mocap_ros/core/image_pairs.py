@@ -86,7 +86,9 @@ def _keys(folder: Path, pattern: str) -> dict[str, str]:
     """Key -> path of the image files matching ``pattern`` in ``folder``, in natural order."""
     regex = _wildcard_regex(pattern)
     keys: dict[str, str] = {}
-    for path in sorted(glob.glob(str(folder / pattern)), key=natural_key):
+    # The folder is a path, not a pattern: `run [2]` or `take*1` name one folder.
+    for path in sorted(glob.glob(str(Path(glob.escape(str(folder))) / pattern)),
+                       key=natural_key):
         if Path(path).suffix.lower() not in IMAGE_EXTENSIONS or not Path(path).is_file():
             continue
         relative = Path(path).relative_to(folder).as_posix()
