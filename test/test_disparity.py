@@ -388,6 +388,7 @@ def test_bad_images_raise_value_error(left, right, message) -> None:  # type: ig
     ({'match_threads': 3}, 'match_threads'),
     ({'block_size': 9.0}, 'block_size must be an integer, got 9.0'),
     ({'speckle_range': True}, 'speckle_range must be an integer'),
+    ({'speckle_range': 0}, 'speckle_range 0 removes every disparity'),  # was accepted
     ({'min_depth_m': float('nan')}, 'min_depth_m must be a finite number'),
     ({'lr_check': False}, 'lr_check must be a string'),
 ])

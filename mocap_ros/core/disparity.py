@@ -85,7 +85,8 @@ class DisparityParams:
         uniqueness_ratio: best cost must beat the second best by this percentage (0 = off).
         speckle_window_size: largest blob of differing disparities removed as a speckle
             (0 = no speckle filter).
-        speckle_range: disparity step, px, that separates speckle blobs.
+        speckle_range: disparity step, px, that separates speckle blobs (at least 1 with
+            the filter on: 0 makes every blob a speckle).
         prefilter_type: bm only: ``xsobel`` or ``normalized_response``.
         prefilter_size: bm only: normalized-response window (odd, 5..255).
         prefilter_cap: clip of the prefiltered image (1..63).
@@ -157,6 +158,10 @@ class DisparityParams:
                      'speckle_range', 'lr_max_diff'):
             if getattr(self, name) < 0:
                 raise ValueError(f'{name} must not be negative')
+        if self.speckle_range == 0 and self.speckle_window_size > 0:
+            # Every blob of equal disparities is then a speckle: the map comes out empty.
+            raise ValueError('speckle_range 0 removes every disparity; give at least 1 '
+                             '(or speckle_window_size 0: no speckle filter)')
         if self.max_match_width < 0:
             raise ValueError('max_match_width must not be negative (0 = no limit)')
         if self.match_threads not in (0, 1, 2):

@@ -95,7 +95,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               100),
     ParamSpec('speckle_window_size', 'largest speckle removed, px (0 = no speckle filter)', 0,
               10000),
-    ParamSpec('speckle_range', 'disparity step that separates speckles, px', 0, 64),
+    ParamSpec('speckle_range', 'disparity step that separates speckles, px (at least 1 with '
+              'the filter on)', 0, 64),
     ParamSpec('prefilter_type', 'bm prefilter', choices=PREFILTERS),
     ParamSpec('prefilter_size', 'bm normalized-response window (odd)', 5, 255),
     ParamSpec('prefilter_cap', 'prefilter clip', 1, 63),
