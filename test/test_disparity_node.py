@@ -41,3 +41,33 @@ def test_stamps_left_waiting_by_a_lost_message_are_reported() -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_input_that_stops_is_said_to_have_stopped() -> None:
+    """A stereo driver killed or paused: the status had stayed OK "matching" (killed), or
+    blamed a message lost on its way and the Fast DDS profile every second (paused)."""
+    rclpy.init()
+    try:
+        node = DisparityNode()
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        now = [100.0]
+        node._steady = lambda: now[0]  # type: ignore[method-assign]
+        for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
+            node._on_message(stream, stamped(msg, START_NS))
+        node._publish_diagnostics()
+        assert 'no image or camera_info' not in reports[-1].message
+        now[0] += 1.5  # within two report periods of the last message: nothing to say
+        node._publish_diagnostics()
+        assert 'no image or camera_info' not in reports[-1].message
+        now[0] += 5.0
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message == ('no image or camera_info has come for 6 s (is the '
+                                       'stereo driver running?)'), reports[-1].message
+        node._on_message(0, stamped(Image(), START_NS + PERIOD_NS))  # it comes again
+        node._publish_diagnostics()
+        assert 'no image or camera_info' not in reports[-1].message
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -131,6 +131,9 @@ NODE_PARAMS = ('queue_size', 'approximate_sync', 'approximate_sync_tolerance_sec
 _BACKGROUND_DEPTH = 2
 
 _WARN_PERIOD_S = 2.0
+# Input silent this long (or two report periods, if longer) after it came is said to have
+# stopped: a camera driver that died or paused.
+_SILENCE_S = 2.0
 #: Pairs over which the matched fraction is judged, and how often its warning is logged.
 _MATCHED_WINDOW = 30
 _SPARSE_WARN_PERIOD_S = 10.0
@@ -171,6 +174,8 @@ class DisparityNode(ValidatedNode):
         self.skipped = 0
         self._last_skip = ''
         self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
+        self._steady = time.monotonic  # of the input's silence (replaced in tests)
+        self._last_input_s: float | None = None
         self._pending_at_report: set[int] = set()  # stamps waiting at the last diagnostics
         # Matched fraction of the recent pairs: a swapped pair or a wrong calibration shows.
         self._matched: deque[float] = deque(maxlen=_MATCHED_WINDOW)
@@ -226,6 +231,7 @@ class DisparityNode(ValidatedNode):
             self._diagnostics_timer.reset()
 
     def _on_message(self, stream: int, msg: Any) -> None:
+        self._last_input_s = self._steady()
         stamp = stamp_to_ns(msg.header.stamp)
         if isinstance(self._sync, ApproximateStereoSynchronizer):
             restarts = self._sync.restarts
@@ -268,6 +274,16 @@ class DisparityNode(ValidatedNode):
                     'stamp, or set approximate_sync for cameras that stamp their frames '
                     'independently')
         return self._waiting()
+
+    def _silence(self) -> str | None:
+        """Say how long no input has come, once it has come and stopped (None: it comes)."""
+        if self._last_input_s is None:
+            return None
+        silent_s = self._steady() - self._last_input_s
+        if silent_s < max(_SILENCE_S, 2.0 * self._diagnostics_timer.timer_period_ns * 1e-9):
+            return None
+        return (f'no image or camera_info has come for {silent_s:.0f} s (is the stereo driver '
+                'running?)')
 
     def _waiting(self) -> str | None:
         """Why stamps have waited a whole report period for a missing message (None: none has).
@@ -406,6 +422,9 @@ class DisparityNode(ValidatedNode):
         status.level = DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE
         status.message = 'matching' if self.processed else 'no stereo pair yet'
         stall = self._stall()
+        silent = self._silence()
+        if silent is not None:
+            stall = silent  # what the stamps still waiting are waiting for
         matched = float(np.median(self._matched)) if self._matched else None
         sparse = None if matched is None else sparse_match_warning(matched)
         if stall is not None:
