@@ -53,3 +53,4 @@
                                    # RViz/TF users with use_sim_time on replayed stamps
     left_frame_id: stereo_left_optical_frame
     right_frame_id: stereo_right_optical_frame
+    diagnostics_period_s: 1.0      # /diagnostics: pairs published and skipped, the source's state

@@ -135,6 +135,11 @@ class HeightEstimator:
         return min(max(self._unclamped, self._min_ratio), self._max_ratio)
 
     @property
+    def samples(self) -> int:
+        """Head samples in the window."""
+        return len(self._samples)
+
+    @property
     def ratio(self) -> float | None:
         """Current scale ratio (height / model height), or None before the first estimate."""
         return self._ratio

@@ -2,7 +2,8 @@
 
 Subscribes ``/mocap/head`` (PointStamped, camera optical frame); publishes the ratio
 height / 1.70 m on ``/mocap/model_scale`` (Float64, latched) when the estimate changes by more
-than ``change_threshold`` and otherwise every ``republish_period_s``. The estimate itself is
+than ``change_threshold`` and otherwise every ``republish_period_s``, and the estimate's state on
+``/diagnostics``. The estimate itself is
 :class:`mocap_ros.core.height_estimator.HeightEstimator`.
 """
 
@@ -13,6 +14,7 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from std_msgs.msg import Float64
 
@@ -21,6 +23,7 @@ from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
+from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'model_scaler'
@@ -43,6 +46,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               0.5),
     ParamSpec('republish_period_s', 'republish the unchanged ratio this often (0 = never)',
               0.0, 3600.0),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
     *GATE_PARAMS,
 )
 
@@ -91,6 +95,10 @@ class ModelScalerNode(ValidatedNode):
         self._published: float | None = None
         self._published_at = -np.inf
         self._pub = self.create_publisher(Float64, 'mocap/model_scale', qos.LATCHED_QOS)
+        self._head_points = 0
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
+        self._diagnostics_timer = create_steady_timer(
+            self, float(params['diagnostics_period_s']), self._publish_diagnostics)
         self._gate = SubscriberGate(self, {self._pub.topic_name: self._pub},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
@@ -110,6 +118,7 @@ class ModelScalerNode(ValidatedNode):
         self._period = float(params['republish_period_s'])
 
     def _on_head(self, msg: PointStamped) -> None:
+        self._head_points += 1
         point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
         rejected = self._estimator.rejected
         ratio = self._estimator.add(point)
@@ -135,18 +144,51 @@ class ModelScalerNode(ValidatedNode):
             self._published = ratio
             self._published_at = now
 
-    def _warn_if_clamped(self) -> None:
+    def _clamp_note(self) -> str | None:
         measured = self._estimator.clamped_from_m
         if measured is None:
-            return
+            return None
         p = {name: self.get_parameter(name).value for name in (
             'min_height_m', 'max_height_m', 'camera_height_m', 'camera_pitch_rad', 'posture')}
-        self.get_logger().warning(
+        return (
             f'the head says the person is {measured:.2f} m tall, outside min_height_m '
             f'{p["min_height_m"]} .. max_height_m {p["max_height_m"]}: clamped to '
             f'{self._estimator.height_m:.2f} m. Are camera_height_m ({p["camera_height_m"]} m), '
             f'camera_pitch_rad ({p["camera_pitch_rad"]}) and posture ({p["posture"]}) those of '
             'the rig? (config/model_scaler.yaml; the pose generator takes camera_pitch_rad too)')
+
+    def _warn_if_clamped(self) -> None:
+        note = self._clamp_note()
+        if note is not None:
+            self.get_logger().warning(note)
+
+    def _publish_diagnostics(self) -> None:
+        estimator = self._estimator
+        status = DiagnosticStatus(name=self.diagnostic_name('model scale'),
+                                  hardware_id='person', level=DiagnosticStatus.OK)
+        clamped = self._clamp_note()
+        if estimator.ratio is None:
+            status.level = DiagnosticStatus.STALE
+            status.message = (f'no estimate yet: {estimator.samples} usable head points of the '
+                              f'{self.get_parameter("min_samples").value} needed')
+        elif clamped is not None:
+            status.level = DiagnosticStatus.WARN
+            status.message = clamped
+        else:
+            status.message = (f'height {estimator.height_m:.3f} m, model scale '
+                              f'{estimator.ratio:.4f}')
+        status.values = [
+            KeyValue(key='model_scale', value='' if estimator.ratio is None
+                     else f'{estimator.ratio:.4f}'),
+            KeyValue(key='height_m', value='' if estimator.height_m is None
+                     else f'{estimator.height_m:.3f}'),
+            KeyValue(key='head_points', value=str(self._head_points)),
+            KeyValue(key='samples_in_window', value=str(estimator.samples)),
+            KeyValue(key='head_points_rejected', value=str(estimator.rejected)),
+        ]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
 
 
 #: The node class, for :mod:`mocap_ros.ros.container`.

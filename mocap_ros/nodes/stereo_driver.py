@@ -8,7 +8,8 @@ synthetic rig when the source has one, else from the camera_info YAML files
 (``left_camera_info_url`` / ``right_camera_info_url``: a path, a ``file://`` or
 ``package://<package>/<path>`` URL as camera_info_manager takes, or empty for
 ``config/stereo_left.yaml`` / ``config/stereo_right.yaml``). Frames of another size than the
-calibration but the same aspect ratio get the calibration scaled to them.
+calibration but the same aspect ratio get the calibration scaled to them. ``/diagnostics``
+says what the source does: publishing, skipping frames (and why), waiting, or ended.
 
 A timer publishes at the source rate (``rate`` > 0 overrides it); a bag plays with its
 recorded timing divided by ``rate_factor``, and a replay that falls behind moves the rest of
@@ -26,6 +27,7 @@ import time
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -109,6 +111,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               'recorded stamps', read_only=True),
     ParamSpec('left_frame_id', 'frame id of the left images', read_only=True),
     ParamSpec('right_frame_id', 'frame id of the right images', read_only=True),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
 )
 
 _WARN_PERIOD_S = 2.0
@@ -213,6 +216,12 @@ class StereoDriverNode(ValidatedNode):
         #: The source gave no usable pair at all (the process then exits 1).
         self.failed = False
         self._last_skip = ''
+        self._source_kind = str(p['source'])
+        self._ended = False
+        self._reported = (0, 0)  # published, skipped at the last diagnostics
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
+        self._diagnostics_timer = create_steady_timer(
+            self, float(p['diagnostics_period_s']), self._publish_diagnostics)
         self._timer = create_steady_timer(self, period, self._on_timer)
         self.get_logger().info(
             f'stereo_driver: {p["source"]} source, '
@@ -317,6 +326,7 @@ class StereoDriverNode(ValidatedNode):
 
     def _finish(self) -> None:
         self._timer.cancel()
+        self._ended = True
         then = 'shutting down' if self._exit_at_end else 'no more frames will be published'
         if self._source.end_note:
             self.get_logger().warning(self._source.end_note)
@@ -330,6 +340,36 @@ class StereoDriverNode(ValidatedNode):
             self.get_logger().info(f'source ended after {self.published} pairs{skipped}; {then}')
         if self._exit_at_end:
             request_exit(self)
+
+    def _publish_diagnostics(self) -> None:
+        published, skipped = self._reported
+        self._reported = (self.published, self.skipped)
+        status = DiagnosticStatus(name=self.diagnostic_name('stereo source'),
+                                  hardware_id=self._source_kind, level=DiagnosticStatus.OK,
+                                  message='publishing')
+        if self.failed:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'source ended without a usable pair (the last: {self._last_skip})'
+        elif self._ended:
+            status.message = f'source ended after {self.published} pairs'
+        elif not self._gate.is_open:
+            status.level = DiagnosticStatus.STALE
+            status.message = 'waiting for the subscribers of wait_for_subscribers'
+        elif self.skipped > skipped and self.published == published:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'every frame skipped since the last report: {self._last_skip}'
+        elif self.published == published:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'no pair published since the last report'
+        status.values = [
+            KeyValue(key='source', value=self._source_kind),
+            KeyValue(key='pairs_published', value=str(self.published)),
+            KeyValue(key='frames_skipped', value=str(self.skipped)),
+            KeyValue(key='last_skip', value=self._last_skip),
+        ]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
 
     def destroy_node(self) -> None:
         """Release the source with the node."""

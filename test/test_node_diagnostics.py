@@ -1,0 +1,92 @@
+"""The stereo driver's and the model scaler's /diagnostics, their callbacks called directly."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped
+
+from mocap_ros.nodes.model_scaler import ModelScalerNode
+from mocap_ros.nodes.stereo_driver import StereoDriverNode
+
+
+@pytest.fixture()
+def ros() -> Iterator[None]:
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+
+
+def reports_of(node: StereoDriverNode | ModelScalerNode) -> list[DiagnosticStatus]:
+    reports: list[DiagnosticStatus] = []
+
+    def publish(array: DiagnosticArray) -> None:
+        reports.extend(array.status)
+
+    node._diag_pub.publish = publish  # type: ignore[method-assign]
+    return reports
+
+
+def values(status: DiagnosticStatus) -> dict[str, str]:
+    return {pair.key: pair.value for pair in status.values}
+
+
+def test_the_stereo_driver_says_what_its_source_does(ros: None) -> None:
+    node = StereoDriverNode(['-p', 'width:=64', '-p', 'height:=48'])
+    try:
+        reports = reports_of(node)
+        for _ in range(3):
+            node._on_timer()
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        assert reports[-1].name.endswith('stereo_driver: stereo source')
+        assert values(reports[-1])['pairs_published'] == '3'
+        assert values(reports[-1])['source'] == 'synthetic'
+        node._publish_diagnostics()  # nothing published since: a stalled source
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message == 'no pair published since the last report'
+        node._finish()
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.OK
+        assert reports[-1].message == 'source ended after 3 pairs'
+    finally:
+        node.destroy_node()
+
+
+def head_at_height(node: ModelScalerNode, height_m: float) -> PointStamped:
+    """A head point 2 m in front of the camera that makes the person ``height_m`` tall."""
+    estimator = node._estimator
+    low, high = (estimator.sample_ratio([0.0, y, 2.0]) for y in (0.0, -1.0))
+    target = height_m / 1.70
+    msg = PointStamped()
+    msg.point.y, msg.point.z = -(target - low) / (high - low), 2.0
+    return msg
+
+
+def test_the_model_scaler_says_its_estimate_and_when_it_is_clamped(ros: None) -> None:
+    node = ModelScalerNode()
+    try:
+        reports = reports_of(node)
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.STALE
+        assert reports[-1].message.startswith('no estimate yet: 0 usable head points')
+        needed = node.get_parameter('min_samples').value
+        for _ in range(needed):
+            node._on_head(head_at_height(node, 1.80))
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        assert reports[-1].message.startswith('height 1.800 m')
+        assert values(reports[-1])['head_points'] == str(needed)
+        too_tall = 1.1 * node.get_parameter('max_height_m').value
+        for _ in range(2 * node.get_parameter('window').value):
+            node._on_head(head_at_height(node, too_tall))
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert 'clamped to' in reports[-1].message and 'camera_height_m' in reports[-1].message
+    finally:
+        node.destroy_node()
