@@ -33,3 +33,22 @@ def test_a_person_too_far_for_the_depth_resolution_is_warned_of() -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
+    """The disparity node gone: attention said only "no frame processed"."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = AttentionNode()
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message.startswith(
+            'no frame processed: no node publishes /stereo/left/image_rect'), reports[-1].message
+        assert reports[-1].message.endswith('(is the disparity node running?)')
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -63,11 +63,36 @@ def test_input_that_stops_is_said_to_have_stopped() -> None:
         now[0] += 5.0
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.WARN
-        assert reports[-1].message == ('no image or camera_info has come for 6 s (is the '
-                                       'stereo driver running?)'), reports[-1].message
+        assert reports[-1].message == (
+            'no image or camera_info has come for 6 s (no node publishes /stereo/left/image_raw, '
+            '/stereo/right/image_raw, /stereo/left/camera_info, /stereo/right/camera_info: is '
+            'the stereo driver running?)'), reports[-1].message
         node._on_message(0, stamped(Image(), START_NS + PERIOD_NS))  # it comes again
         node._publish_diagnostics()
         assert 'no image or camera_info' not in reports[-1].message
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_input_that_never_comes_is_pointed_out_with_the_topics_nobody_publishes() -> None:
+    """The README's ZED remap with no ZED running: nothing was said but STALE "no stereo pair
+    yet" on /diagnostics, no WARN in the log."""
+    rclpy.init(args=['--ros-args', '-r', '/stereo/left/image_raw:=/zed/left/image_rect_color'])
+    try:
+        node = DisparityNode()
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        now = [node._started_s]
+        node._steady = lambda: now[0]  # type: ignore[method-assign]
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
+        now[0] += 10.0
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message.startswith(
+            'no image or camera_info came in 10 s since the start (no node publishes '
+            '/zed/left/image_rect_color, /stereo/right/image_raw'), reports[-1].message
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

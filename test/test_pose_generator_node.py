@@ -173,3 +173,30 @@ def test_diagnostics_warn_while_points_come_and_no_frame_is_posed() -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_diagnostics_name_the_head_topic_when_no_node_publishes_it() -> None:
+    """Attention killed: the report had said "nobody in view?" while nothing published the
+    head points at all."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
+        for stream in ('left', 'right', 'head'):
+            feed[stream](point(100_000_000_000, HANDS.get(stream, HEAD)))
+        node._publish_diagnostics()
+        node._publish_diagnostics()  # nothing since: and no node publishes /mocap/head
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert 'no head point came (no node publishes /mocap/head: is attention running?)' in \
+            reports[-1].message, reports[-1].message
+        head_publisher = node.create_publisher(PointStamped, '/mocap/head', qos.RESULT_QOS)
+        node._publish_diagnostics()  # a publisher, but no point: nobody in view
+        assert 'no head point came (nobody in view?)' in reports[-1].message
+        node.destroy_publisher(head_publisher)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

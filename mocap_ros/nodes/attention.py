@@ -26,6 +26,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
@@ -50,6 +51,7 @@ from mocap_ros.core.tracking import TrackParams
 from mocap_ros.core.triangulation import Point3, StereoCamera
 from mocap_ros.ros import qos
 from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
+from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
@@ -320,6 +322,7 @@ class AttentionNode(ValidatedNode):
         if int(params['opencv_threads']) > 0:
             set_opencv_threads(int(params['opencv_threads']))
         self._processor = AttentionProcessor(attention_params(params))
+        self._input_subs: list[Subscription] = []  # set when the gate opens
         self._inputs = tuple(entry for entry in _INPUTS
                              if params['use_confidence'] or entry[0] != 'confidence')
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
@@ -361,10 +364,12 @@ class AttentionNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
-        for index, (_, msg_type, topic) in enumerate(self._inputs):
+        self._input_subs = [
             self.create_subscription(
                 msg_type, topic, self._callback(index), **qos.overridable(qos.IMAGE_QOS)
             )
+            for index, (_, msg_type, topic) in enumerate(self._inputs)
+        ]
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
@@ -525,6 +530,9 @@ class AttentionNode(ValidatedNode):
             status.message = 'no frame processed' + (
                 f' ({self._skipped} skipped: {self._last_error})' if self._skipped else ''
             )
+            unpublished = unpublished_note(self, self._input_subs)
+            if unpublished:
+                status.message += f': {unpublished} (is the disparity node running?)'
         elif self._found['head'] == 0:
             status.level = DiagnosticStatus.WARN
             status.message = 'no head found'

@@ -43,6 +43,7 @@ from typing import Any, ClassVar
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
@@ -69,6 +70,7 @@ from mocap_ros.core.stamp_sync import (
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
+from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
@@ -134,6 +136,7 @@ _WARN_PERIOD_S = 2.0
 # Input silent this long (or two report periods, if longer) after it came is said to have
 # stopped: a camera driver that died or paused.
 _SILENCE_S = 2.0
+_SILENCE_WARN_PERIOD_S = 10.0
 #: Pairs over which the matched fraction is judged, and how often its warning is logged.
 _MATCHED_WINDOW = 30
 _SPARSE_WARN_PERIOD_S = 10.0
@@ -176,6 +179,8 @@ class DisparityNode(ValidatedNode):
         self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
         self._steady = time.monotonic  # of the input's silence (replaced in tests)
         self._last_input_s: float | None = None
+        self._started_s = self._steady()
+        self._input_subs: list[Subscription] = []
         self._pending_at_report: set[int] = set()  # stamps waiting at the last diagnostics
         # Matched fraction of the recent pairs: a swapped pair or a wrong calibration shows.
         self._matched: deque[float] = deque(maxlen=_MATCHED_WINDOW)
@@ -204,9 +209,9 @@ class DisparityNode(ValidatedNode):
             (Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
             (CameraInfo, 'stereo/left/camera_info'), (CameraInfo, 'stereo/right/camera_info'),
         )):
-            self.create_subscription(
+            self._input_subs.append(self.create_subscription(
                 kind, topic, lambda msg, i=index: self._on_message(i, msg),
-                **qos.overridable(qos.IMAGE_QOS))
+                **qos.overridable(qos.IMAGE_QOS)))
 
     def _apply_params(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
@@ -276,14 +281,20 @@ class DisparityNode(ValidatedNode):
         return self._waiting()
 
     def _silence(self) -> str | None:
-        """Say how long no input has come, once it has come and stopped (None: it comes)."""
-        if self._last_input_s is None:
-            return None
-        silent_s = self._steady() - self._last_input_s
+        """Say how long no input has come, since it stopped or since the start (None: fine)."""
+        now = self._steady()
+        last = self._last_input_s
+        silent_s = now - (self._started_s if last is None else last)
         if silent_s < max(_SILENCE_S, 2.0 * self._diagnostics_timer.timer_period_ns * 1e-9):
             return None
-        return (f'no image or camera_info has come for {silent_s:.0f} s (is the stereo driver '
-                'running?)')
+        unpublished = unpublished_note(self, self._input_subs)
+        why = f'{unpublished}: is the stereo driver running?' if unpublished else \
+            'is the stereo driver running?'
+        if last is None:
+            if not self._input_subs:
+                return None  # still waiting for the subscribers of wait_for_subscribers
+            return f'no image or camera_info came in {silent_s:.0f} s since the start ({why})'
+        return f'no image or camera_info has come for {silent_s:.0f} s ({why})'
 
     def _waiting(self) -> str | None:
         """Why stamps have waited a whole report period for a missing message (None: none has).
@@ -423,11 +434,13 @@ class DisparityNode(ValidatedNode):
         status.message = 'matching' if self.processed else 'no stereo pair yet'
         stall = self._stall()
         silent = self._silence()
-        if silent is not None:
-            stall = silent  # what the stamps still waiting are waiting for
         matched = float(np.median(self._matched)) if self._matched else None
         sparse = None if matched is None else sparse_match_warning(matched)
-        if stall is not None:
+        if silent is not None:  # also what the stamps still waiting are waiting for
+            status.level = DiagnosticStatus.WARN
+            status.message = silent
+            self.get_logger().warning(silent, throttle_duration_sec=_SILENCE_WARN_PERIOD_S)
+        elif stall is not None:
             status.level = DiagnosticStatus.WARN
             status.message = stall
             self.get_logger().warning(stall, throttle_duration_sec=_WARN_PERIOD_S)

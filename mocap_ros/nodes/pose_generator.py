@@ -39,6 +39,7 @@ from mocap_ros.core.pose_pipeline import (
 )
 from mocap_ros.core.pose_solver import ArmResult
 from mocap_ros.ros import qos
+from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.runner import run_node
@@ -438,9 +439,13 @@ class PoseGeneratorNode(ValidatedNode):
         elif frames_now == frames_before and self._last_posed_s is not None:
             # No head point at all: nobody in view, or attention stopped.
             status.level = DiagnosticStatus.WARN
+            head = [sub for stream, sub in zip(_TOPICS, self._point_subscriptions, strict=False)
+                    if stream == 'head']
+            unpublished = unpublished_note(self, head)
+            why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
             status.message = (f'no frame posed for {time.monotonic() - self._last_posed_s:.1f}'
-                              ' s: no head point came (nobody in view?); joint states resume '
-                              'with the next head')
+                              f' s: no head point came ({why}); joint states resume with the '
+                              'next head')
         values = [
             KeyValue(key='frames', value=str(self._frames)),
             KeyValue(key='skipped_frames', value=str(self._skipped)),
