@@ -161,6 +161,11 @@ def test_child_env_is_localhost_unless_network() -> None:
         (['--remap', 'image_raw:=/cam/image_raw'], 'is not /FROM:=/TO'),
         (['--remap', '/stereo/disparity'], 'is not /FROM:=/TO'),
         (['--remap', '/a:=/b', '--remap', '/a:=/c'], 'renames /a twice (/b, /c)'),
+        # Ignored before, or found only when the driver opened them seconds later (exit 1).
+        (['--rate', '2'], '--rate is the replay speed of a bag; --source synthetic takes --fps'),
+        (['--bag', '/nonexistent/bag', '--fps', '5'], '--fps does not apply to a bag'),
+        (['--video', '/nonexistent.mp4'], '--video /nonexistent.mp4: no such file'),
+        (['--images', '/nonexistent_dir'], '--images /nonexistent_dir: no such folder'),
     ],
 )
 def test_usage_errors_are_one_line(args: list[str], message: str, capsys) -> None:
@@ -1011,3 +1016,14 @@ def test_a_params_file_section_no_node_of_a_namespaced_graph_is_named_is_pointed
     rig.write_text('/**/model_scaler:\n  ros__parameters:\n    camera_height_m: 1.5\n')
     assert not [note for note in plan_run(args).notes if str(rig) in note]
     assert node_params(args, 'model_scaler')['camera_height_m'] == 1.5
+
+
+def test_fps_sets_the_playing_rate_of_a_video(tmp_path: Path) -> None:
+    """A video played at its file's rate whatever --fps said."""
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    video = tmp_path / 'left.mp4'
+    video.write_bytes(b'')
+    plan = plan_run(build_parser().parse_args(['--video', str(video), '--fps', '5']))
+    driver = next(p for p in plan.processes if p.name == 'stereo_driver')
+    assert 'rate:=5.0' in driver.argv and not any(a.startswith('fps:=') for a in driver.argv)

@@ -99,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument('--gesture', help='built-in gesture of the synthetic scene')
     src.add_argument('--rate', type=float, help='replay speed factor of a bag (default 1)')
     src.add_argument('--fps', type=float,
-                     help='frame rate of the synthetic scene, camera or image folder')
+                     help='frame rate of the synthetic scene, camera or image folder; the '
+                     'playing rate of a video (default: its file\'s)')
     src.add_argument('--loop', action='store_true',
                      help='start a bag, video or image folder over at its end (else the graph '
                           'stops there)')
@@ -296,7 +297,9 @@ def _source_params(args: argparse.Namespace, bag_images: bool,
         'right_video': args.video_right,
         'image_folder': args.images,
         'synthetic_gesture': args.gesture,
-        'fps': args.fps,
+        # A video plays at its file's rate unless the driver's rate overrides it.
+        'fps': args.fps if args.source != 'video' else None,
+        'rate': args.fps if args.source == 'video' else None,
         'loop': True if args.loop else None,
         'publish_clock': True if args.clock else None,
         # The graph ends with its input, so that a replay can be recorded and evaluated.
@@ -339,6 +342,17 @@ def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str,
             raise UsageError(f'--{name} applies to --source {name}, not --source {args.source}')
     if args.source in needs and needs[args.source] is None:
         raise UsageError(f'--source {args.source} needs --{args.source} PATH')
+    if args.rate is not None and args.source != 'bag':
+        raise UsageError(f'--rate is the replay speed of a bag; --source {args.source} takes '
+                         '--fps')
+    if args.fps is not None and args.source == 'bag':
+        raise UsageError('--fps does not apply to a bag, which plays with its recorded timing: '
+                         '--rate scales it')
+    for option, path in (('--video', args.video), ('--video-right', args.video_right)):
+        if path is not None and not path.is_file():
+            raise UsageError(f'{option} {path}: no such file')
+    if args.images is not None and not args.images.is_dir():
+        raise UsageError(f'--images {args.images}: no such folder')
     if args.source != 'bag':
         return None
     from mocap_ros.ros.bag_player import BagError, bag_topics
