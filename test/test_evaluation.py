@@ -366,8 +366,8 @@ def test_mocap_eval_reads_a_run_recorded_under_remapped_names(tmp_path: Path, ca
     data = json.loads(out.read_text())
     assert data['regions']['head']['error_cm']['median'] == pytest.approx(2.0)
     assert data['joint_angle_error_deg']['per_joint']['l_elbow']['median'] == pytest.approx(5.0)
-    # Without the rules the renamed streams are not found: no head, no joint state.
-    assert eval_main([str(tmp_path / 'run'), '--json', str(out)]) == 0
+    # Without the rules the renamed streams are not found: no head, no joint state (status 1).
+    assert eval_main([str(tmp_path / 'run'), '--json', str(out)]) == 1
     data = json.loads(out.read_text())
     assert data['regions']['head']['error_cm']['count'] == 0
     assert data['joint_angle_error_deg']['overall']['count'] == 0
@@ -398,6 +398,16 @@ def _assert_one_line_error(result: subprocess.CompletedProcess[str], text: str) 
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert text in lines[0] and 'Traceback' not in result.stderr
+
+
+def test_mocap_eval_of_a_run_that_posed_nothing_exits_1(tmp_path: Path, capsys) -> None:
+    """An input bag given instead of a recording (ground truth, no joint states) exited 0."""
+    truth, _ = true_run()
+    write_bag(tmp_path / 'input', truth, {})
+    assert eval_main([str(tmp_path / 'input'), '--no-collisions']) == 1
+    captured = capsys.readouterr()
+    assert 'frames: in 100, out 0' in captured.out
+    assert 'none of the 100 ground-truth frames has a joint state of the run' in captured.err
 
 
 def test_mocap_eval_missing_bag(tmp_path: Path) -> None:

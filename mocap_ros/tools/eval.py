@@ -3,7 +3,9 @@
 Reads a rosbag2 recorded by ``mocap_graph --record`` (ground truth and the graph's outputs),
 matches estimates to truth by header stamp, and prints a table (see
 :mod:`mocap_ros.core.evaluation` for what each figure means); ``--json`` also writes it as
-JSON. A user mistake (missing or corrupt bag, no ground truth) gives one line and status 2.
+JSON. A user mistake (missing or corrupt bag, no ground truth) gives one line and status 2; a
+run that posed none of the ground-truth frames (an input bag, a graph that found nobody) gives
+its report and status 1, so that a regression script fails.
 """
 
 from __future__ import annotations
@@ -215,6 +217,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as exc:
             print(f'mocap_eval: error: cannot write {args.json}: {exc}', file=sys.stderr)
             return 2
+    if report.frames_out == 0:
+        print(f'mocap_eval: none of the {report.frames_in} ground-truth frames has a joint state '
+              'of the run', file=sys.stderr)
+        return 1
     return 0
 
 
