@@ -1027,3 +1027,30 @@ def test_fps_sets_the_playing_rate_of_a_video(tmp_path: Path) -> None:
     plan = plan_run(build_parser().parse_args(['--video', str(video), '--fps', '5']))
     driver = next(p for p in plan.processes if p.name == 'stereo_driver')
     assert 'rate:=5.0' in driver.argv and not any(a.startswith('fps:=') for a in driver.argv)
+
+
+def test_the_report_says_once_that_joint_states_stopped_then_every_ten_seconds() -> None:
+    """A replay winding down after its source ended said "none in the last second" three or
+    four times before its summary."""
+    from types import SimpleNamespace
+
+    from mocap_ros.tools.graph import _report_loop
+
+    counts = iter([0, 30, 30, 0, 0, 0, *[0] * 8, 30])  # one count per second
+    said: list[str] = []
+
+    class Periods:
+        """The done event: not set for 15 report periods, then set."""
+
+        remaining = 15
+
+        def wait(self, _: float) -> bool:
+            self.remaining -= 1
+            return self.remaining < 0
+
+    probe = SimpleNamespace(stats=SimpleNamespace(window=lambda: (next(counts), [])))
+    supervisor = SimpleNamespace(say=said.append)
+    _report_loop(supervisor, probe, Periods())  # type: ignore[arg-type]
+    assert [line for line in said if 'none' in line] == [
+        'joint_states: none for 1 s', 'joint_states: none for 10 s']
+    assert said[-1].startswith('joint_states 30.0 fps')

@@ -66,6 +66,7 @@ from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
 
 STATS_PERIOD_S = 1.0
+SILENCE_REPORT_PERIODS = 10
 #: A latency above this means the stamps are not live (a bag replayed with its stamps).
 LIVE_LATENCY_LIMIT_S = 10.0
 #: The recorder drains its queues (up to 10 s) before closing the bag: never kill it sooner.
@@ -693,15 +694,21 @@ class GraphProbe(BackgroundNode):
 
 
 def _report_loop(supervisor: Supervisor, probe: GraphProbe, done: threading.Event) -> None:
-    seen = False
+    silent = None  # report periods without a joint state since the last one, once seen
     while not done.wait(STATS_PERIOD_S):
         count, samples = probe.stats.window()
         if count:
-            seen = True
+            silent = 0
             supervisor.say(f'joint_states {count / STATS_PERIOD_S:.1f} fps, '
                            f'{describe_latency(samples)}')
-        elif seen:
-            supervisor.say('joint_states: none in the last second')
+            continue
+        if silent is None:
+            continue
+        silent += 1
+        # Said when they stop, then every SILENCE_REPORT_PERIODS: the seconds a replay takes
+        # to wind down after its source ended said it three or four times over.
+        if silent == 1 or silent % SILENCE_REPORT_PERIODS == 0:
+            supervisor.say(f'joint_states: none for {silent * STATS_PERIOD_S:.0f} s')
 
 
 def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome: Any) -> None:
