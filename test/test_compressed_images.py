@@ -68,5 +68,14 @@ def test_undecodable_data_is_an_error() -> None:
         decode_compressed(b'', 'jpeg')
     with pytest.raises(ImageDataError, match=r'cannot decode the jpeg data \(9 bytes'):
         decode_compressed(b'not jpeg!', 'bgr8; jpeg compressed bgr8')
-    with pytest.raises(ImageDataError, match='cannot decode'):
+    with pytest.raises(ImageDataError, match='truncated JPEG: 200 bytes'):
         decode_compressed(encoded(smooth_bgr(), '.jpg')[:200], 'jpeg')
+
+
+def test_a_jpeg_cut_short_is_refused_and_one_padded_with_zeros_is_not() -> None:
+    # Cut in half, libjpeg decoded it with the lower half grey and said so only on stderr.
+    whole = encoded(smooth_bgr(), '.jpg')
+    with pytest.raises(ImageDataError, match='truncated JPEG'):
+        decode_compressed(whole[: len(whole) // 2], 'bgr8; jpeg compressed bgr8')
+    padded = decode_compressed(whole + bytes(16), 'bgr8; jpeg compressed bgr8')
+    np.testing.assert_array_equal(padded, decode_compressed(whole, 'bgr8; jpeg compressed bgr8'))

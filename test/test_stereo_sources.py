@@ -75,6 +75,19 @@ def test_an_image_folder_whose_name_has_glob_characters_is_read_as_named(tmp_pat
     np.testing.assert_array_equal(frames[1].left, pair_images(1)[0])
 
 
+def test_a_truncated_jpeg_in_an_image_folder_is_a_skipped_frame(tmp_path: Path) -> None:
+    """It had been published with its missing part grey."""
+    for side, image in zip(('left', 'right'), pair_images(0), strict=True):
+        cv2.imwrite(str(tmp_path / f'{side}0.jpg'), image)
+        cv2.imwrite(str(tmp_path / f'{side}1.jpg'), image)
+    data = (tmp_path / 'right1.jpg').read_bytes()
+    (tmp_path / 'right1.jpg').write_bytes(data[: len(data) // 2])
+    source = ImageFolderSource(tmp_path, 'left*', 'right*', 10.0)
+    assert source.read() is not None
+    with pytest.raises(FrameError, match=r'right1\.jpg is a truncated JPEG'):
+        source.read()
+
+
 def test_image_folder_loop_and_errors(tmp_path: Path) -> None:
     write_folder(tmp_path, 2)
     for cache_bytes in (256 << 20, 0):  # decoded once and kept, or decoded every time
@@ -477,7 +490,7 @@ def test_bag_of_a_damaged_compressed_frame_skips_that_frame(tmp_path: Path) -> N
     source = BagSource(tmp_path / 'bag', *TOPICS)
     first = source.read()
     assert first is not None and first.left.shape == (HEIGHT, WIDTH, 3)
-    with pytest.raises(FrameError, match='compressed image: cannot decode the jpeg data'):
+    with pytest.raises(FrameError, match='compressed image: truncated JPEG'):
         source.read()
     assert [f.stamp_ns for f in source] == [START_NS + 2 * PERIOD_NS]
 

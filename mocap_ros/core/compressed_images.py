@@ -68,6 +68,22 @@ def parse_format(text: str) -> CompressedFormat:
     return CompressedFormat(encoding, codec)
 
 
+_JPEG_START = b'\xff\xd8'
+_JPEG_END = b'\xff\xd9'
+
+
+def truncated_jpeg(buffer: npt.NDArray[np.uint8]) -> bool:
+    """Whether ``buffer`` is a JPEG cut short (no end-of-image marker).
+
+    libjpeg decodes such a file with its missing part grey, and says so only on stderr.
+    Trailing zero bytes, the padding some writers add, are allowed.
+    """
+    if buffer.size < 4 or bytes(buffer[:2]) != _JPEG_START:
+        return False
+    end = np.flatnonzero(buffer)
+    return end.size == 0 or bytes(buffer[max(end[-1] - 1, 0): end[-1] + 1]) != _JPEG_END
+
+
 def decode_compressed(data: Any, format_text: str) -> Image:
     """Decode a CompressedImage's ``data`` to mono8 or BGR uint8.
 
@@ -84,6 +100,9 @@ def decode_compressed(data: Any, format_text: str) -> Image:
     buffer = data if isinstance(data, np.ndarray) else np.frombuffer(bytes(data), np.uint8)
     if buffer.size == 0:
         raise ImageDataError('empty compressed image')
+    if truncated_jpeg(buffer.reshape(-1)):
+        raise ImageDataError(f'truncated JPEG: {buffer.size} bytes without the end-of-image '
+                             'marker')
     decoded = cv2.imdecode(np.ascontiguousarray(buffer.reshape(-1), dtype=np.uint8),
                            cv2.IMREAD_UNCHANGED)
     if decoded is None or decoded.size == 0:

@@ -41,7 +41,7 @@ from mocap_ros.core.camera_info import (
     calibration_from_fields,
     roi_of,
 )
-from mocap_ros.core.compressed_images import decode_compressed
+from mocap_ros.core.compressed_images import decode_compressed, truncated_jpeg
 from mocap_ros.core.image_pairs import pair_image_files
 from mocap_ros.core.stamp_pairing import PAIRING_MODES, StampPairing, pair_stamps
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
@@ -346,10 +346,7 @@ class ImageFolderSource(StereoSource):
         if cached is not None:
             return StereoFrame(cached[0], cached[1], time.time_ns())
         left_path, right_path = self.left_files[index], self.right_files[index]
-        left = cv2.imread(left_path, cv2.IMREAD_UNCHANGED)
-        right = cv2.imread(right_path, cv2.IMREAD_UNCHANGED)
-        if left is None or right is None:
-            raise FrameError(f'cannot decode {left_path if left is None else right_path}')
+        left, right = _read_image_file(left_path), _read_image_file(right_path)
         left, right = _to_mono_or_bgr(left), _to_mono_or_bgr(right)
         check_pair(left, right)
         if self.loop and left.nbytes + right.nbytes <= self._cache_room:
@@ -357,6 +354,20 @@ class ImageFolderSource(StereoSource):
             self._cache[index] = (left, right)
             self._cache_room -= left.nbytes + right.nbytes
         return StereoFrame(left, right, time.time_ns())
+
+
+def _read_image_file(path: str) -> Image:
+    """Decode an image file as stored (FrameError if it cannot be, or is a cut-short JPEG)."""
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError as exc:
+        raise FrameError(f'cannot read {path}: {exc.strerror or exc}') from exc
+    if truncated_jpeg(data):
+        raise FrameError(f'{path} is a truncated JPEG (no end-of-image marker)')
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if image is None:
+        raise FrameError(f'cannot decode {path}')
+    return np.asarray(image)
 
 
 def _to_mono_or_bgr(image: Image) -> Image:
