@@ -207,6 +207,10 @@ NODE_CASES = [
     ('disparity', ['-p', 'block_size:=8'], 'block_size 8 must be odd'),
     ('disparity', ['-p', 'algorithm:=magic'], "parameter 'algorithm'"),
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={junk.mcap}'], 'cannot open bag'),
+    # Unset, they had named the current directory ("cannot open bag '.'").
+    ('stereo_driver', ['-p', 'source:=bag'], 'source bag needs bag_path (-p bag_path:=PATH)'),
+    ('stereo_driver', ['-p', 'source:=images'], 'source images needs image_folder'),
+    ('stereo_driver', ['-p', 'source:=video'], 'source video needs left_video'),
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={cut}'], 'cannot open bag'),
     ('stereo_driver', ['-p', 'source:=bag', '-p', 'bag_path:={stereo_only}',
                        '-p', 'left_topic:=/camera/left'], "no image topic '/camera/left'"),

@@ -40,6 +40,7 @@ from mocap_ros.core.stereo_sources import (
     CameraSource,
     FrameError,
     ImageFolderSource,
+    SourceError,
     StereoFrame,
     StereoSource,
     SyntheticSource,
@@ -121,6 +122,10 @@ _MAX_SKIPPED_IN_A_ROW = 1000
 def open_source(p: dict[str, Any]) -> StereoSource:
     """Open the source the parameters describe (SourceError, a ValueError, if impossible)."""
     kind = p['source']
+    needed = {'video': 'left_video', 'images': 'image_folder', 'bag': 'bag_path'}.get(kind)
+    if needed is not None and not str(p[needed]).strip():
+        # Empty, it would name the current directory.
+        raise SourceError(f'source {kind} needs {needed} (-p {needed}:=PATH)')
     if kind == 'camera':
         return CameraSource(str(p['left_device']), str(p['right_device']), int(p['width']),
                             int(p['height']), float(p['fps']), str(p['camera_fourcc']))
