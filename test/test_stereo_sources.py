@@ -256,7 +256,12 @@ def test_video_two_files_and_side_by_side(tmp_path: Path) -> None:
     short = VideoSource(str(tmp_path / 'l.avi'), str(tmp_path / 'r_short.avi'), loop=False)
     assert len(list(short)) == 2
     assert short.end_note == 'the right video ended after 2 frames, before the left one'
-    assert two.warnings == [] and short.warnings == []
+    assert two.warnings == []
+    assert short.warnings == ['the left video has 4 frames and the right one 2: pairs are taken '
+                              'frame by frame, so only the first 2 of each are played']
+    # Looping, the left video's last two frames were never played, without a word.
+    looping = VideoSource(str(tmp_path / 'l.avi'), str(tmp_path / 'r_short.avi'), loop=True)
+    assert looping.warnings[-1].endswith('only the first 2 of each are played, over and over')
     once = VideoSource(str(tmp_path / 'sbs.avi'), '', loop=False)
     assert len(list(once)) == 4 and once.end_note == ''  # one file: no "left before right"
     write_video(tmp_path / 'r_fast.avi', [p[1] for p in pairs], fps=24.0)
@@ -281,6 +286,37 @@ def test_video_two_files_and_side_by_side(tmp_path: Path) -> None:
 def test_missing_camera_device() -> None:
     with pytest.raises(SourceError, match='cannot open camera'):
         CameraSource('/dev/video_does_not_exist', '', 320, 240, 30.0)
+
+
+def test_a_camera_that_stops_delivering_is_opened_again(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """A camera unplugged: "camera grab failed" had come every frame, forever. A side-by-side
+    video file stands for the device (OpenCV opens both alike): at its end grabs fail, and
+    opened again it delivers from its start."""
+    from mocap_ros.core import stereo_sources
+
+    monkeypatch.setattr(stereo_sources, 'CAMERA_REOPEN_AFTER', 3)
+    pairs = [pair_images(i) for i in range(2)]
+    video = tmp_path / 'camera.avi'
+    write_video(video, [np.hstack(pair) for pair in pairs])
+    camera = CameraSource(str(video), '', WIDTH, HEIGHT, 30.0)
+    assert camera.read() is not None and camera.read() is not None
+    for count in (1, 2):
+        with pytest.raises(FrameError, match=rf'camera grab failed \({count} in a row\)'):
+            camera.read()
+    with pytest.raises(FrameError, match='failed 3 times in a row: the device was opened again'):
+        camera.read()
+    assert camera.read() is not None  # from the start again
+    video.unlink()  # unplugged for good
+    camera.read()
+    for _ in range(2):
+        with pytest.raises(FrameError, match='in a row'):
+            camera.read()
+    with pytest.raises(FrameError, match='cannot be opened again'):
+        camera.read()
+    with pytest.raises(FrameError, match=r'\(4 in a row\)'):
+        camera.read()  # and no crash while it stays away
+    camera.close()
 
 
 class FakeCapture:

@@ -167,6 +167,10 @@ def _open_capture(target: str, what: str) -> cv2.VideoCapture:
     return capture
 
 
+#: Failed camera grabs in a row after which the devices are opened again.
+CAMERA_REOPEN_AFTER = 60
+
+
 class CameraSource(StereoSource):
     """Two V4L2 devices, or one side-by-side device (``right_device`` empty), via OpenCV."""
 
@@ -191,27 +195,57 @@ class CameraSource(StereoSource):
             raise SourceError(f'camera fourcc {fourcc!r} is not four characters (e.g. MJPG)')
         self.side_by_side = not right_device
         self.rate_hz = fps
-        self._captures = [_open_capture(left_device, 'camera')]
-        if not self.side_by_side:
-            try:
-                self._captures.append(_open_capture(right_device, 'camera'))
-            except SourceError:
-                self._captures[0].release()
-                raise
-        frame_width = 2 * width if self.side_by_side else width
-        for capture in self._captures:
+        self._devices = [left_device] if self.side_by_side else [left_device, right_device]
+        self._settings = (2 * width if self.side_by_side else width, height, fps, fourcc)
+        self._failed_grabs = 0
+        self._captures = self._open()
+
+    def _open(self) -> list[cv2.VideoCapture]:
+        captures: list[cv2.VideoCapture] = []
+        try:
+            for device in self._devices:
+                captures.append(_open_capture(device, 'camera'))
+        except SourceError:
+            for capture in captures:
+                capture.release()
+            raise
+        frame_width, height, fps, fourcc = self._settings
+        for capture in captures:
             if fourcc:  # before the size: a driver offers the sizes of its current format
                 capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*fourcc))
             capture.set(cv2.CAP_PROP_FRAME_WIDTH, frame_width)
             capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
             capture.set(cv2.CAP_PROP_FPS, fps)
+        return captures
 
     def read(self) -> StereoFrame | None:
-        """Grab both cameras first, then decode, so the two exposures are close in time."""
-        grabbed = [capture.grab() for capture in self._captures]
+        """Grab both cameras first, then decode, so the two exposures are close in time.
+
+        Raises:
+            FrameError: a grab failed. After :data:`CAMERA_REOPEN_AFTER` failures in a row the
+                devices are opened again (a camera unplugged and plugged back in), and so
+                every as many failures while they still fail.
+
+        """
+        # No captures: the last reopening failed, so this read fails too, towards the next.
+        grabbed = [capture.grab() for capture in self._captures] or [False]
         stamp_ns = time.time_ns()
         if not all(grabbed):
-            raise FrameError('camera grab failed')
+            self._failed_grabs += 1
+            failed = self._failed_grabs
+            if failed % CAMERA_REOPEN_AFTER:
+                raise FrameError(f'camera grab failed ({failed} in a row)')
+            self.close()
+            try:
+                self._captures = self._open()
+            except SourceError as exc:
+                self._captures = []
+                raise FrameError(f'camera grab failed {failed} times in a row, and the '
+                                 f'device cannot be opened again ({exc}): is it '
+                                 'connected?') from exc
+            raise FrameError(f'camera grab failed {failed} times in a row: the device was '
+                             'opened again')
+        self._failed_grabs = 0
         frames = [capture.retrieve()[1] for capture in self._captures]
         if self.side_by_side:
             left, right = split_side_by_side(frames[0])
@@ -255,6 +289,13 @@ class VideoSource(StereoSource):
             self.warnings.append(f'the left video is {rates[0]:g} fps and the right one '
                                  f'{rates[1]:g} fps: frames are paired one by one, so the '
                                  'pairs drift apart in time; record both at one rate')
+        counts = [int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0) for capture in self._captures]
+        if len(counts) == 2 and min(counts) > 0 and counts[0] != counts[1]:
+            # Looping, the longer file's end was never played, without a word.
+            self.warnings.append(f'the left video has {counts[0]} frames and the right one '
+                                 f'{counts[1]}: pairs are taken frame by frame, so only the '
+                                 f'first {min(counts)} of each are played'
+                                 + (', over and over' if loop else ''))
 
     def read(self) -> StereoFrame | None:
         """Return the next pair (rewinding first when looping)."""
