@@ -99,6 +99,10 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
     bad.write_text('%YAML:1.0\n---\nM1: !!opencv-matrix\n   rows: 3\n')
     with pytest.raises(ValueError, match='an OpenCV FileStorage file'):
         load_camera_info(bad)
+    bad.write_text('<?xml version="1.0"?>\n<opencv_storage>\n<M1 type_id="opencv-matrix">'
+                   '</M1>\n</opencv_storage>\n')
+    with pytest.raises(ValueError, match='an OpenCV FileStorage XML file'):  # "not a mapping"
+        load_camera_info(bad)
     bad.write_text('image_width: [1, 2\n')
     with pytest.raises(ValueError) as raised:
         load_camera_info(bad)
@@ -111,8 +115,11 @@ def test_inconsistent_stereo_pairs() -> None:
         StereoCalibration(rig.left, rig.right.scaled(640, 480)).validate()
     wrong_side = rig.right.P.copy()
     wrong_side[0, 3] = 36.0
-    with pytest.raises(ValueError, match='negative'):
+    with pytest.raises(ValueError, match=r'negative .*: the left and right cameras swapped'):
         StereoCalibration(rig.left, replace(rig.right, P=wrong_side)).validate()
+    # The two files given the other way round.
+    with pytest.raises(ValueError, match=r'Tx = Ty = 0 .*\(the left and right files swapped'):
+        StereoCalibration(rig.right, rig.left).validate()
     other_focal = rig.right.P.copy()
     other_focal[0, 0] = other_focal[1, 1] = 310.0
     with pytest.raises(ValueError, match='not one rectified pair'):

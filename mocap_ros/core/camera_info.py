@@ -179,14 +179,16 @@ class StereoCalibration:
             if abs(a - b) > _RECTIFIED_TOLERANCE * max(abs(a), abs(b), 1.0):
                 raise ValueError(f'left and right projection matrices are not one rectified '
                                  f'pair: {label} {a} vs {b}')
+        swapped = ' (the left and right files swapped?)' if pr[0, 3] == 0.0 else ''
         if pl[0, 3] != 0.0 or pl[1, 3] != 0.0:
             raise ValueError('the left projection matrix must have Tx = Ty = 0 '
-                             f'(got {pl[0, 3]}, {pl[1, 3]})')
+                             f'(got {pl[0, 3]}, {pl[1, 3]}){swapped}')
         if pr[1, 3] != 0.0:
             raise ValueError('vertical stereo (right P[1,3] != 0) is not supported')
         if not pr[0, 3] < 0.0:
             raise ValueError(f'right projection Tx = {pr[0, 3]} must be negative (-fx * baseline, '
-                             'right camera to the right of the left one)')
+                             'right camera to the right of the left one)'
+                             + (': the left and right cameras swapped?' if pr[0, 3] > 0 else ''))
 
     @property
     def focal_px(self) -> float:
@@ -292,6 +294,10 @@ def load_camera_info(path: str | Path) -> CameraCalibration:
             detail = ('an OpenCV FileStorage file, not a camera_info YAML: write one with '
                       'mocap_calibrate, or as camera_calibration_parsers does')
         raise ValueError(f'cannot read camera_info {path}: {detail}') from exc
+    if isinstance(data, str) and data.lstrip().startswith(('<?xml', '<opencv_storage')):
+        raise ValueError(f'cannot read camera_info {path}: an OpenCV FileStorage XML file, not a '
+                         'camera_info YAML: write one with mocap_calibrate, or as '
+                         'camera_calibration_parsers does')
     try:
         calibration = calibration_from_dict(data)
         calibration.validate()
