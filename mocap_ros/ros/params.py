@@ -192,6 +192,8 @@ class ValidatedNode(Node):
     """
 
     _validated_specs: dict[str, ParamSpec]
+    _validated_values: dict[str, Any]
+    _validated_apply: ApplyCallback | None
 
     def diagnostic_name(self, what: str) -> str:
         """``'<node>: what'``, the node's namespace included (``cam2/attention: ...``).
@@ -199,8 +201,6 @@ class ValidatedNode(Node):
         ``/diagnostics`` is shared by every graph of a domain: the name must tell whose it is.
         """
         return f'{self.get_fully_qualified_name().lstrip("/")}: {what}'
-    _validated_values: dict[str, Any]
-    _validated_apply: ApplyCallback | None
 
     def declare_validated(
         self, specs: Iterable[ParamSpec], defaults: Mapping[str, Any],
