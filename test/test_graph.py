@@ -461,22 +461,31 @@ def test_a_second_stop_request_spares_the_recorder(second: str) -> None:
     log = io.StringIO()
     supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
                             stop_timeout=5.0, out=log, err=log)
-    stopper = threading.Timer(1.0, supervisor.request_stop, args=('SIGINT',))
-    again = threading.Timer(1.3, supervisor.request_stop, args=(second,))
+    stopped_at: list[float] = []
+
+    def stop_twice() -> None:
+        # Once both have their handler: under load a child not yet "ready" at a fixed 1 s
+        # died of the first SIGINT at once, and there was nothing left to kill.
+        deadline = time.monotonic() + 20.0
+        while log.getvalue().count('ready') < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        stopped_at.append(time.monotonic())
+        supervisor.request_stop('SIGINT')
+        time.sleep(0.3)
+        supervisor.request_stop(second)
+
+    stopper = threading.Thread(target=stop_twice)
     stopper.start()
-    again.start()
-    started = time.monotonic()
     outcome = supervisor.run(duration=30.0)
-    elapsed = time.monotonic() - started
+    elapsed = time.monotonic() - stopped_at[0]
     stopper.join()
-    again.join()
-    if second == 'SIGINT':  # ignored: every child stops in its own time
+    if second == 'SIGINT':  # ignored: every child stops in its own time (1 s, then 0.6 s)
         assert outcome.killed == () and not supervisor.stop_forced
         assert 'SIGINT again while stopping: ignored' in log.getvalue()
-        assert elapsed >= 2.5
+        assert elapsed >= 1.5
     else:  # the node is killed at once, the recorder still closes its bag
         assert outcome.killed == ('node',) and supervisor.stop_forced
-        assert elapsed < 2.5
+        assert elapsed < 1.5
 
 
 @pytest.mark.skipif(DUMP_STACKS_SIGNAL is None, reason='no SIGUSR1 on this platform')
