@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import cv2
 import numpy as np
 import pytest
@@ -18,7 +20,7 @@ from mocap_ros.core.attention import (
     validate_inputs,
 )
 from mocap_ros.core.region_depth import RegionDepthParams
-from mocap_ros.core.triangulation import Point3
+from mocap_ros.core.triangulation import Point3, StereoCamera
 
 
 def distance(a: Point3 | None, b: Point3) -> float:
@@ -271,19 +273,24 @@ def test_stream_validity_limit_is_respected() -> None:
     assert np.count_nonzero((loose.silhouette.mask > 0) & invalid) > 10000
 
 
-def test_rendered_person_from_the_synthetic_renderer() -> None:
-    """The team's renderer (body model, real face texture, shaded sleeves and hands) with its
-    true disparity plus noise: head and hand centres within the paper's 5 cm, mostly far
-    better."""
+def rendered_person(width: int, height: int) -> tuple[Any, Any, Any, StereoCamera]:
+    """The team's synthetic renderer with a person 2 m away, and its left camera."""
     from mocap_ros.core.synth.renderer import StereoIntrinsics, StereoRenderer
     from mocap_ros.core.synth.scene import Scene, ScenePlacement
-    from mocap_ros.core.triangulation import StereoCamera
 
-    intrinsics = StereoIntrinsics.default(320, 240)
+    intrinsics = StereoIntrinsics.default(width, height)
     person = Scene(ScenePlacement(distance=2.0))
     renderer = StereoRenderer(intrinsics, person.dimensions, person.camera_from_body, seed=1)
     camera = StereoCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
                           intrinsics.baseline)
+    return intrinsics, person, renderer, camera
+
+
+def test_rendered_person_from_the_synthetic_renderer() -> None:
+    """The team's renderer (body model, real face texture, shaded sleeves and hands) with its
+    true disparity plus noise: head and hand centres within the paper's 5 cm, mostly far
+    better."""
+    intrinsics, person, renderer, camera = rendered_person(320, 240)
     processor = AttentionProcessor(AttentionParams())
     rng = np.random.default_rng(0)
     errors: dict[str, list[float]] = {'head': [], 'left': [], 'right': []}
@@ -360,15 +367,7 @@ def test_a_large_image_finds_the_head_from_its_first_frame() -> None:
     """At 1280x720 a search without the focal length looks for faces of a tenth of the image
     width, shrinking the image until the person's face is below the cascade's window: the head
     was found only at the tenth frame, the next full search."""
-    from mocap_ros.core.synth.renderer import StereoIntrinsics, StereoRenderer
-    from mocap_ros.core.synth.scene import Scene, ScenePlacement
-    from mocap_ros.core.triangulation import StereoCamera
-
-    intrinsics = StereoIntrinsics.default(1280, 720)
-    person = Scene(ScenePlacement(distance=2.0))
-    renderer = StereoRenderer(intrinsics, person.dimensions, person.camera_from_body, seed=1)
-    camera = StereoCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
-                          intrinsics.baseline)
+    intrinsics, _person, renderer, camera = rendered_person(1280, 720)
     rest = np.array([-1.4, 0.2, 0.0, 0.3])
     frames = [renderer.render(rest, rest, time_s=k / 30.0) for k in range(2)]
     disparities = [intrinsics.disparity(f.left_depth) for f in frames]
@@ -392,15 +391,7 @@ def test_a_large_image_keeps_its_head_by_the_cascade() -> None:
     """At 1280x720 the face is about 100 px wide. Shrunk to the cascade's size beforehand, the
     tracked search never found it again: the head was followed by its template alone for 10
     frames, then lost."""
-    from mocap_ros.core.synth.renderer import StereoIntrinsics, StereoRenderer
-    from mocap_ros.core.synth.scene import Scene, ScenePlacement
-    from mocap_ros.core.triangulation import StereoCamera
-
-    intrinsics = StereoIntrinsics.default(1280, 720)
-    person = Scene(ScenePlacement(distance=2.0))
-    renderer = StereoRenderer(intrinsics, person.dimensions, person.camera_from_body, seed=1)
-    camera = StereoCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
-                          intrinsics.baseline)
+    intrinsics, _person, renderer, camera = rendered_person(1280, 720)
     processor = AttentionProcessor(AttentionParams())
     confidence = np.full((720, 1280), 0.9, np.float32)
     sources = []
