@@ -486,12 +486,12 @@ def plan_run(args: argparse.Namespace) -> Plan:
     for path in args.params_file:
         unmatched = _unmatched_sections(path, namespace)
         if unmatched:
-            where = f'under --namespace {namespace} ' if namespace else ''
+            where = f' (--namespace {namespace})' if namespace else ''
             notes.append(
                 f'{path}: no node of the graph is named {", ".join(map(repr, unmatched))}, so '
-                f'rcl ignores that section; the nodes are {where}'
-                f'{", ".join(f"{namespace}/{n}" for n in gs.NODE_NAMES)} ("/**/model_scaler:" '
-                'names one in any namespace)')
+                'rcl ignores that section; the nodes are '
+                f'{", ".join(f"{namespace}/{n}" for n in gs.NODE_NAMES)}{where}, and a key '
+                '"/**/model_scaler:" names that node in any namespace')
     if bag is not None and not args.nodes and not args.split and names == gs.POINTS_CONSUMERS \
             and gs.bag_holds_images(bag):
         notes.append('the bag holds /mocap/* points and stereo images: its points are replayed '
