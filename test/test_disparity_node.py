@@ -83,11 +83,13 @@ def test_input_that_never_comes_is_pointed_out_with_the_topics_nobody_publishes(
         node = DisparityNode()
         reports: list[DiagnosticStatus] = []
         node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
-        now = [node._started_s]
+        now = [100.0]
         node._steady = lambda: now[0]  # type: ignore[method-assign]
+        node._subscribed_s = now[0]
+        now[0] += 5.0  # a replay's driver holds its first pair until the graph has matched
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
-        now[0] += 10.0
+        now[0] += 5.0
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message.startswith(

@@ -136,6 +136,9 @@ _WARN_PERIOD_S = 2.0
 # Input silent this long (or two report periods, if longer) after it came is said to have
 # stopped: a camera driver that died or paused.
 _SILENCE_S = 2.0
+# Input that never came is said to be missing after this long: a replay's driver holds its first
+# pair until every subscriber of the graph has matched, seconds after this node subscribed.
+_NEVER_CAME_S = 10.0
 _SILENCE_WARN_PERIOD_S = 10.0
 #: Pairs over which the matched fraction is judged, and how often its warning is logged.
 _MATCHED_WINDOW = 30
@@ -179,7 +182,7 @@ class DisparityNode(ValidatedNode):
         self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
         self._steady = time.monotonic  # of the input's silence (replaced in tests)
         self._last_input_s: float | None = None
-        self._started_s = self._steady()
+        self._subscribed_s: float | None = None
         self._input_subs: list[Subscription] = []
         self._pending_at_report: set[int] = set()  # stamps waiting at the last diagnostics
         # Matched fraction of the recent pairs: a swapped pair or a wrong calibration shows.
@@ -205,6 +208,7 @@ class DisparityNode(ValidatedNode):
             f'left-right check {params.lr_check}, background match {self._background_mode}')
 
     def _subscribe_inputs(self) -> None:
+        self._subscribed_s = self._steady()
         for index, (kind, topic) in enumerate((
             (Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
             (CameraInfo, 'stereo/left/camera_info'), (CameraInfo, 'stereo/right/camera_info'),
@@ -281,18 +285,21 @@ class DisparityNode(ValidatedNode):
         return self._waiting()
 
     def _silence(self) -> str | None:
-        """Say how long no input has come, since it stopped or since the start (None: fine)."""
-        now = self._steady()
-        last = self._last_input_s
-        silent_s = now - (self._started_s if last is None else last)
-        if silent_s < max(_SILENCE_S, 2.0 * self._diagnostics_timer.timer_period_ns * 1e-9):
+        """How long no input has come since it stopped, or since the node subscribed to it.
+
+        None while it comes, or before it is overdue.
+        """
+        if self._subscribed_s is None:
+            return None  # still waiting for the subscribers of wait_for_subscribers
+        now, last = self._steady(), self._last_input_s
+        silent_s = now - (self._subscribed_s if last is None else last)
+        period_s = self._diagnostics_timer.timer_period_ns * 1e-9
+        if silent_s < max(_SILENCE_S if last is not None else _NEVER_CAME_S, 2.0 * period_s):
             return None
         unpublished = unpublished_note(self, self._input_subs)
         why = f'{unpublished}: is the stereo driver running?' if unpublished else \
             'is the stereo driver running?'
         if last is None:
-            if not self._input_subs:
-                return None  # still waiting for the subscribers of wait_for_subscribers
             return f'no image or camera_info came in {silent_s:.0f} s since the start ({why})'
         return f'no image or camera_info has come for {silent_s:.0f} s ({why})'
 
