@@ -222,6 +222,8 @@ class StereoDriverNode(ValidatedNode):
         self.failed = False
         self._last_skip = ''
         self._source_kind = str(p['source'])
+        self._frame_period_s = period
+        self._last_published_s = time.monotonic()  # (the start, before the first pair)
         self._ended = False
         self._reported = (0, 0)  # published, skipped at the last diagnostics
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
@@ -328,6 +330,7 @@ class StereoDriverNode(ValidatedNode):
         self._left_info_pub.publish(restamped(infos[0], stamp))
         self._right_info_pub.publish(restamped(infos[1], stamp))
         self.published += 1
+        self._last_published_s = time.monotonic()
 
     def _finish(self) -> None:
         self._timer.cancel()
@@ -363,7 +366,8 @@ class StereoDriverNode(ValidatedNode):
         elif self.skipped > skipped and self.published == published:
             status.level = DiagnosticStatus.WARN
             status.message = f'every frame skipped since the last report: {self._last_skip}'
-        elif self.published == published:
+        elif self.published == published and (
+                time.monotonic() - self._last_published_s > 2.0 * self._frame_period_s):
             status.level = DiagnosticStatus.WARN
             status.message = 'no pair published since the last report'
         status.values = [
