@@ -40,6 +40,8 @@
     max_point_distance_m: 8.0
     scale_change_threshold: 0.005  # relative; the URDF is republished above it
     initial_scale: 1.0             # until /mocap/model_scale arrives
+    max_scale_rate_per_s: 0.25     # a new scale is reached gradually (1.0 -> 1.12 in 0.5 s):
+                                   # arrived whole, it had bent a straight elbow 1 rad at once
     # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
     # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.
     wait_for_subscribers: ''

@@ -200,3 +200,32 @@ def test_diagnostics_name_the_head_topic_when_no_node_publishes_it() -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_a_new_scale_is_reached_over_frames_each_with_its_urdf() -> None:
+    from std_msgs.msg import Float64
+
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
+        urdfs: list[str] = []
+        node._urdf_pub.publish = lambda msg: urdfs.append(msg.data)  # type: ignore[method-assign]
+        node._publish = lambda result: None  # type: ignore[method-assign]
+        feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
+        period = 1_000_000_000 // 30
+
+        def frame(k: int) -> None:
+            for stream in ('left', 'right', 'head'):
+                feed[stream](point(100_000_000_000 + k * period, HANDS.get(stream, HEAD)))
+
+        frame(0)
+        node._on_scale(Float64(data=1.1))  # frames are posed: not at once
+        assert urdfs == [] and node._pipeline.scale == 1.0
+        for k in range(1, 30):
+            frame(k)
+        assert node._pipeline.scale == 1.1
+        assert 5 <= len(urdfs) <= 20  # one per frame of the ramp (about 0.4 s)
+        assert urdfs[-1] == node._pipeline.urdf()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -71,8 +71,10 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
     from mocap_ros.ros import qos
     from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
+    # The scale taken at once: every frame's hands are checked against the last URDF below.
     generator = NodeProcess('mocap_ros.nodes.pose_generator',
-                            ['-p', 'pairing_timeout_s:=0.05', '-p', 'markers_rate_hz:=5.0'])
+                            ['-p', 'pairing_timeout_s:=0.05', '-p', 'markers_rate_hz:=5.0',
+                             '-p', 'max_scale_rate_per_s:=100.0'])
     scaler = NodeProcess('mocap_ros.nodes.model_scaler',
                          ['-p', f'camera_height_m:={CAMERA_HEIGHT_M}', '-p', 'min_samples:=5',
                           '-p', 'window:=20', '-p', 'posture:=standing'])

@@ -220,6 +220,41 @@ def test_scale_threshold() -> None:
         pipeline.set_scale(0.0)
 
 
+def test_a_new_scale_is_reached_gradually_once_frames_are_posed() -> None:
+    """A person 1.9 m tall: until the size estimate the hands are out of the default model's
+    reach and the elbows straight. The estimate applied at once bent the left elbow by 1 rad
+    in one frame (a tester's replay), faster than the URDF's 10 rad/s."""
+    period = 1_000_000_000 // 30
+    truth = PosePipeline(MODEL)
+    truth.set_scale(1.9 / 1.70)
+    bent = np.array([-0.3, 0.2, 0.1, 1.4])
+    head, left, right = _camera_points(truth, bent, bent * np.array([1, 1, -1, 1]),
+                                       np.array([0.0, -0.3, 2.0]))
+
+    def elbow_steps(rate: float) -> tuple[list[float], list[bool]]:
+        pipeline = PosePipeline(MODEL, max_scale_rate_per_s=rate)
+        elbows, rescaled = [], []
+        for k in range(40):
+            if k == 5:  # the model scaler's estimate
+                assert not pipeline.set_scale(1.9 / 1.70) or rate == np.inf
+            result = pipeline.solve_camera_points(k * period, head, left, right, 'cam')
+            elbows.append(result.solution.left.pose.angles[3])
+            rescaled.append(result.rescaled)
+        assert pipeline.scale == pytest.approx(1.9 / 1.70)
+        return list(np.abs(np.diff(elbows))), rescaled
+
+    at_once, _ = elbow_steps(np.inf)
+    gradual, rescaled = elbow_steps(0.25)
+    print(f'\nlargest elbow step: {max(at_once):.3f} rad at once, {max(gradual):.3f} gradually')
+    assert max(at_once) > 0.3  # measured 0.41 rad in one frame: 12 rad/s
+    assert max(gradual) * 30 < 2.0, max(gradual) * 30  # rad/s; measured 1.1
+    # The ramp: 1.0 -> 1.12 takes about 0.45 s, each of its frames with a new URDF.
+    assert not any(rescaled[:5]) and all(rescaled[5:15]) and not any(rescaled[25:])
+    # Before the first frame a scale applies at once.
+    fresh = PosePipeline(MODEL, max_scale_rate_per_s=0.25)
+    assert fresh.set_scale(1.2) and fresh.scale == 1.2
+
+
 def test_quaternion() -> None:
     rng = np.random.default_rng(2)
     for _ in range(50):

@@ -239,6 +239,7 @@ class PipelineResult:
         elbows_camera: the model's elbows, camera frame.
         warnings: why an input point was ignored (that arm then holds).
         rejected_hands: per side whose hand point was ignored, why.
+        rescaled: the model's scale moved towards a new one for this frame (its URDF changed).
 
     """
 
@@ -250,6 +251,7 @@ class PipelineResult:
     elbows_camera: dict[Side, FloatArray]
     warnings: tuple[str, ...]
     rejected_hands: dict[Side, str] = field(default_factory=dict)
+    rescaled: bool = False
 
     @property
     def joint_positions(self) -> list[float]:
@@ -305,6 +307,10 @@ class PosePipeline:
         max_point_distance_m: points farther from the camera are rejected as absurd.
         scale_change_threshold: relative scale change below which a new scale is ignored (so
             the published URDF and the solver always use the same dimensions).
+        max_scale_rate_per_s: once frames are posed, a new scale is reached at most this
+            fraction of the current scale per second of frame stamps (inf = at once): the
+            angles are solved for the body's size, and a size estimate that arrived whole had
+            bent a straight elbow by 1 rad in one frame.
         max_elbow_swing_rate_rad_s: alternatives that swing the elbow round its circle faster
             than this (over the time between the frames' stamps) are not taken and the arm
             holds instead; inf = the paper's search of the whole circle.
@@ -330,6 +336,7 @@ class PosePipeline:
         root_reset_distance_m: float = 0.5,
         max_point_distance_m: float = 8.0,
         scale_change_threshold: float = 0.005,
+        max_scale_rate_per_s: float = math.inf,
         max_elbow_swing_rate_rad_s: float = math.inf,
         reacquire_after_s: float = math.inf,
         root_facing: str = 'optical_axis',
@@ -358,7 +365,11 @@ class PosePipeline:
         )
         self._max_distance = max_point_distance_m
         self._scale_threshold = scale_change_threshold
+        if not max_scale_rate_per_s > 0.0:
+            raise ValueError(f'max_scale_rate_per_s {max_scale_rate_per_s} must be positive')
+        self._scale_rate = max_scale_rate_per_s
         self._scale = 1.0
+        self._target_scale = 1.0
         self._meshes: dict[str, tuple[FloatArray, npt.NDArray[np.int_]]] | None = None
 
     @classmethod
@@ -378,6 +389,7 @@ class PosePipeline:
             root_reset_distance_m=float(params['root_reset_distance_m']),
             max_point_distance_m=float(params['max_point_distance_m']),
             scale_change_threshold=float(params['scale_change_threshold']),
+            max_scale_rate_per_s=float(params['max_scale_rate_per_s']),
             solver=UpperBodySolver.from_params(model, params),
         )
 
@@ -391,11 +403,19 @@ class PosePipeline:
         """Current (scaled) dimensions."""
         return self._solver.dimensions
 
+    @property
+    def target_scale(self) -> float:
+        """The scale the model is moving to (:attr:`scale` once it is reached)."""
+        return self._target_scale
+
     def set_scale(self, ratio: float) -> bool:
         """Scale the model to ``ratio`` if it differs enough from the current scale.
 
+        Before the first frame the model is scaled at once; after it, :meth:`process` moves the
+        scale there by at most ``max_scale_rate_per_s``.
+
         Returns:
-            Whether the scale changed (then the URDF and meshes change too).
+            Whether the scale changed now (then the URDF and meshes change too).
 
         Raises:
             ValueError: ``ratio`` is not a positive finite number within
@@ -409,10 +429,27 @@ class PosePipeline:
             raise ValueError(f'model scale {ratio!r} is outside the plausible range '
                              f'[{SCALE_RANGE[0]}, {SCALE_RANGE[1]}]')
         if abs(ratio - self._scale) <= self._scale_threshold * self._scale:
+            self._target_scale = self._scale
             return False
+        self._target_scale = float(ratio)
+        if self._last_stamp_ns is None or math.isinf(self._scale_rate):
+            self._apply_scale(float(ratio))
+            return True
+        return False
+
+    def _apply_scale(self, ratio: float) -> None:
         self._solver.set_scale(ratio)
-        self._scale = float(ratio)
+        self._scale = ratio
         self._meshes = None
+
+    def _step_scale(self, dt: float) -> bool:
+        """Move the scale towards its target, ``dt`` after the last frame; whether it moved."""
+        gap = self._target_scale - self._scale
+        if gap == 0.0:
+            return False
+        step = self._scale_rate * dt * self._scale
+        self._apply_scale(self._target_scale if abs(gap) <= step
+                          else self._scale + math.copysign(step, gap))
         return True
 
     def urdf(self) -> str:
@@ -449,6 +486,8 @@ class PosePipeline:
         warnings: list[str] = []
         rejected: dict[Side, str] = {}
         targets: dict[Side, FloatArray | None] = {}
+        dt = self._frame_dt(frame)
+        rescaled = self._step_scale(dt)
         root = self._root.update(frame.head, self.dimensions)
         for side in SIDES:
             hand = frame.hands.get(side)
@@ -464,7 +503,7 @@ class PosePipeline:
                 rejected[side] = reason
                 continue
             targets[side] = root.to_body(hand)
-        solution = self._solver.solve(targets['left'], targets['right'], self._frame_dt(frame))
+        solution = self._solver.solve(targets['left'], targets['right'], dt)
         arms = {'left': solution.left, 'right': solution.right}
         return PipelineResult(
             stamp_ns=frame.stamp_ns,
@@ -475,6 +514,7 @@ class PosePipeline:
             elbows_camera={s: root.to_camera(arms[s].pose.elbow) for s in SIDES},
             warnings=tuple(warnings),
             rejected_hands=rejected,
+            rescaled=rescaled,
         )
 
     def _frame_dt(self, frame: PointFrame) -> float:

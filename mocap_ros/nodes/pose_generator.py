@@ -89,6 +89,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               'is ignored (URDF republished above it)', 0.0, 0.2),
     ParamSpec('initial_scale', 'model scale (height / 1.70 m) used until /mocap/model_scale '
               'arrives', 0.5, 1.4, read_only=True),
+    ParamSpec('max_scale_rate_per_s', 'a new model scale is reached at most this fraction of '
+              'the scale per second, so that the angles change smoothly (the URDF is '
+              'republished at each step)', 0.01, 100.0),
     *GATE_PARAMS,
 )
 #: Parameters of the pose pipeline: changing one at run time rebuilds it (the arms restart
@@ -99,7 +102,7 @@ PIPELINE_PARAMS = (
     'elbow_prior', 'swivel_time_constant_s', 'swivel_gravity_weight', 'camera_pitch_rad',
     'root_smoothing', 'root_facing', 'root_reset_distance_m',
     'max_point_distance_m',
-    'scale_change_threshold',
+    'scale_change_threshold', 'max_scale_rate_per_s',
 )
 
 #: In attention's publishing order, hands first: the executor takes ready messages in the order
@@ -166,6 +169,7 @@ class PoseGeneratorNode(ValidatedNode):
                                                      qos.RESULT_QOS)
         self._tracking = ArmTracking()
         self._scale_received = False
+        self._announced_target = self._pipeline.scale
         self._last_posed_s: float | None = None  # monotonic time of the last frame posed
         outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub,
                    self._arm_status_pub)
@@ -205,7 +209,7 @@ class PoseGeneratorNode(ValidatedNode):
                 raise ValueError(f'parameter \'alternatives\': {params["alternatives"]} is '
                                  'not even')
             pipeline = PosePipeline.from_params(load_body_model(), params)
-            pipeline.set_scale(self._pipeline.scale)
+            pipeline.set_scale(self._pipeline.target_scale)
             rescaled = pipeline.scale != self._pipeline.scale
             self._pipeline = pipeline
             self._tracking = ArmTracking()  # the arms start again from the rest pose
@@ -285,6 +289,11 @@ class PoseGeneratorNode(ValidatedNode):
         if changed:
             self.get_logger().info(f'model scale now {self._pipeline.scale:.3f}')
             self._publish_urdf()
+        elif self._pipeline.target_scale != self._pipeline.scale and \
+                self._pipeline.target_scale != self._announced_target:
+            self.get_logger().info(f'model scale {self._pipeline.scale:.3f} moving to '
+                                   f'{self._pipeline.target_scale:.3f}')
+        self._announced_target = self._pipeline.target_scale
 
     def _publish_urdf(self) -> None:
         self._urdf_pub.publish(String(data=self._pipeline.urdf()))
@@ -310,6 +319,8 @@ class PoseGeneratorNode(ValidatedNode):
             self._times_ms.append(1e3 * (time.perf_counter() - started))
             for warning in result.warnings:
                 self.get_logger().warning(warning, throttle_duration_sec=_WARN_PERIOD_S)
+            if result.rescaled:  # before the angles solved with it
+                self._publish_urdf()
             self._publish(result)
 
     def _publish(self, result: PipelineResult) -> None:
