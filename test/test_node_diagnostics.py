@@ -93,3 +93,49 @@ def test_the_model_scaler_says_its_estimate_and_when_it_is_clamped(ros: None) ->
         assert 'clamped to' in reports[-1].message and 'camera_height_m' in reports[-1].message
     finally:
         node.destroy_node()
+
+
+def test_the_driver_says_each_change_of_its_source_and_when_frames_come_again(
+        ros: None) -> None:
+    """A camera opened again after failed grabs: the 2 s throttle of skipped frames had hidden
+    the message in every run at 30 fps."""
+    from mocap_ros.core.stereo_sources import FrameError
+
+    node = StereoDriverNode(['-p', 'width:=64', '-p', 'height:=48'])
+    try:
+        good = node._source.read()
+        script = [FrameError('camera grab failed (1 in a row)'),
+                  FrameError('camera grab failed (2 in a row)'),
+                  FrameError('camera grab failed 3 times in a row: the device was opened again',
+                             notable=True),
+                  FrameError('camera grab failed (4 in a row)'),
+                  FrameError('camera grab failed 5 times in a row: the device was opened again',
+                             notable=True),
+                  good]
+
+        def read() -> object:
+            step = script.pop(0)
+            if isinstance(step, Exception):
+                raise step
+            return step
+
+        node._source.read = read  # type: ignore[method-assign]
+        said: list[tuple[str, str, bool]] = []  # level, message, throttled
+        logger = node.get_logger()
+        logger.warning = lambda m, **kw: said.append(  # type: ignore[method-assign]
+            ('warning', m, 'throttle_duration_sec' in kw))
+        logger.info = lambda m, **kw: said.append(  # type: ignore[method-assign]
+            ('info', m, 'throttle_duration_sec' in kw))
+        for _ in range(6):
+            node._read()
+        assert [(m, throttled) for _, m, throttled in said if 'grab failed' in m] == [
+            ('frame skipped: camera grab failed (1 in a row)', True),
+            ('frame skipped: camera grab failed (2 in a row)', True),
+            ('frame skipped: camera grab failed 3 times in a row: the device was opened again',
+             False),
+            ('frame skipped: camera grab failed (4 in a row)', True),
+            ('frame skipped: camera grab failed 5 times in a row: the device was opened again',
+             False)]
+        assert ('info', 'frames again after 5 skipped', False) in said
+    finally:
+        node.destroy_node()

@@ -304,8 +304,10 @@ def test_a_camera_that_stops_delivering_is_opened_again(tmp_path: Path,
     for count in (1, 2):
         with pytest.raises(FrameError, match=rf'camera grab failed \({count} in a row\)'):
             camera.read()
-    with pytest.raises(FrameError, match='failed 3 times in a row: the device was opened again'):
+    with pytest.raises(FrameError, match='failed 3 times in a row: the device was opened again') \
+            as reopened:
         camera.read()
+    assert reopened.value.notable  # said each time, not throttled as skipped frames are
     assert camera.read() is not None  # from the start again
     video.unlink()  # unplugged for good
     camera.read()
@@ -314,7 +316,7 @@ def test_a_camera_that_stops_delivering_is_opened_again(tmp_path: Path,
             camera.read()
     with pytest.raises(FrameError, match='cannot be opened again'):
         camera.read()
-    with pytest.raises(FrameError, match=r'\(4 in a row\)'):
+    with pytest.raises(FrameError, match=r'\(4 in a row; the device could not be opened again\)'):
         camera.read()  # and no crash while it stays away
     camera.close()
 

@@ -55,7 +55,16 @@ class SourceError(ValueError):
 
 
 class FrameError(Exception):
-    """One frame is unusable (truncated, odd size, undecodable); later frames may be fine."""
+    """One frame is unusable (truncated, odd size, undecodable); later frames may be fine.
+
+    Attributes:
+        notable: the source changed state with it (a camera opened again, or lost): worth
+            saying each time, not only as often as skipped frames are.
+    """
+
+    def __init__(self, message: str, notable: bool = False) -> None:
+        super().__init__(message)
+        self.notable = notable
 
 
 class StereoFrame(NamedTuple):
@@ -234,7 +243,8 @@ class CameraSource(StereoSource):
             self._failed_grabs += 1
             failed = self._failed_grabs
             if failed % CAMERA_REOPEN_AFTER:
-                raise FrameError(f'camera grab failed ({failed} in a row)')
+                lost = '' if self._captures else '; the device could not be opened again'
+                raise FrameError(f'camera grab failed ({failed} in a row{lost})')
             self.close()
             try:
                 self._captures = self._open()
@@ -242,9 +252,9 @@ class CameraSource(StereoSource):
                 self._captures = []
                 raise FrameError(f'camera grab failed {failed} times in a row, and the '
                                  f'device cannot be opened again ({exc}): is it '
-                                 'connected?') from exc
+                                 'connected?', notable=True) from exc
             raise FrameError(f'camera grab failed {failed} times in a row: the device was '
-                             'opened again')
+                             'opened again', notable=True)
         self._failed_grabs = 0
         frames = [capture.retrieve()[1] for capture in self._captures]
         if self.side_by_side:

@@ -221,6 +221,7 @@ class StereoDriverNode(ValidatedNode):
         #: The source gave no usable pair at all (the process then exits 1).
         self.failed = False
         self._last_skip = ''
+        self._skipped_in_a_row = 0
         self._source_kind = str(p['source'])
         self._frame_period_s = period
         self._last_published_s = time.monotonic()  # (the start, before the first pair)
@@ -239,15 +240,25 @@ class StereoDriverNode(ValidatedNode):
     def _read(self) -> tuple[StereoFrame | None, bool]:
         """Return (frame or None at the end, whether a bad frame was skipped instead)."""
         try:
-            return self._source.read(), False
+            frame = self._source.read()
         except FrameError as exc:
-            self._skip(str(exc))
+            self._skip(str(exc), exc.notable)
             return None, True
+        if frame is not None and self._skipped_in_a_row:
+            if self._skipped_in_a_row > 1:
+                self.get_logger().info(f'frames again after {self._skipped_in_a_row} skipped')
+            self._skipped_in_a_row = 0
+        return frame, False
 
-    def _skip(self, reason: str) -> None:
+    def _skip(self, reason: str, notable: bool = False) -> None:
         self.skipped += 1
+        self._skipped_in_a_row += 1
         self._last_skip = reason
-        self.get_logger().warning(f'frame skipped: {reason}', throttle_duration_sec=_WARN_PERIOD_S)
+        if notable:  # a change of the source's state: said every time
+            self.get_logger().warning(f'frame skipped: {reason}')
+        else:
+            self.get_logger().warning(f'frame skipped: {reason}',
+                                      throttle_duration_sec=_WARN_PERIOD_S)
 
     def _read_good(self) -> StereoFrame | None:
         """Read past bad frames (a replay keeps its schedule from the next good one)."""
