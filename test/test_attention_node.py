@@ -44,11 +44,16 @@ def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
         node = AttentionNode()
         reports: list[DiagnosticStatus] = []
         node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        now = [node._subscribed_s]
+        node._steady = lambda: now[0]  # type: ignore[method-assign]
+        node._publish_diagnostics()  # a replay's first pair may be seconds away
+        assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
+        now[0] += 10.0
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message.startswith(
             'no frame processed: no node publishes /stereo/left/image_rect'), reports[-1].message
-        assert reports[-1].message.endswith('(is the disparity node running?)')
+        assert reports[-1].message.endswith('/stereo/left/camera_info')
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -139,3 +139,20 @@ def test_the_driver_says_each_change_of_its_source_and_when_frames_come_again(
         assert ('info', 'frames again after 5 skipped', False) in said
     finally:
         node.destroy_node()
+
+
+def test_the_model_scaler_warns_when_it_rejects_every_head_point(ros: None) -> None:
+    """A camera_height_m far from the rig's: every point rejected, and the status had stayed
+    STALE "no estimate yet" as if no point came."""
+    node = ModelScalerNode(['--ros-args', '-p', 'camera_height_m:=4.5'])
+    try:
+        reports = reports_of(node)
+        for _ in range(20):
+            msg = PointStamped()
+            msg.point.y, msg.point.z = -0.3, 2.0  # a seated person's head, 1 m high camera
+            node._on_head(msg)
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN, reports[-1].message
+        assert reports[-1].message.startswith('all 20 head points rejected')
+    finally:
+        node.destroy_node()

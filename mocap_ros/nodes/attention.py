@@ -171,6 +171,8 @@ NODE_PARAMS = ('sync_queue_size', 'use_confidence', 'attention_image_max_rate_hz
 _HEADLESS_WARN_S = 5.0
 _HEADLESS_REPEAT_S = 30.0
 _WARN_PERIOD_S = 2.0
+# Frames that have not come this long after the node subscribed are said to be missing.
+_FIRST_FRAME_WAIT_S = 10.0
 #: Depth of one pixel of disparity at the head beyond which hands are unreliable, m (at 640x480
 #: with the synthetic rig: 4.2 m; hands 10.7 cm off at 4 m, 25 cm at 4.5 m).
 _COARSE_DEPTH_STEP_M = 0.25
@@ -323,6 +325,8 @@ class AttentionNode(ValidatedNode):
             set_opencv_threads(int(params['opencv_threads']))
         self._processor = AttentionProcessor(attention_params(params))
         self._input_subs: list[Subscription] = []  # set when the gate opens
+        self._steady = time.monotonic  # (replaced in tests)
+        self._subscribed_s: float | None = None
         self._inputs = tuple(entry for entry in _INPUTS
                              if params['use_confidence'] or entry[0] != 'confidence')
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
@@ -364,6 +368,7 @@ class AttentionNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
+        self._subscribed_s = self._steady()
         self._input_subs = [
             self.create_subscription(
                 msg_type, topic, self._callback(index), **qos.overridable(qos.IMAGE_QOS)
@@ -525,14 +530,19 @@ class AttentionNode(ValidatedNode):
         status = DiagnosticStatus(name=self.diagnostic_name('head and hands'),
                                   hardware_id=NODE_NAME)
         frames = self._frames
-        if frames == 0:
+        waited_s = 0.0 if self._subscribed_s is None else self._steady() - self._subscribed_s
+        if frames == 0 and not self._skipped and waited_s < _FIRST_FRAME_WAIT_S:
+            # A replay's driver holds its first pair until the whole graph has matched.
+            status.level = DiagnosticStatus.STALE
+            status.message = 'no frame yet'
+        elif frames == 0:
             status.level = DiagnosticStatus.WARN
             status.message = 'no frame processed' + (
                 f' ({self._skipped} skipped: {self._last_error})' if self._skipped else ''
             )
             unpublished = unpublished_note(self, self._input_subs)
             if unpublished:
-                status.message += f': {unpublished} (is the disparity node running?)'
+                status.message += f': {unpublished}'
         elif self._found['head'] == 0:
             status.level = DiagnosticStatus.WARN
             status.message = 'no head found'

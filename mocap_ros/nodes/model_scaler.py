@@ -167,7 +167,12 @@ class ModelScalerNode(ValidatedNode):
         status = DiagnosticStatus(name=self.diagnostic_name('model scale'),
                                   hardware_id='person', level=DiagnosticStatus.OK)
         clamped = self._clamp_note()
-        if estimator.ratio is None:
+        if estimator.ratio is None and estimator.rejected and not estimator.samples:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'all {estimator.rejected} head points rejected (not finite, '
+                              'behind the camera, too far or an implausible height): are '
+                              'camera_height_m, camera_pitch_rad and posture those of the rig?')
+        elif estimator.ratio is None:
             status.level = DiagnosticStatus.STALE
             status.message = (f'no estimate yet: {estimator.samples} usable head points of the '
                               f'{self.get_parameter("min_samples").value} needed')
