@@ -229,3 +229,36 @@ def test_a_new_scale_is_reached_over_frames_each_with_its_urdf() -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_diagnostics_warn_of_an_arm_held_a_second_not_of_one_missed_hand() -> None:
+    """A hand missed in the frame before a report turned a healthy graph's status WARN in one
+    report of ten."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        period = 1_000_000_000 // 30
+
+        def frame(k: int, left: bool = True) -> None:
+            stamp = 100_000_000_000 + k * period
+            for stream in ('left', 'right', 'head'):
+                if stream != 'left' or left:
+                    node._point_callback(stream)(point(stamp, HANDS.get(stream, HEAD)))
+
+        for k in range(10):
+            frame(k)
+        frame(10, left=False)  # one frame without the left hand
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        assert reports[-1].message.startswith('left no_target')
+        for k in range(11, 45):  # over a second of it
+            frame(k, left=False)
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN, reports[-1].message
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -120,6 +120,8 @@ _LINK_COLOURS = {
 }
 _ARM_COLOUR = (0.3, 0.5, 0.9)
 _WARN_PERIOD_S = 2.0
+#: An arm held at least this long (by stamps) turns /diagnostics WARN.
+_HELD_WARN_S = 1.0
 #: The numbers of a log line (stamps, distances), left out to tell its kind.
 _NUMBERS = re.compile(r'-?\d+(\.\d+)?')
 #: Shortest wait of the pairing timer (a deadline already passed fires this soon).
@@ -169,6 +171,7 @@ class PoseGeneratorNode(ValidatedNode):
                                                      qos.RESULT_QOS)
         self._tracking = ArmTracking()
         self._scale_received = False
+        self._last_held_s: dict[Side, float | None] = {side: None for side in SIDES}
         self._announced_target = self._pipeline.scale
         self._last_posed_s: float | None = None  # monotonic time of the last frame posed
         outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub,
@@ -350,6 +353,7 @@ class PoseGeneratorNode(ValidatedNode):
             self._last_status[side] = arms[side].status
         tracking = self._tracking.update(result.stamp_ns,
                                          {side: arms[side].status for side in SIDES})
+        self._last_held_s = {side: tracking[side].held_for_s for side in SIDES}
         if self._arm_status_pub.get_subscription_count():
             self._publish_arm_status(stamp, tracking, arms, result.rejected_hands)
 
@@ -420,7 +424,11 @@ class PoseGeneratorNode(ValidatedNode):
         self._arm_status_pub.publish(array)
 
     def _publish_diagnostics(self) -> None:
-        held = any(self._last_status[s] in ('held', 'no_target', 'unreachable') for s in SIDES)
+        # An arm held a moment (a hand missed in one frame) is arm_status's business; held this
+        # long, or never measured, it is the node's health: WARN.
+        held = any(self._last_status[s] in ('held', 'no_target', 'unreachable')
+                   and (self._last_held_s[s] is None or self._last_held_s[s] >= _HELD_WARN_S)
+                   for s in SIDES)
         status = DiagnosticStatus()
         status.name = self.diagnostic_name('pose')
         status.hardware_id = 'upper_body'
