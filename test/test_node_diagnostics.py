@@ -1,4 +1,4 @@
-"""The stereo driver's and the model scaler's /diagnostics, their callbacks called directly."""
+"""The nodes' /diagnostics, their callbacks called directly or spun in this process."""
 
 from __future__ import annotations
 
@@ -155,4 +155,29 @@ def test_the_model_scaler_warns_when_it_rejects_every_head_point(ros: None) -> N
         assert reports[-1].level == DiagnosticStatus.WARN, reports[-1].message
         assert reports[-1].message.startswith('all 20 head points rejected')
     finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('name', ['stereo_driver', 'disparity', 'attention', 'model_scaler',
+                                  'pose_generator'])
+def test_diagnostics_are_reported_under_sim_time_with_no_clock(ros: None, name: str) -> None:
+    """With use_sim_time and /clock stopped (a paused bag), the reports on the ROS clock had
+    stopped too, just when they were needed."""
+    import importlib
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    module = importlib.import_module(f'mocap_ros.nodes.{name}')
+    node = module.NODE_CLASS(['--ros-args', '-p', 'use_sim_time:=true'])
+    reports = reports_of(node)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 2.5
+        while not reports and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert reports, f'{name}: no /diagnostics in 2.5 s'
+    finally:
+        executor.remove_node(node)
         node.destroy_node()

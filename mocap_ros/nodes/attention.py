@@ -55,6 +55,7 @@ from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
+from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'attention'
@@ -361,8 +362,9 @@ class AttentionNode(ValidatedNode):
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
-        self._diagnostics_timer = self.create_timer(float(params['diagnostics_period_s']),
-                                                    self._publish_diagnostics)
+        # Steady: under use_sim_time a ROS-clock timer stops with /clock.
+        self._diagnostics_timer = create_steady_timer(
+            self, float(params['diagnostics_period_s']), self._publish_diagnostics)
         self.get_logger().info(
             f'attention ready: reach {params["reach_m"]} m, depth {params["depth_method"]}'
         )

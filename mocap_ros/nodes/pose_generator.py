@@ -44,6 +44,7 @@ from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
+from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'pose_generator'
@@ -187,8 +188,9 @@ class PoseGeneratorNode(ValidatedNode):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._poll_timer.cancel()
         self._armed_deadline: float | None = None
-        self._diagnostics_timer = self.create_timer(self._diagnostics_period,
-                                                    self._publish_diagnostics)
+        # Steady: under use_sim_time a ROS-clock timer stops with /clock.
+        self._diagnostics_timer = create_steady_timer(self, self._diagnostics_period,
+                                                      self._publish_diagnostics)
         self._publish_urdf()
         self.get_logger().info(
             f'pose_generator ready: N={params["alternatives"]}, scale '
