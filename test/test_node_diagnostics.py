@@ -181,3 +181,39 @@ def test_diagnostics_are_reported_under_sim_time_with_no_clock(ros: None, name: 
     finally:
         executor.remove_node(node)
         node.destroy_node()
+
+
+def test_an_unexpected_error_costs_the_frame_not_the_node(ros: None) -> None:
+    """A bug or unforeseen input raised out of a callback: spin() ended, and in
+    mocap_container every node of the graph with it."""
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from mocap_ros.nodes.attention import AttentionNode
+    from mocap_ros.nodes.disparity import DisparityNode
+    from mocap_ros.nodes.pose_generator import PoseGeneratorNode
+    from mocap_ros.ros.frame_failures import describe_failure
+
+    def broken(*_: object) -> None:
+        raise RuntimeError('a bug')
+
+    said: list[str] = []
+    disparity = DisparityNode()
+    disparity._on_pair = broken  # type: ignore[method-assign]
+    disparity.get_logger().error = lambda m, **_: said.append(m)  # type: ignore[method-assign]
+    for stream, msg in ((0, Image()), (1, Image()), (2, CameraInfo()), (3, CameraInfo())):
+        disparity._on_message(stream, msg)  # complete: the pair is taken, and fails
+    assert disparity.skipped == 1 and said[-1].startswith(
+        'a stereo pair failed: RuntimeError: a bug (at test_node_diagnostics.py:'), said
+    attention = AttentionNode()
+    attention._observe = broken  # type: ignore[method-assign]
+    attention.get_logger().error = lambda m, **_: said.append(m)  # type: ignore[method-assign]
+    attention._callback(0)(Image())
+    assert attention._skipped == 1 and said[-1].startswith('a frame failed: RuntimeError')
+    generator = PoseGeneratorNode()
+    generator._handle = broken  # type: ignore[method-assign]
+    generator.get_logger().error = lambda m, **_: said.append(m)  # type: ignore[method-assign]
+    generator._point_callback('head')(PointStamped())
+    assert said[-1].startswith('a head point failed: RuntimeError: a bug')
+    assert describe_failure(ValueError('x')) == 'ValueError: x'  # never raised: no place
+    for node in (disparity, attention, generator):
+        node.destroy_node()

@@ -50,6 +50,7 @@ from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.core.tracking import TrackParams
 from mocap_ros.core.triangulation import Point3, StereoCamera
 from mocap_ros.ros import qos
+from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
 from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
 from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
@@ -392,6 +393,14 @@ class AttentionNode(ValidatedNode):
 
     def _callback(self, index: int):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:
+            try:
+                take(msg)
+            except Exception as exc:  # never let one frame take the node (or its container) down
+                self._skipped += 1
+                self._last_error = describe_failure(exc)
+                log_frame_failure(self, 'a frame', exc)
+
+        def take(msg: Any) -> None:
             # The face is searched for as the image comes, while its disparity is matched.
             if isinstance(msg, CameraInfo):
                 self._focal_hint = _focal_of(msg)

@@ -69,6 +69,7 @@ from mocap_ros.core.stamp_sync import (
 )
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
+from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
 from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
@@ -243,6 +244,14 @@ class DisparityNode(ValidatedNode):
 
     def _on_message(self, stream: int, msg: Any) -> None:
         self._last_input_s = self._steady()
+        try:
+            self._take(stream, msg)
+        except Exception as exc:  # never let one pair take the node (or its container) down
+            self.skipped += 1
+            self._last_skip = describe_failure(exc)
+            log_frame_failure(self, 'a stereo pair', exc)
+
+    def _take(self, stream: int, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
         if isinstance(self._sync, ApproximateStereoSynchronizer):
             restarts = self._sync.restarts
@@ -405,10 +414,15 @@ class DisparityNode(ValidatedNode):
         started = time.perf_counter()
         try:
             result = processor.match(pair, threads)
+            self._publish(result, header)
         except ValueError as exc:  # a calibration change overtook the pair
             self._skip(str(exc))
             return
-        self._publish(result, header)
+        except Exception as exc:  # on the worker it would come back in the next callback
+            self.skipped += 1
+            self._last_skip = describe_failure(exc)
+            log_frame_failure(self, 'matching a stereo pair', exc)
+            return
         self._matched.append(result.matched_fraction)
         # The node's own work, not the time the pair waited for the worker.
         work_s = rectified_s + time.perf_counter() - started

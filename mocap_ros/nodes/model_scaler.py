@@ -21,6 +21,7 @@ from std_msgs.msg import Float64
 from mocap_ros.core.body_model import load_body_model
 from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
+from mocap_ros.ros.frame_failures import log_frame_failure
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.steady_timer import create_steady_timer
@@ -118,6 +119,12 @@ class ModelScalerNode(ValidatedNode):
         self._period = float(params['republish_period_s'])
 
     def _on_head(self, msg: PointStamped) -> None:
+        try:
+            self._take_head(msg)
+        except Exception as exc:  # never let one point take the node (or its container) down
+            log_frame_failure(self, 'a head point', exc)
+
+    def _take_head(self, msg: PointStamped) -> None:
         self._head_points += 1
         point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
         rejected = self._estimator.rejected

@@ -39,6 +39,7 @@ from mocap_ros.core.pose_pipeline import (
 )
 from mocap_ros.core.pose_solver import ArmResult
 from mocap_ros.ros import qos
+from mocap_ros.ros.frame_failures import log_frame_failure
 from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.queued import messages_queued
@@ -241,6 +242,12 @@ class PoseGeneratorNode(ValidatedNode):
 
     def _point_callback(self, stream: Stream):  # type: ignore[no-untyped-def]
         def callback(msg: PointStamped) -> None:
+            try:
+                take(msg)
+            except Exception as exc:  # never let one point take the node down
+                log_frame_failure(self, f'a {stream} point', exc)
+
+        def take(msg: PointStamped) -> None:
             point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
             restarts = self._pairer.restarts
             frames, reason = self._pairer.add(
@@ -316,17 +323,17 @@ class PoseGeneratorNode(ValidatedNode):
                 continue
             except Exception as exc:  # never let one frame take the node down
                 self._skipped += 1
-                self.get_logger().error(
-                    f'frame {frame.stamp_ns} failed: {type(exc).__name__}: {exc}',
-                    throttle_duration_sec=_WARN_PERIOD_S,
-                )
+                log_frame_failure(self, f'frame {frame.stamp_ns}', exc)
                 continue
             self._times_ms.append(1e3 * (time.perf_counter() - started))
             for warning in result.warnings:
                 self.get_logger().warning(warning, throttle_duration_sec=_WARN_PERIOD_S)
-            if result.rescaled:  # before the angles solved with it
-                self._publish_urdf()
-            self._publish(result)
+            try:
+                if result.rescaled:  # before the angles solved with it
+                    self._publish_urdf()
+                self._publish(result)
+            except Exception as exc:
+                log_frame_failure(self, f'publishing frame {frame.stamp_ns}', exc)
 
     def _publish(self, result: PipelineResult) -> None:
         stamp = ns_to_stamp(result.stamp_ns)

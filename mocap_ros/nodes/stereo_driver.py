@@ -48,6 +48,7 @@ from mocap_ros.core.stereo_sources import (
 )
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import calibration_to_msg, restamped
+from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
 from mocap_ros.ros.image_conversion import array_to_image
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import request_exit, run_node
@@ -270,6 +271,15 @@ class StereoDriverNode(ValidatedNode):
         return None
 
     def _on_timer(self) -> None:
+        try:
+            self._tick()
+        except Exception as exc:  # never let one frame take the node (or its container) down
+            self.skipped += 1
+            self._skipped_in_a_row += 1
+            self._last_skip = describe_failure(exc)
+            log_frame_failure(self, 'a frame', exc)
+
+    def _tick(self) -> None:
         if not self._gate.is_open:  # hold the first pair until the graph has matched
             return
         if self._replay:
