@@ -44,8 +44,9 @@ def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
         node = AttentionNode()
         reports: list[DiagnosticStatus] = []
         node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
-        now = [node._subscribed_s]
-        node._steady = lambda: now[0]  # type: ignore[method-assign]
+        now = [100.0]
+        node._frame_watch._clock = lambda: now[0]
+        node._frame_watch.start()
         node._publish_diagnostics()  # a replay's first pair may be seconds away
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
         now[0] += 10.0
@@ -54,6 +55,39 @@ def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
         assert reports[-1].message.startswith(
             'no frame processed: no node publishes /stereo/left/image_rect'), reports[-1].message
         assert reports[-1].message.endswith('/stereo/left/camera_info')
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
+    """A 1 fps image folder and reports every second: every other report had said WARN "no
+    frame processed"."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = AttentionNode()
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        now = [100.0]
+        node._frame_watch._clock = lambda: now[0]
+        node._frame_watch.start()
+        for _ in range(4):  # a frame a second, with a head
+            node._frames += 1
+            node._found['head'] += 1
+            node._frame_watch.arrived()
+            now[0] += 0.5
+            node._publish_diagnostics()
+            assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+            now[0] += 0.5
+            node._publish_diagnostics()  # none in this half second: the next is not due
+            assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+            assert reports[-1].message.startswith('waiting for the next frame')
+        now[0] += 2.5  # three seconds without one: stopped
+        node._publish_diagnostics()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message.startswith('no frame processed')
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

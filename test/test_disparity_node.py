@@ -52,7 +52,8 @@ def test_input_that_stops_is_said_to_have_stopped() -> None:
         reports: list[DiagnosticStatus] = []
         node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
         now = [100.0]
-        node._steady = lambda: now[0]  # type: ignore[method-assign]
+        node._input_watch._clock = lambda: now[0]
+        node._input_watch.start()
         for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
             node._on_message(stream, stamped(msg, START_NS))
         node._publish_diagnostics()
@@ -84,8 +85,8 @@ def test_input_that_never_comes_is_pointed_out_with_the_topics_nobody_publishes(
         reports: list[DiagnosticStatus] = []
         node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
         now = [100.0]
-        node._steady = lambda: now[0]  # type: ignore[method-assign]
-        node._subscribed_s = now[0]
+        node._input_watch._clock = lambda: now[0]
+        node._input_watch.start()
         now[0] += 5.0  # a replay's driver holds its first pair until the graph has matched
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message

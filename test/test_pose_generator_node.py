@@ -189,7 +189,8 @@ def test_diagnostics_name_the_head_topic_when_no_node_publishes_it() -> None:
         for stream in ('left', 'right', 'head'):
             feed[stream](point(100_000_000_000, HANDS.get(stream, HEAD)))
         node._publish_diagnostics()
-        node._publish_diagnostics()  # nothing since: and no node publishes /mocap/head
+        node._posed_watch._last -= 2.0  # type: ignore[operator]  # nothing for 2 s
+        node._publish_diagnostics()  # and no node publishes /mocap/head
         assert reports[-1].level == DiagnosticStatus.WARN
         assert 'no head point came (no node publishes /mocap/head: is attention running?)' in \
             reports[-1].message, reports[-1].message
@@ -259,6 +260,34 @@ def test_diagnostics_warn_of_an_arm_held_a_second_not_of_one_missed_hand() -> No
             frame(k, left=False)
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.WARN, reports[-1].message
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
+    """A 1 fps image folder and reports at 2 Hz: every other report had said WARN "no frame
+    posed"."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    rclpy.init()
+    try:
+        node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
+        reports: list[DiagnosticStatus] = []
+        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        now = [100.0]
+        node._posed_watch._clock = lambda: now[0]
+        feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
+        for k in range(4):  # a frame a second
+            for stream in ('left', 'right', 'head'):
+                feed[stream](point(100_000_000_000 + k * 1_000_000_000, HANDS.get(stream, HEAD)))
+            for _ in range(2):
+                now[0] += 0.5
+                node._publish_diagnostics()
+                assert 'no frame posed' not in reports[-1].message, reports[-1].message
+        now[0] += 2.5  # stopped
+        node._publish_diagnostics()
+        assert reports[-1].message.startswith('no frame posed for'), reports[-1].message
         node.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -30,6 +30,7 @@ from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
+from mocap_ros.core.arrival_watch import ArrivalWatch
 from mocap_ros.core.attention import (
     STAGES,
     AttentionParams,
@@ -173,8 +174,10 @@ NODE_PARAMS = ('sync_queue_size', 'use_confidence', 'attention_image_max_rate_hz
 _HEADLESS_WARN_S = 5.0
 _HEADLESS_REPEAT_S = 30.0
 _WARN_PERIOD_S = 2.0
-# Frames that have not come this long after the node subscribed are said to be missing.
+# Frames that have not come this long after the node subscribed are said to be missing, and
+# frames that came are said to have stopped after this long (or two of their intervals).
 _FIRST_FRAME_WAIT_S = 10.0
+_FRAME_SILENCE_S = 2.0
 #: Depth of one pixel of disparity at the head beyond which hands are unreliable, m (at 640x480
 #: with the synthetic rig: 4.2 m; hands 10.7 cm off at 4 m, 25 cm at 4.5 m).
 _COARSE_DEPTH_STEP_M = 0.25
@@ -327,8 +330,7 @@ class AttentionNode(ValidatedNode):
             set_opencv_threads(int(params['opencv_threads']))
         self._processor = AttentionProcessor(attention_params(params))
         self._input_subs: list[Subscription] = []  # set when the gate opens
-        self._steady = time.monotonic  # (replaced in tests)
-        self._subscribed_s: float | None = None
+        self._frame_watch = ArrivalWatch(_FRAME_SILENCE_S, _FIRST_FRAME_WAIT_S)
         self._inputs = tuple(entry for entry in _INPUTS
                              if params['use_confidence'] or entry[0] != 'confidence')
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
@@ -371,7 +373,7 @@ class AttentionNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
-        self._subscribed_s = self._steady()
+        self._frame_watch.start()
         self._input_subs = [
             self.create_subscription(
                 msg_type, topic, self._callback(index), **qos.overridable(qos.IMAGE_QOS)
@@ -471,6 +473,7 @@ class AttentionNode(ValidatedNode):
                 'image_rect is mono8: without colour there is no skin model, so only the head '
                 'is found, never the hands (stereo cameras in colour are needed for them)')
         self._frames += 1
+        self._frame_watch.arrived()
         self._publish(image, result)
         self._publish_image(image, observed.head.image, result)
         self._warn_if_far(result, float(disparity.f) * float(disparity.t))
@@ -541,11 +544,15 @@ class AttentionNode(ValidatedNode):
         status = DiagnosticStatus(name=self.diagnostic_name('head and hands'),
                                   hardware_id=NODE_NAME)
         frames = self._frames
-        waited_s = 0.0 if self._subscribed_s is None else self._steady() - self._subscribed_s
-        if frames == 0 and not self._skipped and waited_s < _FIRST_FRAME_WAIT_S:
-            # A replay's driver holds its first pair until the whole graph has matched.
-            status.level = DiagnosticStatus.STALE
-            status.message = 'no frame yet'
+        overdue = self._frame_watch.overdue_s(
+            2.0 * self._diagnostics_timer.timer_period_ns * 1e-9) is not None
+        if frames == 0 and not self._skipped and not overdue:
+            # Not yet (a replay's driver holds its first pair until the whole graph has
+            # matched), or the next frame of a slow source is not due yet.
+            status.level = DiagnosticStatus.STALE if not self._frame_watch.came \
+                else DiagnosticStatus.OK
+            status.message = 'no frame yet' if not self._frame_watch.came \
+                else f'waiting for the next frame (head {self._last_head_source})'
         elif frames == 0:
             status.level = DiagnosticStatus.WARN
             status.message = 'no frame processed' + (

@@ -48,6 +48,7 @@ from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from std_msgs.msg import Header
 from stereo_msgs.msg import DisparityImage
 
+from mocap_ros.core.arrival_watch import ArrivalWatch
 from mocap_ros.core.camera_encodings import decode_camera_image, decoded_encoding
 from mocap_ros.core.camera_info import roi_of
 from mocap_ros.core.disparity import (
@@ -182,9 +183,7 @@ class DisparityNode(ValidatedNode):
         self.skipped = 0
         self._last_skip = ''
         self._reported = (0, 0, 0)  # processed, skipped, dropped at the last diagnostics
-        self._steady = time.monotonic  # of the input's silence (replaced in tests)
-        self._last_input_s: float | None = None
-        self._subscribed_s: float | None = None
+        self._input_watch = ArrivalWatch(_SILENCE_S, _NEVER_CAME_S)
         self._input_subs: list[Subscription] = []
         self._pending_at_report: set[int] = set()  # stamps waiting at the last diagnostics
         # Matched fraction of the recent pairs: a swapped pair or a wrong calibration shows.
@@ -211,7 +210,7 @@ class DisparityNode(ValidatedNode):
             f'left-right check {params.lr_check}, background match {self._background_mode}')
 
     def _subscribe_inputs(self) -> None:
-        self._subscribed_s = self._steady()
+        self._input_watch.start()
         for index, (kind, topic) in enumerate((
             (Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
             (CameraInfo, 'stereo/left/camera_info'), (CameraInfo, 'stereo/right/camera_info'),
@@ -243,7 +242,7 @@ class DisparityNode(ValidatedNode):
             self._diagnostics_timer.reset()
 
     def _on_message(self, stream: int, msg: Any) -> None:
-        self._last_input_s = self._steady()
+        self._input_watch.arrived()
         try:
             self._take(stream, msg)
         except Exception as exc:  # never let one pair take the node (or its container) down
@@ -296,21 +295,15 @@ class DisparityNode(ValidatedNode):
         return self._waiting()
 
     def _silence(self) -> str | None:
-        """How long no input has come since it stopped, or since the node subscribed to it.
-
-        None while it comes, or before it is overdue.
-        """
-        if self._subscribed_s is None:
-            return None  # still waiting for the subscribers of wait_for_subscribers
-        now, last = self._steady(), self._last_input_s
-        silent_s = now - (self._subscribed_s if last is None else last)
-        period_s = self._diagnostics_timer.timer_period_ns * 1e-9
-        if silent_s < max(_SILENCE_S if last is not None else _NEVER_CAME_S, 2.0 * period_s):
+        """What to say of input that stopped, or never came (None: it comes, or may yet)."""
+        watch = self._input_watch
+        silent_s = watch.overdue_s(2.0 * self._diagnostics_timer.timer_period_ns * 1e-9)
+        if silent_s is None:
             return None
         unpublished = unpublished_note(self, self._input_subs)
         why = f'{unpublished}: is the stereo driver running?' if unpublished else \
             'is the stereo driver running?'
-        if last is None:
+        if not watch.came:
             return f'no image or camera_info came in {silent_s:.0f} s since the start ({why})'
         return f'no image or camera_info has come for {silent_s:.0f} s ({why})'
 

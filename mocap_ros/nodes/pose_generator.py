@@ -29,6 +29,7 @@ from std_msgs.msg import ColorRGBA, Float64, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mocap_ros.core.arm_tracking import ArmTracking, ArmTrackingState
+from mocap_ros.core.arrival_watch import ArrivalWatch
 from mocap_ros.core.body_model import JOINT_NAMES, SIDES, Side, load_body_model
 from mocap_ros.core.pose_pipeline import (
     PipelineResult,
@@ -124,6 +125,8 @@ _ARM_COLOUR = (0.3, 0.5, 0.9)
 _WARN_PERIOD_S = 2.0
 #: An arm held at least this long (by stamps) turns /diagnostics WARN.
 _HELD_WARN_S = 1.0
+#: Frames posed that stop this long (or two of their intervals) are said to have stopped.
+_POSED_SILENCE_S = 1.5
 #: The numbers of a log line (stamps, distances), left out to tell its kind.
 _NUMBERS = re.compile(r'-?\d+(\.\d+)?')
 #: Shortest wait of the pairing timer (a deadline already passed fires this soon).
@@ -174,6 +177,9 @@ class PoseGeneratorNode(ValidatedNode):
         self._tracking = ArmTracking()
         self._scale_received = False
         self._last_held_s: dict[Side, float | None] = {side: None for side in SIDES}
+        # Frames posed: a slow source's next frame is not due between two reports.
+        self._posed_watch = ArrivalWatch(_POSED_SILENCE_S, math.inf)
+        self._posed_watch.start()
         self._announced_target = self._pipeline.scale
         self._last_posed_s: float | None = None  # monotonic time of the last frame posed
         outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub,
@@ -356,6 +362,7 @@ class PoseGeneratorNode(ValidatedNode):
 
         self._frames += 1
         self._last_posed_s = time.monotonic()
+        self._posed_watch.arrived()
         arms = {'left': result.solution.left, 'right': result.solution.right}
         for side in SIDES:
             self._statuses[side][arms[side].status] += 1
@@ -464,7 +471,8 @@ class PoseGeneratorNode(ValidatedNode):
             status.level = DiagnosticStatus.WARN
             status.message = (f'no frame posed since the last report: '
                               f'{dropped_now - dropped_before} points dropped (see the log)')
-        elif frames_now == frames_before and self._last_posed_s is not None:
+        elif frames_now == frames_before and self._last_posed_s is not None and \
+                self._posed_watch.overdue_s(2.0 * self._diagnostics_period) is not None:
             # No head point at all: nobody in view, or attention stopped.
             status.level = DiagnosticStatus.WARN
             head = [sub for stream, sub in zip(_TOPICS, self._point_subscriptions, strict=False)
