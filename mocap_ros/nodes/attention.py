@@ -153,7 +153,7 @@ PARAMS: tuple[ParamSpec, ...] = (
           1, 10000),
     _spec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
           0.0, 100.0),
-    _spec('sync_queue_size', 'stamps kept while waiting for all four inputs', 1, 100,
+    _spec('sync_queue_size', 'stamps kept while waiting for all the inputs of one', 1, 100,
           read_only=True),
     _spec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
           '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',
@@ -570,7 +570,7 @@ class AttentionNode(ValidatedNode):
         values = [
             KeyValue(key='frames', value=str(frames)),
             KeyValue(key='skipped', value=str(self._skipped)),
-            # Stamps that never got all four inputs (an image lost on the way), this period.
+            # Stamps that never got all their inputs (an image lost on the way), this period.
             KeyValue(key='incomplete_dropped',
                      value=str(self._sync.dropped - self._dropped_reported)),
             KeyValue(key='head_state', value=self._last_head_source),

@@ -45,8 +45,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               'rejected', 0.5, 50.0),
     ParamSpec('change_threshold', 'relative ratio change that triggers a publication', 0.0,
               0.5),
-    ParamSpec('republish_period_s', 'republish the unchanged ratio this often (0 = never)',
-              0.0, 3600.0),
+    ParamSpec('republish_period_s', 'republish the current ratio this often while it does not '
+              'change enough to be published (0 = never)', 0.0, 3600.0),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
     *GATE_PARAMS,
 )

@@ -5,8 +5,9 @@ optical frame) and ``/mocap/model_scale`` (Float64, latched); publishes
 ``/upper_body/joint_states``, ``/upper_body/root_pose``, ``/upper_body/robot_description``
 (latched), ``/upper_body/markers`` (while subscribed), ``/upper_body/arm_status`` (while
 subscribed: per frame, with its stamp, whether each arm was measured or is held, and for how
-long; :mod:`mocap_ros.core.arm_tracking`) and ``/diagnostics``. All the work is done by
-:class:`mocap_ros.core.pose_pipeline.PosePipeline`.
+long; :mod:`mocap_ros.core.arm_tracking`) and ``/diagnostics``. The work is
+:mod:`mocap_ros.core.pose_pipeline`'s: ``PointFramePairer`` pairs the points by stamp,
+``PosePipeline`` solves each frame.
 """
 
 from __future__ import annotations
@@ -217,9 +218,6 @@ class PoseGeneratorNode(ValidatedNode):
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
         if any(name in changed for name in PIPELINE_PARAMS):
-            if int(params['alternatives']) % 2:
-                raise ValueError(f'parameter \'alternatives\': {params["alternatives"]} is '
-                                 'not even')
             pipeline = PosePipeline.from_params(load_body_model(), params)
             pipeline.set_scale(self._pipeline.target_scale)
             rescaled = pipeline.scale != self._pipeline.scale
@@ -475,8 +473,7 @@ class PoseGeneratorNode(ValidatedNode):
                 self._posed_watch.overdue_s(2.0 * self._diagnostics_period) is not None:
             # No head point at all: nobody in view, or attention stopped.
             status.level = DiagnosticStatus.WARN
-            head = [sub for stream, sub in zip(_TOPICS, self._point_subscriptions, strict=False)
-                    if stream == 'head']
+            head = self._point_subscriptions[list(_TOPICS).index('head'):][:1]
             unpublished = unpublished_note(self, head)
             why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
             status.message = (f'no frame posed for {time.monotonic() - self._last_posed_s:.1f}'
