@@ -64,6 +64,10 @@ def test_stages_prints_every_stage_and_writes_json(tmp_path: Path,
         assert row['size'] == '160x120'
         assert row['samples'] == 4  # ping-pong over 3 frames: 0 1 2 1
         assert 0.0 < row['median_ms'] <= row['p99_ms']
+        # The attention processor times its stages by the wall clock alone: no CPU figure
+        # (it had been the wall time again, under the CPU heading).
+        lap = row['stage'] in ('face', 'silhouette', 'skin', 'tracking', '3d')
+        assert (row['cpu_median_ms'] is None) == lap, row
 
 
 def test_paced_stages_start_frames_on_a_clock(tmp_path: Path,
@@ -131,6 +135,31 @@ def test_a_bad_option_is_a_usage_error() -> None:
     assert exc.value.code == 2
     with pytest.raises(SystemExit):
         bench.main(['--only', 'nonsense'])
+
+
+@pytest.mark.parametrize('args, said', [
+    # A traceback and exit 1 before, or accepted: a row of nan, or a run that never ended.
+    (['graph', '--rates', '-30'], "argument --rates: -30 is not in (0, 1000]"),
+    (['graph', '--rates', '0'], 'is not in (0, 1000]'),
+    (['graph', '--seconds', '-1'], "argument --seconds: -1 is not in (0, 3600]"),
+    (['graph', '--seconds', 'nan'], 'is not in (0, 3600]'),
+    (['graph', '--seconds', '1e9'], 'is not in (0, 3600]'),
+    (['graph', '--warmup', '-1'], 'is not in [0, 600]'),
+    (['graph', '--bag-frames', '0'], 'is not in [1, 100000]'),
+    (['graph', '--gesture', 'dance'], "no gesture 'dance' (one of"),
+    (['solver', '--frames', '0'], 'is not in [1, 1000000]'),
+    (['solver', '--alternatives', '0'], 'is not in [1, 200]'),
+    (['peer', '--frames', 'x'], "'x' is not an integer"),
+    (['stages', '--repeat', '0'], 'is not in [1, 1000]'),
+    (['stages', '--sizes', '100000x100000'], 'is too large (4096x4096 at most)'),
+])
+def test_a_bad_value_is_one_line_and_exit_2(args: list[str], said: str,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        bench.main(args)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert said in err and 'Traceback' not in err, err
 
 
 def test_pss_is_sampled_over_the_window_and_a_gone_process_adds_nothing() -> None:

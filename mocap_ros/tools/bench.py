@@ -48,6 +48,7 @@ from mocap_ros.core.body_model import (
     arm_forward_kinematics,
     load_body_model,
 )
+from mocap_ros.tools.bench_args import count
 from mocap_ros.tools.json_text import json_text
 
 #: Shift of the speed reference's right image, px (any value inside its disparity range).
@@ -329,9 +330,9 @@ def run_solver(args: argparse.Namespace) -> int:
 def add_solver_parser(subparsers: Any) -> None:
     """Register ``mocap_bench solver``."""
     parser = subparsers.add_parser('solver', help='pose solver time per frame (both arms)')
-    parser.add_argument('--frames', type=int, default=2000, help='frames per case')
-    parser.add_argument('--repeat', type=int, default=1, help='passes over each case')
-    parser.add_argument('--alternatives', type=int, default=20, help='N of equation (1)')
+    parser.add_argument('--frames', type=count(1_000_000), default=2000, help='frames per case')
+    parser.add_argument('--repeat', type=count(1000), default=1, help='passes over each case')
+    parser.add_argument('--alternatives', type=count(200), default=20, help='N of equation (1)')
     parser.add_argument('--seed', type=int, default=0, help='random seed')
     parser.add_argument('--json', type=Path, default=None, metavar='PATH', help='write JSON')
     parser.set_defaults(run=run_solver, collect=collect_solver, report=print_solver,
@@ -443,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
         description=__doc__.splitlines()[0],
         epilog=f'without a command, runs: {", ".join(DEFAULT_RUN)} and prints one summary '
                'table; --json PATH writes all results; --only NAME[,NAME] runs a subset; '
-               'other options (e.g. --quick) go to every subcommand that has them',
+               'other options (e.g. --sizes 320x240) go to every subcommand that has them',
     )
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
     for register in SUBCOMMANDS:

@@ -52,6 +52,7 @@ import argparse
 import contextlib
 import math
 import os
+import sys
 import tempfile
 import threading
 import time
@@ -63,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from mocap_ros.ros.probe import BackgroundNode
+from mocap_ros.tools.bench_args import count, gesture, number_in
 
 #: Issue 5 targets.
 TARGET_RATE_FPS = {320: 100.0, 640: 30.0}
@@ -306,6 +308,10 @@ def collect_graph(args: argparse.Namespace) -> dict[str, Any]:
                         options += ['--node-package', FROZEN_NODE_PACKAGE]
                     runs = []
                     for rate in rates:
+                        # Each run takes its warm-up and window, and the graph's start: say so.
+                        print(f'graph: {width}x{height}, {layout}, {rate:g} fps '
+                              f'({args.warmup + args.seconds:g} s and the start-up)...',
+                              file=sys.stderr, flush=True)
                         runs.append(run_rate(listener, bag, rate, args.warmup, args.seconds,
                                              log_path, graph_options=options))
                         if args.stop_at_drop and runs[-1]['dropped'] > 0 and rate > BAG_FPS:
@@ -437,15 +443,18 @@ def add_graph_parser(subparsers: Any) -> None:
     parser.add_argument('--sizes', type=parse_size, nargs='+',
                         default=[(320, 240), (640, 480)], metavar='WxH',
                         help='image sizes (default 320x240 640x480)')
-    parser.add_argument('--rates', type=float, nargs='+', default=None, metavar='FPS',
+    parser.add_argument('--rates', type=number_in(0.0, 1000.0, low_open=True), nargs='+',
+                        default=None, metavar='FPS',
                         help='input rates to try (default 30 60 100 150 at 320 wide, '
                              '30 45 60 at 640)')
-    parser.add_argument('--seconds', type=float, default=6.0, help='measurement window per rate')
-    parser.add_argument('--warmup', type=float, default=3.0,
+    parser.add_argument('--seconds', type=number_in(0.0, 3600.0, low_open=True), default=6.0,
+                        help='measurement window per rate')
+    parser.add_argument('--warmup', type=number_in(0.0, 600.0), default=3.0,
                         help='seconds of replay before the window (discovery, face found)')
-    parser.add_argument('--bag-frames', type=int, default=150,
+    parser.add_argument('--bag-frames', type=count(100_000), default=150,
                         help='frames of the rendered bag (it loops)')
-    parser.add_argument('--gesture', default='slow_wave', help='synthetic gesture of the bag')
+    parser.add_argument('--gesture', type=gesture, default='slow_wave',
+                        help='synthetic gesture of the bag')
     parser.add_argument('--stop-at-drop', action='store_true',
                         help='stop the ramp at the first rate above 30 fps that drops')
     parser.add_argument('--keep-dir', type=Path, default=None,

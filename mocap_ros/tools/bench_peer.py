@@ -45,6 +45,7 @@ from mocap_ros.core.body_model import (
     arm_forward_kinematics,
     load_body_model,
 )
+from mocap_ros.tools.bench_args import count
 
 #: Ours must be at least this many times faster than ikpy per frame.
 SPEED_TARGET = 50.0
@@ -293,10 +294,11 @@ def run_peer(args: argparse.Namespace) -> int:
 def add_peer_parser(subparsers: Any) -> None:
     """Register ``mocap_bench peer``."""
     parser = subparsers.add_parser('peer', help='pose generator vs ikpy (hri_body_detect)')
-    parser.add_argument('--frames', type=int, default=100, help='frames per target set')
+    parser.add_argument('--frames', type=count(100_000), default=100,
+                        help='frames per target set')
     parser.add_argument('--cases', nargs='+', choices=('random', 'gesture'),
                         default=['random', 'gesture'], help='target sets')
-    parser.add_argument('--alternatives', type=int, default=20, help='N of equation (1)')
+    parser.add_argument('--alternatives', type=count(200), default=20, help='N of equation (1)')
     parser.add_argument('--seed', type=int, default=0, help='random seed')
     parser.add_argument('--json', default=None, metavar='PATH', help='write JSON')
     parser.set_defaults(run=run_peer, collect=collect_peer, report=print_peer,

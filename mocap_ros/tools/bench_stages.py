@@ -29,6 +29,7 @@ capture-to-JointState latency at that rate, the same work on one thread with no 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ import numpy as np
 
 from mocap_ros.core.camera_info import StereoCalibration
 from mocap_ros.core.triangulation import StereoCamera
+from mocap_ros.tools.bench_args import count, gesture
 
 #: Row order of the stage table.
 STAGE_NAMES: tuple[str, ...] = (
@@ -74,6 +76,8 @@ def parse_size(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(f'size {text!r} is not WIDTHxHEIGHT') from exc
     if width < 16 or height < 16:
         raise argparse.ArgumentTypeError(f'size {text!r} is too small (16x16 at least)')
+    if width > 4096 or height > 4096:  # the stereo driver's limit, too
+        raise argparse.ArgumentTypeError(f'size {text!r} is too large (4096x4096 at most)')
     return width, height
 
 
@@ -217,8 +221,8 @@ def time_stages(frames: RenderedFrames, repeat: int, pace_hz: float = 0.0) -> _T
                     cv2.setNumThreads(default_threads)
                 wall1, cpu1 = time.perf_counter_ns(), time.process_time_ns()
                 for lap, name in _ATTENTION_LAPS.items():
-                    value = found.timings_ms.get(lap, 0.0)
-                    timer.add(name, value, value)
+                    # The processor times its own stages by the wall clock alone.
+                    timer.add(name, found.timings_ms.get(lap, 0.0), math.nan)
                 if found.head is not None:
                     frame = PointFrame(stamp_ns=stamp, frame_id='cam', head=found.head.as_array())
                     for side, point in (('left', found.left_hand), ('right', found.right_hand)):
@@ -258,7 +262,8 @@ def stage_rows(frames: RenderedFrames, timer: _Timer) -> list[dict[str, Any]]:
             'median_ms': float(np.median(wall)),
             'p95_ms': float(np.percentile(wall, 95)),
             'p99_ms': float(np.percentile(wall, 99)),
-            'cpu_median_ms': float(np.median(cpu)),
+            # None for the stages timed by the wall clock alone (in JSON: null).
+            'cpu_median_ms': None if np.isnan(cpu).any() else float(np.median(cpu)),
         }
         if name == 'vision' and frames.width in VISION_TARGET_MS:
             row['target_ms'] = VISION_TARGET_MS[frames.width]
@@ -291,8 +296,9 @@ def print_stages(result: dict[str, Any]) -> None:
         target = f'<= {row["target_ms"]:g}' if 'target_ms' in row else ''
         print(f'{row["size"]:>8s} {row["stage"]:12s} {row["samples"]:6d} '
               f'{row["median_ms"]:9.3f} {row["p95_ms"]:8.3f} {row["p99_ms"]:8.3f} '
-              f'{row["cpu_median_ms"]:10.3f} '
-              f'{target:>7s}')
+              + (f'{row["cpu_median_ms"]:10.3f} ' if row['cpu_median_ms'] is not None
+                 else f'{"-":>10s} ')
+              + f'{target:>7s}')
 
 
 def stage_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
@@ -304,8 +310,9 @@ def stage_figures(result: dict[str, Any]) -> list[dict[str, Any]]:
         figure: dict[str, Any] = {
             'group': 'stages', 'name': f'{row["stage"]} {row["size"]}{paced}',
             'value': row['median_ms'], 'unit': 'ms median',
-            'detail': f'p95 {row["p95_ms"]:.2f} ms, p99 {row["p99_ms"]:.2f} ms, '
-                      f'cpu {row["cpu_median_ms"]:.2f} ms',
+            'detail': f'p95 {row["p95_ms"]:.2f} ms, p99 {row["p99_ms"]:.2f} ms'
+                      + (f', cpu {row["cpu_median_ms"]:.2f} ms'
+                         if row['cpu_median_ms'] is not None else ''),
         }
         if 'target_ms' in row:
             figure['target'] = f'<= {row["target_ms"]:g}'
@@ -328,9 +335,10 @@ def add_stages_parser(subparsers: Any) -> None:
     parser = subparsers.add_parser('stages', help='time per frame of each stage, in-process')
     parser.add_argument('--sizes', type=parse_size, nargs='+', default=list(DEFAULT_SIZES),
                         metavar='WxH', help='image sizes (default 320x240 640x480)')
-    parser.add_argument('--frames', type=int, default=40, help='frames rendered per size')
-    parser.add_argument('--repeat', type=int, default=5, help='ping-pong passes timed')
-    parser.add_argument('--gesture', default='slow_wave', help='synthetic gesture')
+    parser.add_argument('--frames', type=count(10_000), default=40,
+                        help='frames rendered per size')
+    parser.add_argument('--repeat', type=count(1000), default=5, help='ping-pong passes timed')
+    parser.add_argument('--gesture', type=gesture, default='slow_wave', help='synthetic gesture')
     parser.add_argument('--seed', type=int, default=0, help='scene seed')
     parser.add_argument('--pace', type=_pace, default=0.0, metavar='FPS',
                         help='start each frame on a clock of this rate, idle in between as at '
