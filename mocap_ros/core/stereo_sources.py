@@ -232,8 +232,8 @@ class CameraSource(StereoSource):
 
         Raises:
             FrameError: a grab failed. After :data:`CAMERA_REOPEN_AFTER` failures in a row the
-                devices are opened again (a camera unplugged and plugged back in), and so
-                every as many failures while they still fail.
+                devices are opened again (a camera unplugged and plugged back in), and again
+                after each further :data:`CAMERA_REOPEN_AFTER` while they still fail.
 
         """
         # No captures: the last reopening failed, so this read fails too, towards the next.
