@@ -158,3 +158,15 @@ def test_frames_from_before_the_probe_saw_an_input_are_not_counted() -> None:
     frames = frame_figures(probe, cutoff_ns=1000)
     assert (frames.frames_in, frames.heads, frames.frames_out) == (87, 87, 86)
     assert frames.heads_without_output == 1 and frames.unexplained == 0
+
+
+def test_the_soaked_graph_gets_a_frame_rate_only_for_the_synthetic_scene() -> None:
+    """mocap_graph refuses --fps with a bag (it plays with its recorded timing)."""
+    from pathlib import Path
+
+    from mocap_ros.tools.soak import _graph_command
+
+    params = Path('p.yaml')
+    assert '--fps' in _graph_command(['--container'], 30.0, params)
+    for extra in (['--bag', 'b'], ['--source', 'bag', '--bag', 'b'], ['--video', 'v.mp4']):
+        assert '--fps' not in _graph_command(extra, 30.0, params), extra

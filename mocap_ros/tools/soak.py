@@ -411,8 +411,8 @@ def _counting_params() -> Path:
 def _graph_command(extra: Sequence[str], fps: float, params: Path) -> list[str]:
     command = [sys.executable, '-m', 'mocap_ros.tools.graph', '--quiet',
                '--params-file', str(params)]
-    if '--source' not in extra:
-        command += ['--fps', str(fps)]
+    if not {'--source', '--bag', '--video', '--images'} & set(extra):
+        command += ['--fps', str(fps)]  # the synthetic scene's (a bag has its own timing)
     return command + list(extra)
 
 
