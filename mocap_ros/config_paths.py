@@ -1,4 +1,4 @@
-"""Where the package's installed data (config/, msg_defs/) lives."""
+"""Where the package's installed data (config/, the msg_defs/ README) lives."""
 
 from __future__ import annotations
 
@@ -27,11 +27,6 @@ def share_dir() -> Path:
 def config_path(name: str) -> Path:
     """Return the path of ``config/<name>``."""
     return share_dir() / 'config' / name
-
-
-def msg_defs_dir() -> Path:
-    """Return the folder of the bag-only ``.msg`` definitions."""
-    return share_dir() / 'msg_defs'
 
 
 def resolve_url(url: str, default_name: str) -> Path:

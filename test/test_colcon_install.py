@@ -52,7 +52,9 @@ def test_every_executable_is_in_lib_and_the_configuration_in_share(install: Path
             'mocap_ros').is_file()
     for path in (REPO / 'config').iterdir():
         assert (share / 'config' / path.name).is_file(), path.name
-    for path in (REPO / 'msg_defs').glob('*.msg'):
+    msg_defs = list((REPO / 'msg_defs').iterdir())
+    assert msg_defs  # its README at least: the layout's folder, and why it holds no type
+    for path in msg_defs:
         assert (share / 'msg_defs' / path.name).is_file(), path.name
 
 
