@@ -1063,3 +1063,22 @@ def test_the_report_says_once_that_joint_states_stopped_then_every_ten_seconds()
     assert [line for line in said if 'none' in line] == [
         'joint_states: none for 1 s', 'joint_states: none for 10 s']
     assert said[-1].startswith('joint_states 30.0 fps')
+
+
+def test_a_live_source_being_recorded_waits_for_the_recorder(tmp_path: Path) -> None:
+    """The synthetic scene (or a camera) with --record: its first 2 s had been posed while the
+    recorder was not yet subscribed to their images and camera_info."""
+    from mocap_ros.ros.subscriber_gate import parse_wanted
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    def wanted(options: list[str]) -> dict[str, int]:
+        plan = plan_run(build_parser().parse_args(options))
+        driver = next(p for p in plan.processes if p.name == 'stereo_driver')
+        values = [a.partition(':=')[2] for a in driver.argv
+                  if a.startswith('wait_for_subscribers:=')]
+        return parse_wanted(values[0]) if values else {}
+
+    assert wanted([]) == {}  # live, not recorded: at once
+    recorded = wanted(['--record', str(tmp_path / 'run')])
+    # The disparity node and the recorder on the left camera_info, at least.
+    assert recorded['/stereo/left/camera_info'] >= 2, recorded

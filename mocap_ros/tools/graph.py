@@ -501,10 +501,12 @@ def plan_run(args: argparse.Namespace) -> Plan:
     bag_images = bag is not None and 'stereo_driver' in names
     for name in names:
         extra = _source_params(args, bag_images, explicit) if name == 'stereo_driver' else {}
-        if _finite_source(args) or bag is not None:
+        if _finite_source(args) or bag is not None or args.record is not None:
             # A replay must not start before the whole graph has matched (discovery takes a
             # few hundred ms per pair), or its first frames are lost at the last hop to match:
-            # each node takes input only once its outputs' subscribers are there.
+            # each node takes input only once its outputs' subscribers are there. A live
+            # source being recorded waits too: its first 2 s had been posed without their
+            # images and camera_info in the bag.
             wanted = gs.expected_subscribers(
                 name, names,
                 lambda topic: args.record is not None and matches(topic, _record_topics(args)),
