@@ -47,6 +47,8 @@ def test_the_stereo_driver_says_what_its_source_does(ros: None) -> None:
         assert reports[-1].name.endswith('stereo_driver: stereo source')
         assert values(reports[-1])['pairs_published'] == '3'
         assert values(reports[-1])['source'] == 'synthetic'
+        assert float(values(reports[-1])['rate_hz']) > 0.0
+        assert values(reports[-1])['rate_hz_wanted'] == '30.0'
         node._publish_diagnostics()  # none since, but the last is not two frame periods old
         assert reports[-1].level == DiagnosticStatus.OK
         node._last_published_s -= 1.0  # a second without a pair: a stalled source

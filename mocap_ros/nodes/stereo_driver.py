@@ -226,6 +226,7 @@ class StereoDriverNode(ValidatedNode):
         self._source_kind = str(p['source'])
         self._frame_period_s = period
         self._last_published_s = time.monotonic()  # (the start, before the first pair)
+        self._reported_at = self._last_published_s
         self._ended = False
         self._reported = (0, 0)  # published, skipped at the last diagnostics
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
@@ -373,6 +374,8 @@ class StereoDriverNode(ValidatedNode):
     def _publish_diagnostics(self) -> None:
         published, skipped = self._reported
         self._reported = (self.published, self.skipped)
+        now = time.monotonic()
+        elapsed, self._reported_at = now - self._reported_at, now
         status = DiagnosticStatus(name=self.diagnostic_name('stereo source'),
                                   hardware_id=self._source_kind, level=DiagnosticStatus.OK,
                                   message='publishing')
@@ -396,6 +399,11 @@ class StereoDriverNode(ValidatedNode):
             KeyValue(key='pairs_published', value=str(self.published)),
             KeyValue(key='frames_skipped', value=str(self.skipped)),
             KeyValue(key='last_skip', value=self._last_skip),
+            # Against rate_hz_wanted, a source that cannot keep up (under load, a synthetic
+            # scene at 27 of its 30 fps) shows here: it skips no frame, it just falls behind.
+            KeyValue(key='rate_hz', value=f'{(self.published - published) / elapsed:.1f}'
+                     if elapsed > 0 else ''),
+            KeyValue(key='rate_hz_wanted', value=f'{1.0 / self._frame_period_s:.1f}'),
         ]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
