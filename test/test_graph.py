@@ -142,6 +142,13 @@ def test_child_env_is_localhost_unless_network() -> None:
     assert env['ROS_DOMAIN_ID'] == '42'
     assert child_env({}, network=True)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert child_env(base, network=True)['ROS_DOMAIN_ID'] == '3'
+    # The legacy flag overrode --network in Jazzy; a range of OFF kept the nodes apart.
+    legacy = child_env({'ROS_LOCALHOST_ONLY': '1'}, network=True)
+    assert 'ROS_LOCALHOST_ONLY' not in legacy
+    assert legacy['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    off = child_env({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}, network=True)
+    assert off['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert 'ROS_LOCALHOST_ONLY' not in child_env({'ROS_LOCALHOST_ONLY': '1'})
 
 
 @pytest.mark.parametrize(
@@ -1082,3 +1089,26 @@ def test_a_live_source_being_recorded_waits_for_the_recorder(tmp_path: Path) -> 
     recorded = wanted(['--record', str(tmp_path / 'run')])
     # The disparity node and the recorder on the left camera_info, at least.
     assert recorded['/stereo/left/camera_info'] >= 2, recorded
+
+
+@pytest.mark.parametrize('domain', ['abc', '300'])
+def test_a_bad_domain_in_the_environment_is_a_usage_error(domain: str, capsys,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """It had ended in a 20-line traceback from rclpy (abc), or in Fast DDS's own two lines
+    and exit 1 (300)."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', domain)
+    assert graph_main([*FAKE, '--duration', '1']) == 2
+    err = capsys.readouterr().err
+    assert f"ROS_DOMAIN_ID '{domain}' is not a domain id within 0..232" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_ros_that_cannot_start_is_one_line(tmp_path: Path) -> None:
+    """An unwritable log directory (or no HOME): a traceback from the graph's own probe."""
+    env = {**os.environ, 'ROS_LOG_DIR': '/proc/no_such_dir', 'ROS_DOMAIN_ID': '74'}
+    result = subprocess.run([sys.executable, '-m', 'mocap_ros.tools.graph', '--duration', '1'],
+                            env=env, capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode == 1, result.stderr
+    assert 'Traceback' not in result.stderr
+    assert 'mocap_graph: error: ROS cannot start here: failed to initialize logging' in \
+        result.stderr

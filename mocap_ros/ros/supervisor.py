@@ -462,14 +462,18 @@ def child_env(
     """Return the environment of the graph's children.
 
     Localhost-only discovery unless ``network`` is set; then the caller's
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept if it has one, else ``SUBNET``. The Fast DDS
-    profile follows the range (:mod:`mocap_ros.ros.dds_profile`).
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is kept if it reaches other hosts (``SUBNET``), else
+    ``SUBNET``. The legacy ``ROS_LOCALHOST_ONLY`` is dropped: Jazzy still lets it override the
+    range, so ``--network`` stayed on localhost. The Fast DDS profile follows the range
+    (:mod:`mocap_ros.ros.dds_profile`).
     """
     env = dict(os.environ if base is None else base)
+    env.pop('ROS_LOCALHOST_ONLY', None)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     if network:
-        if env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST') == 'LOCALHOST':
+        # OFF (no discovery at all) or LOCALHOST would keep the hosts of a --split apart.
+        if env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'SUBNET':
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
     else:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -455,6 +455,10 @@ def plan_run(args: argparse.Namespace) -> Plan:
     """
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UsageError(f'--domain-id must be within 0..232, got {args.domain_id}')
+    given = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if args.domain_id is None and given and not (given.isdigit() and int(given) <= 232):
+        raise UsageError(f'ROS_DOMAIN_ID {given!r} is not a domain id within 0..232 (or give '
+                         '--domain-id)')
     if args.no_intra_process and not args.container:
         raise UsageError('--no-intra-process applies to --container only')
     for option in ('rate', 'fps', 'duration', 'startup_timeout', 'stop_timeout'):
@@ -737,6 +741,10 @@ def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome:
 # -- main ---------------------------------------------------------------------------------
 
 
+def _one_line(exc: BaseException) -> str:
+    return ' '.join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the graph; return the exit status (see the module docstring)."""
     parser = build_parser()
@@ -753,7 +761,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # This process's probe must see the same domain as the children.
     os.environ.update(plan.env)
-    probe = GraphProbe(f'mocap_graph_{os.getpid()}', plan.remaps)
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)  # as child_env drops it
+    try:
+        probe = GraphProbe(f'mocap_graph_{os.getpid()}', plan.remaps)
+    except Exception as exc:  # rcl's reason: an unwritable log directory, no HOME, ...
+        print(f'mocap_graph: error: ROS cannot start here: {_one_line(exc)}', file=sys.stderr)
+        return 1
     supervisor = Supervisor(
         plan.processes, env=plan.env, is_up=probe.is_up, on_failure=args.on_failure,
         startup_timeout=args.startup_timeout, stop_timeout=args.stop_timeout,
@@ -765,7 +778,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     for note in plan.notes:
         supervisor.say(note)
-    supervisor.say(f'domain {plan.env.get("ROS_DOMAIN_ID", "0")}, discovery '
+    supervisor.say(f'domain {plan.env.get("ROS_DOMAIN_ID", "").strip() or "0"}, discovery '
                    f'{plan.env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}, on failure: {args.on_failure}')
     done = threading.Event()
     reporter = None
