@@ -28,6 +28,9 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         _share('config'),
         _share('msg_defs'),
+        # What `mocap_graph --demo` replays, so that it runs on an installed package too.
+        (f'share/{PACKAGE}/bags', ['bags/replay_qos.yaml', 'bags/README.md']),
+        _share('bags/slow_wave'),
     ],
     python_requires='>=3.10',
     install_requires=[

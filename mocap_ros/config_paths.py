@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 PACKAGE = 'mocap_ros'
@@ -10,8 +11,10 @@ PACKAGE = 'mocap_ros'
 def share_dir() -> Path:
     """Return the folder holding ``config/`` and ``msg_defs/``.
 
-    A colcon install has them under ``share/mocap_ros``; a source or editable install keeps
-    them beside the ``mocap_ros`` package at the repository root.
+    A colcon install has them under ``share/mocap_ros`` (found through the ament index); a
+    source or editable install keeps them beside the ``mocap_ros`` package at the repository
+    root; a plain ``pip install`` puts them under ``<prefix>/share/mocap_ros``, which no
+    ament index names unless ``AMENT_PREFIX_PATH`` is set.
     """
     source_root = Path(__file__).resolve().parent.parent
     if (source_root / 'config').is_dir() and (source_root / 'package.xml').is_file():
@@ -21,6 +24,9 @@ def share_dir() -> Path:
 
         return Path(get_package_share_directory(PACKAGE))
     except (ImportError, LookupError, ValueError, OSError) as exc:
+        installed = Path(sys.prefix) / 'share' / PACKAGE
+        if (installed / 'config').is_dir():
+            return installed
         raise FileNotFoundError(f'cannot find the {PACKAGE} share directory: {exc}') from exc
 
 

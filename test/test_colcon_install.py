@@ -52,6 +52,9 @@ def test_every_executable_is_in_lib_and_the_configuration_in_share(install: Path
             'mocap_ros').is_file()
     for path in (REPO / 'config').iterdir():
         assert (share / 'config' / path.name).is_file(), path.name
+    # What mocap_graph --demo replays (it had stopped: replay_qos.yaml not found).
+    for name in ('replay_qos.yaml', 'slow_wave/metadata.yaml', 'slow_wave/slow_wave.mcap'):
+        assert (share / 'bags' / name).is_file(), name
     msg_defs = list((REPO / 'msg_defs').iterdir())
     assert msg_defs  # its README at least: the layout's folder, and why it holds no type
     for path in msg_defs:
@@ -84,3 +87,21 @@ def test_an_installed_tool_runs_on_the_installed_package_and_configuration(
     disparity = cv2.imread(str(tmp_path / 'maps' / 'pair_disparity.pfm'), cv2.IMREAD_UNCHANGED)
     box = disparity[90:150, 120:200]
     assert np.median(box[np.isfinite(box)]) == pytest.approx(30.0, abs=0.5)
+
+
+def test_a_plain_pip_install_finds_its_share_folder_without_an_ament_index(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """pip puts config/ under <prefix>/share/mocap_ros, which no ament index names: every run
+    had needed AMENT_PREFIX_PATH."""
+    from mocap_ros import config_paths
+
+    site = tmp_path / 'lib' / 'python3' / 'site-packages' / 'mocap_ros'
+    site.mkdir(parents=True)
+    (tmp_path / 'share' / 'mocap_ros' / 'config').mkdir(parents=True)
+    monkeypatch.setattr(config_paths, '__file__', str(site / 'config_paths.py'))
+    monkeypatch.setattr(config_paths.sys, 'prefix', str(tmp_path))
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    assert config_paths.share_dir() == tmp_path / 'share' / 'mocap_ros'
+    monkeypatch.setattr(config_paths.sys, 'prefix', str(tmp_path / 'elsewhere'))
+    with pytest.raises(FileNotFoundError, match='cannot find the mocap_ros share directory'):
+        config_paths.share_dir()
