@@ -173,6 +173,8 @@ def test_child_env_is_localhost_unless_network() -> None:
         (['--bag', '/nonexistent/bag', '--fps', '5'], '--fps does not apply to a bag'),
         (['--video', '/nonexistent.mp4'], '--video /nonexistent.mp4: no such file'),
         (['--images', '/nonexistent_dir'], '--images /nonexistent_dir: no such folder'),
+        (['--record', '/proc/run1'], '--record /proc/run1: cannot write in /proc'),
+        (['--record', '/nonexistent_dir/run1'], 'cannot write in /nonexistent_dir'),
     ],
 )
 def test_usage_errors_are_one_line(args: list[str], message: str, capsys) -> None:
@@ -1112,3 +1114,15 @@ def test_ros_that_cannot_start_is_one_line(tmp_path: Path) -> None:
     assert 'Traceback' not in result.stderr
     assert 'mocap_graph: error: ROS cannot start here: failed to initialize logging' in \
         result.stderr
+
+
+def test_a_missing_fast_dds_profile_is_pointed_out(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fast DDS had run on its defaults (images dropped), saying so only in its own lines."""
+    from mocap_ros.tools.graph import build_parser, plan_run
+
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', str(tmp_path / 'gone.xml'))
+    notes = plan_run(build_parser().parse_args([])).notes
+    assert any('gone.xml is not a file: Fast DDS runs on its defaults' in n for n in notes), notes
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE')
+    assert not any('FASTRTPS' in n for n in plan_run(build_parser().parse_args([])).notes)

@@ -528,6 +528,10 @@ def plan_run(args: argparse.Namespace) -> Plan:
         if present:
             processes.append(_player_process(args, present, params, remaps, explicit))
     if args.record is not None:
+        parent = args.record.absolute().parent
+        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+            # The recorder found out only after every node had started, seconds later.
+            raise UsageError(f'--record {args.record}: cannot write in {parent}')
         if args.record.suffix == '.mcap':
             # A rosbag2 is a directory; `OUT.mcap` means the bag whose MCAP file that is.
             args.record = args.record.with_suffix('')
@@ -541,6 +545,12 @@ def plan_run(args: argparse.Namespace) -> Plan:
     if missing:
         notes.append('expecting from elsewhere (another host or source): ' + ', '.join(missing))
     env = child_env(domain_id=args.domain_id, network=args.network)
+    profile = env.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
+    if profile and not Path(profile).is_file():
+        # Fast DDS then runs on its defaults, saying so only in its own colour-coded lines.
+        notes.append(f'FASTRTPS_DEFAULT_PROFILES_FILE {profile} is not a file: Fast DDS runs on '
+                     'its defaults, whose 512 KiB shared-memory segment drops stereo images '
+                     '(unset it to use the package\'s config/fastdds_localhost.xml)')
     return Plan(processes, env, notes, remaps)
 
 
