@@ -86,3 +86,14 @@ def spin_until(node: Any, predicate: Callable[[], bool], timeout: float) -> bool
             return True
         rclpy.spin_once(node, timeout_sec=0.05)
     return predicate()
+
+
+def diagnostics_of(node: Any) -> list[Any]:
+    """The DiagnosticStatus entries ``node`` reports from now on, kept instead of published."""
+    reports: list[Any] = []
+
+    def publish(array: Any) -> None:
+        reports.extend(array.status)
+
+    node._diag_pub.publish = publish
+    return reports

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import rclpy
+from ros_harness import diagnostics_of
 
 from mocap_ros.core.attention import AttentionResult
 from mocap_ros.core.triangulation import Point3
@@ -42,8 +43,7 @@ def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
     rclpy.init()
     try:
         node = AttentionNode()
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         now = [100.0]
         node._frame_watch._clock = lambda: now[0]
         node._frame_watch.start()
@@ -68,8 +68,7 @@ def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
     rclpy.init()
     try:
         node = AttentionNode()
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         now = [100.0]
         node._frame_watch._clock = lambda: now[0]
         node._frame_watch.start()

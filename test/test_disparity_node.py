@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
+from ros_harness import diagnostics_of
 from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.nodes.disparity import DisparityNode
@@ -24,8 +25,7 @@ def test_stamps_left_waiting_by_a_lost_message_are_reported() -> None:
     rclpy.init()
     try:
         node = DisparityNode()
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         for k in range(3):  # each without its right image (stream 1)
             for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
                 node._on_message(stream, stamped(msg, START_NS + k * PERIOD_NS))
@@ -49,8 +49,7 @@ def test_input_that_stops_is_said_to_have_stopped() -> None:
     rclpy.init()
     try:
         node = DisparityNode()
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         now = [100.0]
         node._input_watch._clock = lambda: now[0]
         node._input_watch.start()
@@ -82,8 +81,7 @@ def test_input_that_never_comes_is_pointed_out_with_the_topics_nobody_publishes(
     rclpy.init(args=['--ros-args', '-r', '/stereo/left/image_raw:=/zed/left/image_rect_color'])
     try:
         node = DisparityNode()
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         now = [100.0]
         node._input_watch._clock = lambda: now[0]
         node._input_watch.start()

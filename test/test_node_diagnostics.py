@@ -6,8 +6,9 @@ from collections.abc import Iterator
 
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
+from ros_harness import diagnostics_of
 
 from mocap_ros.nodes.model_scaler import ModelScalerNode
 from mocap_ros.nodes.stereo_driver import StereoDriverNode
@@ -22,16 +23,6 @@ def ros() -> Iterator[None]:
         rclpy.try_shutdown()
 
 
-def reports_of(node: StereoDriverNode | ModelScalerNode) -> list[DiagnosticStatus]:
-    reports: list[DiagnosticStatus] = []
-
-    def publish(array: DiagnosticArray) -> None:
-        reports.extend(array.status)
-
-    node._diag_pub.publish = publish  # type: ignore[method-assign]
-    return reports
-
-
 def values(status: DiagnosticStatus) -> dict[str, str]:
     return {pair.key: pair.value for pair in status.values}
 
@@ -39,7 +30,7 @@ def values(status: DiagnosticStatus) -> dict[str, str]:
 def test_the_stereo_driver_says_what_its_source_does(ros: None) -> None:
     node = StereoDriverNode(['-p', 'width:=64', '-p', 'height:=48'])
     try:
-        reports = reports_of(node)
+        reports = diagnostics_of(node)
         for _ in range(3):
             node._on_timer()
         node._publish_diagnostics()
@@ -76,7 +67,7 @@ def head_at_height(node: ModelScalerNode, height_m: float) -> PointStamped:
 def test_the_model_scaler_says_its_estimate_and_when_it_is_clamped(ros: None) -> None:
     node = ModelScalerNode()
     try:
-        reports = reports_of(node)
+        reports = diagnostics_of(node)
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.STALE
         assert reports[-1].message.startswith('no estimate yet: 0 usable head points')
@@ -148,7 +139,7 @@ def test_the_model_scaler_warns_when_it_rejects_every_head_point(ros: None) -> N
     STALE "no estimate yet" as if no point came."""
     node = ModelScalerNode(['--ros-args', '-p', 'camera_height_m:=4.5'])
     try:
-        reports = reports_of(node)
+        reports = diagnostics_of(node)
         for _ in range(20):
             msg = PointStamped()
             msg.point.y, msg.point.z = -0.3, 2.0  # a seated person's head, 1 m high camera
@@ -172,7 +163,7 @@ def test_diagnostics_are_reported_under_sim_time_with_no_clock(ros: None, name: 
 
     module = importlib.import_module(f'mocap_ros.nodes.{name}')
     node = module.NODE_CLASS(['--ros-args', '-p', 'use_sim_time:=true'])
-    reports = reports_of(node)
+    reports = diagnostics_of(node)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

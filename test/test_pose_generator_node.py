@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PointStamped
+from ros_harness import diagnostics_of
 
 from mocap_ros.nodes.pose_generator import PoseGeneratorNode
 from mocap_ros.ros import qos
@@ -119,8 +120,7 @@ def test_diagnostics_say_when_hands_come_without_a_head() -> None:
     rclpy.init()
     try:
         node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         feed = {stream: node._point_callback(stream) for stream in ('left', 'right')}
         second = 1_000_000_000
         for stream in ('left', 'right'):
@@ -150,8 +150,7 @@ def test_diagnostics_warn_while_points_come_and_no_frame_is_posed() -> None:
     rclpy.init()
     try:
         node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
         second = 1_000_000_000
         for stream in ('left', 'right', 'head'):
@@ -183,8 +182,7 @@ def test_diagnostics_name_the_head_topic_when_no_node_publishes_it() -> None:
     rclpy.init()
     try:
         node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
         for stream in ('left', 'right', 'head'):
             feed[stream](point(100_000_000_000, HANDS.get(stream, HEAD)))
@@ -240,8 +238,7 @@ def test_diagnostics_warn_of_an_arm_held_a_second_not_of_one_missed_hand() -> No
     rclpy.init()
     try:
         node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         period = 1_000_000_000 // 30
 
         def frame(k: int, left: bool = True) -> None:
@@ -268,13 +265,11 @@ def test_diagnostics_warn_of_an_arm_held_a_second_not_of_one_missed_hand() -> No
 def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
     """A 1 fps image folder and reports at 2 Hz: every other report had said WARN "no frame
     posed"."""
-    from diagnostic_msgs.msg import DiagnosticStatus
 
     rclpy.init()
     try:
         node = PoseGeneratorNode(['--ros-args', '-p', 'pairing_timeout_s:=0.0'])
-        reports: list[DiagnosticStatus] = []
-        node._diag_pub.publish = lambda array: reports.extend(array.status)  # type: ignore[method-assign]
+        reports = diagnostics_of(node)
         now = [100.0]
         node._posed_watch._clock = lambda: now[0]
         feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
