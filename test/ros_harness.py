@@ -97,3 +97,11 @@ def diagnostics_of(node: Any) -> list[Any]:
 
     node._diag_pub.publish = publish
     return reports
+
+
+def watched_from(watch: Any, start: float = 100.0) -> list[float]:
+    """Put an ArrivalWatch on a clock the test moves (``now[0] += s``), started at ``start``."""
+    now = [start]
+    watch._clock = lambda: now[0]
+    watch.start()
+    return now

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import rclpy
-from ros_harness import diagnostics_of
+from ros_harness import diagnostics_of, watched_from
 
 from mocap_ros.core.attention import AttentionResult
 from mocap_ros.core.triangulation import Point3
@@ -44,9 +44,7 @@ def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
     try:
         node = AttentionNode()
         reports = diagnostics_of(node)
-        now = [100.0]
-        node._frame_watch._clock = lambda: now[0]
-        node._frame_watch.start()
+        now = watched_from(node._frame_watch)
         node._publish_diagnostics()  # a replay's first pair may be seconds away
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
         now[0] += 10.0
@@ -69,9 +67,7 @@ def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
     try:
         node = AttentionNode()
         reports = diagnostics_of(node)
-        now = [100.0]
-        node._frame_watch._clock = lambda: now[0]
-        node._frame_watch.start()
+        now = watched_from(node._frame_watch)
         for _ in range(4):  # a frame a second, with a head
             node._frames += 1
             node._found['head'] += 1

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
-from ros_harness import diagnostics_of
+from ros_harness import diagnostics_of, watched_from
 from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.nodes.disparity import DisparityNode
@@ -50,9 +50,7 @@ def test_input_that_stops_is_said_to_have_stopped() -> None:
     try:
         node = DisparityNode()
         reports = diagnostics_of(node)
-        now = [100.0]
-        node._input_watch._clock = lambda: now[0]
-        node._input_watch.start()
+        now = watched_from(node._input_watch)
         for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
             node._on_message(stream, stamped(msg, START_NS))
         node._publish_diagnostics()
@@ -82,9 +80,7 @@ def test_input_that_never_comes_is_pointed_out_with_the_topics_nobody_publishes(
     try:
         node = DisparityNode()
         reports = diagnostics_of(node)
-        now = [100.0]
-        node._input_watch._clock = lambda: now[0]
-        node._input_watch.start()
+        now = watched_from(node._input_watch)
         now[0] += 5.0  # a replay's driver holds its first pair until the graph has matched
         node._publish_diagnostics()
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
