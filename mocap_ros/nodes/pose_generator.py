@@ -177,12 +177,11 @@ class PoseGeneratorNode(ValidatedNode):
                                                      qos.RESULT_QOS)
         self._tracking = ArmTracking()
         self._scale_received = False
-        self._last_held_s: dict[Side, float | None] = {side: None for side in SIDES}
+        self._last_tracking: dict[Side, ArmTrackingState] = {}
         # Frames posed: a slow source's next frame is not due between two reports.
         self._posed_watch = ArrivalWatch(_POSED_SILENCE_S, math.inf)
         self._posed_watch.start()
         self._announced_target = self._pipeline.scale
-        self._last_posed_s: float | None = None  # monotonic time of the last frame posed
         outputs = (self._joint_pub, self._root_pub, self._urdf_pub, self._marker_pub,
                    self._arm_status_pub)
         self._point_subscriptions: list[Subscription] = []  # set when the gate opens
@@ -359,7 +358,6 @@ class PoseGeneratorNode(ValidatedNode):
         self._root_pub.publish(pose)
 
         self._frames += 1
-        self._last_posed_s = time.monotonic()
         self._posed_watch.arrived()
         arms = {'left': result.solution.left, 'right': result.solution.right}
         for side in SIDES:
@@ -367,7 +365,7 @@ class PoseGeneratorNode(ValidatedNode):
             self._last_status[side] = arms[side].status
         tracking = self._tracking.update(result.stamp_ns,
                                          {side: arms[side].status for side in SIDES})
-        self._last_held_s = {side: tracking[side].held_for_s for side in SIDES}
+        self._last_tracking = tracking
         if self._arm_status_pub.get_subscription_count():
             self._publish_arm_status(stamp, tracking, arms, result.rejected_hands)
 
@@ -440,9 +438,9 @@ class PoseGeneratorNode(ValidatedNode):
     def _publish_diagnostics(self) -> None:
         # An arm held a moment (a hand missed in one frame) is arm_status's business; held this
         # long, or never measured, it is the node's health: WARN.
-        held = any(self._last_status[s] in ('held', 'no_target', 'unreachable')
-                   and (self._last_held_s[s] is None or self._last_held_s[s] >= _HELD_WARN_S)
-                   for s in SIDES)
+        held = any(not state.measured
+                   and (state.held_for_s is None or state.held_for_s >= _HELD_WARN_S)
+                   for state in self._last_tracking.values())
         status = DiagnosticStatus()
         status.name = self.diagnostic_name('pose')
         status.hardware_id = 'upper_body'
@@ -452,6 +450,9 @@ class PoseGeneratorNode(ValidatedNode):
         frames_now, dropped_now = self._frames, self._pairer.dropped
         headless_now = self._pairer.headless
         frames_before, dropped_before, headless_before = self._reported
+        # Posed frames that came and stopped (a slow source's next frame not yet due is not;
+        # the watch never calls frames that never came missing).
+        silent_s = self._posed_watch.overdue_s(2.0 * self._diagnostics_period)
         self._reported = (frames_now, dropped_now, headless_now)
         if self._frames == 0:
             status.level = DiagnosticStatus.STALE
@@ -469,16 +470,14 @@ class PoseGeneratorNode(ValidatedNode):
             status.level = DiagnosticStatus.WARN
             status.message = (f'no frame posed since the last report: '
                               f'{dropped_now - dropped_before} points dropped (see the log)')
-        elif frames_now == frames_before and self._last_posed_s is not None and \
-                self._posed_watch.overdue_s(2.0 * self._diagnostics_period) is not None:
+        elif frames_now == frames_before and silent_s is not None:
             # No head point at all: nobody in view, or attention stopped.
             status.level = DiagnosticStatus.WARN
             head = self._point_subscriptions[list(_TOPICS).index('head'):][:1]
             unpublished = unpublished_note(self, head)
             why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
-            status.message = (f'no frame posed for {time.monotonic() - self._last_posed_s:.1f}'
-                              f' s: no head point came ({why}); joint states resume with the '
-                              'next head')
+            status.message = (f'no frame posed for {silent_s:.1f} s: no head point came '
+                              f'({why}); joint states resume with the next head')
         values = [
             KeyValue(key='frames', value=str(self._frames)),
             KeyValue(key='skipped_frames', value=str(self._skipped)),
