@@ -546,13 +546,13 @@ class AttentionNode(ValidatedNode):
         frames = self._frames
         overdue = self._frame_watch.overdue_s(
             2.0 * self._diagnostics_timer.timer_period_ns * 1e-9) is not None
-        if frames == 0 and not self._skipped and not overdue:
-            # Not yet (a replay's driver holds its first pair until the whole graph has
-            # matched), or the next frame of a slow source is not due yet.
-            status.level = DiagnosticStatus.STALE if not self._frame_watch.came \
-                else DiagnosticStatus.OK
-            status.message = 'no frame yet' if not self._frame_watch.came \
-                else f'waiting for the next frame (head {self._last_head_source})'
+        if frames == 0 and not self._skipped and not overdue and self._frame_watch.came:
+            status.level = DiagnosticStatus.OK  # a slow source's next frame is not due yet
+            status.message = f'waiting for the next frame (head {self._last_head_source})'
+        elif frames == 0 and not self._skipped and not overdue:
+            # A replay's driver holds its first pair until the whole graph has matched.
+            status.level = DiagnosticStatus.STALE
+            status.message = 'no frame yet'
         elif frames == 0:
             status.level = DiagnosticStatus.WARN
             status.message = 'no frame processed' + (
