@@ -252,10 +252,13 @@ class StereoDriverNode(ValidatedNode):
             self._skipped_in_a_row = 0
         return frame, False
 
-    def _skip(self, reason: str, notable: bool = False) -> None:
+    def _count_skip(self, reason: str) -> None:
         self.skipped += 1
         self._skipped_in_a_row += 1
         self._last_skip = reason
+
+    def _skip(self, reason: str, notable: bool = False) -> None:
+        self._count_skip(reason)
         if notable:  # a change of the source's state: said every time
             self.get_logger().warning(f'frame skipped: {reason}')
         else:
@@ -275,9 +278,7 @@ class StereoDriverNode(ValidatedNode):
         try:
             self._tick()
         except Exception as exc:  # never let one frame take the node (or its container) down
-            self.skipped += 1
-            self._skipped_in_a_row += 1
-            self._last_skip = describe_failure(exc)
+            self._count_skip(describe_failure(exc))
             log_frame_failure(self, 'a frame', exc)
 
     def _tick(self) -> None:
@@ -391,7 +392,7 @@ class StereoDriverNode(ValidatedNode):
             status.level = DiagnosticStatus.WARN
             status.message = f'every frame skipped since the last report: {self._last_skip}'
         elif self.published == published and (
-                time.monotonic() - self._last_published_s > 2.0 * self._frame_period_s):
+                now - self._last_published_s > 2.0 * self._frame_period_s):
             status.level = DiagnosticStatus.WARN
             status.message = 'no pair published since the last report'
         status.values = [
