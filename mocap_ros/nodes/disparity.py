@@ -246,9 +246,7 @@ class DisparityNode(ValidatedNode):
         try:
             self._take(stream, msg)
         except Exception as exc:  # never let one pair take the node (or its container) down
-            self.skipped += 1
-            self._last_skip = describe_failure(exc)
-            log_frame_failure(self, 'a stereo pair', exc)
+            self._fail(exc, 'a stereo pair')
 
     def _take(self, stream: int, msg: Any) -> None:
         stamp = stamp_to_ns(msg.header.stamp)
@@ -265,6 +263,12 @@ class DisparityNode(ValidatedNode):
         group = self._sync.add(stream, stamp, msg)
         if group is not None:
             self._on_pair(*group)
+
+    def _fail(self, exc: Exception, what: str) -> None:
+        """Count a pair lost to an unexpected error, and say so."""
+        self.skipped += 1
+        self._last_skip = describe_failure(exc)
+        log_frame_failure(self, what, exc)
 
     def _skip(self, reason: str) -> None:
         self.skipped += 1
@@ -412,9 +416,7 @@ class DisparityNode(ValidatedNode):
             self._skip(str(exc))
             return
         except Exception as exc:  # on the worker it would come back in the next callback
-            self.skipped += 1
-            self._last_skip = describe_failure(exc)
-            log_frame_failure(self, 'matching a stereo pair', exc)
+            self._fail(exc, 'matching a stereo pair')
             return
         self._matched.append(result.matched_fraction)
         # The node's own work, not the time the pair waited for the worker.
