@@ -184,7 +184,7 @@ def test_urdf_tool_errors(args, fragment, usage) -> None:  # type: ignore[no-unt
 
 
 @pytest.mark.parametrize('args, fragment', [
-    (['solver', '--frames', 'many'], "invalid int value: 'many'"),
+    (['solver', '--frames', 'many'], "argument --frames: 'many' is not an integer"),
     (['--only', 'nosuch'], 'unknown benchmark nosuch'),
     (['nosuch_command_or_option', '--only', 'nosuch'],
      "unknown benchmark 'nosuch_command_or_option'"),

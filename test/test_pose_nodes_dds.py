@@ -173,11 +173,12 @@ def test_pose_generator_and_model_scaler(ros) -> None:  # type: ignore[no-untype
                 pytest.fail(f'{len(joints)} joint states for {len(sent_heads)} head frames; '
                             f'pose_generator log:\n{generator.output}')
             spin_until(node, lambda: False, 0.3)  # nothing extra may arrive
-            # No head any more (nobody in view): the diagnostics say so within two reports.
+            # No head any more (nobody in view): the diagnostics say so once the frames are
+            # overdue (1.5 s, or two of their intervals), at the next report after that.
             quiet_from = len(diagnostics)
             assert spin_until(node, lambda: any(
                 s.message.startswith('no frame posed for') for a in diagnostics[quiet_from:]
-                for s in a.status if s.name == 'pose_generator: pose'), 3.0), generator.output
+                for s in a.status if s.name == 'pose_generator: pose'), 6.0), generator.output
         finally:
             node.destroy_node()
 
