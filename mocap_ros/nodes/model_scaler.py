@@ -58,6 +58,8 @@ ESTIMATOR_PARAMS = (
     'outlier_mads', 'min_height_m', 'max_height_m', 'max_point_distance_m',
 )
 _WARN_PERIOD_S = 2.0
+#: Why HeightEstimator rejects a head point.
+_REJECTED_BECAUSE = 'not finite, behind the camera, too far or an implausible height'
 
 
 def build_estimator(params: dict[str, Any]) -> HeightEstimator:
@@ -131,8 +133,8 @@ class ModelScalerNode(ValidatedNode):
         ratio = self._estimator.add(point)
         if self._estimator.rejected > rejected:
             self.get_logger().warning(
-                f'head point {point.tolist()} rejected (not finite, behind the camera, too far '
-                'or an implausible height)', throttle_duration_sec=_WARN_PERIOD_S,
+                f'head point {point.tolist()} rejected ({_REJECTED_BECAUSE})',
+                throttle_duration_sec=_WARN_PERIOD_S,
             )
         if ratio is None:
             return
@@ -176,9 +178,9 @@ class ModelScalerNode(ValidatedNode):
         clamped = self._clamp_note()
         if estimator.ratio is None and estimator.rejected and not estimator.samples:
             status.level = DiagnosticStatus.WARN
-            status.message = (f'all {estimator.rejected} head points rejected (not finite, '
-                              'behind the camera, too far or an implausible height): are '
-                              'camera_height_m, camera_pitch_rad and posture those of the rig?')
+            status.message = (f'all {estimator.rejected} head points rejected '
+                              f'({_REJECTED_BECAUSE}): are camera_height_m, camera_pitch_rad '
+                              'and posture those of the rig?')
         elif estimator.ratio is None:
             status.level = DiagnosticStatus.STALE
             status.message = (f'no estimate yet: {estimator.samples} usable head points of the '

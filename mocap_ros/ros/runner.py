@@ -78,7 +78,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except RCLError as exc:  # malformed --ros-args, e.g. an unreadable --params-file
-        print(f'error: {_one_line(exc)}', file=sys.stderr)
+        print(f'error: {one_line(exc)}', file=sys.stderr)
         return 1
     except UnknownROSArgsError as exc:  # e.g. --help after --ros-args
         print(f'error: unknown ROS arguments {exc} (-h/--help goes before --ros-args)',
@@ -92,7 +92,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
                 nodes.append(factory())
             except (ValueError, ParameterException) as exc:
                 prefix = f'{names[index]}: ' if names is not None else ''
-                print(f'error: {prefix}{_one_line(exc)}', file=sys.stderr)
+                print(f'error: {prefix}{one_line(exc)}', file=sys.stderr)
                 return 1
         # What exists now (modules, the nodes) lives as long as the process. Kept out of the
         # cyclic collector, a full collection no longer stalls a frame (attention: 7-10 ms).
@@ -112,7 +112,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
         if rclpy.ok():
             raise
     except (ValueError, ParameterException) as exc:  # raised by a callback while spinning
-        print(f'error: {_one_line(exc)}', file=sys.stderr)
+        print(f'error: {one_line(exc)}', file=sys.stderr)
         return 1
     finally:
         _ignore_further_interrupts()
@@ -167,8 +167,9 @@ def request_exit(node: Node) -> None:
     timer = create_steady_timer(node, DRAIN_S, shut_down)
 
 
-def _one_line(exc: BaseException) -> str:
-    return ' '.join(str(exc).split())
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (its type when it has none)."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def stop_on_signals() -> threading.Event:

@@ -61,6 +61,7 @@ from mocap_ros.ros.container import NO_INTRA_PROCESS
 from mocap_ros.ros.params import node_section_key
 from mocap_ros.ros.probe import BackgroundNode
 from mocap_ros.ros.recorder import matches
+from mocap_ros.ros.runner import one_line
 from mocap_ros.ros.subscriber_gate import format_wanted
 from mocap_ros.ros.supervisor import ProcessSpec, Supervisor, child_env
 from mocap_ros.tools import graph_spec as gs
@@ -751,10 +752,6 @@ def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome:
 # -- main ---------------------------------------------------------------------------------
 
 
-def _one_line(exc: BaseException) -> str:
-    return ' '.join(str(exc).split()) or type(exc).__name__
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the graph; return the exit status (see the module docstring)."""
     parser = build_parser()
@@ -775,7 +772,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         probe = GraphProbe(f'mocap_graph_{os.getpid()}', plan.remaps)
     except Exception as exc:  # rcl's reason: an unwritable log directory, no HOME, ...
-        print(f'mocap_graph: error: ROS cannot start here: {_one_line(exc)}', file=sys.stderr)
+        print(f'mocap_graph: error: ROS cannot start here: {one_line(exc)}', file=sys.stderr)
         return 1
     supervisor = Supervisor(
         plan.processes, env=plan.env, is_up=probe.is_up, on_failure=args.on_failure,
