@@ -431,6 +431,10 @@ class Supervisor:
             forceable = not any(c.spec.finishes_when_forced for c in running)
             # As ros2 launch does: SIGINT, then SIGTERM, then SIGKILL, each after a timeout.
             for sig in (signal.SIGINT, signal.SIGTERM):
+                if sig != signal.SIGINT and forceable and self._force.is_set():
+                    # Stopping at once: a SIGTERM first left it to chance whether a child was
+                    # gone before the check below, so whether it counted as killed.
+                    break
                 for child in running:
                     if child.alive():
                         assert child.proc is not None
