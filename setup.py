@@ -46,6 +46,8 @@ setup(
         'ros': ROS_WHEELS,
         'test': [
             'pytest>=8,<10',
+            # scripts/test.sh runs most of the suite on two workers.
+            'pytest-xdist>=3.5,<4',
             'hypothesis>=6.100,<7',
             'mcap-ros2-support>=0.5,<0.7',
             'ruff>=0.6',

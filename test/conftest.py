@@ -16,6 +16,13 @@ SHARED_DATA = REPO.parent / 'shared' / 'data'
 # Tests talk over DDS on this machine only, on a domain no other graph uses.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+# Under pytest-xdist (scripts/test.sh) each worker has a domain of its own, spaced from the
+# others' (a test runs a graph of its own on the next domain up).
+_WORKER = os.environ.get('PYTEST_XDIST_WORKER', '')
+if _WORKER.startswith('gw'):
+    _SPACING = 100 // max(1, int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1')))
+    os.environ['ROS_DOMAIN_ID'] = str(
+        (int(os.environ['ROS_DOMAIN_ID']) + _SPACING * int(_WORKER[2:])) % 233)
 # The nodes' own transport profile, for the publishers and probes living in test processes.
 from mocap_ros.ros.dds_profile import apply_default_profile  # noqa: E402
 

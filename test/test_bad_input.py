@@ -57,6 +57,7 @@ def burst(node, publish: Callable[[int], None], first_stamp: int, count: int,  #
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_disparity_skips_bad_pairs_rate_limited(ros) -> None:  # type: ignore[no-untyped-def]
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import CameraInfo, Image
@@ -159,6 +160,7 @@ def test_disparity_skips_bad_pairs_rate_limited(ros) -> None:  # type: ignore[no
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_attention_skips_bad_frames_rate_limited(ros) -> None:  # type: ignore[no-untyped-def]
     from attention_scene import make_scene
     from geometry_msgs.msg import PointStamped
@@ -271,6 +273,7 @@ def test_attention_skips_bad_frames_rate_limited(ros) -> None:  # type: ignore[n
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_model_scaler_rejects_bad_head_points_rate_limited(ros) -> None:  # type: ignore[no-untyped-def]
     from geometry_msgs.msg import PointStamped
     from std_msgs.msg import Float64
@@ -315,6 +318,7 @@ def test_model_scaler_rejects_bad_head_points_rate_limited(ros) -> None:  # type
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_model_scaler_warns_when_its_estimate_is_clamped(ros) -> None:  # type: ignore[no-untyped-def]
     """A rig set 1 m higher than it is: a 1.70 m person's head says 2.77 m, clamped to 2.2 m,
     and the log says which parameters to check (before: the clamped height alone)."""
@@ -353,6 +357,7 @@ def test_model_scaler_warns_when_its_estimate_is_clamped(ros) -> None:  # type: 
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no-untyped-def]
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PointStamped
@@ -426,6 +431,7 @@ def test_pose_generator_bad_frames_rate_limited(ros) -> None:  # type: ignore[no
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_driver_skips_a_truncated_frame_of_a_bag(tmp_path: Path) -> None:
     from test_stereo_sources import write_bag
 
@@ -442,6 +448,7 @@ def test_driver_skips_a_truncated_frame_of_a_bag(tmp_path: Path) -> None:
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_driver_says_so_when_no_pair_of_a_folder_was_usable(tmp_path: Path) -> None:
     import cv2
 
@@ -461,6 +468,7 @@ def test_driver_says_so_when_no_pair_of_a_folder_was_usable(tmp_path: Path) -> N
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_driver_takes_the_users_calibration_over_the_bags(tmp_path: Path) -> None:
     from test_stereo_sources import write_bag
 

@@ -186,6 +186,7 @@ def test_pss_is_sampled_over_the_window_and_a_gone_process_adds_nothing() -> Non
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip('psutil', reason='psutil measures the node processes')
     out = tmp_path / 'graph.json'
@@ -215,6 +216,7 @@ def test_graph_measures_a_short_run(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_frozen_graph_measures_the_messaging_alone(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str],
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
@@ -256,6 +258,7 @@ def test_frozen_graph_measures_the_messaging_alone(tmp_path: Path,
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 def test_transport_counts_what_it_received(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / 'transport.json'

@@ -168,6 +168,7 @@ def test_a_node_that_cannot_start_stops_the_container_naming_it(tmp_path: Path) 
 
 @pytest.mark.dds
 @pytest.mark.slow
+@pytest.mark.serial
 def test_bag_replay_through_the_container_matches_the_separate_processes(
         tmp_path: Path) -> None:
     name = 'slow_wave'

@@ -70,6 +70,7 @@ def _summary(metrics: dict[str, Any]) -> str:
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 @pytest.mark.slow
 def test_head_and_hands_3d_error(run: dict[str, Any]) -> None:
     metrics = run['metrics']
@@ -81,6 +82,7 @@ def test_head_and_hands_3d_error(run: dict[str, Any]) -> None:
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 @pytest.mark.slow
 def test_elbow_error(run: dict[str, Any]) -> None:
     elbow = run['metrics']['elbow_error_cm']
@@ -92,6 +94,7 @@ def test_elbow_error(run: dict[str, Any]) -> None:
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 @pytest.mark.slow
 def test_no_limit_violation_no_collision(run: dict[str, Any]) -> None:
     metrics = run['metrics']
@@ -101,6 +104,7 @@ def test_no_limit_violation_no_collision(run: dict[str, Any]) -> None:
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 @pytest.mark.slow
 def test_joint_state_for_almost_every_frame(run: dict[str, Any]) -> None:
     frames = run['metrics']['frames']
@@ -111,6 +115,7 @@ def test_joint_state_for_almost_every_frame(run: dict[str, Any]) -> None:
 
 
 @pytest.mark.dds
+@pytest.mark.serial
 @pytest.mark.slow
 def test_no_regression_against_golden(run: dict[str, Any]) -> None:
     problems = compare_golden(run['golden'], run['record'], GoldenTolerance())

@@ -29,7 +29,7 @@ from test_regression import REGRESSION_FPS
 
 from mocap_ros.tools.demo import evaluate_replay, replay
 
-pytestmark = [pytest.mark.dds, pytest.mark.slow]
+pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.serial]
 
 CLIP = 'cmu_141_16_wave_hello.bvh'
 FRAMES = 90

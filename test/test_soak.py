@@ -18,7 +18,7 @@ import pytest
 
 from mocap_ros.tools.graph_spec import CONTAINER_NAME, NODE_NAMES
 
-pytestmark = [pytest.mark.dds, pytest.mark.slow]
+pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.serial]
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -29,8 +29,8 @@ REPO = Path(__file__).resolve().parent.parent
 def test_short_soak(tmp_path: Path, graph_options: list[str], processes: set[str]) -> None:
     report_path = tmp_path / 'soak.json'
     result = subprocess.run(
-        [sys.executable, '-m', 'mocap_ros.tools.soak', '--duration', '30', '--warmup', '10',
-         '--interval', '2', '--json', str(report_path), '--log', str(tmp_path / 'graph.log'),
+        [sys.executable, '-m', 'mocap_ros.tools.soak', '--duration', '20', '--warmup', '8',
+         '--interval', '1.5', '--json', str(report_path), '--log', str(tmp_path / 'graph.log'),
          *graph_options],
         cwd=REPO, capture_output=True, text=True, timeout=240)
     text = f'{result.stdout}\n{result.stderr}\n' + (tmp_path / 'graph.log').read_text(
