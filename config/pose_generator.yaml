@@ -36,7 +36,7 @@
     # network).
     pairing_timeout_s: 0.003
     markers_rate_hz: 10.0
-    diagnostics_rate_hz: 2.0
+    diagnostics_period_s: 0.5
     max_point_distance_m: 8.0
     scale_change_threshold: 0.005  # relative; the URDF is republished above it
     initial_scale: 1.0             # until /mocap/model_scale arrives

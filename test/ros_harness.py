@@ -95,7 +95,7 @@ def diagnostics_of(node: Any) -> list[Any]:
     def publish(array: Any) -> None:
         reports.extend(array.status)
 
-    node._diag_pub.publish = publish
+    node._diagnostics.publisher.publish = publish
     return reports
 
 

@@ -45,10 +45,10 @@ def test_no_frame_processed_names_the_inputs_no_node_publishes() -> None:
         node = AttentionNode()
         reports = diagnostics_of(node)
         now = watched_from(node._frame_watch)
-        node._publish_diagnostics()  # a replay's first pair may be seconds away
+        node._diagnostics.publish()  # a replay's first pair may be seconds away
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
         now[0] += 10.0
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message.startswith(
             'no frame processed: no node publishes /stereo/left/image_rect'), reports[-1].message
@@ -73,14 +73,14 @@ def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
             node._found['head'] += 1
             node._frame_watch.arrived()
             now[0] += 0.5
-            node._publish_diagnostics()
+            node._diagnostics.publish()
             assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
             now[0] += 0.5
-            node._publish_diagnostics()  # none in this half second: the next is not due
+            node._diagnostics.publish()  # none in this half second: the next is not due
             assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
             assert reports[-1].message.startswith('waiting for the next frame')
         now[0] += 2.5  # three seconds without one: stopped
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message.startswith('no frame processed')
         node.destroy_node()

@@ -29,14 +29,14 @@ def test_stamps_left_waiting_by_a_lost_message_are_reported() -> None:
         for k in range(3):  # each without its right image (stream 1)
             for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
                 node._on_message(stream, stamped(msg, START_NS + k * PERIOD_NS))
-        node._publish_diagnostics()  # they have just come: nothing to say yet
+        node._diagnostics.publish()  # they have just come: nothing to say yet
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
-        node._publish_diagnostics()  # a whole report period later, still waiting
+        node._diagnostics.publish()  # a whole report period later, still waiting
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message.startswith('3 stamps wait for a missing image or '
                                               'camera_info since the last report'), \
             reports[-1].message
-        node._publish_diagnostics()  # still the same three: said again
+        node._diagnostics.publish()  # still the same three: said again
         assert reports[-1].level == DiagnosticStatus.WARN
         node.destroy_node()
     finally:
@@ -53,20 +53,20 @@ def test_input_that_stops_is_said_to_have_stopped() -> None:
         now = watched_from(node._input_watch)
         for stream, msg in ((0, Image()), (2, CameraInfo()), (3, CameraInfo())):
             node._on_message(stream, stamped(msg, START_NS))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert 'no image or camera_info' not in reports[-1].message
         now[0] += 1.5  # within two report periods of the last message: nothing to say
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert 'no image or camera_info' not in reports[-1].message
         now[0] += 5.0
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message == (
             'no image or camera_info has come for 6 s (no node publishes /stereo/left/image_raw, '
             '/stereo/right/image_raw, /stereo/left/camera_info, /stereo/right/camera_info: is '
             'the stereo driver running?)'), reports[-1].message
         node._on_message(0, stamped(Image(), START_NS + PERIOD_NS))  # it comes again
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert 'no image or camera_info' not in reports[-1].message
         node.destroy_node()
     finally:
@@ -82,10 +82,10 @@ def test_input_that_never_comes_is_pointed_out_with_the_topics_nobody_publishes(
         reports = diagnostics_of(node)
         now = watched_from(node._input_watch)
         now[0] += 5.0  # a replay's driver holds its first pair until the graph has matched
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.STALE, reports[-1].message
         now[0] += 5.0
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message.startswith(
             'no image or camera_info came in 10 s since the start (no node publishes '

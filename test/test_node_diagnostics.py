@@ -33,21 +33,21 @@ def test_the_stereo_driver_says_what_its_source_does(ros: None) -> None:
         reports = diagnostics_of(node)
         for _ in range(3):
             node._on_timer()
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
         assert reports[-1].name.endswith('stereo_driver: stereo source')
         assert values(reports[-1])['pairs_published'] == '3'
         assert values(reports[-1])['source'] == 'synthetic'
         assert float(values(reports[-1])['rate_hz']) > 0.0
         assert values(reports[-1])['rate_hz_wanted'] == '30.0'
-        node._publish_diagnostics()  # none since, but the last is not two frame periods old
+        node._diagnostics.publish()  # none since, but the last is not two frame periods old
         assert reports[-1].level == DiagnosticStatus.OK
         node._last_published_s -= 1.0  # a second without a pair: a stalled source
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message == 'no pair published since the last report'
         node._finish()
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK
         assert reports[-1].message == 'source ended after 3 pairs'
     finally:
@@ -68,20 +68,20 @@ def test_the_model_scaler_says_its_estimate_and_when_it_is_clamped(ros: None) ->
     node = ModelScalerNode()
     try:
         reports = diagnostics_of(node)
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.STALE
         assert reports[-1].message.startswith('no estimate yet: 0 usable head points')
         needed = node.get_parameter('min_samples').value
         for _ in range(needed):
             node._on_head(head_at_height(node, 1.80))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
         assert reports[-1].message.startswith('height 1.800 m')
         assert values(reports[-1])['head_points'] == str(needed)
         too_tall = 1.1 * node.get_parameter('max_height_m').value
         for _ in range(2 * node.get_parameter('window').value):
             node._on_head(head_at_height(node, too_tall))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert 'clamped to' in reports[-1].message and 'camera_height_m' in reports[-1].message
     finally:
@@ -144,7 +144,7 @@ def test_the_model_scaler_warns_when_it_rejects_every_head_point(ros: None) -> N
             msg = PointStamped()
             msg.point.y, msg.point.z = -0.3, 2.0  # a seated person's head, 1 m high camera
             node._on_head(msg)
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN, reports[-1].message
         assert reports[-1].message.startswith('all 20 head points rejected')
     finally:
@@ -209,4 +209,38 @@ def test_an_unexpected_error_costs_the_frame_not_the_node(ros: None) -> None:
     assert said[-1].startswith('a head point failed: RuntimeError: a bug')
     assert describe_failure(ValueError('x')) == 'ValueError: x'  # never raised: no place
     for node in (disparity, attention, generator):
+        node.destroy_node()
+
+
+def test_the_reporter_stamps_and_publishes_the_status_and_survives_a_failed_report(
+        ros: None) -> None:
+    from rclpy.node import Node
+
+    from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
+
+    node = Node('reporter_probe')
+    try:
+        calls: list[int] = []
+
+        def report() -> DiagnosticStatus:
+            calls.append(1)
+            if len(calls) == 2:
+                raise KeyError('a counter the status reads')
+            return DiagnosticStatus(name='probe: x', values=key_values({'n': len(calls),
+                                                                        'text': 'a'}))
+
+        reporter = DiagnosticsReporter(node, 1.0, report)
+        published: list[object] = []
+        reporter.publisher.publish = published.append  # type: ignore[method-assign]
+        reporter.publish()
+        reporter.publish()  # raises inside: logged, nothing published, no exception out
+        reporter.publish()
+        assert len(calls) == 3 and len(published) == 2
+        first = published[0]
+        assert first.header.stamp.sec > 0  # type: ignore[attr-defined]
+        assert values(first.status[0]) == {'n': '1', 'text': 'a'}  # type: ignore[attr-defined]
+        assert reporter.publisher.topic_name == '/diagnostics'
+        reporter.period_s = 0.25
+        assert reporter.period_s == pytest.approx(0.25)
+    finally:
         node.destroy_node()

@@ -130,10 +130,10 @@ def test_diagnostics_say_when_hands_come_without_a_head() -> None:
         for k in range(1, 4):
             for stream in ('left', 'right'):
                 feed[stream](point(100 * second + k * second // 30, HANDS[stream]))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         time.sleep(0.6)  # the hands' heads are given up on (4 x timeout + 0.5 s)
         feed['left'](point(100 * second + 4 * second // 30, HANDS['left']))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message == ('no frame posed since the last report: 6 hand points '
                                        'came without a head point of their stamp (is '
@@ -155,18 +155,18 @@ def test_diagnostics_warn_while_points_come_and_no_frame_is_posed() -> None:
         second = 1_000_000_000
         for stream in ('left', 'right', 'head'):
             feed[stream](point(100 * second, HANDS.get(stream, HEAD)))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
         for k in range(1, 6):  # older than the frame posed, by less than a jump back
             for stream in ('left', 'right', 'head'):
                 feed[stream](point(100 * second - k * second // 10, HANDS.get(stream, HEAD)))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert 'no frame posed since the last report: 15 points dropped' in reports[-1].message
         # Twenty seconds back is a restart of the source's clock: frames are posed again.
         for stream in ('left', 'right', 'head'):
             feed[stream](point(80 * second, HANDS.get(stream, HEAD)))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
         assert node._frames == 2
         node.destroy_node()
@@ -186,14 +186,14 @@ def test_diagnostics_name_the_head_topic_when_no_node_publishes_it() -> None:
         feed = {stream: node._point_callback(stream) for stream in ('left', 'right', 'head')}
         for stream in ('left', 'right', 'head'):
             feed[stream](point(100_000_000_000, HANDS.get(stream, HEAD)))
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         node._posed_watch._last -= 2.0  # type: ignore[operator]  # nothing for 2 s
-        node._publish_diagnostics()  # and no node publishes /mocap/head
+        node._diagnostics.publish()  # and no node publishes /mocap/head
         assert reports[-1].level == DiagnosticStatus.WARN
         assert 'no head point came (no node publishes /mocap/head: is attention running?)' in \
             reports[-1].message, reports[-1].message
         head_publisher = node.create_publisher(PointStamped, '/mocap/head', qos.RESULT_QOS)
-        node._publish_diagnostics()  # a publisher, but no point: nobody in view
+        node._diagnostics.publish()  # a publisher, but no point: nobody in view
         assert 'no head point came (nobody in view?)' in reports[-1].message
         node.destroy_publisher(head_publisher)
         node.destroy_node()
@@ -250,12 +250,12 @@ def test_diagnostics_warn_of_an_arm_held_a_second_not_of_one_missed_hand() -> No
         for k in range(10):
             frame(k)
         frame(10, left=False)  # one frame without the left hand
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
         assert reports[-1].message.startswith('left no_target')
         for k in range(11, 45):  # over a second of it
             frame(k, left=False)
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN, reports[-1].message
         node.destroy_node()
     finally:
@@ -278,10 +278,10 @@ def test_a_slow_source_is_not_reported_as_stopped_between_its_frames() -> None:
                 feed[stream](point(100_000_000_000 + k * 1_000_000_000, HANDS.get(stream, HEAD)))
             for _ in range(2):
                 now[0] += 0.5
-                node._publish_diagnostics()
+                node._diagnostics.publish()
                 assert 'no frame posed' not in reports[-1].message, reports[-1].message
         now[0] += 2.5  # stopped
-        node._publish_diagnostics()
+        node._diagnostics.publish()
         assert reports[-1].message.startswith('no frame posed for'), reports[-1].message
         node.destroy_node()
     finally:

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image
@@ -51,13 +51,13 @@ from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.core.tracking import TrackParams
 from mocap_ros.core.triangulation import Point3, StereoCamera
 from mocap_ros.ros import qos
+from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
 from mocap_ros.ros.image_conversion import ImageConversionError, array_to_image, image_to_array
 from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
-from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'attention'
@@ -360,14 +360,12 @@ class AttentionNode(ValidatedNode):
         }
         self._image_pub = self.create_publisher(Image, 'mocap/attention/image',
                                                 qos.IMAGE_PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         outputs = (*self._pubs.values(), self._image_pub)
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
-        # Steady: under use_sim_time a ROS-clock timer stops with /clock.
-        self._diagnostics_timer = create_steady_timer(
-            self, float(params['diagnostics_period_s']), self._publish_diagnostics)
+        self._diagnostics = DiagnosticsReporter(self, float(params['diagnostics_period_s']),
+                                                self._diagnostic_status)
         self.get_logger().info(
             f'attention ready: reach {params["reach_m"]} m, depth {params["depth_method"]}'
         )
@@ -389,9 +387,7 @@ class AttentionNode(ValidatedNode):
             rate = float(params['attention_image_max_rate_hz'])
             self._image_period = 1.0 / rate if rate > 0.0 else None
         if 'diagnostics_period_s' in changed:
-            self._diagnostics_timer.timer_period_ns = int(
-                float(params['diagnostics_period_s']) * 1e9)
-            self._diagnostics_timer.reset()
+            self._diagnostics.period_s = float(params['diagnostics_period_s'])
 
     def _callback(self, index: int):  # type: ignore[no-untyped-def]
         def callback(msg: Any) -> None:
@@ -540,12 +536,12 @@ class AttentionNode(ValidatedNode):
             array_to_image(canvas, 'bgr8', image.header.stamp, image.header.frame_id)
         )
 
-    def _publish_diagnostics(self) -> None:
+    def _diagnostic_status(self) -> DiagnosticStatus:
+        """The status of the frames since the last report (whose counts it starts again)."""
         status = DiagnosticStatus(name=self.diagnostic_name('head and hands'),
                                   hardware_id=NODE_NAME)
         frames = self._frames
-        overdue = self._frame_watch.overdue_s(
-            2.0 * self._diagnostics_timer.timer_period_ns * 1e-9) is not None
+        overdue = self._frame_watch.overdue_s(2.0 * self._diagnostics.period_s) is not None
         if frames == 0 and not self._skipped and not overdue and self._frame_watch.came:
             status.level = DiagnosticStatus.OK  # a slow source's next frame is not due yet
             status.message = f'waiting for the next frame (head {self._last_head_source})'
@@ -567,31 +563,26 @@ class AttentionNode(ValidatedNode):
         else:
             status.level = DiagnosticStatus.OK
             status.message = f'head {self._last_head_source}'
-        values = [
-            KeyValue(key='frames', value=str(frames)),
-            KeyValue(key='skipped', value=str(self._skipped)),
+        values: dict[str, object] = {
+            'frames': frames,
+            'skipped': self._skipped,
             # Stamps that never got all their inputs (an image lost on the way), this period.
-            KeyValue(key='incomplete_dropped',
-                     value=str(self._sync.dropped - self._dropped_reported)),
-            KeyValue(key='head_state', value=self._last_head_source),
-        ]
+            'incomplete_dropped': self._sync.dropped - self._dropped_reported,
+            'head_state': self._last_head_source,
+        }
         self._dropped_reported = self._sync.dropped
         for name, count in self._found.items():
-            values.append(KeyValue(key=f'{name}_found', value=f'{count}/{frames}'))
+            values[f'{name}_found'] = f'{count}/{frames}'
         for stage, times in self._times.items():
             if times:
-                values.append(KeyValue(key=f'{stage}_ms_median',
-                                       value=f'{statistics.median(times):.3f}'))
+                values[f'{stage}_ms_median'] = f'{statistics.median(times):.3f}'
         if self._last_error:
-            values.append(KeyValue(key='last_error', value=self._last_error))
-        status.values = values
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self._diag_pub.publish(array)
+            values['last_error'] = self._last_error
+        status.values = key_values(values)
         self._frames = self._skipped = 0
         self._found = dict.fromkeys(self._found, 0)
         self._times = {stage: [] for stage in STAGES}
+        return status
 
 
 #: The node class, for :mod:`mocap_ros.ros.container`.

@@ -42,7 +42,7 @@ from typing import Any, ClassVar
 
 import cv2
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from std_msgs.msg import Header
@@ -70,13 +70,13 @@ from mocap_ros.core.stamp_sync import (
 )
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import msgs_to_stereo
+from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
 from mocap_ros.ros.image_conversion import array_to_image, image_to_array
 from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
-from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'disparity'
@@ -178,7 +178,6 @@ class DisparityNode(ValidatedNode):
                                                **qos.overridable(qos.IMAGE_PUB_QOS))
         self._confidence_pub = self.create_publisher(Image, 'stereo/confidence',
                                                      **qos.overridable(qos.IMAGE_PUB_QOS))
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         self.processed = 0
         self.skipped = 0
         self._last_skip = ''
@@ -197,9 +196,8 @@ class DisparityNode(ValidatedNode):
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(p['wait_for_subscribers']),
                                     float(p['wait_timeout_s']), self._subscribe_inputs)
-        # Steady: under use_sim_time a ROS-clock timer stops with /clock.
-        self._diagnostics_timer = create_steady_timer(
-            self, float(p['diagnostics_period_s']), self._publish_diagnostics)
+        self._diagnostics = DiagnosticsReporter(self, float(p['diagnostics_period_s']),
+                                                self._diagnostic_status)
         params = self._params
         range_text = f'{params.num_disparities} disparities from {params.min_disparity}'
         if params.min_depth_m > 0:
@@ -237,9 +235,7 @@ class DisparityNode(ValidatedNode):
             self._processor = rebuilt
             self._info_keys = None
         if 'diagnostics_period_s' in changed:
-            self._diagnostics_timer.timer_period_ns = int(
-                float(values['diagnostics_period_s']) * 1e9)
-            self._diagnostics_timer.reset()
+            self._diagnostics.period_s = float(values['diagnostics_period_s'])
 
     def _on_message(self, stream: int, msg: Any) -> None:
         self._input_watch.arrived()
@@ -301,7 +297,7 @@ class DisparityNode(ValidatedNode):
     def _silence(self) -> str | None:
         """What to say of input that stopped, or never came (None: it comes, or may yet)."""
         watch = self._input_watch
-        silent_s = watch.overdue_s(2.0 * self._diagnostics_timer.timer_period_ns * 1e-9)
+        silent_s = watch.overdue_s(2.0 * self._diagnostics.period_s)
         if silent_s is None:
             return None
         unpublished = unpublished_note(self, self._input_subs)
@@ -444,12 +440,11 @@ class DisparityNode(ValidatedNode):
         self._confidence_pub.publish(array_to_image(confidence, 'mono8', header.stamp,
                                                     header.frame_id))
 
-    def _publish_diagnostics(self) -> None:
-        status = DiagnosticStatus()
-        status.name = self.diagnostic_name('stereo matching')
-        status.hardware_id = 'stereo'
-        status.level = DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE
-        status.message = 'matching' if self.processed else 'no stereo pair yet'
+    def _diagnostic_status(self) -> DiagnosticStatus:
+        status = DiagnosticStatus(
+            name=self.diagnostic_name('stereo matching'), hardware_id='stereo',
+            level=DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE,
+            message='matching' if self.processed else 'no stereo pair yet')
         stall = self._stall()
         silent = self._silence()
         matched = float(np.median(self._matched)) if self._matched else None
@@ -467,23 +462,19 @@ class DisparityNode(ValidatedNode):
             status.message = sparse
             self.get_logger().warning(f'{sparse} (median of the last {len(self._matched)} '
                                       'pairs)', throttle_duration_sec=_SPARSE_WARN_PERIOD_S)
-        status.values = [
-            KeyValue(key='pairs_processed', value=str(self.processed)),
-            KeyValue(key='pairs_skipped', value=str(self.skipped)),
-            KeyValue(key='incomplete_dropped', value=str(self._sync.dropped)),
-            KeyValue(key='last_processing_ms', value=f'{self._last_ms:.2f}'),
-        ]
+        values: dict[str, object] = {
+            'pairs_processed': self.processed,
+            'pairs_skipped': self.skipped,
+            'incomplete_dropped': self._sync.dropped,
+            'last_processing_ms': f'{self._last_ms:.2f}',
+        }
         if matched is not None:
-            status.values.append(KeyValue(key='matched_fraction', value=f'{matched:.3f}'))
+            values['matched_fraction'] = f'{matched:.3f}'
         if self._processor is not None:
-            status.values.append(KeyValue(key='match_threads',
-                                          value=str(self._processor.match_threads)))
-        status.values.append(KeyValue(key='background_match',
-                                      value=str(self._in_background).lower()))
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self._diag_pub.publish(array)
+            values['match_threads'] = self._processor.match_threads
+        values['background_match'] = str(self._in_background).lower()
+        status.values = key_values(values)
+        return status
 
     def destroy_node(self) -> None:
         """Stop the match worker and the processor's threads with the node."""

@@ -14,17 +14,17 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from std_msgs.msg import Float64
 
 from mocap_ros.core.body_model import load_body_model
 from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
+from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import log_frame_failure
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
-from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'model_scaler'
@@ -99,9 +99,8 @@ class ModelScalerNode(ValidatedNode):
         self._published_at = -np.inf
         self._pub = self.create_publisher(Float64, 'mocap/model_scale', qos.LATCHED_QOS)
         self._head_points = 0
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
-        self._diagnostics_timer = create_steady_timer(
-            self, float(params['diagnostics_period_s']), self._publish_diagnostics)
+        self._diagnostics = DiagnosticsReporter(self, float(params['diagnostics_period_s']),
+                                                self._diagnostic_status)
         self._gate = SubscriberGate(self, {self._pub.topic_name: self._pub},
                                     parse_wanted(params['wait_for_subscribers']),
                                     float(params['wait_timeout_s']), self._subscribe_inputs)
@@ -171,7 +170,7 @@ class ModelScalerNode(ValidatedNode):
         if note is not None:
             self.get_logger().warning(note)
 
-    def _publish_diagnostics(self) -> None:
+    def _diagnostic_status(self) -> DiagnosticStatus:
         estimator = self._estimator
         status = DiagnosticStatus(name=self.diagnostic_name('model scale'),
                                   hardware_id='person', level=DiagnosticStatus.OK)
@@ -191,18 +190,14 @@ class ModelScalerNode(ValidatedNode):
         else:
             status.message = (f'height {estimator.height_m:.3f} m, model scale '
                               f'{estimator.ratio:.4f}')
-        status.values = [
-            KeyValue(key='model_scale', value='' if estimator.ratio is None
-                     else f'{estimator.ratio:.4f}'),
-            KeyValue(key='height_m', value='' if estimator.height_m is None
-                     else f'{estimator.height_m:.3f}'),
-            KeyValue(key='head_points', value=str(self._head_points)),
-            KeyValue(key='samples_in_window', value=str(estimator.samples)),
-            KeyValue(key='head_points_rejected', value=str(estimator.rejected)),
-        ]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        status.values = key_values({
+            'model_scale': '' if estimator.ratio is None else f'{estimator.ratio:.4f}',
+            'height_m': '' if estimator.height_m is None else f'{estimator.height_m:.3f}',
+            'head_points': self._head_points,
+            'samples_in_window': estimator.samples,
+            'head_points_rejected': estimator.rejected,
+        })
+        return status
 
 
 #: The node class, for :mod:`mocap_ros.ros.container`.

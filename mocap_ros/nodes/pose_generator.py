@@ -41,13 +41,13 @@ from mocap_ros.core.pose_pipeline import (
 )
 from mocap_ros.core.pose_solver import ArmResult
 from mocap_ros.ros import qos
+from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import log_frame_failure
 from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
-from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
 
 NODE_NAME = 'pose_generator'
@@ -86,7 +86,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               'missing arm is held', 0.0, 1.0, read_only=True),
     ParamSpec('markers_rate_hz', 'maximum rate of /upper_body/markers, published only while '
               'subscribed (0 = off)', 0.0, 60.0),
-    ParamSpec('diagnostics_rate_hz', 'rate of /diagnostics', 0.1, 10.0),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
     ParamSpec('max_point_distance_m', 'points farther than this from the camera are rejected',
               0.5, 50.0),
     ParamSpec('scale_change_threshold', 'relative model-scale change below which a new scale '
@@ -153,7 +153,6 @@ class PoseGeneratorNode(ValidatedNode):
         self._pairer = PointFramePairer(timeout)
         self._warned_at: dict[str, float] = {}  # kind of dropped-point reason -> last logged
         self._marker_period = _marker_period(float(params['markers_rate_hz']))
-        self._diagnostics_period = 1.0 / float(params['diagnostics_rate_hz'])
         self._last_marker = -np.inf
         self._statuses: dict[str, Counter[str]] = {side: Counter() for side in SIDES}
         self._last_status = dict.fromkeys(SIDES, 'none')
@@ -172,7 +171,6 @@ class PoseGeneratorNode(ValidatedNode):
         )
         self._marker_pub = self.create_publisher(MarkerArray, 'upper_body/markers',
                                                  qos.RESULT_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
         self._arm_status_pub = self.create_publisher(DiagnosticArray, 'upper_body/arm_status',
                                                      qos.RESULT_QOS)
         self._tracking = ArmTracking()
@@ -195,9 +193,8 @@ class PoseGeneratorNode(ValidatedNode):
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._poll_timer.cancel()
         self._armed_deadline: float | None = None
-        # Steady: under use_sim_time a ROS-clock timer stops with /clock.
-        self._diagnostics_timer = create_steady_timer(self, self._diagnostics_period,
-                                                      self._publish_diagnostics)
+        self._diagnostics = DiagnosticsReporter(self, float(params['diagnostics_period_s']),
+                                                self._diagnostic_status)
         self._publish_urdf()
         self.get_logger().info(
             f'pose_generator ready: N={params["alternatives"]}, scale '
@@ -227,10 +224,8 @@ class PoseGeneratorNode(ValidatedNode):
         if 'markers_rate_hz' in changed:
             self._marker_period = _marker_period(float(params['markers_rate_hz']))
             self._last_marker = -np.inf
-        if 'diagnostics_rate_hz' in changed:
-            self._diagnostics_period = 1.0 / float(params['diagnostics_rate_hz'])
-            self._diagnostics_timer.timer_period_ns = int(self._diagnostics_period * 1e9)
-            self._diagnostics_timer.reset()
+        if 'diagnostics_period_s' in changed:
+            self._diagnostics.period_s = float(params['diagnostics_period_s'])
 
     def _warn_per_kind(self, reason: str) -> None:
         """Log ``reason`` at most once a period per kind (its text less its numbers).
@@ -435,16 +430,14 @@ class PoseGeneratorNode(ValidatedNode):
             array.status.append(status)
         self._arm_status_pub.publish(array)
 
-    def _publish_diagnostics(self) -> None:
+    def _diagnostic_status(self) -> DiagnosticStatus:
         # An arm held a moment (a hand missed in one frame) is arm_status's business; held this
         # long, or never measured, it is the node's health: WARN.
         held = any(not state.measured
                    and (state.held_for_s is None or state.held_for_s >= _HELD_WARN_S)
                    for state in self._last_tracking.values())
-        status = DiagnosticStatus()
-        status.name = self.diagnostic_name('pose')
-        status.hardware_id = 'upper_body'
-        status.level = DiagnosticStatus.WARN if held else DiagnosticStatus.OK
+        status = DiagnosticStatus(name=self.diagnostic_name('pose'), hardware_id='upper_body',
+                                  level=DiagnosticStatus.WARN if held else DiagnosticStatus.OK)
         # Counts since the last report: points arriving while no frame is posed is a fault
         # (stamps out of order, frames mismatched) that the last frame's status would hide.
         frames_now, dropped_now = self._frames, self._pairer.dropped
@@ -452,7 +445,7 @@ class PoseGeneratorNode(ValidatedNode):
         frames_before, dropped_before, headless_before = self._reported
         # Posed frames that came and stopped (a slow source's next frame not yet due is not;
         # the watch never calls frames that never came missing).
-        silent_s = self._posed_watch.overdue_s(2.0 * self._diagnostics_period)
+        silent_s = self._posed_watch.overdue_s(2.0 * self._diagnostics.period_s)
         self._reported = (frames_now, dropped_now, headless_now)
         if self._frames == 0:
             status.level = DiagnosticStatus.STALE
@@ -478,26 +471,22 @@ class PoseGeneratorNode(ValidatedNode):
             why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
             status.message = (f'no frame posed for {silent_s:.1f} s: no head point came '
                               f'({why}); joint states resume with the next head')
-        values = [
-            KeyValue(key='frames', value=str(self._frames)),
-            KeyValue(key='skipped_frames', value=str(self._skipped)),
-            KeyValue(key='dropped_points', value=str(self._pairer.dropped)),
-            KeyValue(key='model_scale', value=f'{self._pipeline.scale:.4f}'),
-        ]
+        values: dict[str, object] = {
+            'frames': self._frames,
+            'skipped_frames': self._skipped,
+            'dropped_points': self._pairer.dropped,
+            'model_scale': f'{self._pipeline.scale:.4f}',
+        }
         for side in SIDES:
-            values.append(KeyValue(key=f'{side}_status', value=self._last_status[side]))
+            values[f'{side}_status'] = self._last_status[side]
             for name, count in sorted(self._statuses[side].items()):
-                values.append(KeyValue(key=f'{side}_{name}_count', value=str(count)))
+                values[f'{side}_{name}_count'] = count
         if self._times_ms:
-            values.append(KeyValue(key='processing_ms_median',
-                                   value=f'{statistics.median(self._times_ms):.3f}'))
-            values.append(KeyValue(key='processing_ms_max', value=f'{max(self._times_ms):.3f}'))
+            values['processing_ms_median'] = f'{statistics.median(self._times_ms):.3f}'
+            values['processing_ms_max'] = f'{max(self._times_ms):.3f}'
         self._times_ms.clear()
-        status.values = values
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self._diag_pub.publish(array)
+        status.values = key_values(values)
+        return status
 
 
 #: The node class, for :mod:`mocap_ros.ros.container`.

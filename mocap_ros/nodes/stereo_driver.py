@@ -27,7 +27,7 @@ import time
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -48,6 +48,7 @@ from mocap_ros.core.stereo_sources import (
 )
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import calibration_to_msg, restamped
+from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
 from mocap_ros.ros.image_conversion import array_to_image
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
@@ -229,9 +230,8 @@ class StereoDriverNode(ValidatedNode):
         self._reported_at = self._last_published_s
         self._ended = False
         self._reported = (0, 0)  # published, skipped at the last diagnostics
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.RESULT_QOS)
-        self._diagnostics_timer = create_steady_timer(
-            self, float(p['diagnostics_period_s']), self._publish_diagnostics)
+        self._diagnostics = DiagnosticsReporter(self, float(p['diagnostics_period_s']),
+                                                self._diagnostic_status)
         self._timer = create_steady_timer(self, period, self._on_timer)
         self.get_logger().info(
             f'stereo_driver: {p["source"]} source, '
@@ -372,7 +372,7 @@ class StereoDriverNode(ValidatedNode):
         if self._exit_at_end:
             request_exit(self)
 
-    def _publish_diagnostics(self) -> None:
+    def _diagnostic_status(self) -> DiagnosticStatus:
         published, skipped = self._reported
         self._reported = (self.published, self.skipped)
         now = time.monotonic()
@@ -395,20 +395,17 @@ class StereoDriverNode(ValidatedNode):
                 now - self._last_published_s > 2.0 * self._frame_period_s):
             status.level = DiagnosticStatus.WARN
             status.message = 'no pair published since the last report'
-        status.values = [
-            KeyValue(key='source', value=self._source_kind),
-            KeyValue(key='pairs_published', value=str(self.published)),
-            KeyValue(key='frames_skipped', value=str(self.skipped)),
-            KeyValue(key='last_skip', value=self._last_skip),
+        status.values = key_values({
+            'source': self._source_kind,
+            'pairs_published': self.published,
+            'frames_skipped': self.skipped,
+            'last_skip': self._last_skip,
             # Against rate_hz_wanted, a source that cannot keep up (under load, a synthetic
             # scene at 27 of its 30 fps) shows here: it skips no frame, it just falls behind.
-            KeyValue(key='rate_hz', value=f'{(self.published - published) / elapsed:.1f}'
-                     if elapsed > 0 else ''),
-            KeyValue(key='rate_hz_wanted', value=f'{1.0 / self._frame_period_s:.1f}'),
-        ]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+            'rate_hz': f'{(self.published - published) / elapsed:.1f}' if elapsed > 0 else '',
+            'rate_hz_wanted': f'{1.0 / self._frame_period_s:.1f}',
+        })
+        return status
 
     def destroy_node(self) -> None:
         """Release the source with the node."""
