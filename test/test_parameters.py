@@ -389,3 +389,34 @@ def test_the_package_config_applies_to_a_node_in_a_namespace(name: str) -> None:
     expected = {key: value for key, value in load_defaults(name).items()
                 if not isinstance(value, dict)}  # qos_overrides: nested
     assert {key: given.get(key) for key in expected} == expected
+
+
+def test_a_parameter_the_node_does_not_have_is_named(ros) -> None:  # type: ignore[no-untyped-def]
+    """ROS ignores an override the node does not declare: a misspelt or renamed name kept its
+    default without a word (the pose generator's diagnostics_rate_hz is diagnostics_period_s).
+    Another node's parameter is not named: a `/**:` section gives it to every node."""
+    from mocap_ros.nodes.pose_generator import PoseGeneratorNode
+    from mocap_ros.ros.params import ignored_overrides
+
+    node = PoseGeneratorNode([
+        '--ros-args', '-r', f'__node:=ignored_probe_{time.monotonic_ns()}',
+        '-p', 'diagnostics_rate_hz:=1.0', '-p', 'diagnostics_period_s:=2.0',
+        '-p', 'use_sim_time:=false', '-p', 'qos_overrides./upper_body/x.publisher.depth:=3',
+        '-p', 'alternative:=20', '-p', 'camera_height_m:=1.5'])  # the model scaler's
+    try:
+        assert ignored_overrides(node) == ['alternative', 'diagnostics_rate_hz']
+        assert node._diagnostics.period_s == pytest.approx(2.0)
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.dds
+def test_a_node_started_with_a_parameter_it_does_not_have_says_so(ros) -> None:  # type: ignore[no-untyped-def]
+    remote = Remote(ros, 'model_scaler')
+    try:
+        with NodeProcess('mocap_ros.nodes.model_scaler', ['-p', 'change_treshold:=0.1']) as node:
+            assert remote.ready(), node.output
+    finally:
+        remote.node.destroy_node()
+    assert 'ignoring parameters no mocap_ros node has: change_treshold' in node.output, \
+        node.output

@@ -325,6 +325,7 @@ def test_approximate_sync_pairs_cameras_that_stamp_their_own_frames(ros, approxi
         probe.close()
 
 
+@pytest.mark.serial  # best-effort images into a stopped process: a neighbour's load drops them
 def test_a_stalled_disparity_node_loses_none_of_the_frames_its_queues_hold(ros) -> None:  # type: ignore[no-untyped-def]
     """Descheduled while four frames come in, the node processes all four once it runs again:
     its image queues hold sensor data's five frames, not two."""

@@ -13,6 +13,7 @@ that are not read-only then take effect at run time.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,6 +180,37 @@ def accepted_values(spec: ParamSpec, current: Any) -> str:
 
 
 ApplyCallback = Callable[[dict[str, Any], dict[str, Any]], None]
+
+
+@functools.cache
+def package_parameter_names() -> frozenset[str]:
+    """Every parameter some node of this package has: the keys of the ``config/*.yaml`` files."""
+    names: set[str] = set()
+    for path in config_path('stereo_driver.yaml').parent.glob('*.yaml'):
+        try:
+            data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        except (OSError, yaml.YAMLError):
+            continue
+        for section in data.values() if isinstance(data, dict) else ():
+            params = section.get('ros__parameters') if isinstance(section, dict) else None
+            if isinstance(params, dict):
+                names.update(params)
+    return frozenset(names)
+
+
+def ignored_overrides(node: Node) -> list[str]:
+    """The parameters given to ``node`` (a params file, ``-p``) that no node of this package has.
+
+    ROS ignores them without a word, so a misspelt or renamed parameter silently keeps its
+    default. A parameter of another node is not named: a params file's ``/**:`` section gives
+    every node the camera pitch that two of them use. ``qos_overrides.*`` are left out too: a
+    node declares those as it creates its endpoints, some only once its outputs are subscribed.
+    """
+    given = getattr(node, '_parameter_overrides', {})  # rclpy has no public accessor
+    known = package_parameter_names()
+    return sorted(name for name in given
+                  if not name.startswith('qos_overrides.') and not node.has_parameter(name)
+                  and name not in known)
 
 
 class ValidatedNode(Node):
