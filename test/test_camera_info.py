@@ -326,6 +326,7 @@ def test_the_attention_node_refuses_a_camera_info_of_another_image() -> None:
     from stereo_msgs.msg import DisparityImage
 
     from mocap_ros.nodes.attention import InputError, camera_from_messages
+    from mocap_ros.ros.camera_info_msg import msg_to_calibration
 
     disparity = DisparityImage(f=300.0, t=0.12)
     p = [300.0, 0.0, 160.0, 0.0, 0.0, 300.0, 120.0, 0.0, 0.0, 0.0, 1.0, 0.0]
@@ -337,5 +338,13 @@ def test_the_attention_node_refuses_a_camera_info_of_another_image() -> None:
         camera_from_messages(disparity, binned, (320, 240))
     outside = CameraInfo(width=320, height=240, p=p)
     outside.roi.x_offset, outside.roi.width, outside.roi.height = 5000, 10, 10
-    with pytest.raises(InputError, match=r'roi 10x10 at \(5000, 0\) is not inside'):
+    with pytest.raises(InputError, match=r'roi \(5000, 0, 10, 10\) is not inside the 320x240'):
         camera_from_messages(disparity, outside, (10, 10))
+    # An offset without a size: the disparity node refused it (core) and attention took it
+    # for the whole sensor shifted by the offset; both refuse it now.
+    offset_only = CameraInfo(width=320, height=240, p=p)
+    offset_only.roi.x_offset = 10
+    with pytest.raises(InputError, match=r'roi \(10, 0, 0, 0\) is not inside'):
+        camera_from_messages(disparity, offset_only, (320, 240))
+    with pytest.raises(ValueError, match=r'roi \(10, 0, 0, 0\) is not inside'):
+        msg_to_calibration(offset_only)

@@ -366,6 +366,54 @@ def binning_and_roi(binning_x: int, binning_y: int,
                      [0.0, 0.0, 1.0]])
 
 
+def roi_in_sensor(width: int, height: int,
+                  roi: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """(x, y, width, height) of a CameraInfo's region of interest; all zeros: the whole sensor.
+
+    Raises:
+        ValueError: the region leaves the ``width`` x ``height`` sensor or is empty.
+
+    """
+    x, y, roi_width, roi_height = (int(v) for v in roi)
+    if roi_width == 0 and roi_height == 0 and x == 0 and y == 0:
+        roi_width, roi_height = int(width), int(height)
+    if x < 0 or y < 0 or roi_width <= 0 or roi_height <= 0 or x + roi_width > width \
+            or y + roi_height > height:
+        raise ValueError(f'CameraInfo roi {(x, y, roi_width, roi_height)} is not inside the '
+                         f'{width}x{height} sensor')
+    return x, y, roi_width, roi_height
+
+
+def delivered_projection(width: int, height: int, p: Any, binning_x: int = 0,
+                         binning_y: int = 0, roi: tuple[int, int, int, int] = (0, 0, 0, 0),
+                         ) -> tuple[FloatArray, tuple[int, int] | None]:
+    """P of the image a CameraInfo describes, and that image's (width, height).
+
+    P is given for the full sensor; with binning or a region of interest it is mapped as
+    image_geometry maps it (:func:`binning_and_roi`). A CameraInfo without a size (0 x 0) has
+    no sensor to check the region against: its offsets are taken as they are, and the size is
+    None.
+
+    Raises:
+        ValueError: p does not hold 12 values, or the region leaves the sensor.
+
+    """
+    values = np.asarray(p, dtype=np.float64).reshape(-1)
+    if values.size != 12:
+        raise ValueError(f'CameraInfo p holds {values.size} values, expected 12')
+    P: FloatArray = values.reshape(3, 4)
+    bx, by = max(int(binning_x), 1), max(int(binning_y), 1)
+    size: tuple[int, int] | None = None
+    if int(width) <= 0 or int(height) <= 0:
+        x, y, roi_width, roi_height = (int(v) for v in roi)
+    else:
+        x, y, roi_width, roi_height = roi_in_sensor(int(width), int(height), roi)
+        size = (roi_width // bx, roi_height // by)
+    if (bx, by) != (1, 1) or x or y:
+        P = binning_and_roi(bx, by, (x, y, roi_width, roi_height)) @ P
+    return P, size
+
+
 def calibration_from_fields(width: int, height: int, camera_name: str, distortion_model: str,
                             d: Any, k: Any, r: Any, p: Any, binning_x: int = 0,
                             binning_y: int = 0,
@@ -388,13 +436,7 @@ def calibration_from_fields(width: int, height: int, camera_name: str, distortio
 
     K, P = matrix(k, 3, 3, 'k'), matrix(p, 3, 4, 'p')
     width, height = int(width), int(height)
-    x, y, roi_width, roi_height = (int(v) for v in roi)
-    if roi_width == 0 and roi_height == 0 and x == 0 and y == 0:
-        roi_width, roi_height = width, height
-    if x < 0 or y < 0 or roi_width <= 0 or roi_height <= 0 or x + roi_width > width \
-            or y + roi_height > height:
-        raise ValueError(f'CameraInfo roi {(x, y, roi_width, roi_height)} is not inside the '
-                         f'{width}x{height} sensor')
+    x, y, roi_width, roi_height = roi_in_sensor(width, height, roi)
     bx, by = max(int(binning_x), 1), max(int(binning_y), 1)
     if (bx, by) != (1, 1) or (x, y, roi_width, roi_height) != (0, 0, width, height):
         reduce = binning_and_roi(bx, by, (x, y, roi_width, roi_height))

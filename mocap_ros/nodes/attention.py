@@ -41,7 +41,7 @@ from mocap_ros.core.attention import (
     draw_attention,
     set_opencv_threads,
 )
-from mocap_ros.core.camera_info import binning_and_roi, roi_of
+from mocap_ros.core.camera_info import delivered_projection, roi_of
 from mocap_ros.core.face import FaceParams
 from mocap_ros.core.hands import HandParams
 from mocap_ros.core.region_depth import DEPTH_METHODS, RegionDepthParams
@@ -271,36 +271,20 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo,
             camera_info describes an image of another size.
 
     """
-    roi = roi_of(info)
-    if image_size is not None and info.width > 0 and info.height > 0:
-        _check_delivered_size(info, roi, image_size)
     try:
-        fy, cx, cy = float(info.p[5]), float(info.p[2]), float(info.p[6])
-        if info.binning_x > 1 or info.binning_y > 1 or roi[0] or roi[1]:
-            p = binning_and_roi(info.binning_x, info.binning_y, roi) @ np.reshape(info.p, (3, 4))
-            fy, cx, cy = float(p[1, 1]), float(p[0, 2]), float(p[1, 2])
-        return StereoCamera(fx=float(disparity.f), fy=fy, cx=cx, cy=cy,
-                            baseline_m=float(disparity.t))
+        P, delivered = delivered_projection(info.width, info.height, info.p, info.binning_x,
+                                            info.binning_y, roi_of(info))
+        camera = StereoCamera(fx=float(disparity.f), fy=float(P[1, 1]), cx=float(P[0, 2]),
+                              cy=float(P[1, 2]), baseline_m=float(disparity.t))
     except ValueError as exc:
         raise InputError(f'unusable calibration: {exc}') from exc
-
-
-def _check_delivered_size(info: CameraInfo, roi: tuple[int, int, int, int],
-                          image_size: tuple[int, int]) -> None:
-    """Raise InputError unless ``info`` describes an image of ``image_size`` (w, h)."""
-    x, y, width, height = roi
-    if width and height:
-        if x + width > info.width or y + height > info.height:
-            raise InputError(f'camera_info roi {width}x{height} at ({x}, {y}) is not inside '
-                             f'its {info.width}x{info.height} sensor')
-    else:
-        width, height = info.width, info.height
-    bx, by = max(int(info.binning_x), 1), max(int(info.binning_y), 1)
-    expected = (width // bx, height // by)
-    if expected != tuple(image_size):
-        how = ' after its binning and region of interest' if (bx, by) != (1, 1) or roi[2] else ''
-        raise InputError(f'camera_info describes a {expected[0]}x{expected[1]} image{how}, '
+    if image_size is not None and delivered is not None and delivered != tuple(image_size):
+        reduced = (max(int(info.binning_x), 1), max(int(info.binning_y), 1)) != (1, 1) \
+            or any(roi_of(info))
+        how = ' after its binning and region of interest' if reduced else ''
+        raise InputError(f'camera_info describes a {delivered[0]}x{delivered[1]} image{how}, '
                          f'the disparity is {image_size[0]}x{image_size[1]}')
+    return camera
 
 
 class _ObservedImage(NamedTuple):
