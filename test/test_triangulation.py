@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocap_ros.core.triangulation import Point3, StereoCamera, project, triangulate
+from mocap_ros.core.triangulation import Point3, StereoCamera, depth_step_m, project, triangulate
 
 RIG = StereoCamera(fx=300.0, fy=300.0, cx=159.5, cy=119.5, baseline_m=0.12)
 
@@ -50,3 +50,14 @@ def test_bad_calibration_is_rejected() -> None:
         StereoCamera(fx=0.0, fy=300.0, cx=0.0, cy=0.0, baseline_m=0.1)
     with pytest.raises(ValueError):
         StereoCamera(fx=300.0, fy=300.0, cx=0.0, cy=0.0, baseline_m=-0.1)
+
+
+def test_one_pixel_of_disparity_spans_the_depth_step_it_is_said_to() -> None:
+    camera = StereoCamera(fx=300.0, fy=300.0, cx=160.0, cy=120.0, baseline_m=0.12)
+    focal_baseline = camera.fx * camera.baseline_m
+    for depth in (1.0, 2.0, 5.0):
+        d = camera.disparity(depth)
+        exact = camera.depth(d - 0.5) - camera.depth(d + 0.5)
+        assert depth_step_m(depth, focal_baseline) == pytest.approx(exact, rel=0.01)
+    with pytest.raises(ValueError, match='f T must be positive'):
+        depth_step_m(2.0, 0.0)

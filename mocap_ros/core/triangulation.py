@@ -90,6 +90,22 @@ def triangulate(
     return Point3(x=(u - camera.cx) * z / camera.fx, y=(v - camera.cy) * z / camera.fy, z=z)
 
 
+def depth_step_m(depth_m: float, focal_baseline: float) -> float:
+    """Depth spanned by one pixel of disparity at ``depth_m``: ``Z^2 / (f T)``, for small steps.
+
+    Args:
+        depth_m: the depth (m).
+        focal_baseline: ``f T``, focal length in pixels times baseline in metres (> 0).
+
+    Raises:
+        ValueError: ``focal_baseline`` is not positive.
+
+    """
+    if not focal_baseline > 0.0:
+        raise ValueError(f'f T must be positive, got {focal_baseline}')
+    return depth_m * depth_m / focal_baseline
+
+
 def project(point: Point3, camera: StereoCamera) -> tuple[float, float, float]:
     """Return ``(u, v, d)`` of a point in front of the camera (the inverse of triangulate)."""
     if not point.z > 0.0:

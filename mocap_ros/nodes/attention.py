@@ -49,7 +49,7 @@ from mocap_ros.core.silhouette import SilhouetteParams
 from mocap_ros.core.skin import SkinParams
 from mocap_ros.core.stamp_sync import ExactTimeSynchronizer
 from mocap_ros.core.tracking import TrackParams
-from mocap_ros.core.triangulation import Point3, StereoCamera
+from mocap_ros.core.triangulation import Point3, StereoCamera, depth_step_m
 from mocap_ros.ros import qos
 from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import describe_failure, log_frame_failure
@@ -462,7 +462,7 @@ class AttentionNode(ValidatedNode):
         """Say when the person is so far that one pixel of disparity is a big step in depth."""
         if result.head is None or not focal_baseline > 0.0:
             return
-        step_m = result.head.z ** 2 / focal_baseline  # depth of one pixel of disparity there
+        step_m = depth_step_m(result.head.z, focal_baseline)
         if step_m > _COARSE_DEPTH_STEP_M:
             self.get_logger().warning(
                 f'the person is {result.head.z:.1f} m away, where one pixel of disparity is '
