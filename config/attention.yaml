@@ -28,8 +28,8 @@
     head_max_motion_face_widths: 0.5 # head template search radius per frame, face widths
     # Relevant disparities and silhouette
     reach_m: 1.0                    # band = face depth -/+ this (arm reach)
-    min_depth_m: 0.3                # the band never reaches nearer than this
-    min_disparity: 0.5              # smaller (or non-finite) disparities are invalid, px
+    band_min_depth_m: 0.3           # the band never reaches nearer than this
+    valid_min_disparity: 0.5        # smaller (or non-finite) disparities are invalid, px
     min_confidence: 0.3             # less confident pixels give no disparity (0..1)
     face_depth_core: 0.6            # central fraction of the face box giving its disparity
     silhouette_downsample_levels: 2 # connected components at 1/2^N resolution, N at most this
@@ -61,7 +61,7 @@
     depth_full_support_px: 20       # valid pixels at which a region's depth is fully trusted
     depth_gate_px: 2.0              # weakly supported jumps larger than this are rejected
     # Node
-    sync_queue_size: 10             # stamps waiting for all four inputs
+    queue_size: 10                  # stamps waiting for all four inputs
     use_confidence: true            # false: a disparity source without /stereo/confidence
                                     # (stereo_image_proc, GPU matchers): valid = confident
     attention_image_max_rate_hz: 10.0 # /mocap/attention/image, only with subscribers (0: off)

@@ -14,7 +14,7 @@
     min_height_m: 1.0
     max_height_m: 2.2
     max_point_distance_m: 8.0      # farther head points are rejected (as pose_generator's)
-    change_threshold: 0.01         # relative ratio change that triggers a publication
+    scale_change_threshold: 0.01   # relative ratio change that triggers a publication
     republish_period_s: 5.0        # otherwise publish at most this often (0 = only on change)
     diagnostics_period_s: 1.0      # /diagnostics: the estimate, its samples, rejected points
     # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs

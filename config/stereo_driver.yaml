@@ -37,7 +37,7 @@
     right_topic: /stereo/right/image_raw  # its /compressed topic (image_transport) is read
     bag_pairing: auto              # exact | approximate (nearest stamp) | auto: exact when at
                                    # least half the frames have equal stamps
-    bag_pairing_tolerance_seconds: 0.0   # approximate: largest difference; 0 = half a frame
+    bag_pairing_tolerance_s: 0.0   # approximate: largest difference; 0 = half a frame
     left_info_topic: /stereo/left/camera_info
     right_info_topic: /stereo/right/camera_info
     rate_factor: 1.0               # playback speed relative to the recording

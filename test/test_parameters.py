@@ -420,3 +420,13 @@ def test_a_node_started_with_a_parameter_it_does_not_have_says_so(ros) -> None: 
         remote.node.destroy_node()
     assert 'ignoring parameters no mocap_ros node has: change_treshold' in node.output, \
         node.output
+
+
+def test_an_unknown_synthetic_gesture_is_refused_with_the_gestures_there_are(ros) -> None:  # type: ignore[no-untyped-def]
+    from mocap_ros.core.synth.gestures import gesture_names
+    from mocap_ros.nodes.stereo_driver import StereoDriverNode
+
+    with pytest.raises(ValueError, match='synthetic_gesture') as refused:
+        StereoDriverNode(['--ros-args', '-r', f'__node:=gesture_probe_{time.monotonic_ns()}',
+                          '-p', 'synthetic_gesture:=moonwalk'])
+    assert all(name in str(refused.value) for name in gesture_names()), refused.value

@@ -657,7 +657,7 @@ class BagSource(StereoSource):
             hint = (f'their nearest stamps differ by {offset_ms:+.1f} ms (median): pair them '
                     'with bag_pairing approximate' if not pairing.approximate else
                     f'none is within {pairing.tolerance_ns / 1e6:.1f} ms of the other camera\'s '
-                    'nearest frame (bag_pairing_tolerance_seconds)')
+                    'nearest frame (bag_pairing_tolerance_s)')
             raise SourceError(f'no left and right frames of the bag pair ({len(left)} left, '
                               f'{len(right)} right on {self.topics[0]!r} and {self.topics[1]!r}):'
                               f' {hint}')

@@ -108,9 +108,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     _spec('hand_depth_offset_m', 'the published hand centre lies this far behind its visible '
           'surface, m', -0.5, 0.5),
     _spec('reach_m', 'relevant disparities: face depth -/+ this (arm reach), m', 0.1, 5.0),
-    _spec('min_depth_m', 'the band of relevant disparities never reaches nearer than this, m',
-          0.05, 5.0),
-    _spec('min_disparity', 'disparities below this (or non-finite) are invalid, px',
+    _spec('band_min_depth_m', 'the band of relevant disparities never reaches nearer than '
+          'this, m', 0.05, 5.0),
+    _spec('valid_min_disparity', 'disparities below this (or non-finite) are invalid, px',
           0.0, 1000.0),
     _spec('min_confidence', 'pixels less confident than this (0..1) give no disparity',
           0.0, 1.0),
@@ -153,7 +153,7 @@ PARAMS: tuple[ParamSpec, ...] = (
           1, 10000),
     _spec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
           0.0, 100.0),
-    _spec('sync_queue_size', 'stamps kept while waiting for all the inputs of one', 1, 100,
+    _spec('queue_size', 'stamps kept while waiting for all the inputs of one', 1, 100,
           read_only=True),
     _spec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
           '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',
@@ -168,7 +168,7 @@ PARAMS: tuple[ParamSpec, ...] = (
 
 #: Node parameters that are not the processor's: the others rebuild the processor when they
 #: change at run time (the head and hands are searched afresh, the skin model relearned).
-NODE_PARAMS = ('sync_queue_size', 'use_confidence', 'attention_image_max_rate_hz',
+NODE_PARAMS = ('queue_size', 'use_confidence', 'attention_image_max_rate_hz',
                'diagnostics_period_s', 'opencv_threads')
 #: Frames without a head for this long are reported in the log (then every REPEAT s).
 _HEADLESS_WARN_S = 5.0
@@ -226,7 +226,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
         ),
         silhouette=SilhouetteParams(
             reach_m=float(p['reach_m']),
-            min_depth_m=float(p['min_depth_m']),
+            min_depth_m=float(p['band_min_depth_m']),
             downsample_levels=int(p['silhouette_downsample_levels']),
             coarse_face_px=float(p['silhouette_coarse_face_px']),
             close_px=int(p['silhouette_close_px']),
@@ -244,7 +244,7 @@ def attention_params(p: dict[str, Any]) -> AttentionParams:
         ),
         depth=RegionDepthParams(
             method=p['depth_method'],
-            min_disparity=float(p['min_disparity']),
+            min_disparity=float(p['valid_min_disparity']),
             min_confidence=float(p['min_confidence']),
             full_support_px=int(p['depth_full_support_px']),
             gate_px=float(p['depth_gate_px']),
@@ -318,7 +318,7 @@ class AttentionNode(ValidatedNode):
         self._inputs = tuple(entry for entry in _INPUTS
                              if params['use_confidence'] or entry[0] != 'confidence')
         self._sync: ExactTimeSynchronizer[Any] = ExactTimeSynchronizer(
-            len(self._inputs), int(params['sync_queue_size'])
+            len(self._inputs), int(params['queue_size'])
         )
         self._full_confidence: np.ndarray | None = None
         rate = float(params['attention_image_max_rate_hz'])

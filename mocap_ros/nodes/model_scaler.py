@@ -43,7 +43,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('max_height_m', 'upper clamp of the height estimate', 1.0, 3.0),
     ParamSpec('max_point_distance_m', 'head points farther than this from the camera are '
               'rejected', 0.5, 50.0),
-    ParamSpec('change_threshold', 'relative ratio change that triggers a publication', 0.0,
+    ParamSpec('scale_change_threshold', 'relative ratio change that triggers a publication', 0.0,
               0.5),
     ParamSpec('republish_period_s', 'republish the current ratio this often while it does not '
               'change enough to be published (0 = never)', 0.0, 3600.0),
@@ -93,7 +93,7 @@ class ModelScalerNode(ValidatedNode):
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
         params = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         self._estimator = build_estimator(params)
-        self._threshold = float(params['change_threshold'])
+        self._threshold = float(params['scale_change_threshold'])
         self._period = float(params['republish_period_s'])
         self._published: float | None = None
         self._published_at = -np.inf
@@ -116,7 +116,7 @@ class ModelScalerNode(ValidatedNode):
         """Make run-time parameter changes take effect (ValueError refuses them)."""
         if any(name in changed for name in ESTIMATOR_PARAMS):
             self._estimator = build_estimator(params)
-        self._threshold = float(params['change_threshold'])
+        self._threshold = float(params['scale_change_threshold'])
         self._period = float(params['republish_period_s'])
 
     def _on_head(self, msg: PointStamped) -> None:

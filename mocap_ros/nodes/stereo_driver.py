@@ -46,6 +46,7 @@ from mocap_ros.core.stereo_sources import (
     SyntheticSource,
     VideoSource,
 )
+from mocap_ros.core.synth.gestures import gesture_names
 from mocap_ros.ros import qos
 from mocap_ros.ros.camera_info_msg import calibration_to_msg, restamped
 from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
@@ -94,14 +95,15 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('bag_pairing', 'bag: pair left and right by equal stamp (exact), by nearest '
               'stamp (approximate: cameras stamped one by one), or auto: exact when at least '
               'half the frames have an equal stamp', choices=PAIRING_MODES, read_only=True),
-    ParamSpec('bag_pairing_tolerance_seconds', 'bag, approximate pairing: largest stamp '
+    ParamSpec('bag_pairing_tolerance_s', 'bag, approximate pairing: largest stamp '
               'difference paired (0 = half the frame period)', 0.0, 10.0, read_only=True),
     ParamSpec('left_info_topic', 'bag: left camera_info topic (used when present)',
               read_only=True),
     ParamSpec('right_info_topic', 'bag: right camera_info topic', read_only=True),
     ParamSpec('rate_factor', 'bag: playback speed relative to the recording', 0.01, 100.0,
               read_only=True),
-    ParamSpec('synthetic_gesture', 'synthetic: gesture name', read_only=True),
+    ParamSpec('synthetic_gesture', 'synthetic: gesture name', choices=gesture_names(),
+              read_only=True),
     ParamSpec('synthetic_seed', 'synthetic: seed of textures and noise', 0, 2**31 - 1,
               read_only=True),
     ParamSpec('left_camera_info_url', 'left camera_info YAML: path, file:// or package:// URL '
@@ -142,7 +144,7 @@ def open_source(p: dict[str, Any]) -> StereoSource:
         return BagSource(p['bag_path'], p['left_topic'], p['right_topic'],
                          p['left_info_topic'], p['right_info_topic'], float(p['rate_factor']),
                          bool(p['loop']), p['bag_pairing'],
-                         float(p['bag_pairing_tolerance_seconds']), use_camera_info=not own_files)
+                         float(p['bag_pairing_tolerance_s']), use_camera_info=not own_files)
     return SyntheticSource(int(p['width']), int(p['height']), p['synthetic_gesture'],
                            int(p['synthetic_seed']), float(p['fps']))
 
