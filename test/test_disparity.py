@@ -500,22 +500,23 @@ def test_node_says_why_no_pair_is_matched() -> None:
     with _in_process_node() as node:
         published: list[int] = []
         node._publish = lambda result, header: published.append(1)  # type: ignore[method-assign]
-        assert node._stall() is None
+        assert node._take_stall_report() is None
         for k in range(1, 16):  # the right camera stamps 5 ms after the left one
             own, late = (_pair_messages(rig, left, right, k * 10**8 + offset)
                          for offset in (0, 5_000_000))
             for stream, msg in enumerate((own[0], late[1], own[2], late[3])):
                 node._on_message(stream, msg)
-        assert 'must carry the same stamp, or set approximate_sync' in (node._stall() or '')
-        assert node._stall() is None  # nothing came since
+        said = node._take_stall_report() or ''
+        assert 'must carry the same stamp, or set approximate_sync' in said
+        assert node._take_stall_report() is None  # nothing came since
         for k in range(20, 35):  # no right camera_info at all
             messages = _pair_messages(rig, left, right, k * 10**8)
             for stream in (0, 1, 2):
                 node._on_message(stream, messages[stream])
-        assert 'no right camera_info came with any of them' in (node._stall() or '')
+        assert 'no right camera_info came with any of them' in (node._take_stall_report() or '')
         for stream, msg in enumerate(_pair_messages(rig, left, right, 40 * 10**8)):
             node._on_message(stream, msg)
-        assert published == [1] and node._stall() is None
+        assert published == [1] and node._take_stall_report() is None
 
 
 def test_node_publishes_the_rectified_image_before_it_matches(

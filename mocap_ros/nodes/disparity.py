@@ -271,8 +271,12 @@ class DisparityNode(ValidatedNode):
         self._last_skip = reason
         self.get_logger().warning(f'pair skipped: {reason}', throttle_duration_sec=_WARN_PERIOD_S)
 
-    def _stall(self) -> str | None:
-        """Why no pair was matched since the last report though input came (None: fine)."""
+    def _take_stall_report(self) -> str | None:
+        """Why no pair was matched since the last report though input came (None: fine).
+
+        Takes the report: the counts it compares against become the current ones, so a second
+        call in the same report period says nothing of what the first said.
+        """
         counts = (self.processed, self.skipped, self._sync.dropped)
         (processed, skipped, dropped), self._reported = self._reported, counts
         if counts[0] > processed:
@@ -292,9 +296,9 @@ class DisparityNode(ValidatedNode):
                     'the left and right images and their camera_info must carry the same '
                     'stamp, or set approximate_sync for cameras that stamp their frames '
                     'independently')
-        return self._waiting()
+        return self._take_waiting_report()
 
-    def _silence(self) -> str | None:
+    def _silence_report(self) -> str | None:
         """What to say of input that stopped, or never came (None: it comes, or may yet)."""
         watch = self._input_watch
         silent_s = watch.overdue_s(2.0 * self._diagnostics.period_s)
@@ -307,10 +311,12 @@ class DisparityNode(ValidatedNode):
             return f'no image or camera_info came in {silent_s:.0f} s since the start ({why})'
         return f'no image or camera_info has come for {silent_s:.0f} s ({why})'
 
-    def _waiting(self) -> str | None:
+    def _take_waiting_report(self) -> str | None:
         """Why stamps have waited a whole report period for a missing message (None: none has).
 
         Input that stopped after a message was lost on its way: nothing newer drops them.
+        Takes the report, as :meth:`_take_stall_report` does: the stamps pending now are those
+        the next report compares against.
         """
         if not isinstance(self._sync, ExactTimeSynchronizer):
             return None
@@ -445,8 +451,8 @@ class DisparityNode(ValidatedNode):
             name=self.diagnostic_name('stereo matching'), hardware_id='stereo',
             level=DiagnosticStatus.OK if self.processed else DiagnosticStatus.STALE,
             message='matching' if self.processed else 'no stereo pair yet')
-        stall = self._stall()
-        silent = self._silence()
+        stall = self._take_stall_report()
+        silent = self._silence_report()
         matched = float(np.median(self._matched)) if self._matched else None
         sparse = None if matched is None else sparse_match_warning(matched)
         if silent is not None:  # also what the stamps still waiting are waiting for
