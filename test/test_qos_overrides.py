@@ -26,6 +26,9 @@ OVERRIDES = """\
       /stereo/left/camera_info:
         publisher:
           depth: 50
+      /mocap/attention/image:
+        publisher:
+          depth: 9
 """
 
 
@@ -53,6 +56,8 @@ def test_an_override_of_one_topic_leaves_the_others(ros) -> None:  # type: ignor
         for topic in ('/stereo/disparity', '/stereo/confidence', '/stereo/left/camera_info'):
             assert profiles[topic].reliability == ReliabilityPolicy.BEST_EFFORT, topic
             assert profiles[topic].depth == qos.IMAGE_QOS.depth, topic
+        own = {pub.topic_name: pub.qos_profile for pub in attention.publishers}
+        assert own['/mocap/attention/image'].depth == 9
         publishers = {pub.topic_name: pub.qos_profile for pub in driver.publishers}
         assert publishers['/stereo/left/camera_info'].depth == 50
         for topic in ('/stereo/left/image_raw', '/stereo/right/image_raw',

@@ -343,7 +343,7 @@ class AttentionNode(ValidatedNode):
             for name in ('head', 'left_hand', 'right_hand')
         }
         self._image_pub = self.create_publisher(Image, 'mocap/attention/image',
-                                                qos.IMAGE_PUB_QOS)
+                                                **qos.overridable(qos.IMAGE_PUB_QOS))
         outputs = (*self._pubs.values(), self._image_pub)
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),

@@ -2,8 +2,8 @@
 
 Subscribes ``/mocap/head`` (PointStamped, camera optical frame); publishes the ratio
 height / 1.70 m on ``/mocap/model_scale`` (Float64, latched) when the estimate changes by more
-than ``change_threshold`` and otherwise every ``republish_period_s``, and the estimate's state on
-``/diagnostics``. The estimate itself is
+than ``scale_change_threshold`` and otherwise every ``republish_period_s``, and the estimate's
+state on ``/diagnostics``. The estimate itself is
 :class:`mocap_ros.core.height_estimator.HeightEstimator`.
 """
 
