@@ -28,6 +28,7 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -123,6 +124,17 @@ _WARN_PERIOD_S = 2.0
 _MAX_SKIPPED_IN_A_ROW = 1000
 
 
+def _own_calibration_given(p: dict[str, Any]) -> bool:
+    """Whether calibration files were given (both cameras', or neither: ValueError for one)."""
+    given = [name for name in ('left_camera_info_url', 'right_camera_info_url') if p[name]]
+    if len(given) == 1:
+        other = ({'left_camera_info_url', 'right_camera_info_url'} - set(given)).pop()
+        # The other camera would take the synthetic rig's file: a rig that does not exist.
+        raise ValueError(f'{given[0]} is set but {other} is not: a stereo calibration needs '
+                         'both cameras\' files (mocap_calibrate writes both)')
+    return bool(given)
+
+
 def open_source(p: dict[str, Any]) -> StereoSource:
     """Open the source the parameters describe (SourceError, a ValueError, if impossible)."""
     kind = p['source']
@@ -140,7 +152,7 @@ def open_source(p: dict[str, Any]) -> StereoSource:
                                  float(p['fps']), bool(p['loop']))
     if kind == 'bag':
         # Calibration files given on purpose replace the bag's camera_info.
-        own_files = bool(p['left_camera_info_url'] or p['right_camera_info_url'])
+        own_files = _own_calibration_given(p)
         return BagSource(p['bag_path'], p['left_topic'], p['right_topic'],
                          p['left_info_topic'], p['right_info_topic'], float(p['rate_factor']),
                          bool(p['loop']), p['bag_pairing'],
@@ -161,60 +173,20 @@ class StereoDriverNode(ValidatedNode):
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
         wanted = parse_wanted(p['wait_for_subscribers'])
-        given = [name for name in ('left_camera_info_url', 'right_camera_info_url') if p[name]]
-        if len(given) == 1:
-            other = ({'left_camera_info_url', 'right_camera_info_url'} - set(given)).pop()
-            # The other camera would take the synthetic rig's file: a rig that does not exist.
-            raise ValueError(f'{given[0]} is set but {other} is not: a stereo calibration needs '
-                             'both cameras\' files (mocap_calibrate writes both)')
+        own_calibration = _own_calibration_given(p)
         self._source = open_source(p)
-        for note in self._source.notes:
-            self.get_logger().info(note)
-        for warning in self._source.warnings:
-            self.get_logger().warning(warning)
-        if isinstance(self._source, ImageFolderSource) and not self._source.paired_by_name:
-            self.get_logger().warning(
-                f'no left and right image names in common ({p["left_pattern"]} / '
-                f'{p["right_pattern"]}): pairing the files in order')
         try:
-            calibration = self._source.calibration or load_stereo_calibration(
-                resolve_url(p['left_camera_info_url'], 'stereo_left.yaml'),
-                resolve_url(p['right_camera_info_url'], 'stereo_right.yaml'))
-        except ValueError:
-            self._source.close()
-            raise
-        if p['source'] == 'bag' and (p['left_camera_info_url'] or p['right_camera_info_url']):
-            self.get_logger().info('calibration from left_camera_info_url and '
-                                   'right_camera_info_url (the bag\'s camera_info is not read)')
-        if self._source.calibration is None and p['source'] != 'synthetic' and not (
-                p['left_camera_info_url'] or p['right_camera_info_url']):
-            missing = getattr(self._source, 'missing_info_topics', [])
-            given = (f'the bag has no camera_info on {" and ".join(missing)}'
-                     if p['source'] == 'bag' else 'no camera_info URL given')
-            self.get_logger().warning(
-                f'{given}: using the package\'s calibration of the synthetic rig '
-                '(config/stereo_left.yaml, stereo_right.yaml), so 3D positions are only right '
-                'for a camera of that geometry; set left_camera_info_url and '
-                'right_camera_info_url (mocap_calibrate writes both)')
-        self._calibrations: dict[tuple[int, int], StereoCalibration] = {
-            calibration.size: calibration}
-        self._info_msgs: dict[tuple[int, int], tuple[CameraInfo, CameraInfo]] = {}
-        topics = ((Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
-                  (CameraInfo, 'stereo/left/camera_info'),
-                  (CameraInfo, 'stereo/right/camera_info'))
-        pubs = [self.create_publisher(kind, topic, **qos.overridable(qos.IMAGE_PUB_QOS))
-                for kind, topic in topics]
-        self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
-        # /clock as rosbag2's player publishes it: reliable, keep the last 1.
-        self._clock_pub = (self.create_publisher(Clock, '/clock', 1)
-                           if p['publish_clock'] else None)
-        try:
+            calibration = self._calibration(p, own_calibration)
+            pubs = self._create_publishers(p)
             self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in pubs}, wanted,
                                         float(p['wait_timeout_s']), lambda: None,
                                         settle_s=float(p['wait_settle_s']))
         except ValueError:
             self._source.close()
             raise
+        self._calibrations: dict[tuple[int, int], StereoCalibration] = {
+            calibration.size: calibration}
+        self._info_msgs: dict[tuple[int, int], tuple[CameraInfo, CameraInfo]] = {}
         rate = float(p['rate'])
         self._replay = p['source'] == 'bag' and rate <= 0.0
         period = 1.0 / (rate if rate > 0.0 else self._source.rate_hz)
@@ -240,6 +212,47 @@ class StereoDriverNode(ValidatedNode):
             + ('recorded timing' if self._replay else f'{1.0 / period:.1f} Hz')
             + f', calibration {calibration.size[0]}x{calibration.size[1]}, '
             f'baseline {calibration.baseline_m:.4f} m')
+
+    def _calibration(self, p: dict[str, Any], own_calibration: bool) -> StereoCalibration:
+        """Say what the source noted; the calibration of its pairs, and where it came from."""
+        for note in self._source.notes:
+            self.get_logger().info(note)
+        for warning in self._source.warnings:
+            self.get_logger().warning(warning)
+        if isinstance(self._source, ImageFolderSource) and not self._source.paired_by_name:
+            self.get_logger().warning(
+                f'no left and right image names in common ({p["left_pattern"]} / '
+                f'{p["right_pattern"]}): pairing the files in order')
+        calibration = self._source.calibration or load_stereo_calibration(
+            resolve_url(p['left_camera_info_url'], 'stereo_left.yaml'),
+            resolve_url(p['right_camera_info_url'], 'stereo_right.yaml'))
+        if p['source'] == 'bag' and own_calibration:
+            self.get_logger().info('calibration from left_camera_info_url and '
+                                   'right_camera_info_url (the bag\'s camera_info is not read)')
+        if self._source.calibration is None and p['source'] != 'synthetic' \
+                and not own_calibration:
+            missing = getattr(self._source, 'missing_info_topics', [])
+            lacking = (f'the bag has no camera_info on {" and ".join(missing)}'
+                       if p['source'] == 'bag' else 'no camera_info URL given')
+            self.get_logger().warning(
+                f'{lacking}: using the package\'s calibration of the synthetic rig '
+                '(config/stereo_left.yaml, stereo_right.yaml), so 3D positions are only right '
+                'for a camera of that geometry; set left_camera_info_url and '
+                'right_camera_info_url (mocap_calibrate writes both)')
+        return calibration
+
+    def _create_publishers(self, p: dict[str, Any]) -> list[Publisher]:
+        """The four camera publishers (left, right, their camera_info) and /clock if wanted."""
+        topics = ((Image, 'stereo/left/image_raw'), (Image, 'stereo/right/image_raw'),
+                  (CameraInfo, 'stereo/left/camera_info'),
+                  (CameraInfo, 'stereo/right/camera_info'))
+        pubs = [self.create_publisher(kind, topic, **qos.overridable(qos.IMAGE_PUB_QOS))
+                for kind, topic in topics]
+        self._left_pub, self._right_pub, self._left_info_pub, self._right_info_pub = pubs
+        # /clock as rosbag2's player publishes it: reliable, keep the last 1.
+        self._clock_pub = (self.create_publisher(Clock, '/clock', 1)
+                           if p['publish_clock'] else None)
+        return pubs
 
     def _read(self) -> tuple[StereoFrame | None, bool]:
         """Return (frame or None at the end, whether a bad frame was skipped instead)."""
