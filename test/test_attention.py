@@ -10,15 +10,13 @@ import pytest
 from attention_scene import make_scene
 
 from mocap_ros.core.attention import (
-    HAND_COLOUR_BGR,
-    HEAD_COLOUR_BGR,
     STAGES,
     AttentionParams,
     AttentionProcessor,
     InputError,
-    draw_attention,
     validate_inputs,
 )
+from mocap_ros.core.figures import HAND_COLOUR, HEAD_COLOUR, draw_attention
 from mocap_ros.core.region_depth import RegionDepthParams
 from mocap_ros.core.triangulation import Point3, StereoCamera
 
@@ -225,8 +223,8 @@ def test_drawing_marks_head_yellow_and_hands_green() -> None:
     )
     canvas = draw_attention(scene.left, result)
     assert canvas.shape == scene.left.shape and canvas is not scene.left
-    yellow = np.all(canvas == HEAD_COLOUR_BGR, axis=2)
-    green = np.all(canvas == HAND_COLOUR_BGR, axis=2)
+    yellow = np.all(canvas == HEAD_COLOUR, axis=2)
+    green = np.all(canvas == HAND_COLOUR, axis=2)
     assert result.head_box is not None
     box = result.head_box.scaled_about_center(1.3).clipped_slices(320, 240)
     assert box is not None

@@ -62,9 +62,6 @@ UInt8Image = npt.NDArray[np.uint8]
 HeadSource = Literal['face', 'template', 'none']
 STAGES: tuple[str, ...] = ('face', 'silhouette', 'skin', 'hands', 'depth_3d', 'total')
 
-HEAD_COLOUR_BGR = (0, 255, 255)
-HAND_COLOUR_BGR = (0, 255, 0)
-
 
 class InputError(ValueError):
     """The frame's images cannot be processed (sizes, types, no valid disparity)."""
@@ -539,16 +536,6 @@ class _Clock:
         return (time.perf_counter() - self._start) * 1e3
 
 
-def set_opencv_threads(threads: int) -> None:
-    """Set OpenCV's worker threads for this process.
-
-    At 320x240..640x480 the stages are short, and OpenCV's parallel loops cost more CPU in
-    hand-over than they save in wall time on a loaded 2-core machine: one thread measured
-    about 1.7 ms CPU per tracked 320x240 frame against 2.5 ms with two, at equal wall time.
-    """
-    cv2.setNumThreads(int(threads))
-
-
 def _face_template(grey: UInt8Image, face: Box) -> UInt8Image | None:
     x, y = round(face.x), round(face.y)
     w, h = max(1, round(face.w)), max(1, round(face.h))
@@ -556,21 +543,3 @@ def _face_template(grey: UInt8Image, face: Box) -> UInt8Image | None:
     if x < 0 or y < 0 or x + w > width or y + h > height:
         return None
     return grey[y : y + h, x : x + w].copy()
-
-
-def draw_attention(image: npt.NDArray[np.uint8], result: AttentionResult) -> UInt8Image:
-    """Return a bgr8 copy of ``image`` with the head marked yellow and the hands green."""
-    canvas = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
-    if result.head_box is not None:
-        b = result.head_box
-        cv2.rectangle(canvas, (int(b.x), int(b.y)), (int(b.x + b.w), int(b.y + b.h)),
-                      HEAD_COLOUR_BGR, 2)
-    for hand in result.hands.values():
-        if hand is None:
-            continue
-        b = hand.region.bbox
-        cv2.rectangle(canvas, (int(b.x), int(b.y)), (int(b.x + b.w), int(b.y + b.h)),
-                      HAND_COLOUR_BGR, 2)
-        cv2.circle(canvas, (round(hand.centroid[0]), round(hand.centroid[1])), 2,
-                   HAND_COLOUR_BGR, -1)
-    return canvas  # type: ignore[return-value]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -21,6 +22,9 @@ import numpy.typing as npt
 
 from mocap_ros.core.body_model import BodyDimensions, FloatArray, Side, arm_forward_kinematics
 from mocap_ros.core.meshes import link_meshes, link_transforms
+
+if TYPE_CHECKING:
+    from mocap_ros.core.attention import AttentionResult
 
 ImageU8 = npt.NDArray[np.uint8]
 Point3 = Sequence[float] | FloatArray
@@ -398,3 +402,21 @@ def _subplot(out: ImageU8, box: tuple[int, int, int, int], name: str,
         cv2.polylines(out, [points], False, colour, 1, cv2.LINE_AA)
     for point in points:
         cv2.circle(out, (int(point[0]), int(point[1])), 2, colour, -1, cv2.LINE_AA)
+
+
+def draw_attention(image: npt.NDArray[np.uint8], result: AttentionResult) -> ImageU8:
+    """Return a bgr8 copy of ``image`` with the head marked yellow and the hands green."""
+    canvas = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
+    if result.head_box is not None:
+        b = result.head_box
+        cv2.rectangle(canvas, (int(b.x), int(b.y)), (int(b.x + b.w), int(b.y + b.h)),
+                      HEAD_COLOUR, 2)
+    for hand in result.hands.values():
+        if hand is None:
+            continue
+        b = hand.region.bbox
+        cv2.rectangle(canvas, (int(b.x), int(b.y)), (int(b.x + b.w), int(b.y + b.h)),
+                      HAND_COLOUR, 2)
+        cv2.circle(canvas, (round(hand.centroid[0]), round(hand.centroid[1])), 2,
+                   HAND_COLOUR, -1)
+    return canvas  # type: ignore[return-value]

@@ -38,12 +38,12 @@ from mocap_ros.core.attention import (
     AttentionResult,
     HeadObservation,
     InputError,
-    draw_attention,
-    set_opencv_threads,
 )
 from mocap_ros.core.camera_info import delivered_projection, roi_of
 from mocap_ros.core.face import FaceParams
+from mocap_ros.core.figures import draw_attention
 from mocap_ros.core.hands import HandParams
+from mocap_ros.core.opencv_threads import set_opencv_threads
 from mocap_ros.core.region_depth import DEPTH_METHODS, RegionDepthParams
 from mocap_ros.core.silhouette import SilhouetteParams
 from mocap_ros.core.skin import SkinParams
