@@ -59,6 +59,7 @@ from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import stamp_to_ns
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
+from mocap_ros.ros.throttled_publisher import ThrottledPublisher
 
 NODE_NAME = 'attention'
 
@@ -321,9 +322,6 @@ class AttentionNode(ValidatedNode):
             len(self._inputs), int(params['queue_size'])
         )
         self._full_confidence: np.ndarray | None = None
-        rate = float(params['attention_image_max_rate_hz'])
-        self._image_period = 1.0 / rate if rate > 0.0 else None
-        self._last_image = -np.inf
         self._frames = 0
         self._skipped = 0
         self._warned_mono = False
@@ -344,6 +342,8 @@ class AttentionNode(ValidatedNode):
         }
         self._image_pub = self.create_publisher(Image, 'mocap/attention/image',
                                                 **qos.overridable(qos.IMAGE_PUB_QOS))
+        self._images = ThrottledPublisher(self._image_pub,
+                                          float(params['attention_image_max_rate_hz']))
         outputs = (*self._pubs.values(), self._image_pub)
         self._gate = SubscriberGate(self, {pub.topic_name: pub for pub in outputs},
                                     parse_wanted(params['wait_for_subscribers']),
@@ -368,8 +368,7 @@ class AttentionNode(ValidatedNode):
         if any(name not in NODE_PARAMS for name in changed):
             self._processor = AttentionProcessor(attention_params(params))
         if 'attention_image_max_rate_hz' in changed:
-            rate = float(params['attention_image_max_rate_hz'])
-            self._image_period = 1.0 / rate if rate > 0.0 else None
+            self._images.max_rate_hz = float(params['attention_image_max_rate_hz'])
         if 'diagnostics_period_s' in changed:
             self._diagnostics.period_s = float(params['diagnostics_period_s'])
 
@@ -509,14 +508,10 @@ class AttentionNode(ValidatedNode):
                 throttle_duration_sec=_HEADLESS_REPEAT_S)
 
     def _publish_image(self, image: Image, left: np.ndarray, result: AttentionResult) -> None:
-        if self._image_period is None or self._image_pub.get_subscription_count() == 0:
+        if not self._images.due():
             return
-        now = time.monotonic()
-        if now - self._last_image < self._image_period:
-            return
-        self._last_image = now
         canvas = draw_attention(left, result)
-        self._image_pub.publish(
+        self._images.publish(
             array_to_image(canvas, 'bgr8', image.header.stamp, image.header.frame_id)
         )
 

@@ -49,6 +49,7 @@ from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
+from mocap_ros.ros.throttled_publisher import ThrottledPublisher
 
 NODE_NAME = 'pose_generator'
 
@@ -134,10 +135,6 @@ _NUMBERS = re.compile(r'-?\d+(\.\d+)?')
 _MIN_POLL_S = 0.0005
 
 
-def _marker_period(rate_hz: float) -> float | None:
-    return 1.0 / rate_hz if rate_hz > 0.0 else None
-
-
 class PoseGeneratorNode(ValidatedNode):
     """Thin ROS wrapper around :class:`PosePipeline` and :class:`PointFramePairer`."""
 
@@ -152,8 +149,6 @@ class PoseGeneratorNode(ValidatedNode):
         timeout = float(params['pairing_timeout_s'])
         self._pairer = PointFramePairer(timeout)
         self._warned_at: dict[str, float] = {}  # kind of dropped-point reason -> last logged
-        self._marker_period = _marker_period(float(params['markers_rate_hz']))
-        self._last_marker = -np.inf
         self._statuses: dict[str, Counter[str]] = {side: Counter() for side in SIDES}
         self._last_status = dict.fromkeys(SIDES, 'none')
         self._times_ms: list[float] = []
@@ -171,6 +166,7 @@ class PoseGeneratorNode(ValidatedNode):
         )
         self._marker_pub = self.create_publisher(MarkerArray, 'upper_body/markers',
                                                  qos.RESULT_QOS)
+        self._markers = ThrottledPublisher(self._marker_pub, float(params['markers_rate_hz']))
         self._arm_status_pub = self.create_publisher(DiagnosticArray, 'upper_body/arm_status',
                                                      qos.RESULT_QOS)
         self._tracking = ArmTracking()
@@ -222,8 +218,7 @@ class PoseGeneratorNode(ValidatedNode):
             if rescaled:
                 self._publish_urdf()
         if 'markers_rate_hz' in changed:
-            self._marker_period = _marker_period(float(params['markers_rate_hz']))
-            self._last_marker = -np.inf
+            self._markers.max_rate_hz = float(params['markers_rate_hz'])
         if 'diagnostics_period_s' in changed:
             self._diagnostics.period_s = float(params['diagnostics_period_s'])
 
@@ -364,11 +359,7 @@ class PoseGeneratorNode(ValidatedNode):
         if self._arm_status_pub.get_subscription_count():
             self._publish_arm_status(stamp, tracking, arms, result.rejected_hands)
 
-        if self._marker_period is None or self._marker_pub.get_subscription_count() == 0:
-            return  # building the meshes' message costs ~3 ms: only for a viewer
-        now = time.monotonic()
-        if now - self._last_marker >= self._marker_period:
-            self._last_marker = now
+        if self._markers.due():  # building the meshes' message costs ~3 ms: only for a viewer
             self._publish_markers(result)
 
     def _publish_markers(self, result: PipelineResult) -> None:
@@ -388,7 +379,7 @@ class PoseGeneratorNode(ValidatedNode):
             marker.color = ColorRGBA(r=r, g=g, b=b, a=0.8)
             marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in corners]
             markers.markers.append(marker)
-        self._marker_pub.publish(markers)
+        self._markers.publish(markers)
 
     def _publish_arm_status(self, stamp: Any, tracking: dict[Side, ArmTrackingState],
                             arms: dict[Side, ArmResult], rejected: Mapping[Side, str]) -> None:
