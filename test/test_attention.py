@@ -325,8 +325,8 @@ def test_a_tracked_face_in_jpeg_frames_is_not_lost_when_the_cascade_count_dips(
 
     from test_stereo_sources import TOPICS
 
+    from mocap_ros.core.bag_source import BagSource
     from mocap_ros.core.disparity import DisparityParams, DisparityProcessor
-    from mocap_ros.core.stereo_sources import BagSource
     from mocap_ros.core.triangulation import StereoCamera
     from mocap_ros.nodes.attention import attention_params
     from mocap_ros.ros.params import load_defaults

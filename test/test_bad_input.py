@@ -501,7 +501,7 @@ def test_driver_takes_the_users_calibration_over_the_bags(tmp_path: Path) -> Non
 def _bag_source(path: Path):  # type: ignore[no-untyped-def]
     from test_stereo_sources import TOPICS
 
-    from mocap_ros.core.stereo_sources import BagSource
+    from mocap_ros.core.bag_source import BagSource
 
     return BagSource(path, *TOPICS)
 

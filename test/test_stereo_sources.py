@@ -10,15 +10,14 @@ import cv2
 import numpy as np
 import pytest
 
+from mocap_ros.core.bag_source import BagSource, bag_image_to_array
 from mocap_ros.core.camera_info import ideal_stereo
 from mocap_ros.core.stereo_sources import (
-    BagSource,
     CameraSource,
     FrameError,
     ImageFolderSource,
     SourceError,
     VideoSource,
-    bag_image_to_array,
     split_side_by_side,
 )
 

@@ -3,8 +3,9 @@
 Publishes ``/stereo/left/image_raw`` and ``/stereo/right/image_raw`` (sensor_msgs/Image,
 ``bgr8`` or ``mono8`` as captured) and ``/stereo/left/camera_info``,
 ``/stereo/right/camera_info``, all four with the pair's capture stamp. The frames come from
-:mod:`mocap_ros.core.stereo_sources`; the calibration from the bag's camera_info topics or the
-synthetic rig when the source has one, else from the camera_info YAML files
+:mod:`mocap_ros.core.stereo_sources` (bags: :mod:`mocap_ros.core.bag_source`); the
+calibration from the bag's camera_info topics or the synthetic rig when the source has one,
+else from the camera_info YAML files
 (``left_camera_info_url`` / ``right_camera_info_url``: a path, a ``file://`` or
 ``package://<package>/<path>`` URL as camera_info_manager takes, or empty for
 ``config/stereo_left.yaml`` / ``config/stereo_right.yaml``). Frames of another size than the
@@ -33,11 +34,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 
 from mocap_ros.config_paths import resolve_url
+from mocap_ros.core.bag_source import BagSource
 from mocap_ros.core.camera_info import StereoCalibration, load_stereo_calibration
 from mocap_ros.core.replay_clock import ReplayClock
 from mocap_ros.core.stamp_pairing import PAIRING_MODES
 from mocap_ros.core.stereo_sources import (
-    BagSource,
     CameraSource,
     FrameError,
     ImageFolderSource,
