@@ -91,7 +91,7 @@ def test_a_looped_pass_moves_only_the_stamp_and_rosbags_still_reads_it() -> None
 def test_a_looped_ground_truth_keeps_the_stamps_of_the_driver_frames(bag: str) -> None:
     import rclpy
 
-    from mocap_ros.core.stereo_sources import BagSource
+    from mocap_ros.core.bag_source import BagSource
     from mocap_ros.ros.bag_player import BagPlayer
     from mocap_ros.tools.demo import bags_dir
 
