@@ -244,3 +244,17 @@ def test_the_reporter_stamps_and_publishes_the_status_and_survives_a_failed_repo
         assert reporter.period_s == pytest.approx(0.25)
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('node_class', [StereoDriverNode, ModelScalerNode])
+def test_the_report_period_changes_at_run_time_in_every_node(ros: None, node_class: type) -> None:
+    from rclpy.parameter import Parameter
+
+    node = node_class()
+    try:
+        assert node._diagnostics.period_s == pytest.approx(1.0)
+        result = node.set_parameters([Parameter('diagnostics_period_s', value=0.25)])[0]
+        assert result.successful, result.reason
+        assert node._diagnostics.period_s == pytest.approx(0.25)
+    finally:
+        node.destroy_node()

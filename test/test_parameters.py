@@ -57,7 +57,7 @@ BAD_VALUES: dict[str, list[tuple[str, Any, list[str]]]] = {
         ('max_depth_m', 0.5, ['max_depth_m', 'must be beyond min_depth_m']),
         ('queue_size', 20, ['queue_size', 'read-only']),
     ],
-    'stereo_driver': [  # a source is opened at start: every parameter is read-only
+    'stereo_driver': [  # a source is opened at start: read-only but the diagnostics period
         ('fps', 5000.0, ['fps', 'read-only']),
         ('fps', 'fast', ["'fps'", 'a double in [0.1, 1000.0]']),
         ('source', 'webcam', ['source', 'read-only']),
@@ -218,6 +218,8 @@ def test_model_scaler_parameters(ros) -> None:  # type: ignore[no-untyped-def]
             feed(5)
             assert spin_until(remote.node, lambda: len(scales) >= 1, 5.0), node.output
             first = scales[-1]
+            result = remote.set('diagnostics_period_s', 0.25)
+            assert result.successful, result.reason
             result = remote.set('camera_height_m', 1.2)
             assert result.successful, result.reason
             assert remote.set('posture', 'standing').successful
@@ -335,6 +337,9 @@ def test_stereo_driver_parameters(ros) -> None:  # type: ignore[no-untyped-def]
         with NodeProcess('mocap_ros.nodes.stereo_driver', ['-p', 'fps:=5.0']) as node:
             assert remote.ready(), node.output
             check_bad_values(remote, 'stereo_driver')
+            result = remote.set('diagnostics_period_s', 0.25)
+            assert result.successful, result.reason
+            assert remote.get('diagnostics_period_s') == 0.25
             assert node.alive()
         assert 'Traceback' not in node.output
     finally:

@@ -47,7 +47,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               0.5),
     ParamSpec('republish_period_s', 'republish the current ratio this often while it does not '
               'change enough to be published (0 = never)', 0.0, 3600.0),
-    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
     *GATE_PARAMS,
 )
 
@@ -118,6 +118,8 @@ class ModelScalerNode(ValidatedNode):
             self._estimator = build_estimator(params)
         self._threshold = float(params['scale_change_threshold'])
         self._period = float(params['republish_period_s'])
+        if 'diagnostics_period_s' in changed:
+            self._diagnostics.period_s = float(params['diagnostics_period_s'])
 
     def _on_head(self, msg: PointStamped) -> None:
         try:

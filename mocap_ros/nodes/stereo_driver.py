@@ -118,7 +118,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               'recorded stamps', read_only=True),
     ParamSpec('left_frame_id', 'frame id of the left images', read_only=True),
     ParamSpec('right_frame_id', 'frame id of the right images', read_only=True),
-    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0, read_only=True),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
 )
 
 _WARN_PERIOD_S = 2.0
@@ -170,7 +170,7 @@ class StereoDriverNode(ValidatedNode):
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)
-        p = self.declare_validated(PARAMS, load_defaults(NODE_NAME))
+        p = self.declare_validated(PARAMS, load_defaults(NODE_NAME), self._apply_params)
         self._frame_ids = (p['left_frame_id'], p['right_frame_id'])
         self._exit_at_end = bool(p['exit_at_end'])
         wanted = parse_wanted(p['wait_for_subscribers'])
@@ -213,6 +213,11 @@ class StereoDriverNode(ValidatedNode):
             + ('recorded timing' if self._replay else f'{1.0 / period:.1f} Hz')
             + f', calibration {calibration.size[0]}x{calibration.size[1]}, '
             f'baseline {calibration.baseline_m:.4f} m')
+
+    def _apply_params(self, values: dict[str, Any], changed: dict[str, Any]) -> None:
+        """Make a run-time change take effect: the diagnostics period (the rest is read-only)."""
+        if 'diagnostics_period_s' in changed:
+            self._diagnostics.period_s = float(values['diagnostics_period_s'])
 
     def _calibration(self, p: dict[str, Any], own_calibration: bool) -> StereoCalibration:
         """Say what the source noted; the calibration of its pairs, and where it came from."""
