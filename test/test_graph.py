@@ -173,6 +173,7 @@ def test_child_env_is_localhost_unless_network() -> None:
         (['--bag', '/nonexistent/bag', '--fps', '5'], '--fps does not apply to a bag'),
         (['--video', '/nonexistent.mp4'], '--video /nonexistent.mp4: no such file'),
         (['--images', '/nonexistent_dir'], '--images /nonexistent_dir: no such folder'),
+        (['--gesture', 'moonwalk'], '--gesture moonwalk: no such gesture (one of rest, slow_wave'),
         (['--record', '/etc/hostname/run1'], 'cannot write in /etc/hostname'),
         (['--record', '/nonexistent_dir/run1'], 'cannot write in /nonexistent_dir'),
     ],

@@ -57,6 +57,7 @@ from typing import Any
 import yaml
 
 from mocap_ros.config_paths import config_path
+from mocap_ros.core.synth.gestures import gesture_names
 from mocap_ros.ros.container import NO_INTRA_PROCESS
 from mocap_ros.ros.params import node_section_key
 from mocap_ros.ros.probe import BackgroundNode
@@ -98,7 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help='video for --source video (left, or side by side)')
     src.add_argument('--video-right', type=Path, help='right video, when they are two files')
     src.add_argument('--images', type=Path, help='folder of left/right pairs for --source images')
-    src.add_argument('--gesture', help='built-in gesture of the synthetic scene')
+    src.add_argument('--gesture', help='built-in gesture of the synthetic scene: '
+                     + ', '.join(gesture_names()))
     src.add_argument('--rate', type=float, help='replay speed factor of a bag (default 1)')
     src.add_argument('--fps', type=float,
                      help='frame rate of the synthetic scene, camera or image folder; the '
@@ -347,6 +349,10 @@ def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str,
     if args.rate is not None and args.source != 'bag':
         raise UsageError(f'--rate is the replay speed of a bag; --source {args.source} takes '
                          '--fps')
+    if args.gesture is not None and args.gesture not in gesture_names():
+        # Found by the driver otherwise, once the other nodes had started (exit 1).
+        raise UsageError(f'--gesture {args.gesture}: no such gesture (one of '
+                         f'{", ".join(gesture_names())})')
     if args.fps is not None and args.source == 'bag':
         raise UsageError('--fps does not apply to a bag, which plays with its recorded timing: '
                          '--rate scales it')
