@@ -401,7 +401,7 @@ def test_a_parameter_the_node_does_not_have_is_named(ros) -> None:  # type: igno
     default without a word (the pose generator's diagnostics_rate_hz is diagnostics_period_s).
     Another node's parameter is not named: a `/**:` section gives it to every node."""
     from mocap_ros.nodes.pose_generator import PoseGeneratorNode
-    from mocap_ros.ros.params import ignored_overrides
+    from mocap_ros.ros.params import ignored_overrides, renamed_overrides
 
     node = PoseGeneratorNode([
         '--ros-args', '-r', f'__node:=ignored_probe_{time.monotonic_ns()}',
@@ -409,8 +409,27 @@ def test_a_parameter_the_node_does_not_have_is_named(ros) -> None:  # type: igno
         '-p', 'use_sim_time:=false', '-p', 'qos_overrides./upper_body/x.publisher.depth:=3',
         '-p', 'alternative:=20', '-p', 'camera_height_m:=1.5'])  # the model scaler's
     try:
-        assert ignored_overrides(node) == ['alternative', 'diagnostics_rate_hz']
+        assert ignored_overrides(node) == ['alternative']
+        assert renamed_overrides(node) == [('diagnostics_rate_hz', 'diagnostics_period_s')]
         assert node._diagnostics.period_s == pytest.approx(2.0)
+    finally:
+        node.destroy_node()
+
+
+def test_a_renamed_parameter_is_named_with_its_new_name(ros) -> None:  # type: ignore[no-untyped-def]
+    """Attention's min_depth_m is band_min_depth_m, but the disparity node still has a
+    min_depth_m of its own: as a name of the package, the old one passed unnoticed."""
+    from mocap_ros.nodes.attention import AttentionNode
+    from mocap_ros.ros.params import ignored_overrides, renamed_overrides
+
+    node = AttentionNode([
+        '--ros-args', '-r', f'__node:=renamed_probe_{time.monotonic_ns()}',
+        '-p', 'min_depth_m:=0.5', '-p', 'sync_queue_size:=5', '-p', 'reach_m:=0.8',
+        '-p', 'min_dept_m:=0.5'])
+    try:
+        assert renamed_overrides(node) == [('min_depth_m', 'band_min_depth_m'),
+                                           ('sync_queue_size', 'queue_size')]
+        assert ignored_overrides(node) == ['min_dept_m']  # the renamed are not said twice
     finally:
         node.destroy_node()
 
@@ -419,12 +438,15 @@ def test_a_parameter_the_node_does_not_have_is_named(ros) -> None:  # type: igno
 def test_a_node_started_with_a_parameter_it_does_not_have_says_so(ros) -> None:  # type: ignore[no-untyped-def]
     remote = Remote(ros, 'model_scaler')
     try:
-        with NodeProcess('mocap_ros.nodes.model_scaler', ['-p', 'change_treshold:=0.1']) as node:
+        with NodeProcess('mocap_ros.nodes.model_scaler',
+                         ['-p', 'change_treshold:=0.1', '-p', 'change_threshold:=0.1']) as node:
             assert remote.ready(), node.output
     finally:
         remote.node.destroy_node()
     assert 'ignoring parameters no mocap_ros node has: change_treshold' in node.output, \
         node.output
+    assert 'ignoring renamed parameters: change_threshold (now scale_change_threshold)' in \
+        node.output, node.output
 
 
 def test_an_unknown_synthetic_gesture_is_refused_with_the_gestures_there_are(ros) -> None:  # type: ignore[no-untyped-def]

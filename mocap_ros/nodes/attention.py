@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -307,6 +307,10 @@ class AttentionNode(ValidatedNode):
 
     #: Never changes a message it published or received (mocap_ros.ros.intra_process).
     INTRA_PROCESS_SAFE: ClassVar[bool] = True
+    #: Renamed on 2026-12-24 (one name, one meaning across the nodes).
+    RENAMED_PARAMS: ClassVar[Mapping[str, str]] = {
+        'sync_queue_size': 'queue_size', 'min_depth_m': 'band_min_depth_m',
+        'min_disparity': 'valid_min_disparity'}
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

@@ -10,7 +10,7 @@ state on ``/diagnostics``. The estimate itself is
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -88,6 +88,8 @@ class ModelScalerNode(ValidatedNode):
 
     #: Never changes a message it published or received (mocap_ros.ros.intra_process).
     INTRA_PROCESS_SAFE: ClassVar[bool] = True
+    #: Renamed on 2026-12-24 (one name, one meaning across the nodes).
+    RENAMED_PARAMS: ClassVar[Mapping[str, str]] = {'change_threshold': 'scale_change_threshold'}
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

@@ -140,6 +140,8 @@ class PoseGeneratorNode(ValidatedNode):
 
     #: Never changes a message it published or received (mocap_ros.ros.intra_process).
     INTRA_PROCESS_SAFE: ClassVar[bool] = True
+    #: Renamed on 2026-12-24 (one name, one meaning across the nodes).
+    RENAMED_PARAMS: ClassVar[Mapping[str, str]] = {'diagnostics_rate_hz': 'diagnostics_period_s'}
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

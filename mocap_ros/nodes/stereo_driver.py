@@ -25,7 +25,7 @@ source that cannot be opened stops the node at start with one error line.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -167,6 +167,9 @@ class StereoDriverNode(ValidatedNode):
 
     #: Never changes a message it published or received (mocap_ros.ros.intra_process).
     INTRA_PROCESS_SAFE: ClassVar[bool] = True
+    #: Renamed on 2026-12-24 (one name, one meaning across the nodes).
+    RENAMED_PARAMS: ClassVar[Mapping[str, str]] = {
+        'bag_pairing_tolerance_seconds': 'bag_pairing_tolerance_s'}
 
     def __init__(self, cli_args: Sequence[str] | None = None) -> None:
         super().__init__(NODE_NAME, cli_args=list(cli_args) if cli_args else None)

@@ -17,7 +17,7 @@ import functools
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 from rcl_interfaces.msg import (
@@ -207,10 +207,23 @@ def ignored_overrides(node: Node) -> list[str]:
     node declares those as it creates its endpoints, some only once its outputs are subscribed.
     """
     given = getattr(node, '_parameter_overrides', {})  # rclpy has no public accessor
-    known = package_parameter_names()
+    known = package_parameter_names() | set(getattr(node, 'RENAMED_PARAMS', {}))
     return sorted(name for name in given
                   if not name.startswith('qos_overrides.') and not node.has_parameter(name)
                   and name not in known)
+
+
+def renamed_overrides(node: Node) -> list[tuple[str, str]]:
+    """(old, new) for each parameter given to ``node`` under a name it had before a rename.
+
+    Those are told apart from misspelt names: another node of the package may still have a
+    parameter of the old name (attention's ``min_depth_m`` is ``band_min_depth_m``, the
+    disparity node's is its own), so :func:`ignored_overrides` would pass it by.
+    """
+    given = getattr(node, '_parameter_overrides', {})
+    renamed: Mapping[str, str] = getattr(node, 'RENAMED_PARAMS', {})
+    return sorted((old, new) for old, new in renamed.items()
+                  if old in given and not node.has_parameter(old))
 
 
 class ValidatedNode(Node):
@@ -222,6 +235,9 @@ class ValidatedNode(Node):
     converted), out of range, not one of the choices, read-only, or when ``apply`` raises
     ValueError; the node then keeps its last good values.
     """
+
+    #: Parameters this node had under another name: old name -> new name.
+    RENAMED_PARAMS: ClassVar[Mapping[str, str]] = {}
 
     _validated_specs: dict[str, ParamSpec]
     _validated_values: dict[str, Any]

@@ -21,7 +21,7 @@ from mocap_ros.ros.dds_profile import apply_default_profile
 from mocap_ros.ros.heap import keep_freed_memory
 from mocap_ros.ros.lean_executor import EXECUTOR_VARIABLE, executor_choice, make_executor
 from mocap_ros.ros.node_help import asks_for_help, node_help
-from mocap_ros.ros.params import ignored_overrides
+from mocap_ros.ros.params import ignored_overrides, renamed_overrides
 from mocap_ros.ros.steady_timer import create_steady_timer
 from mocap_ros.ros.supervisor import DUMP_STACKS_SIGNAL
 
@@ -49,6 +49,20 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         print(help_text)
         return 0
     return run_nodes([factory], args)
+
+
+def _warn_of_unused_overrides(node: Node) -> None:
+    """Name the parameters given to ``node`` that it ignores: renamed, or no node's at all."""
+    renamed = renamed_overrides(node)
+    if renamed:
+        node.get_logger().warning(
+            'ignoring renamed parameters: ' + ', '.join(f'{old} (now {new})'
+                                                        for old, new in renamed))
+    ignored = ignored_overrides(node)
+    if ignored:
+        node.get_logger().warning(
+            f'ignoring parameters no mocap_ros node has: {", ".join(ignored)} (a misspelt '
+            'name? `--help` lists the parameters)')
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
@@ -95,11 +109,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | Non
                 prefix = f'{names[index]}: ' if names is not None else ''
                 print(f'error: {prefix}{one_line(exc)}', file=sys.stderr)
                 return 1
-            ignored = ignored_overrides(nodes[-1])
-            if ignored:
-                nodes[-1].get_logger().warning(
-                    f'ignoring parameters no mocap_ros node has: {", ".join(ignored)} (a '
-                    'misspelt name? `--help` lists the parameters)')
+            _warn_of_unused_overrides(nodes[-1])
         # What exists now (modules, the nodes) lives as long as the process. Kept out of the
         # cyclic collector, a full collection no longer stalls a frame (attention: 7-10 ms).
         gc.freeze()
