@@ -272,16 +272,17 @@ def camera_from_messages(disparity: DisparityImage, info: CameraInfo,
             camera_info describes an image of another size.
 
     """
+    roi = roi_of(info)
     try:
         P, delivered = delivered_projection(info.width, info.height, info.p, info.binning_x,
-                                            info.binning_y, roi_of(info))
+                                            info.binning_y, roi)
         camera = StereoCamera(fx=float(disparity.f), fy=float(P[1, 1]), cx=float(P[0, 2]),
                               cy=float(P[1, 2]), baseline_m=float(disparity.t))
     except ValueError as exc:
         raise InputError(f'unusable calibration: {exc}') from exc
     if image_size is not None and delivered is not None and delivered != tuple(image_size):
         reduced = (max(int(info.binning_x), 1), max(int(info.binning_y), 1)) != (1, 1) \
-            or any(roi_of(info))
+            or any(roi)
         how = ' after its binning and region of interest' if reduced else ''
         raise InputError(f'camera_info describes a {delivered[0]}x{delivered[1]} image{how}, '
                          f'the disparity is {image_size[0]}x{image_size[1]}')
