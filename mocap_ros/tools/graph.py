@@ -57,7 +57,7 @@ from typing import Any
 import yaml
 
 from mocap_ros.config_paths import config_path
-from mocap_ros.core.synth.gestures import gesture_names
+from mocap_ros.core.synth.gestures import gesture_names, get_gesture
 from mocap_ros.ros.container import NO_INTRA_PROCESS
 from mocap_ros.ros.params import node_section_key
 from mocap_ros.ros.probe import BackgroundNode
@@ -349,10 +349,11 @@ def _check_source(args: argparse.Namespace, remaps: dict[str, str]) -> dict[str,
     if args.rate is not None and args.source != 'bag':
         raise UsageError(f'--rate is the replay speed of a bag; --source {args.source} takes '
                          '--fps')
-    if args.gesture is not None and args.gesture not in gesture_names():
-        # Found by the driver otherwise, once the other nodes had started (exit 1).
-        raise UsageError(f'--gesture {args.gesture}: no such gesture (one of '
-                         f'{", ".join(gesture_names())})')
+    if args.gesture is not None:
+        try:  # found by the driver otherwise, once the other nodes had started (exit 1)
+            get_gesture(args.gesture)
+        except ValueError as exc:
+            raise UsageError(f'--gesture: {exc}') from None
     if args.fps is not None and args.source == 'bag':
         raise UsageError('--fps does not apply to a bag, which plays with its recorded timing: '
                          '--rate scales it')
