@@ -136,8 +136,11 @@ def _own_calibration_given(p: dict[str, Any]) -> bool:
     return bool(given)
 
 
-def open_source(p: dict[str, Any]) -> StereoSource:
-    """Open the source the parameters describe (SourceError, a ValueError, if impossible)."""
+def open_source(p: dict[str, Any], own_calibration: bool) -> StereoSource:
+    """Open the source the parameters describe (SourceError, a ValueError, if impossible).
+
+    ``own_calibration``: calibration files were given, and replace a bag's camera_info.
+    """
     kind = p['source']
     needed = {'video': 'left_video', 'images': 'image_folder', 'bag': 'bag_path'}.get(kind)
     if needed is not None and not str(p[needed]).strip():
@@ -152,12 +155,10 @@ def open_source(p: dict[str, Any]) -> StereoSource:
         return ImageFolderSource(p['image_folder'], p['left_pattern'], p['right_pattern'],
                                  float(p['fps']), bool(p['loop']))
     if kind == 'bag':
-        # Calibration files given on purpose replace the bag's camera_info.
-        own_files = _own_calibration_given(p)
         return BagSource(p['bag_path'], p['left_topic'], p['right_topic'],
                          p['left_info_topic'], p['right_info_topic'], float(p['rate_factor']),
                          bool(p['loop']), p['bag_pairing'],
-                         float(p['bag_pairing_tolerance_s']), use_camera_info=not own_files)
+                         float(p['bag_pairing_tolerance_s']), use_camera_info=not own_calibration)
     return SyntheticSource(int(p['width']), int(p['height']), p['synthetic_gesture'],
                            int(p['synthetic_seed']), float(p['fps']))
 
@@ -178,7 +179,7 @@ class StereoDriverNode(ValidatedNode):
         self._exit_at_end = bool(p['exit_at_end'])
         wanted = parse_wanted(p['wait_for_subscribers'])
         own_calibration = _own_calibration_given(p)
-        self._source = open_source(p)
+        self._source = open_source(p, own_calibration)
         try:
             calibration = self._calibration(p, own_calibration)
             pubs = self._create_publishers(p)
