@@ -134,6 +134,32 @@ def test_the_driver_says_each_change_of_its_source_and_when_frames_come_again(
         node.destroy_node()
 
 
+def test_the_model_scaler_warns_when_head_points_stop_and_keeps_its_scale(ros: None) -> None:
+    """Head points that stop (nobody in view, attention stopped) had left the status OK."""
+    node = ModelScalerNode()
+    try:
+        reports = diagnostics_of(node)
+        for _ in range(node.get_parameter('min_samples').value):
+            node._on_head(head_at_height(node, 1.80))
+        node._diagnostics.publish()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        node._head_watch._last -= 5.0  # five seconds since the last head point
+        node._diagnostics.publish()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message.startswith('no head point for 5.0 s (no node publishes '
+                                              '/mocap/head: is attention running?)')
+        assert 'model scale 1.0588 is kept' in reports[-1].message
+        assert values(reports[-1])['model_scale'] == '1.0588'
+        node.create_publisher(PointStamped, 'mocap/head', 1)  # attention up, nobody in view
+        node._diagnostics.publish()
+        assert reports[-1].message.startswith('no head point for 5.0 s (nobody in view?)')
+        node._on_head(head_at_height(node, 1.80))
+        node._diagnostics.publish()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+    finally:
+        node.destroy_node()
+
+
 def test_the_model_scaler_warns_when_it_rejects_every_head_point(ros: None) -> None:
     """A camera_height_m far from the rig's: every point rejected, and the status had stayed
     STALE "no estimate yet" as if no point came."""

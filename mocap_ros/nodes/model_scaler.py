@@ -9,6 +9,7 @@ state on ``/diagnostics``. The estimate itself is
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
@@ -18,11 +19,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from std_msgs.msg import Float64
 
+from mocap_ros.core.arrival_watch import ArrivalWatch
 from mocap_ros.core.body_model import load_body_model
 from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
 from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import log_frame_failure
+from mocap_ros.ros.input_publishers import unpublished_note
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
@@ -58,6 +61,8 @@ ESTIMATOR_PARAMS = (
     'outlier_mads', 'min_height_m', 'max_height_m', 'max_point_distance_m',
 )
 _WARN_PERIOD_S = 2.0
+#: Head points that stop this long (or two of their intervals) are said to have stopped.
+_HEAD_SILENCE_S = 1.5
 #: Why HeightEstimator rejects a head point.
 _REJECTED_BECAUSE = 'not finite, behind the camera, too far or an implausible height'
 
@@ -101,6 +106,8 @@ class ModelScalerNode(ValidatedNode):
         self._published_at = -np.inf
         self._pub = self.create_publisher(Float64, 'mocap/model_scale', qos.LATCHED_QOS)
         self._head_points = 0
+        # Head points that came and stopped; a graph with nobody in view yet is STALE instead.
+        self._head_watch = ArrivalWatch(_HEAD_SILENCE_S, math.inf)
         self._diagnostics = DiagnosticsReporter(self, float(params['diagnostics_period_s']),
                                                 self._diagnostic_status)
         self._gate = SubscriberGate(self, {self._pub.topic_name: self._pub},
@@ -112,7 +119,9 @@ class ModelScalerNode(ValidatedNode):
         )
 
     def _subscribe_inputs(self) -> None:
-        self.create_subscription(PointStamped, 'mocap/head', self._on_head, qos.RESULT_QOS)
+        self._head_sub = self.create_subscription(PointStamped, 'mocap/head', self._on_head,
+                                                  qos.RESULT_QOS)
+        self._head_watch.start()
 
     def _apply_params(self, params: dict[str, Any], changed: dict[str, Any]) -> None:
         """Make run-time parameter changes take effect (ValueError refuses them)."""
@@ -131,6 +140,7 @@ class ModelScalerNode(ValidatedNode):
 
     def _take_head(self, msg: PointStamped) -> None:
         self._head_points += 1
+        self._head_watch.arrived()
         point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
         rejected = self._estimator.rejected
         ratio = self._estimator.add(point)
@@ -179,6 +189,7 @@ class ModelScalerNode(ValidatedNode):
         status = DiagnosticStatus(name=self.diagnostic_name('model scale'),
                                   hardware_id='person', level=DiagnosticStatus.OK)
         clamped = self._clamp_note()
+        silent_s = self._head_watch.overdue_s(2.0 * self._diagnostics.period_s)
         if estimator.ratio is None and estimator.rejected and not estimator.samples:
             status.level = DiagnosticStatus.WARN
             status.message = (f'all {estimator.rejected} head points rejected '
@@ -191,6 +202,12 @@ class ModelScalerNode(ValidatedNode):
         elif clamped is not None:
             status.level = DiagnosticStatus.WARN
             status.message = clamped
+        elif silent_s is not None:
+            status.level = DiagnosticStatus.WARN
+            unpublished = unpublished_note(self, [self._head_sub])
+            why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
+            status.message = (f'no head point for {silent_s:.1f} s ({why}); the model scale '
+                              f'{estimator.ratio:.4f} is kept until the next one')
         else:
             status.message = (f'height {estimator.height_m:.3f} m, model scale '
                               f'{estimator.ratio:.4f}')
