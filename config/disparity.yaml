@@ -35,7 +35,8 @@
     queue_size: 10                 # incomplete stamps kept while pairing
     approximate_sync: false        # true: pair the cameras by nearest stamp (cameras that stamp
                                    # their frames independently, as stereo_image_proc's option)
-    approximate_sync_tolerance_seconds: 0.0  # largest stamp difference paired (0: no limit)
+    approximate_sync_tolerance_seconds: 0.0  # largest stamp difference paired (0: no limit);
+                                   # stereo_image_proc's name, hence not ..._s
     diagnostics_period_s: 1.0
     # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
     # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.
