@@ -457,3 +457,23 @@ def test_an_unknown_synthetic_gesture_is_refused_with_the_gestures_there_are(ros
         StereoDriverNode(['--ros-args', '-r', f'__node:=gesture_probe_{time.monotonic_ns()}',
                           '-p', 'synthetic_gesture:=moonwalk'])
     assert all(name in str(refused.value) for name in gesture_names()), refused.value
+
+
+def test_an_integer_for_a_double_is_taken_at_start_as_at_run_time(ros) -> None:  # type: ignore[no-untyped-def]
+    """``-p reach_m:=1`` (or ``reach_m: 1`` in a params file) had stopped the node with rclpy's
+    type error, where ``ros2 param set`` converts it; a double for an integer is still refused."""
+    from rclpy.exceptions import InvalidParameterTypeException
+
+    from mocap_ros.nodes.attention import AttentionNode
+
+    probe = f'__node:=integer_probe_{time.monotonic_ns()}'
+    node = AttentionNode(['--ros-args', '-r', probe, '-p', 'reach_m:=1'])
+    try:
+        reach = node.get_parameter('reach_m')
+        assert reach.type_ == reach.Type.DOUBLE and reach.value == 1.0
+        assert node.set_parameters_atomically([type(reach)('reach_m', value=2)]).successful
+        assert node.get_parameter('reach_m').value == 2.0
+    finally:
+        node.destroy_node()
+    with pytest.raises(InvalidParameterTypeException, match='face_redetect_every'):
+        AttentionNode(['--ros-args', '-r', probe, '-p', 'face_redetect_every:=2.0'])

@@ -132,10 +132,23 @@ def declare_parameters(
             raise ValueError(f'{node.get_name()}: no default for parameter {spec.name!r}')
         default = defaults[spec.name]
         check_value(spec, default)
+        _integer_override_as_double(node, spec.name, default)
         param = node.declare_parameter(spec.name, default, spec.descriptor(default))
         values[spec.name] = param.value
         check_value(spec, param.value)
     return values
+
+
+def _integer_override_as_double(node: Node, name: str, default: Any) -> None:
+    """Give a double parameter an integer override (``-p reach_m:=1``) as that double.
+
+    rclpy refuses the integer at declaration, where a change at run time converts it
+    (:meth:`ValidatedNode.set_parameters_atomically`): both take it now.
+    """
+    overrides = getattr(node, '_parameter_overrides', None)  # rclpy has no public accessor
+    given = overrides.get(name) if isinstance(overrides, dict) else None
+    if type(default) is float and given is not None and given.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
 
 
 def check_value(spec: ParamSpec, value: Any) -> None:
@@ -232,8 +245,8 @@ class ValidatedNode(Node):
     Call :meth:`declare_validated` once in ``__init__``. A change (through the
     ``set_parameters`` services or :meth:`set_parameters`) is refused with a reason naming the
     parameter and what it accepts when it is wrongly typed (an integer for a double is
-    converted), out of range, not one of the choices, read-only, or when ``apply`` raises
-    ValueError; the node then keeps its last good values.
+    converted, at start too), out of range, not one of the choices, read-only, or when
+    ``apply`` raises ValueError; the node then keeps its last good values.
     """
 
     #: Parameters this node had under another name: old name -> new name.
