@@ -189,8 +189,8 @@ def test_usage_errors_are_one_line(args: list[str], message: str, capsys) -> Non
 
 @pytest.mark.parametrize(('value', 'said'), [
     ('"fast"', "is 'fast', a string, but the parameter is a floating-point number"),
-    ('5', 'is 5, an integer, but the parameter is a floating-point number (as 10.0 in'),
     ('true', 'is True, a boolean'),
+    ('[5.0]', 'is [5.0], a list'),
 ])
 def test_a_params_file_value_of_the_wrong_type_is_refused(tmp_path: Path, value: str,
                                                           said: str) -> None:
@@ -201,8 +201,10 @@ def test_a_params_file_value_of_the_wrong_type_is_refused(tmp_path: Path, value:
     params.write_text(f'pose_generator:\n  ros__parameters:\n    markers_rate_hz: {value}\n')
     with pytest.raises(UsageError, match=re.escape(said)):
         plan_run(build_parser().parse_args(['--params-file', str(params)]))
-    params.write_text('pose_generator:\n  ros__parameters:\n    markers_rate_hz: 5.0\n')
-    plan_run(build_parser().parse_args(['--params-file', str(params)]))
+    for accepted in ('5.0', '5'):  # an integer for a double: the nodes take it as one
+        params.write_text('pose_generator:\n  ros__parameters:\n'
+                          f'    markers_rate_hz: {accepted}\n')
+        plan_run(build_parser().parse_args(['--params-file', str(params)]))
 
 
 def test_a_bag_given_without_source_is_the_source() -> None:

@@ -256,18 +256,16 @@ def _check_param_types(path: Path, name: str, given: dict[str, Any], declared: d
     """Raise UsageError for a value of another type than the node's default.
 
     Given a second parameter file, rcl keeps the first file's value of a parameter whose type
-    differs and says nothing (``markers_rate_hz: "fast"``, or ``5`` for a float): the node
-    would run with its default.
+    differs and says nothing (``markers_rate_hz: "fast"``): the node would run with its
+    default. An integer for a float is let through: the nodes take it as that float.
     """
     for key, value in given.items():
         if key not in declared or value is None:
             continue
         wanted, got = _param_kind(declared[key]), _param_kind(value)
-        if wanted != got:
-            hint = f' (write {float(value)!r})' if got == 'an integer' and \
-                wanted == 'a floating-point number' else ''
+        if wanted != got and (wanted, got) != ('a floating-point number', 'an integer'):
             raise UsageError(f'{path}: {name}.{key} is {value!r}, {got}, but the parameter is '
-                             f'{wanted} (as {declared[key]!r} in {config}){hint}')
+                             f'{wanted} (as {declared[key]!r} in {config})')
 
 
 def _ros_value(value: object) -> str:
