@@ -447,7 +447,7 @@ def test_driver_exits_cleanly_at_the_end_when_asked(tmp_path: Path) -> None:
     (['-p', 'source:=video', '-p', 'left_video:=/nonexistent.avi'], 'video file not found'),
     (['-p', 'source:=camera', '-p', 'left_device:=/dev/no_such_camera',
       '-p', "right_device:=''"], 'cannot open camera'),
-    (['-p', 'fps:=30'], "parameter 'fps' to '30' of type 'INTEGER'"),
+    (['-p', 'width:=320.0'], "parameter 'width' to '320.0' of type 'DOUBLE'"),
     (['-p', 'source:=images', '-p', 'image_folder:=test/data/opencv_chessboard',
       '-p', 'left_camera_info_url:=/nonexistent.yaml',
       '-p', 'right_camera_info_url:=config/stereo_right.yaml'], 'cannot read camera_info'),
