@@ -64,106 +64,101 @@ from mocap_ros.ros.throttled_publisher import ThrottledPublisher
 NODE_NAME = 'attention'
 
 
-def _spec(name: str, text: str, low: float | None = None, high: float | None = None,
-          choices: tuple[str, ...] | None = None, read_only: bool = False) -> ParamSpec:
-    return ParamSpec(name, text, low, high, choices=choices, read_only=read_only)
-
-
 PARAMS: tuple[ParamSpec, ...] = (
-    _spec('face_scale_factor', 'Viola-Jones pyramid step', 1.01, 2.0),
-    _spec('face_min_neighbors', 'cascade detections needed to accept a face', 1, 20),
-    _spec('face_tracked_min_neighbors', 'the same near the tracked face (window and size '
-          'already bounded by the prediction)', 1, 20),
-    _spec('face_min_width_frac', 'smallest face searched while lost, fraction of the image '
-          'width', 0.01, 1.0),
-    _spec('face_max_distance_m', 'while lost, faces down to the size of one this far away '
-          'are searched too, if smaller than face_min_width_frac (needs the focal length of '
-          'camera_info; 0: the fraction alone)', 0.0, 50.0),
-    _spec('face_max_width_frac', 'largest face searched while lost, fraction of the image '
-          'width', 0.05, 1.0),
-    _spec('face_skin_candidates', 'while lost, skin blobs searched for a face each frame '
-          '(0: none)', 0, 20),
-    _spec('face_candidate_tolerance', 'size tolerance of the face search around a skin blob',
-          1.05, 4.0),
-    _spec('face_full_search_every', 'while the head is lost, search the whole image every N '
-          'frames', 1, 100),
-    _spec('face_roi_margin', 'tracked search window = predicted face box grown this much',
-          1.1, 5.0),
-    _spec('face_roi_face_px', 'the tracked window is resized so the face is this wide (px)',
-          24.0, 200.0),
-    _spec('face_size_tolerance', 'the tracked face may be this factor smaller or larger',
-          1.05, 3.0),
-    _spec('face_redetect_every', 'while tracked, run the cascade every N frames and follow '
-          'the face as a template in between', 1, 30),
-    _spec('head_max_unconfirmed', 'frames the head may follow its template without a '
-          'cascade detection before it is lost', 0, 300),
-    _spec('template_min_score', 'least normalised correlation of the head template', 0.0, 1.0),
-    _spec('head_max_motion_face_widths', 'head template search radius per frame, in face '
-          'widths', 0.05, 5.0),
-    _spec('face_min_width_m', 'a face box narrower than this at its depth is no face (a '
-          'face\'s box is about 0.15 m; both 0: no check), m', 0.0, 1.0),
-    _spec('face_max_width_m', 'a face box wider than this at its depth is no face (a textured '
-          'wall taken for a face; 0: no upper limit), m', 0.0, 5.0),
-    _spec('head_depth_offset_m', 'the published head (its centre) lies this far behind the '
-          'face surface, m', -0.5, 0.5),
-    _spec('hand_depth_offset_m', 'the published hand centre lies this far behind its visible '
-          'surface, m', -0.5, 0.5),
-    _spec('reach_m', 'relevant disparities: face depth -/+ this (arm reach), m', 0.1, 5.0),
-    _spec('band_min_depth_m', 'the band of relevant disparities never reaches nearer than '
-          'this, m', 0.05, 5.0),
-    _spec('valid_min_disparity', 'disparities below this (or non-finite) are invalid, px',
-          0.0, 1000.0),
-    _spec('min_confidence', 'pixels less confident than this (0..1) give no disparity',
-          0.0, 1.0),
-    _spec('face_depth_core', 'central fraction of the face box whose disparity is the '
-          "face's", 0.1, 1.0),
-    _spec('silhouette_downsample_levels', 'silhouette components found at 1/2^N resolution, '
-          'N at most this', 0, 3),
-    _spec('silhouette_coarse_face_px', 'and N small enough that the face stays this wide',
-          2.0, 100.0),
-    _spec('silhouette_close_px', 'closing kernel side at that resolution (<= 1: none)', 0, 15),
-    _spec('silhouette_attach_gap_face_widths', 'a band region this close to the silhouette, in '
-          'face widths, joins it (a hand whose forearm points at the camera, unmatched, is cut '
-          'off from the body)', 0.0, 10.0),
-    _spec('silhouette_attach_max_area_faces', 'if no larger than this many face boxes and 10 % '
-          'nearer than the face (0: none joins)', 0.0, 50.0),
-    _spec('skin_learning_rate', 'weight of each detected face in the skin model', 0.0, 1.0),
-    _spec('skin_max_sigma', 'Mahalanobis distance in CrCb up to which a pixel is skin',
-          0.5, 10.0),
-    _spec('skin_min_luma', 'darker pixels (Y, 0..255) are never skin', 0, 255),
-    _spec('skin_min_std', 'floor of the skin model standard deviation per axis', 0.5, 50.0),
-    _spec('skin_max_std_of_prior', 'ceiling of the learned skin standard deviation per axis, '
-          'times the prior\'s (sensor noise and demosaicing widen a face\'s colour); 0: none',
-          0.0, 10.0),
-    _spec('skin_chroma_blur_px', 'Gaussian window (odd px) smoothing the image before its '
-          'colour is read as skin (sensor noise scattered clothing pixels into skin); 0: none',
-          0, 15),
-    _spec('hand_min_area_face_frac', 'smallest hand blob, fraction of the face box area',
-          0.0, 10.0),
-    _spec('hand_max_motion_face_widths', 'hand search radius per frame, in face widths',
-          0.1, 20.0),
-    _spec('hand_face_exclusion', 'the face box grown this much in width is not a hand',
-          1.0, 5.0),
-    _spec('hand_hair_exclusion', 'nor this many face heights above the face', 0.0, 5.0),
-    _spec('hand_neck_exclusion', 'nor this many face heights below the face', 0.0, 5.0),
-    _spec('hand_max_misses', 'unmatched frames before a hand is dropped', 0, 100),
-    _spec('hand_max_merged_frames', 'frames a hand may share the other hand\'s blob', 0, 1000),
-    _spec('depth_method', 'region disparity: robust (weighted median, filtered) or '
-          "most_confident (the paper's)", choices=DEPTH_METHODS),
-    _spec('depth_full_support_px', 'valid pixels at which a region depth is fully trusted',
-          1, 10000),
-    _spec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
-          0.0, 100.0),
-    _spec('queue_size', 'stamps kept while waiting for all the inputs of one', 1, 100,
-          read_only=True),
-    _spec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
-          '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',
-          read_only=True),
-    _spec('attention_image_max_rate_hz', 'maximum rate of /mocap/attention/image, published '
-          'only with subscribers (0: off)', 0.0, 1000.0),
-    _spec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
-    _spec('opencv_threads', 'OpenCV worker threads of this process (0: OpenCV default); one '
-          'costs the least CPU per frame at these image sizes', 0, 16, read_only=True),
+    ParamSpec('face_scale_factor', 'Viola-Jones pyramid step', 1.01, 2.0),
+    ParamSpec('face_min_neighbors', 'cascade detections needed to accept a face', 1, 20),
+    ParamSpec('face_tracked_min_neighbors', 'the same near the tracked face (window and size '
+              'already bounded by the prediction)', 1, 20),
+    ParamSpec('face_min_width_frac', 'smallest face searched while lost, fraction of the image '
+              'width', 0.01, 1.0),
+    ParamSpec('face_max_distance_m', 'while lost, faces down to the size of one this far away '
+              'are searched too, if smaller than face_min_width_frac (needs the focal length of '
+              'camera_info; 0: the fraction alone)', 0.0, 50.0),
+    ParamSpec('face_max_width_frac', 'largest face searched while lost, fraction of the image '
+              'width', 0.05, 1.0),
+    ParamSpec('face_skin_candidates', 'while lost, skin blobs searched for a face each frame '
+              '(0: none)', 0, 20),
+    ParamSpec('face_candidate_tolerance', 'size tolerance of the face search around a skin blob',
+              1.05, 4.0),
+    ParamSpec('face_full_search_every', 'while the head is lost, search the whole image every N '
+              'frames', 1, 100),
+    ParamSpec('face_roi_margin', 'tracked search window = predicted face box grown this much',
+              1.1, 5.0),
+    ParamSpec('face_roi_face_px', 'the tracked window is resized so the face is this wide (px)',
+              24.0, 200.0),
+    ParamSpec('face_size_tolerance', 'the tracked face may be this factor smaller or larger',
+              1.05, 3.0),
+    ParamSpec('face_redetect_every', 'while tracked, run the cascade every N frames and follow '
+              'the face as a template in between', 1, 30),
+    ParamSpec('head_max_unconfirmed', 'frames the head may follow its template without a '
+              'cascade detection before it is lost', 0, 300),
+    ParamSpec('template_min_score', 'least normalised correlation of the head template', 0.0, 1.0),
+    ParamSpec('head_max_motion_face_widths', 'head template search radius per frame, in face '
+              'widths', 0.05, 5.0),
+    ParamSpec('face_min_width_m', 'a face box narrower than this at its depth is no face (a '
+              'face\'s box is about 0.15 m; both 0: no check), m', 0.0, 1.0),
+    ParamSpec('face_max_width_m', 'a face box wider than this at its depth is no face (a textured '
+              'wall taken for a face; 0: no upper limit), m', 0.0, 5.0),
+    ParamSpec('head_depth_offset_m', 'the published head (its centre) lies this far behind the '
+              'face surface, m', -0.5, 0.5),
+    ParamSpec('hand_depth_offset_m', 'the published hand centre lies this far behind its visible '
+              'surface, m', -0.5, 0.5),
+    ParamSpec('reach_m', 'relevant disparities: face depth -/+ this (arm reach), m', 0.1, 5.0),
+    ParamSpec('band_min_depth_m', 'the band of relevant disparities never reaches nearer than '
+              'this, m', 0.05, 5.0),
+    ParamSpec('valid_min_disparity', 'disparities below this (or non-finite) are invalid, px',
+              0.0, 1000.0),
+    ParamSpec('min_confidence', 'pixels less confident than this (0..1) give no disparity',
+              0.0, 1.0),
+    ParamSpec('face_depth_core', 'central fraction of the face box whose disparity is the '
+              "face's", 0.1, 1.0),
+    ParamSpec('silhouette_downsample_levels', 'silhouette components found at 1/2^N resolution, '
+              'N at most this', 0, 3),
+    ParamSpec('silhouette_coarse_face_px', 'and N small enough that the face stays this wide',
+              2.0, 100.0),
+    ParamSpec('silhouette_close_px', 'closing kernel side at that resolution (<= 1: none)', 0, 15),
+    ParamSpec('silhouette_attach_gap_face_widths', 'a band region this close to the '
+              'silhouette, in face widths, joins it (a hand whose forearm points at the camera, '
+              'unmatched, is cut off from the body)', 0.0, 10.0),
+    ParamSpec('silhouette_attach_max_area_faces', 'if no larger than this many face boxes and '
+              '10 % nearer than the face (0: none joins)', 0.0, 50.0),
+    ParamSpec('skin_learning_rate', 'weight of each detected face in the skin model', 0.0, 1.0),
+    ParamSpec('skin_max_sigma', 'Mahalanobis distance in CrCb up to which a pixel is skin',
+              0.5, 10.0),
+    ParamSpec('skin_min_luma', 'darker pixels (Y, 0..255) are never skin', 0, 255),
+    ParamSpec('skin_min_std', 'floor of the skin model standard deviation per axis', 0.5, 50.0),
+    ParamSpec('skin_max_std_of_prior', 'ceiling of the learned skin standard deviation per axis, '
+              'times the prior\'s (sensor noise and demosaicing widen a face\'s colour); 0: none',
+              0.0, 10.0),
+    ParamSpec('skin_chroma_blur_px', 'Gaussian window (odd px) smoothing the image before its '
+              'colour is read as skin (sensor noise scattered clothing pixels into skin); 0: none',
+              0, 15),
+    ParamSpec('hand_min_area_face_frac', 'smallest hand blob, fraction of the face box area',
+              0.0, 10.0),
+    ParamSpec('hand_max_motion_face_widths', 'hand search radius per frame, in face widths',
+              0.1, 20.0),
+    ParamSpec('hand_face_exclusion', 'the face box grown this much in width is not a hand',
+              1.0, 5.0),
+    ParamSpec('hand_hair_exclusion', 'nor this many face heights above the face', 0.0, 5.0),
+    ParamSpec('hand_neck_exclusion', 'nor this many face heights below the face', 0.0, 5.0),
+    ParamSpec('hand_max_misses', 'unmatched frames before a hand is dropped', 0, 100),
+    ParamSpec('hand_max_merged_frames', 'frames a hand may share the other hand\'s blob', 0, 1000),
+    ParamSpec('depth_method', 'region disparity: robust (weighted median, filtered) or '
+              "most_confident (the paper's)", choices=DEPTH_METHODS),
+    ParamSpec('depth_full_support_px', 'valid pixels at which a region depth is fully trusted',
+              1, 10000),
+    ParamSpec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
+              0.0, 100.0),
+    ParamSpec('queue_size', 'stamps kept while waiting for all the inputs of one', 1, 100,
+              read_only=True),
+    ParamSpec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
+              '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',
+              read_only=True),
+    ParamSpec('attention_image_max_rate_hz', 'maximum rate of /mocap/attention/image, published '
+              'only with subscribers (0: off)', 0.0, 1000.0),
+    ParamSpec('diagnostics_period_s', 'period of /diagnostics', 0.1, 60.0),
+    ParamSpec('opencv_threads', 'OpenCV worker threads of this process (0: OpenCV default); one '
+              'costs the least CPU per frame at these image sizes', 0, 16, read_only=True),
     *GATE_PARAMS,
 )
 
