@@ -15,7 +15,8 @@
     max_height_m: 2.2
     max_point_distance_m: 8.0      # farther head points are rejected (as pose_generator's)
     scale_change_threshold: 0.01   # relative ratio change that triggers a publication
-    republish_period_s: 5.0        # otherwise publish at most this often (0 = only on change)
+    republish_period_s: 5.0        # otherwise republish with a head point once this long has
+                                   # passed (0 = only on change; the topic is latched)
     diagnostics_period_s: 1.0      # /diagnostics: the estimate, its samples, rejected points
     # Set by mocap_graph for replays: "TOPIC=N,..." matched subscribers each output needs
     # before this node takes input (empty: at once); see mocap_ros/ros/subscriber_gate.py.

@@ -152,7 +152,21 @@ def test_the_model_scaler_warns_when_head_points_stop_and_keeps_its_scale(ros: N
         assert values(reports[-1])['model_scale'] == '1.0588'
         node.create_publisher(PointStamped, 'mocap/head', 1)  # attention up, nobody in view
         node._diagnostics.publish()
-        assert reports[-1].message.startswith('no head point for 5.0 s (nobody in view?)')
+        assert reports[-1].message.startswith('no head point for 5.0 s (nobody in view, or no '
+                                              'images coming?)')
+        node._on_head(head_at_height(node, 1.80))
+        node._diagnostics.publish()
+        assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message
+        # Points that keep coming but are all rejected (20 m away) leave the estimate as stale.
+        node._head_watch._last -= 5.0
+        for _ in range(3):
+            far = PointStamped()
+            far.point.z = 20.0
+            node._on_head(far)
+        node._diagnostics.publish()
+        assert reports[-1].level == DiagnosticStatus.WARN
+        assert reports[-1].message.startswith('no usable head point for 5.0 s (3 rejected '
+                                              'since: not finite'), reports[-1].message
         node._on_head(head_at_height(node, 1.80))
         node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK, reports[-1].message

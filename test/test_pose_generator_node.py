@@ -194,7 +194,8 @@ def test_diagnostics_name_the_head_topic_when_no_node_publishes_it() -> None:
             reports[-1].message, reports[-1].message
         head_publisher = node.create_publisher(PointStamped, '/mocap/head', qos.RESULT_QOS)
         node._diagnostics.publish()  # a publisher, but no point: nobody in view
-        assert 'no head point came (nobody in view?)' in reports[-1].message
+        assert 'no head point came (nobody in view, or no images coming?)' in \
+            reports[-1].message
         node.destroy_publisher(head_publisher)
         node.destroy_node()
     finally:

@@ -2,8 +2,9 @@
 
 Subscribes ``/mocap/head`` (PointStamped, camera optical frame); publishes the ratio
 height / 1.70 m on ``/mocap/model_scale`` (Float64, latched) when the estimate changes by more
-than ``scale_change_threshold`` and otherwise every ``republish_period_s``, and the estimate's
-state on ``/diagnostics``. The estimate itself is
+than ``scale_change_threshold`` and otherwise, with a head point, once ``republish_period_s``
+has passed since the last publication (none while no head point comes: the topic is latched),
+and the estimate's state on ``/diagnostics``. The estimate itself is
 :class:`mocap_ros.core.height_estimator.HeightEstimator`.
 """
 
@@ -48,8 +49,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               'rejected', 0.5, 50.0),
     ParamSpec('scale_change_threshold', 'relative ratio change that triggers a publication', 0.0,
               0.5),
-    ParamSpec('republish_period_s', 'republish the current ratio this often while it does not '
-              'change enough to be published (0 = never)', 0.0, 3600.0),
+    ParamSpec('republish_period_s', 'republish the current ratio, with a head point, once this '
+              'long has passed since the last publication (0 = only on change; nothing while no '
+              'head point comes: the topic is latched)', 0.0, 3600.0),
     ParamSpec('diagnostics_period_s', 'period of /diagnostics, s', 0.1, 60.0),
     *GATE_PARAMS,
 )
@@ -106,8 +108,10 @@ class ModelScalerNode(ValidatedNode):
         self._published_at = -np.inf
         self._pub = self.create_publisher(Float64, 'mocap/model_scale', qos.LATCHED_QOS)
         self._head_points = 0
-        # Head points that came and stopped; a graph with nobody in view yet is STALE instead.
+        # Usable head points that came and stopped (a graph with nobody in view yet is STALE
+        # instead), and the points rejected since the last usable one.
         self._head_watch = ArrivalWatch(_HEAD_SILENCE_S, math.inf)
+        self._rejected_since_usable = 0
         self._diagnostics = DiagnosticsReporter(self, float(params['diagnostics_period_s']),
                                                 self._diagnostic_status)
         self._gate = SubscriberGate(self, {self._pub.topic_name: self._pub},
@@ -140,11 +144,14 @@ class ModelScalerNode(ValidatedNode):
 
     def _take_head(self, msg: PointStamped) -> None:
         self._head_points += 1
-        self._head_watch.arrived()
         point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=np.float64)
         rejected = self._estimator.rejected
         ratio = self._estimator.add(point)
-        if self._estimator.rejected > rejected:
+        if self._estimator.rejected == rejected:
+            self._head_watch.arrived()
+            self._rejected_since_usable = 0
+        else:
+            self._rejected_since_usable += 1
             self.get_logger().warning(
                 f'head point {point.tolist()} rejected ({_REJECTED_BECAUSE})',
                 throttle_duration_sec=_WARN_PERIOD_S,
@@ -202,10 +209,17 @@ class ModelScalerNode(ValidatedNode):
         elif clamped is not None:
             status.level = DiagnosticStatus.WARN
             status.message = clamped
+        elif silent_s is not None and self._rejected_since_usable:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'no usable head point for {silent_s:.1f} s '
+                              f'({self._rejected_since_usable} rejected since: '
+                              f'{_REJECTED_BECAUSE}); the model scale {estimator.ratio:.4f} is '
+                              'kept until the next one')
         elif silent_s is not None:
             status.level = DiagnosticStatus.WARN
             unpublished = unpublished_note(self, [self._head_sub])
-            why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
+            why = (f'{unpublished}: is attention running?' if unpublished
+                   else 'nobody in view, or no images coming?')
             status.message = (f'no head point for {silent_s:.1f} s ({why}); the model scale '
                               f'{estimator.ratio:.4f} is kept until the next one')
         else:

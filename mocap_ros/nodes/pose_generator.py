@@ -461,7 +461,8 @@ class PoseGeneratorNode(ValidatedNode):
             status.level = DiagnosticStatus.WARN
             head = self._point_subscriptions[list(_TOPICS).index('head'):][:1]
             unpublished = unpublished_note(self, head)
-            why = f'{unpublished}: is attention running?' if unpublished else 'nobody in view?'
+            why = (f'{unpublished}: is attention running?' if unpublished
+                   else 'nobody in view, or no images coming?')
             status.message = (f'no frame posed for {silent_s:.1f} s: no head point came '
                               f'({why}); joint states resume with the next head')
         values: dict[str, object] = {
