@@ -46,6 +46,7 @@ def test_the_stereo_driver_says_what_its_source_does(ros: None) -> None:
         node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.WARN
         assert reports[-1].message == 'no pair published since the last report'
+        assert values(reports[-1])['rate_hz'] == '0.0'
         node._finish()
         node._diagnostics.publish()
         assert reports[-1].level == DiagnosticStatus.OK

@@ -36,6 +36,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from mocap_ros.config_paths import resolve_url
 from mocap_ros.core.bag_source import BagSource
 from mocap_ros.core.camera_info import StereoCalibration, load_stereo_calibration
+from mocap_ros.core.publish_rate import PublishRate
 from mocap_ros.core.replay_clock import ReplayClock
 from mocap_ros.core.stamp_pairing import PAIRING_MODES
 from mocap_ros.core.stereo_sources import (
@@ -206,7 +207,7 @@ class StereoDriverNode(ValidatedNode):
         self._source_kind = str(p['source'])
         self._frame_period_s = period
         self._last_published_s = time.monotonic()  # (the start, before the first pair)
-        self._reported_at = self._last_published_s
+        self._rate = PublishRate()
         self._ended = False
         self._reported = (0, 0)  # published, skipped at the last diagnostics
         self._diagnostics = DiagnosticsReporter(self, float(p['diagnostics_period_s']),
@@ -379,6 +380,7 @@ class StereoDriverNode(ValidatedNode):
         self._right_info_pub.publish(restamped(infos[1], stamp))
         self.published += 1
         self._last_published_s = time.monotonic()
+        self._rate.published(self._last_published_s)
 
     def _finish(self) -> None:
         self._timer.cancel()
@@ -401,7 +403,7 @@ class StereoDriverNode(ValidatedNode):
         published, skipped = self._reported
         self._reported = (self.published, self.skipped)
         now = time.monotonic()
-        elapsed, self._reported_at = now - self._reported_at, now
+        rate_hz = self._rate.reading()
         status = DiagnosticStatus(name=self.diagnostic_name('stereo source'),
                                   hardware_id=self._source_kind, level=DiagnosticStatus.OK,
                                   message='publishing')
@@ -420,6 +422,7 @@ class StereoDriverNode(ValidatedNode):
                 now - self._last_published_s > 2.0 * self._frame_period_s):
             status.level = DiagnosticStatus.WARN
             status.message = 'no pair published since the last report'
+            rate_hz = 0.0
         status.values = key_values({
             'source': self._source_kind,
             'pairs_published': self.published,
@@ -427,7 +430,7 @@ class StereoDriverNode(ValidatedNode):
             'last_skip': self._last_skip,
             # Against rate_hz_wanted, a source that cannot keep up (under load, a synthetic
             # scene at 27 of its 30 fps) shows here: it skips no frame, it just falls behind.
-            'rate_hz': f'{(self.published - published) / elapsed:.1f}' if elapsed > 0 else '',
+            'rate_hz': '' if rate_hz is None else f'{rate_hz:.1f}',
             'rate_hz_wanted': f'{1.0 / self._frame_period_s:.1f}',
         })
         return status
