@@ -26,7 +26,7 @@ from mocap_ros.core.height_estimator import HeightEstimator
 from mocap_ros.ros import qos
 from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import log_frame_failure
-from mocap_ros.ros.input_publishers import unpublished_note
+from mocap_ros.ros.input_publishers import head_silence_hint
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.runner import run_node
 from mocap_ros.ros.subscriber_gate import GATE_PARAMS, SubscriberGate, parse_wanted
@@ -217,9 +217,7 @@ class ModelScalerNode(ValidatedNode):
                               'kept until the next one')
         elif silent_s is not None:
             status.level = DiagnosticStatus.WARN
-            unpublished = unpublished_note(self, [self._head_sub])
-            why = (f'{unpublished}: is attention running?' if unpublished
-                   else 'nobody in view, or no images coming?')
+            why = head_silence_hint(self, [self._head_sub])
             status.message = (f'no head point for {silent_s:.1f} s ({why}); the model scale '
                               f'{estimator.ratio:.4f} is kept until the next one')
         else:

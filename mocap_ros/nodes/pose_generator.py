@@ -43,7 +43,7 @@ from mocap_ros.core.pose_solver import ArmResult
 from mocap_ros.ros import qos
 from mocap_ros.ros.diagnostics import DiagnosticsReporter, key_values
 from mocap_ros.ros.frame_failures import log_frame_failure
-from mocap_ros.ros.input_publishers import unpublished_note
+from mocap_ros.ros.input_publishers import head_silence_hint
 from mocap_ros.ros.params import ParamSpec, ValidatedNode, load_defaults
 from mocap_ros.ros.queued import messages_queued
 from mocap_ros.ros.runner import run_node
@@ -460,9 +460,7 @@ class PoseGeneratorNode(ValidatedNode):
             # No head point at all: nobody in view, or attention stopped.
             status.level = DiagnosticStatus.WARN
             head = self._point_subscriptions[list(_TOPICS).index('head'):][:1]
-            unpublished = unpublished_note(self, head)
-            why = (f'{unpublished}: is attention running?' if unpublished
-                   else 'nobody in view, or no images coming?')
+            why = head_silence_hint(self, head)
             status.message = (f'no frame posed for {silent_s:.1f} s: no head point came '
                               f'({why}); joint states resume with the next head')
         values: dict[str, object] = {

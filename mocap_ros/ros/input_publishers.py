@@ -17,3 +17,10 @@ def unpublished_note(node: Node, subscriptions: Iterable[Subscription]) -> str:
     """``'no node publishes /a, /b'``, or ``''`` when every input has a publisher."""
     topics = unpublished_topics(node, subscriptions)
     return f'no node publishes {", ".join(topics)}' if topics else ''
+
+
+def head_silence_hint(node: Node, head_subscriptions: Iterable[Subscription]) -> str:
+    """Why no head point comes: no node publishes it (attention stopped), or none is sent."""
+    unpublished = unpublished_note(node, head_subscriptions)
+    return (f'{unpublished}: is attention running?' if unpublished
+            else 'nobody in view, or no images coming?')
