@@ -139,6 +139,13 @@ def declare_parameters(
     return values
 
 
+def _integer_as_double(parameter: Parameter, current: Any) -> Parameter:
+    """``parameter`` as a double when it holds an integer and ``current`` is a double."""
+    if type(current) is float and type(parameter.value) is int:
+        return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+    return parameter
+
+
 def _integer_override_as_double(node: Node, name: str, default: Any) -> None:
     """Give a double parameter an integer override (``-p reach_m:=1``) as that double.
 
@@ -147,8 +154,8 @@ def _integer_override_as_double(node: Node, name: str, default: Any) -> None:
     """
     overrides = getattr(node, '_parameter_overrides', None)  # rclpy has no public accessor
     given = overrides.get(name) if isinstance(overrides, dict) else None
-    if type(default) is float and given is not None and given.type_ == Parameter.Type.INTEGER:
-        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+    if given is not None:
+        overrides[name] = _integer_as_double(given, default)
 
 
 def check_value(spec: ParamSpec, value: Any) -> None:
@@ -294,9 +301,8 @@ class ValidatedNode(Node):
         if spec is None:
             return parameter, None
         current = self._validated_values[parameter.name]
+        parameter = _integer_as_double(parameter, current)
         value = parameter.value
-        if type(current) is float and type(value) is int:
-            return Parameter(parameter.name, Parameter.Type.DOUBLE, float(value)), None
         if type(value) is not type(current):
             got = _TYPE_NAMES.get(type(value), type(value).__name__)
             return parameter, (f'parameter {parameter.name!r}: expected '
