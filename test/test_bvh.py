@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from bvh_samples import ARM_NAMES, MINIMAL_BVH, arm_skeleton
 
-from mocap_ros.core.bvh import hand_centre_positions, load_bvh, parse_bvh
+from mocap_ros.core.bvh import BvhClip, hand_centre_positions, load_bvh, parse_bvh
 
 CLIPS = {
     'cmu_141_16_wave_hello.bvh': (299, 'RightArm', 'RightForeArm', 'RightHand', 'Head'),
@@ -146,6 +146,30 @@ def test_z_up_positions_follow_the_skeleton_not_the_file_axes(turn: str) -> None
     assert head[2] > hips[2] + 0.3 and left[1] > right[1] + 0.2
 
 
+def test_a_rig_stood_up_by_its_root_rotation_reads_like_one_written_upright() -> None:
+    """A Y-up rig exported Z-up by a quarter turn of its root in every frame (its offsets still
+    Y-up): up comes from the frames, not the rest pose, so the clip reads as the upright one."""
+    from mocap_ros.core.synth.retarget import subject_arms_from_clip, trunk_motion
+
+    text = arm_skeleton(legs=True, frames=3)
+    head, motion = text.split('Frame Time: 0.0333333\n')
+    rows = []
+    for line in motion.split('\n'):
+        if line.strip():
+            channels = line.split()
+            channels[4] = '90'  # the root's Xrotation (Zrotation Xrotation Yrotation: R = Rx)
+            rows.append(' '.join(channels))
+    stood_up = parse_bvh(f'{head}Frame Time: 0.0333333\n' + '\n'.join(rows) + '\n')
+    upright = parse_bvh(text)
+
+    def about_the_hips(clip: BvhClip) -> np.ndarray:
+        positions = clip.positions(scale=0.01, z_up=True)
+        return positions - positions[:, [clip.role('hips')]]
+
+    np.testing.assert_allclose(about_the_hips(stood_up), about_the_hips(upright), atol=1e-12)
+    assert trunk_motion(subject_arms_from_clip(stood_up)).lean_rad < 1e-9
+
+
 def test_rotation_channels_apply_in_file_order() -> None:
     # Arm rotated Z 90 then X 90 (file order Z, Y, X: R = Rz Rx) vs the X-first order.
     zyx = SMALL.replace('1 2 3 90 0 0 0 0 0 0 0 90', '0 0 0 0 0 0 0 0 0 90 0 90')
@@ -270,7 +294,26 @@ SKELETON_DIALECTS = {
         'left_finger_base': 'CC_Base_L_Mid1', 'right_shoulder': 'CC_Base_R_Upperarm',
         'right_elbow': 'CC_Base_R_Forearm', 'right_wrist': 'CC_Base_R_Hand',
         'right_finger_base': 'CC_Base_R_Mid1'},
+    'Kinect': {
+        'hips': 'SpineBase', 'head': 'Head', 'left_shoulder': 'ShoulderLeft',
+        'left_elbow': 'ElbowLeft', 'left_wrist': 'WristLeft', 'left_finger_base': 'HandLeft',
+        'right_shoulder': 'ShoulderRight', 'right_elbow': 'ElbowRight',
+        'right_wrist': 'WristRight', 'right_finger_base': 'HandRight'},
+    'side suffixes': {
+        'hips': 'Hips', 'head': 'Head', 'left_shoulder': 'Shoulder_L', 'left_elbow': 'Elbow_L',
+        'left_wrist': 'Wrist_L', 'left_finger_base': 'Middle01_L', 'right_shoulder': 'Shoulder_R',
+        'right_elbow': 'Elbow_R', 'right_wrist': 'Wrist_R', 'right_finger_base': 'Middle01_R'},
+    'SMPL': {
+        'hips': 'Pelvis', 'head': 'Head', 'left_shoulder': 'Left_shoulder',
+        'left_elbow': 'Left_elbow', 'left_wrist': 'Left_wrist', 'left_finger_base': 'Left_hand',
+        'right_shoulder': 'Right_shoulder', 'right_elbow': 'Right_elbow',
+        'right_wrist': 'Right_wrist', 'right_finger_base': 'Right_hand'},
 }
+
+
+#: Dialects whose joint below the wrist is named like a wrist too (Kinect's HandLeft, SMPL's
+#: Left_hand): no finger base of theirs is recognised.
+_HAND_BELOW_THE_WRIST = {'Kinect', 'SMPL'}
 
 
 @pytest.mark.parametrize('dialect', sorted(SKELETON_DIALECTS))
@@ -278,7 +321,21 @@ def test_the_joint_roles_of_other_exporters_resolve(dialect: str) -> None:
     names = SKELETON_DIALECTS[dialect]
     clip = parse_bvh(arm_skeleton(names), dialect)
     for role, name in names.items():
+        if role.endswith('finger_base') and dialect in _HAND_BELOW_THE_WRIST:
+            continue
         assert clip.joint_names[clip.role(role)] == name, (dialect, role)
+
+
+def test_of_a_wrist_and_a_hand_below_it_the_wrist_is_the_one_nearest_the_elbow() -> None:
+    # SMPL: Left_elbow -> Left_wrist -> Left_hand, each named for the wrist ('lefthand' is the
+    # first pattern tried).
+    clip = parse_bvh(arm_skeleton(SKELETON_DIALECTS['SMPL']))
+    rest = clip.rest_positions()
+    for side in ('left', 'right'):
+        wrist = clip.role(f'{side}_wrist')
+        assert clip.joint_names[wrist] == f'{side.capitalize()}_wrist'
+        forearm = rest[wrist] - rest[clip.role(f'{side}_elbow')]
+        assert np.linalg.norm(forearm) == pytest.approx(25.0)
 
 
 @pytest.mark.parametrize(('clavicles', 'shoulders'), [
@@ -400,6 +457,9 @@ def test_windows_byte_order_mark_and_end_of_file_character(tmp_path: Path) -> No
         clip = parse_bvh(text)
         assert clip.frame_count == 2
         np.testing.assert_array_equal(clip.positions(scale=1.0), expected)
+    # Classic Mac OS: a carriage return alone ends each line.
+    np.testing.assert_array_equal(parse_bvh(SMALL.replace('\n', '\r')).positions(scale=1.0),
+                                  expected)
     # Ctrl-Z only ends the file: anywhere else it is still an error.
     with pytest.raises(ValueError, match='not a number'):
         parse_bvh(SMALL.replace('1 2 3 90', '1 2 3 \x1a'))
@@ -434,7 +494,7 @@ def test_the_unit_of_a_real_clip_without_its_legs(
 
 def _without_joints(clip, keep: list[int]):  # type: ignore[no-untyped-def]
     """The clip's skeleton reduced to the joints ``keep`` (whose parents are all kept)."""
-    from mocap_ros.core.bvh import BvhClip, BvhJoint
+    from mocap_ros.core.bvh import BvhJoint
 
     new_index = {old: new for new, old in enumerate(keep)}
     joints = []

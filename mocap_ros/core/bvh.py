@@ -10,8 +10,8 @@ Two dialects of the CMU database are known to work: the MotionBuilder (cgspeed) 
 DAZ skeleton (``rShldr/rForeArm/rHand/head``, ``Zrot Xrot Yrot``, centimetres). Joint roles
 (head, shoulders, elbows, wrists, finger base) are looked up by name patterns and, along the
 arms, by the hierarchy, so both read the same way, as do the names of Mixamo, 3ds Max Biped,
-Unreal, Unity, Xsens, Daz Genesis, VRoid, Character Creator and Rigify's arms (Rigify names
-its head ``spine.006``, which is not recognised). A joint's name is the rest of its
+Unreal, Unity, Xsens, Daz Genesis, VRoid, Character Creator, Kinect, SMPL and Rigify's arms
+(Rigify names its head ``spine.006``, which is not recognised). A joint's name is the rest of its
 ``ROOT``/``JOINT`` line, so Biped's ``Bip01 L UpperArm`` keeps its spaces. Every malformed file
 raises :class:`ValueError` with a message naming the problem.
 """
@@ -54,22 +54,30 @@ MIN_FRAME_TIME_S = 1e-4
 #: order: CMU's two dialects (cgspeed, Daz), Mixamo, 3ds Max Biped (``Bip01 L UpperArm``),
 #: Unreal (``upperarm_l``), Blender's Rigify arms (``upper_arm.L``), Unity and Xsens
 #: (``LeftUpperArm``), Daz Genesis 3 and 8 (``lShldrBend``), VRoid (``J_Bip_L_UpperArm``),
-#: Character Creator (``CC_Base_L_Upperarm``) and skeletons whose ``LeftShoulder`` is the
-#: upper arm (below a ``LeftCollar``). cgspeed's and Mixamo's ``LeftShoulder`` is the
-#: clavicle above ``LeftArm``: the chain (:data:`_CHAIN_BELOW`) passes it over.
+#: Character Creator (``CC_Base_L_Upperarm``), Kinect (``ShoulderLeft``, ``ElbowLeft``,
+#: ``WristLeft``), side suffixes (``Shoulder_L``, ``Arm_L``, ``Elbow_L``, ``Wrist_L``) and
+#: skeletons whose ``LeftShoulder`` is the upper arm (below a ``LeftCollar``). cgspeed's and
+#: Mixamo's ``LeftShoulder`` is the clavicle above ``LeftArm``: the chain
+#: (:data:`_CHAIN_BELOW`) passes it over.
 _ROLE_PATTERNS: dict[str, tuple[str, ...]] = {
     'hips': ('hips', 'hip', 'pelvis', 'chips', 'root'),
     'head': ('head', 'chead'),
     'left_shoulder': ('leftarm', 'lshldr', 'leftuparm', 'lshoulder', 'lupperarm', 'upperarml',
-                      'leftupperarm', 'lshldrbend', 'leftshoulder'),
+                      'leftupperarm', 'lshldrbend', 'leftshoulder', 'shoulderl', 'shoulderleft',
+                      'arml', 'upperarmleft'),
     'right_shoulder': ('rightarm', 'rshldr', 'rightuparm', 'rshoulder', 'rupperarm',
-                       'upperarmr', 'rightupperarm', 'rshldrbend', 'rightshoulder'),
+                       'upperarmr', 'rightupperarm', 'rshldrbend', 'rightshoulder', 'shoulderr',
+                       'shoulderright', 'armr', 'upperarmright'),
     'left_elbow': ('leftforearm', 'lforearm', 'leftlowarm', 'lelbow', 'leftelbow', 'lowerarml',
-                   'forearml', 'leftlowerarm', 'llowerarm', 'lforearmbend'),
+                   'forearml', 'leftlowerarm', 'llowerarm', 'lforearmbend', 'elbowl',
+                   'elbowleft', 'forearmleft', 'lowerarmleft'),
     'right_elbow': ('rightforearm', 'rforearm', 'rightlowarm', 'relbow', 'rightelbow',
-                    'lowerarmr', 'forearmr', 'rightlowerarm', 'rlowerarm', 'rforearmbend'),
-    'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist', 'handl'),
-    'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist', 'handr'),
+                    'lowerarmr', 'forearmr', 'rightlowerarm', 'rlowerarm', 'rforearmbend',
+                    'elbowr', 'elbowright', 'forearmright', 'lowerarmright'),
+    'left_wrist': ('lefthand', 'lhand', 'lwrist', 'leftwrist', 'handl', 'wristl', 'wristleft',
+                   'handleft'),
+    'right_wrist': ('righthand', 'rhand', 'rwrist', 'rightwrist', 'handr', 'wristr',
+                    'wristright', 'handright'),
     # Base of the middle finger (the hand's far end); cgspeed's FingerBase sits on the wrist.
     'left_finger_base': ('lmid1', 'lefthandmiddle1', 'leftmiddle1', 'leftfingerbase', 'lfinger2',
                          'middle01l', 'fmiddle01l', 'lmiddle1'),
@@ -200,9 +208,14 @@ class BvhClip:
                 f'{self.joints[child].name!r} playing {below!r} in the hierarchy')
         above = _CHAIN_ABOVE.get(name)
         if len(found) > 1 and above is not None:
-            # A wrist hangs from an elbow: a prop named like a hand, elsewhere, does not.
+            # A wrist hangs from an elbow: a prop named like a hand, elsewhere, does not. Of
+            # a wrist and a hand below it (SMPL's Left_wrist, Left_hand), the wrist is the one
+            # nearest the elbow.
             elbows = set(self._named(_ROLE_PATTERNS[above]))
-            in_arm = [k for k in found if elbows & set(self._ancestors(k))]
+            steps = {k: next((n for n, a in enumerate(self._ancestors(k)) if a in elbows), None)
+                     for k in found}
+            in_arm = sorted((k for k in found if steps[k] is not None),
+                            key=lambda k: steps[k] or 0)
             found = in_arm or found
         if found:
             return found[0]
@@ -348,43 +361,79 @@ class BvhClip:
 
         Args:
             scale: metres per file unit; None uses :meth:`unit_scale`.
-            z_up: rotate to z up, with the rest pose facing +x and its left at +y, whatever
-                the file's axes (see :meth:`z_up_rotation`); for CMU's Y-up files facing +Z
-                that is ``(X, Y, Z) -> (Z, X, Y)``.
+            z_up: rotate to z up, with the subject of the first frame facing +x and its left
+                at +y, whatever the file's axes (see :meth:`z_up_rotation`); for CMU's Y-up
+                files facing +Z that is ``(X, Y, Z) -> (Z, X, Y)``.
 
         Returns:
             Joint positions, end sites included, in :attr:`joint_names` order.
 
         """
-        metres = self.world_transforms()[1] * (self.unit_scale() if scale is None else scale)
+        world = self.world_transforms()[1]
+        metres = world * (self.unit_scale() if scale is None else scale)
         if z_up:
-            metres = metres @ self.z_up_rotation().T
+            metres = metres @ self.z_up_rotation(world).T
         return np.ascontiguousarray(metres)
 
-    def z_up_rotation(self) -> FloatArray:
+    def z_up_rotation(self, world: FloatArray | None = None) -> FloatArray:
         """Rotation from the file's axes to z up, x forward, y left (right-handed).
 
-        Up is the file axis nearest the rest skeleton's hips-to-head direction, left the one
-        nearest its right-to-left shoulder direction, so a Z-up file, or one facing -Z, reads
-        the same as CMU's Y-up files facing +Z. Axes are snapped rather than taken exactly so
-        that a rest pose leaning a little does not tilt the whole clip. A skeleton without a
-        head, hips or shoulders gets CMU's convention.
+        Up is the file axis nearest the subject's hips-to-head direction, averaged over the
+        frames; left the one nearest its right-to-left shoulder direction in the first frame.
+        So a Z-up file, one facing -Z, and one that stands a Y-up rig up by a turn of its
+        root (as exporters write Z-up) read the same as CMU's Y-up files facing +Z. Axes are
+        snapped rather than taken exactly so that a subject leaning a little does not tilt the
+        whole clip. Where the frames give no direction, the rest skeleton's is taken; a
+        skeleton without a head, hips or shoulders gets CMU's convention.
+
+        Args:
+            world: the clip's joint positions in file axes, ``(F, J, 3)``
+                (:meth:`world_transforms`); None computes them.
+
         """
         cmu = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         try:
-            rest = self.rest_positions()
-            up = rest[self.role('head')] - rest[self.role('hips')]
-            left = rest[self.role('left_shoulder')] - rest[self.role('right_shoulder')]
+            head, hips, left, right = (self.role(name) for name in (
+                'head', 'hips', 'left_shoulder', 'right_shoulder'))
         except ValueError:
             return cmu
-        if not (np.all(np.isfinite(up)) and np.all(np.isfinite(left))) or not up.any():
-            return cmu
-        up_axis = _nearest_axis(up)
-        across = left - (left @ up_axis) * up_axis
-        if not np.linalg.norm(across) > 1e-9 * np.linalg.norm(left):
-            return cmu
-        left_axis = _nearest_axis(across)
-        return np.vstack([np.cross(left_axis, up_axis), left_axis, up_axis])
+        if world is None:
+            world = self.world_transforms()[1]
+        rest = self.rest_positions()
+        for up, across in (
+                (_mean_direction(world[:, head] - world[:, hips]),
+                 world[0, left] - world[0, right]),
+                (rest[head] - rest[hips], rest[left] - rest[right])):
+            rotation = _snapped_axes(up, across)
+            if rotation is not None:
+                return rotation
+        return cmu
+
+
+def _mean_direction(vectors: FloatArray) -> FloatArray:
+    """Mean of the unit directions of the finite, non-zero ``(N, 3)`` vectors.
+
+    Zeros if there are none, or if they disagree so much that the mean is shorter than a half:
+    a subject tumbling through the clip has no direction of its own.
+    """
+    lengths = np.linalg.norm(vectors, axis=1)
+    usable = np.isfinite(lengths) & (lengths > 0.0)
+    if not usable.any():
+        return np.zeros(3)
+    mean = np.mean(vectors[usable] / lengths[usable, None], axis=0)
+    return np.asarray(mean if np.linalg.norm(mean) >= 0.5 else np.zeros(3))
+
+
+def _snapped_axes(up: FloatArray, left: FloatArray) -> FloatArray | None:
+    """Rows forward, left, up: the file axes nearest ``up`` and ``left`` (None if undefined)."""
+    if not (np.all(np.isfinite(up)) and np.all(np.isfinite(left))) or not up.any():
+        return None
+    up_axis = _nearest_axis(up)
+    across = left - (left @ up_axis) * up_axis
+    if not np.linalg.norm(across) > 1e-9 * np.linalg.norm(left):
+        return None
+    left_axis = _nearest_axis(across)
+    return np.vstack([np.cross(left_axis, up_axis), left_axis, up_axis])
 
 
 def _nearest_axis(vector: FloatArray) -> FloatArray:
@@ -543,8 +592,9 @@ def parse_bvh(text: str, source: str = '<bvh>', frame_time: float | None = None)
 
     """
     # Windows editors start the file with a byte order mark and may end it with a DOS
-    # end-of-file (Ctrl-Z) character.
-    text = re.sub(r'[\s\x1a]+\Z', '\n', text.removeprefix('\ufeff'))
+    # end-of-file (Ctrl-Z) character; classic Mac OS ended lines with a carriage return alone.
+    text = text.removeprefix('\ufeff').replace('\r\n', '\n').replace('\r', '\n')
+    text = re.sub(r'[\s\x1a]+\Z', '\n', text)
     head, motion_text = _split_motion(text, source)
     tokens = _Tokens(head, source)
     tokens.expect('HIERARCHY')
