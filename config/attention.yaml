@@ -61,7 +61,9 @@
     depth_full_support_px: 20       # valid pixels at which a region's depth is fully trusted
     depth_gate_px: 2.0              # weakly supported jumps larger than this are rejected
     # Node
-    queue_size: 10                  # stamps waiting for all their inputs
+    queue_size: 30                  # stamps waiting for all their inputs; camera_info comes
+                                    # straight from the driver, ahead of the disparity outputs
+                                    # by the disparity node's lag (frames): no shorter than that
     use_confidence: true            # false: a disparity source without /stereo/confidence
                                     # (stereo_image_proc, GPU matchers): valid = confident
     attention_image_max_rate_hz: 10.0 # /mocap/attention/image, only with subscribers (0: off)

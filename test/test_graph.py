@@ -433,6 +433,67 @@ def test_supervisor_stops_when_every_finite_source_has_ended() -> None:
     assert time.monotonic() - start >= 2.0  # not at the end of the first one
 
 
+def test_supervisor_waits_for_the_frames_still_in_flight_when_the_input_ends() -> None:
+    def sleeper(seconds: float) -> tuple[str, ...]:
+        return (sys.executable, '-c', f'import time; time.sleep({seconds})')
+
+    lines: list[str] = []
+
+    class Sink:
+        def write(self, text: str) -> None:
+            lines.append(text)
+
+        def flush(self) -> None:
+            pass
+
+    specs = [ProcessSpec('node', sleeper(60)), ProcessSpec('source', sleeper(0.2), finite=True)]
+    for in_flight_s, timeout, said in ((1.5, 30.0, 'waiting for them'),
+                                       (60.0, 1.0, 'stopping all the same')):
+        lines.clear()
+        first_asked: list[float] = []  # the supervisor asks once the source has ended
+
+        def in_flight(first_asked: list[float] = first_asked, span: float = in_flight_s
+                      ) -> bool:
+            first_asked[:] = first_asked or [time.monotonic()]
+            return time.monotonic() < first_asked[0] + span
+
+        supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
+                                frames_in_flight=in_flight, settle_timeout=timeout,
+                                out=Sink(), err=Sink())  # type: ignore[arg-type]
+        outcome = supervisor.run(duration=60.0)
+        waited = time.monotonic() - first_asked[0]  # stopping the node included
+        assert (outcome.reason, outcome.exit_code) == ('input_finished', 0)
+        assert min(in_flight_s, timeout) - 0.1 <= waited <= min(in_flight_s, timeout) + 5.0
+        assert any(said in line for line in lines), lines
+    # Nothing in flight: it stops at once, as before, and says nothing of it.
+    lines.clear()
+    supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
+                            frames_in_flight=lambda: False, out=Sink(),  # type: ignore[arg-type]
+                            err=Sink())  # type: ignore[arg-type]
+    assert supervisor.run(duration=60.0).reason == 'input_finished'
+    assert not any('in flight' in line or 'on their way' in line for line in lines), lines
+
+
+def test_frames_are_in_flight_until_the_last_one_in_is_answered_or_answers_stop() -> None:
+    from mocap_ros.tools.graph import JointStateProbe
+
+    probe = JointStateProbe()
+    assert not probe.frames_in_flight()  # nothing seen
+    now = time.time_ns()
+    old = 1_700_000_000_000_000_000
+    for k in range(3):
+        probe.add_input(old + k, now)
+    assert probe.inputs == 3
+    assert not probe.frames_in_flight()  # no joint state yet: no graph answering to wait for
+    probe.add(old, now)
+    assert probe.frames_in_flight()
+    assert not probe.frames_in_flight(quiet_s=0.0)  # answers stopped: frames with nobody
+    probe.add(old + 2, now)
+    assert not probe.frames_in_flight()
+    probe.add_input(old + 2, now)  # seen twice: one pair
+    assert probe.inputs == 3
+
+
 def test_supervisor_stop_policy_reports_the_dead_child() -> None:
     specs = [
         ProcessSpec('sleeper', (sys.executable, '-c', 'import time; time.sleep(60)')),
@@ -879,6 +940,30 @@ def test_a_stalled_bag_player_loses_no_frame(graph_factory, tmp_path) -> None:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts['/mocap/head'] == 90
     assert counts['/upper_body/joint_states'] == 90, graph.text
+
+
+@pytest.mark.dds
+@pytest.mark.skipif(bool(REAL_NODES_MISSING), reason='needs the real nodes')
+def test_a_replay_faster_than_the_graph_loses_no_frame_with_the_replay_profile(
+        graph_factory) -> None:
+    """A bag played ten times too fast (300 fps of stereo images): with
+    ``bags/replay_qos.yaml`` the graph falls behind instead of losing frames, and stops only
+    once the frames in flight have come out. Attention's camera_info runs ahead of the
+    disparity node's outputs by that node's lag: its former queue of 10 stamps dropped them."""
+    from rosbags.highlevel import AnyReader
+
+    from mocap_ros.tools.demo import bags_dir
+
+    bag = bags_dir() / 'hands_near_body'
+    with AnyReader([bag]) as reader:
+        frames = next(c.msgcount for c in reader.connections
+                      if c.topic == '/stereo/left/image_raw')
+    graph = graph_factory('--source', 'bag', '--bag', str(bag), '--rate', '10',
+                          '--params-file', str(REPO / 'bags' / 'replay_qos.yaml'), fake=False)
+    assert graph.wait(timeout=180) == 0, graph.text
+    summary = re.search(r'summary: .*joint_states: (\d+) messages', graph.text)
+    assert summary is not None, graph.text
+    assert int(summary.group(1)) == frames, graph.text
 
 
 def _stamps_by_topic(bag: Path) -> tuple[dict[str, list[int]], int]:

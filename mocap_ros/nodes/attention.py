@@ -149,7 +149,9 @@ PARAMS: tuple[ParamSpec, ...] = (
               1, 10000),
     ParamSpec('depth_gate_px', 'weakly supported disparity jumps larger than this are rejected',
               0.0, 100.0),
-    ParamSpec('queue_size', 'stamps kept while waiting for all the inputs of one', 1, 100,
+    ParamSpec('queue_size', 'stamps kept while waiting for all the inputs of one: the camera_info '
+              'comes straight from the driver, ahead of the disparity node\'s outputs by as many '
+              'frames as that node lags, and a shorter queue drops those frames', 1, 1000,
               read_only=True),
     ParamSpec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
               '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',

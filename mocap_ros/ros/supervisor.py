@@ -149,6 +149,11 @@ class Supervisor:
         stop_timeout: seconds a child may take to exit after SIGINT before it gets SIGTERM,
             and after SIGTERM before SIGKILL.
         drain_s: pause between stopping one stage and the next, for in-flight messages.
+        frames_in_flight: whether frames the sources published are still on their way to the
+            graph's outputs. Once every finite source has ended, the graph runs on while this
+            holds, for up to ``settle_timeout`` seconds, so that a graph slower than its input
+            still delivers the frames its queues hold.
+        settle_timeout: the longest the graph runs on so after its input ended.
         out: where child stdout lines and the supervisor's own lines go.
         err: where child stderr lines go.
 
@@ -164,6 +169,8 @@ class Supervisor:
         startup_timeout: float = 30.0,
         stop_timeout: float = 5.0,
         drain_s: float = 0.5,
+        frames_in_flight: Callable[[], bool] | None = None,
+        settle_timeout: float = 30.0,
         out: IO[str] | None = None,
         err: IO[str] | None = None,
     ) -> None:
@@ -177,6 +184,8 @@ class Supervisor:
         self._startup_timeout = startup_timeout
         self._stop_timeout = stop_timeout
         self._drain_s = drain_s
+        self._frames_in_flight = frames_in_flight
+        self._settle_timeout = settle_timeout
         self._out = out or sys.stdout
         self._err = err or sys.stderr
         self._lock = threading.Lock()
@@ -272,8 +281,30 @@ class Supervisor:
             for child in self._children:
                 outcome = self._tend(child)
                 if outcome is not None:
-                    return outcome
+                    return self._settle(outcome) if outcome.reason == 'input_finished' else outcome
             time.sleep(POLL_S)
+
+    def _settle(self, finished: Outcome) -> Outcome:
+        """Run on after the input ended while frames are still in flight (``frames_in_flight``)."""
+        if self._frames_in_flight is None or not self._frames_in_flight():
+            return finished
+        self.say(f'input ended with frames still on their way: waiting for them (at most '
+                 f'{self._settle_timeout:g} s)')
+        deadline = time.monotonic() + self._settle_timeout
+        while self._frames_in_flight():
+            if self._stop.is_set():
+                return self._requested_outcome()
+            if time.monotonic() >= deadline:
+                self.say(f'frames still in flight {self._settle_timeout:g} s after the input '
+                         'ended: stopping all the same')
+                break
+            for child in self._children:
+                if not self._finished(child):
+                    outcome = self._tend(child)
+                    if outcome is not None:
+                        return outcome
+            time.sleep(POLL_S)
+        return finished
 
     def _tend(self, child: _Child) -> Outcome | None:
         now = time.monotonic()

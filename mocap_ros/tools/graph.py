@@ -3,7 +3,10 @@
 Starts the nodes with their parameters from ``config/``, prefixes and forwards their logs,
 waits until each is visible in the ROS graph, prints the rate and latency of
 ``/upper_body/joint_states`` about once a second, and stops everything cleanly on Ctrl-C,
-SIGTERM or ``--duration``. Also ``ros2 run mocap_ros graph``.
+SIGTERM or ``--duration``. At the end of a bag, video or image folder it stops once the last
+frame's joint state has come (or joint states have stopped for two seconds, or after 120 s), so
+that a graph slower than its input still delivers what its queues hold. Also ``ros2 run
+mocap_ros graph``.
 
 Exit status: 0 after a requested stop (signal, ``--duration``, end of a bag), 1 when a node
 died (``--on-failure stop``) or did not come up, 2 for a usage mistake.
@@ -618,6 +621,13 @@ def _recorder_process(args: argparse.Namespace, remaps: dict[str, str]) -> Proce
 
 #: A latency sample: how it was measured (``capture`` stamp or ``input`` arrival), seconds.
 Sample = tuple[str, float]
+#: After a finite input ended, joint states silent this long mean that no frame is left in
+#: flight: the last frames may have had nobody in view (none at all), and a graph descheduled
+#: on a loaded machine still answers a frame every few hundred ms.
+IN_FLIGHT_QUIET_S = 2.0
+#: The longest the graph runs on after its input ended while frames still come out: a replay
+#: can be that far ahead of a slow graph, and it takes memory for every frame it is ahead.
+SETTLE_TIMEOUT_S = 120.0
 
 
 class JointStateProbe:
@@ -635,17 +645,36 @@ class JointStateProbe:
         self._window: list[Sample] = []  # since the last window() call
         self._window_messages = 0
         self._inputs: OrderedDict[int, int] = OrderedDict()  # stamp -> arrival, ns
+        self._last_input_stamp: int | None = None
+        self._last_output_stamp: int | None = None
         self.samples: deque[Sample] = deque(maxlen=100_000)
         self.count = 0
+        self.inputs = 0
         self.first: float | None = None
         self.last: float | None = None
 
     def add_input(self, stamp_ns: int, received_ns: int) -> None:
         """Record the arrival of a frame's camera_info."""
         with self._lock:
+            if stamp_ns not in self._inputs:
+                self.inputs += 1
             self._inputs[stamp_ns] = received_ns
+            self._last_input_stamp = stamp_ns
             while len(self._inputs) > self.INPUT_MEMORY:
                 self._inputs.popitem(last=False)
+
+    def frames_in_flight(self, quiet_s: float = IN_FLIGHT_QUIET_S) -> bool:
+        """Whether the last frame in has no joint state yet while joint states still come.
+
+        A frame with nobody in view has none at all, so joint states silent for ``quiet_s``
+        end the wait as well.
+        """
+        with self._lock:
+            if (self.last is None or self._last_input_stamp is None
+                    or self._last_output_stamp is None
+                    or self._last_output_stamp >= self._last_input_stamp):
+                return False
+            return time.monotonic() - self.last < quiet_s
 
     def add(self, stamp_ns: int, received_ns: int) -> None:
         """Record one joint state."""
@@ -661,6 +690,7 @@ class JointStateProbe:
                 self._window.append(sample)
                 self.samples.append(sample)
             self.count += 1
+            self._last_output_stamp = stamp_ns
             self._window_messages += 1
             self.first = self.first if self.first is not None else now
             self.last = now
@@ -711,6 +741,8 @@ class GraphProbe(BackgroundNode):
         joint_states, camera_info = (remaps.get(topic, topic) for topic in (
             '/upper_body/joint_states', '/stereo/left/camera_info'))
         self.node.create_subscription(JointState, joint_states, on_joint_state, RESULT_QOS)
+        # Best effort, as a camera driver's own publisher may be (sensor-data QoS); the end of
+        # a replay then waits for the joint state of the last camera_info this probe saw.
         self.node.create_subscription(CameraInfo, camera_info, on_camera_info, IMAGE_QOS)
         self.start()
 
@@ -740,7 +772,8 @@ def _summary(supervisor: Supervisor, probe: GraphProbe, started: float, outcome:
     if stats.count:
         span = (stats.last or 0.0) - (stats.first or 0.0)
         rate = (stats.count - 1) / span if span > 0 else 0.0
-        parts.append(f'joint_states: {stats.count} messages, {rate:.1f} fps, '
+        pairs = f' for {stats.inputs} pairs seen' if stats.inputs else ''
+        parts.append(f'joint_states: {stats.count} messages{pairs}, {rate:.1f} fps, '
                      f'{describe_latency(list(stats.samples), p99=True)}')
     else:
         parts.append('joint_states: none received')
@@ -782,6 +815,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     supervisor = Supervisor(
         plan.processes, env=plan.env, is_up=probe.is_up, on_failure=args.on_failure,
         startup_timeout=args.startup_timeout, stop_timeout=args.stop_timeout,
+        frames_in_flight=probe.stats.frames_in_flight, settle_timeout=SETTLE_TIMEOUT_S,
     )
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
