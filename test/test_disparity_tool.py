@@ -104,7 +104,6 @@ def test_a_calibrated_pair_with_known_disparities(tmp_path: Path,
     (['--param', 'block_size=8'], 'block_size 8 must be odd'),
     (['--param', 'no_such=1'], "--param 'no_such=1': expected NAME=VALUE"),
     (['--truth', 'missing.png'], 'missing.png not found'),
-    (['--calibration', 'stereo_left.yaml', 'stereo_right.yaml'], 'the calibration is for'),
     (['--truth', 'wrong_size.png'], 'the truth is 8x8'),
     (['--truth', 'colour.png'], 'ground truth must be one channel'),
     (['--truth', 'truth.png', '--truth-scale', '0'], 'truth scale must be a positive'),
@@ -139,6 +138,27 @@ def test_unusable_files_and_options_are_one_line(tmp_path: Path, extra: list[str
     assert main([*pair, *resolved]) == 1
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_calibration_of_another_resolution_is_scaled_as_the_driver_does(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The package's 320x240 rig on a 160x120 pair: scaled, with a warning; a pair of another
+    aspect ratio is refused."""
+    calibration = ['--calibration', str(config_path('stereo_left.yaml')),
+                   str(config_path('stereo_right.yaml'))]
+    for size, status in (((160, 120), 0), ((160, 100), 1)):
+        left, right, _ = textured_pair(*size)
+        cv2.imwrite(str(tmp_path / 'l.png'), left)
+        cv2.imwrite(str(tmp_path / 'r.png'), right)
+        assert main([str(tmp_path / 'l.png'), str(tmp_path / 'r.png'), *calibration,
+                     '--json', str(tmp_path / 's.json')]) == status
+        err = capsys.readouterr().err
+        if status == 0:
+            assert 'the calibration of 320x240 is scaled to it' in err, err
+            assert json.loads((tmp_path / 's.json').read_text())['size'] == [160, 120]
+        else:
+            assert ('the calibration is for 320x240 images, the pair is 160x100: another aspect '
+                    'ratio') in err, err
 
 
 def test_scores_of_a_small_map_by_hand() -> None:

@@ -64,7 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('left', type=Path, help='left image file')
     parser.add_argument('right', type=Path, help='right image file')
     parser.add_argument('--calibration', nargs=2, type=Path, metavar=('LEFT_YAML', 'RIGHT_YAML'),
-                        help='camera_info YAML of each camera (default: a rectified pair)')
+                        help='camera_info YAML of each camera, scaled to the pair if taken at '
+                        'another resolution of the same aspect (default: a rectified pair)')
     parser.add_argument('--num-disparities', type=int,
                         help='disparity range at matching size without --calibration '
                         '(multiple of 16; default: the config\'s num_disparities)')
@@ -141,10 +142,19 @@ def _calibration(args: argparse.Namespace, width: int, height: int) -> StereoCal
     if args.calibration is None:
         return ideal_stereo(width, height, _ASSUMED_FOCAL_PX, _ASSUMED_BASELINE_M)
     calibration = load_stereo_calibration(*args.calibration)
-    if calibration.size != (width, height):
-        raise ValueError(f'the calibration is for {calibration.size[0]}x{calibration.size[1]} '
-                         f'images, the pair is {width}x{height}')
-    return calibration
+    if calibration.size == (width, height):
+        return calibration
+    # As the stereo driver does with frames of another size than the calibration's.
+    calibrated = f'{calibration.size[0]}x{calibration.size[1]}'
+    try:
+        scaled = calibration.scaled(width, height)
+    except ValueError:
+        raise ValueError(f'the calibration is for {calibrated} images, the pair is '
+                         f'{width}x{height}: another aspect ratio') from None
+    print(f'mocap_disparity: warning: the pair is {width}x{height}: the calibration of '
+          f'{calibrated} is scaled to it; right only if the cameras were calibrated at another '
+          'resolution of the same field of view', file=sys.stderr)
+    return scaled
 
 
 def write_maps(out: str, result: DisparityResult) -> list[Path]:
