@@ -946,10 +946,11 @@ def test_a_stalled_bag_player_loses_no_frame(graph_factory, tmp_path) -> None:
 @pytest.mark.skipif(bool(REAL_NODES_MISSING), reason='needs the real nodes')
 def test_a_replay_faster_than_the_graph_loses_no_frame_with_the_replay_profile(
         graph_factory) -> None:
-    """A bag played ten times too fast (300 fps of stereo images): with
-    ``bags/replay_qos.yaml`` the graph falls behind instead of losing frames, and stops only
-    once the frames in flight have come out. Attention's camera_info runs ahead of the
-    disparity node's outputs by that node's lag: its former queue of 10 stamps dropped them."""
+    """A short bag played ten times too fast (300 fps of stereo images): with
+    ``bags/replay_qos.yaml`` the graph falls behind (its queues hold 100 frames) instead of
+    losing frames, and stops only once the frames in flight have come out. Attention's
+    camera_info runs ahead of the disparity node's outputs by that node's lag: its former queue
+    of 10 stamps dropped them."""
     from rosbags.highlevel import AnyReader
 
     from mocap_ros.tools.demo import bags_dir

@@ -151,8 +151,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               0.0, 100.0),
     ParamSpec('queue_size', 'stamps kept while waiting for all the inputs of one: the camera_info '
               'comes straight from the driver, ahead of the disparity node\'s outputs by as many '
-              'frames as that node lags, and a shorter queue drops those frames', 1, 1000,
-              read_only=True),
+              'frames as that node and this one lag (at most their image queue depths), and a '
+              'shorter queue drops those frames', 1, 1000, read_only=True),
     ParamSpec('use_confidence', 'take /stereo/confidence; false: a disparity source without one '
               '(stereo_image_proc, a GPU matcher), every valid disparity fully confident',
               read_only=True),
