@@ -398,18 +398,9 @@ def test_a_namespaced_graph_moves_every_topic_but_the_global_ones(tmp_path: Path
 def test_supervisor_gives_up_on_a_child_that_keeps_dying() -> None:
     code = 'import sys, time; time.sleep(0.3); sys.exit(3)'
     spec = ProcessSpec('crasher', (sys.executable, '-c', code))
-    lines: list[str] = []
-
-    class Sink:
-        def write(self, text: str) -> None:
-            lines.append(text)
-
-        def flush(self) -> None:
-            pass
-
-    sink = Sink()
+    sink = io.StringIO()
     supervisor = Supervisor([spec], env=dict(os.environ), is_up=lambda name: True,
-                            on_failure='restart', out=sink, err=sink)  # type: ignore[arg-type]
+                            on_failure='restart', out=sink, err=sink)
     # Started, it counts as up; then it dies again and again until the supervisor gives up.
     outcome = supervisor.run(duration=60.0)
     assert outcome.reason == 'node_died'
@@ -437,19 +428,10 @@ def test_supervisor_waits_for_the_frames_still_in_flight_when_the_input_ends() -
     def sleeper(seconds: float) -> tuple[str, ...]:
         return (sys.executable, '-c', f'import time; time.sleep({seconds})')
 
-    lines: list[str] = []
-
-    class Sink:
-        def write(self, text: str) -> None:
-            lines.append(text)
-
-        def flush(self) -> None:
-            pass
-
     specs = [ProcessSpec('node', sleeper(60)), ProcessSpec('source', sleeper(0.2), finite=True)]
     for in_flight_s, timeout, said in ((1.5, 30.0, 'waiting for them'),
                                        (60.0, 1.0, 'stopping all the same')):
-        lines.clear()
+        sink = io.StringIO()
         first_asked: list[float] = []  # the supervisor asks once the source has ended
 
         def in_flight(first_asked: list[float] = first_asked, span: float = in_flight_s
@@ -459,19 +441,18 @@ def test_supervisor_waits_for_the_frames_still_in_flight_when_the_input_ends() -
 
         supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
                                 frames_in_flight=in_flight, settle_timeout=timeout,
-                                out=Sink(), err=Sink())  # type: ignore[arg-type]
+                                out=sink, err=sink)
         outcome = supervisor.run(duration=60.0)
         waited = time.monotonic() - first_asked[0]  # stopping the node included
         assert (outcome.reason, outcome.exit_code) == ('input_finished', 0)
         assert min(in_flight_s, timeout) - 0.1 <= waited <= min(in_flight_s, timeout) + 5.0
-        assert any(said in line for line in lines), lines
+        assert said in sink.getvalue(), sink.getvalue()
     # Nothing in flight: it stops at once, as before, and says nothing of it.
-    lines.clear()
+    sink = io.StringIO()
     supervisor = Supervisor(specs, env=dict(os.environ), is_up=lambda name: True,
-                            frames_in_flight=lambda: False, out=Sink(),  # type: ignore[arg-type]
-                            err=Sink())  # type: ignore[arg-type]
+                            frames_in_flight=lambda: False, out=sink, err=sink)
     assert supervisor.run(duration=60.0).reason == 'input_finished'
-    assert not any('in flight' in line or 'on their way' in line for line in lines), lines
+    assert 'in flight' not in sink.getvalue() and 'on their way' not in sink.getvalue()
 
 
 def test_frames_are_in_flight_until_the_last_one_in_is_answered_or_answers_stop() -> None:
