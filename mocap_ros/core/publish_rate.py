@@ -15,16 +15,16 @@ class PublishRate:
     def __init__(self) -> None:
         self._count = 0
         self._last_s: float | None = None
-        self._first_s: float | None = None
-        self._mark: tuple[float, int] | None = None  # last message at the previous reading
+        # (time, count) of the last message at the previous reading; the first message before.
+        self._mark: tuple[float, int] | None = None
         self._rate_hz: float | None = None
 
     def published(self, at_s: float) -> None:
         """A message went out at ``at_s`` (monotonic seconds)."""
         self._count += 1
         self._last_s = at_s
-        if self._first_s is None:
-            self._first_s = at_s
+        if self._mark is None:
+            self._mark = (at_s, 1)
 
     def reading(self) -> float | None:
         """The rate over the messages since the previous reading, Hz.
@@ -34,9 +34,9 @@ class PublishRate:
             next one not yet due); None before two messages have gone out.
 
         """
-        if self._last_s is None or self._first_s is None:
+        if self._last_s is None or self._mark is None:
             return None
-        since_s, since_count = self._mark if self._mark is not None else (self._first_s, 1)
+        since_s, since_count = self._mark
         messages = self._count - since_count
         if messages > 0 and self._last_s > since_s:
             self._rate_hz = messages / (self._last_s - since_s)
